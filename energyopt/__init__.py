@@ -1,0 +1,16 @@
+"""energyopt: how much energy a motion costs on real servo drives, and how to make it cost less.
+
+Library entry points::
+
+    import energyopt
+    study = energyopt.load_study("studies/pick_and_place/study.toml", overrides=["bus.dc_voltage_v=560"])
+    result = energyopt.simulate(study)
+    result.summary()["total_energy_j"]
+"""
+
+from ._version import __version__
+from .errors import EnergyoptError, InputError, SimulationError
+from .simulate import simulate
+from .study import load_study
+
+__all__ = ["__version__", "load_study", "simulate", "EnergyoptError", "InputError", "SimulationError"]

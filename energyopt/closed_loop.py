@@ -1,0 +1,236 @@
+"""The closed-loop step: cascaded drive control + PMSM + inverter + multibody, as one casadi function.
+
+One call advances all axes by one simulation step (default 1 ms) made of ``substeps``
+current-controller cycles. In each cycle the drive samples its sensors, runs the state
+machine and the position -> velocity -> current cascade, and holds its voltage (zero-order
+hold, as a PWM stage does) while the plant [q, q', i] is integrated with classical RK4.
+The energy counters are integrated as extra RK4 states from the same stage values, so every
+power identity (DC = motor input + inverter loss = mechanical + copper + iron + friction +
+gear + magnetic + inverter) holds exactly and the books close to round-off; what remains,
+∫P_mech - Δ(KE + PE), is the integrator's own error (O(h^4), tested to 1e-6).
+
+State vector per axis (columns of the n-by-NSTATE matrix, see ``STATE``) and parameters
+per axis (rows of the PARAMS-by-n matrix, see ``PARAMS``) are documented in docs/model.md.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import tempfile
+import warnings
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ._version import __version__
+from .losses import CASADI, gear_transmission, inverter_loss, motor_drag_torques, voltage_limit
+from .symbolic_dynamics import SymbolicDynamics
+
+# per-axis parameters, in this order (row index of the parameter matrix)
+PARAMS = (
+    "gear_ratio", "efficiency_forward", "efficiency_backward", "joint_coulomb_nm", "joint_viscous_nm_s",
+    "torque_constant", "back_emf", "resistance", "inductance", "pole_pairs",
+    "motor_coulomb_nm", "motor_viscous_nm_s", "iron_hysteresis_nm", "iron_eddy_nm_s",
+    "current_limit", "torque_limit", "motor_continuous_current", "motor_thermal_tau",
+    "inverter_continuous_current", "inverter_overload_tau",
+    "igbt_v0", "igbt_r", "diode_v0", "diode_r", "switching_energy_j", "switching_reference_current_a",
+    "switching_reference_voltage_v", "switching_voltage_exponent", "switching_frequency_hz",
+    "standby_power_w", "max_modulation",
+    "kp_current", "ki_current", "kp_velocity", "ki_velocity", "kv_position", "ff_velocity", "ff_inertia",
+    "following_error_limit", "overspeed_limit", "overcurrent_limit", "fault_deceleration",
+    "lower_limit", "upper_limit",
+)
+# per-axis state, in this order (column index of the state matrix)
+STATE = (
+    "q", "v", "i",                                   # joint position/velocity, rms q current
+    "vel_integral", "cur_integral",                  # PI integrators [N m], [V]
+    "motor_load", "inverter_load",                   # I2t thermal loads (1 = 100 %)
+    "drive_state", "fault_code", "ramp_velocity", "hold_position",
+    "e_consumed", "e_recovered", "e_mechanical", "e_copper", "e_magnetic", "e_iron", "e_friction",
+    "e_gear", "e_inverter",
+)
+S = {name: k for k, name in enumerate(STATE)}
+P = {name: k for k, name in enumerate(PARAMS)}
+N_CONTINUOUS = 3
+ENERGY_STATES = STATE[S["e_consumed"]:]
+# per-axis logged outputs (besides the state): electromagnetic torque, q voltage
+OUTPUTS = ("torque_nm", "voltage_q_v")
+
+READY, OPERATIONAL, FAULT = 1.0, 2.0, 3.0
+FAULT_CODES = {1: "following_error", 2: "overcurrent", 3: "overload_i2t", 4: "overspeed",
+               5: "position_limit", 8: "stopped_by_other_axis"}
+
+
+def _pdict(pm):
+    return {name: pm[P[name], :].T for name in PARAMS}
+
+
+def _clamp(x, limit):
+    return ca.fmin(ca.fmax(x, -limit), limit)
+
+
+class StepBuilder:
+    """Builds the symbolic step for a reduced robot model with ``n`` actuated axes."""
+
+    def __init__(self, dynamics: SymbolicDynamics, substeps: int):
+        self.dyn = dynamics
+        self.n = dynamics.n
+        self.substeps = substeps
+
+    def _rhs(self, z, u_q, dc_voltage, p):
+        """Time derivative of [q, v, i, energy counters] with the voltage u_q held."""
+        n = self.n
+        q, v, i = z[0:n], z[n:2 * n], z[2 * n:3 * n]
+        N = p["gear_ratio"]
+        w = N * v
+        tau_em = p["torque_constant"] * i
+        friction_m, iron = motor_drag_torques(CASADI, w, p)
+        shaft = tau_em - friction_m - iron
+        transmitted, gear_loss, friction_j = gear_transmission(CASADI, shaft, v, p)
+        tau_joint = transmitted - gear_loss - friction_j
+        qdd = self.dyn.acceleration(q, v, tau_joint)
+        di = (u_q - p["resistance"] * i - p["back_emf"] * w) / p["inductance"]
+        u_d = -p["pole_pairs"] * w * p["inductance"] * i
+        p_motor = 3.0 * u_q * i
+        p_inv = inverter_loss(CASADI, i, u_q, u_d, dc_voltage, p)
+        p_dc = p_motor + p_inv
+        power = ca.horzcat(
+            ca.fmax(p_dc, 0), ca.fmax(-p_dc, 0), tau_joint * v, 3.0 * p["resistance"] * i * i,
+            3.0 * p["inductance"] * i * di, iron * w, friction_m * w + friction_j * v, gear_loss * v, p_inv)
+        return ca.vertcat(v, qdd, di), power, tau_em
+
+    def build(self) -> ca.Function:
+        n, ns = self.n, self.substeps
+        x = ca.SX.sym("x", n, len(STATE))
+        ref = ca.SX.sym("ref", n, 4 * ns)   # q_ref, v_ref, a_ref, tracking flag per substep
+        pm = ca.SX.sym("p", len(PARAMS), n)
+        glob = ca.SX.sym("g", 2)            # [substep h, dc voltage]
+        h, u_dc = glob[0], glob[1]
+        p = _pdict(pm)
+        col = {name: x[:, S[name]] for name in STATE}
+        z = ca.vertcat(col["q"], col["v"], col["i"])
+        energy = ca.horzcat(*[col[name] for name in ENERGY_STATES])
+        vi, ci = col["vel_integral"], col["cur_integral"]
+        mload, iload = col["motor_load"], col["inverter_load"]
+        dstate, fcode, ramp, hold = col["drive_state"], col["fault_code"], col["ramp_velocity"], col["hold_position"]
+        tau_em = ca.SX.zeros(n)
+        u_q = ca.SX.zeros(n)
+        for s in range(ns):
+            q, v, i = z[0:n], z[n:2 * n], z[2 * n:3 * n]
+            q_ref, v_ref, a_ref, track = (ref[:, k * ns + s] for k in range(4))
+            N = p["gear_ratio"]
+            w = N * v
+            # -- state machine: ready -> operational on the start trigger, any -> fault on an error
+            dstate = ca.if_else(ca.logic_and(dstate == READY, track > 0.5), OPERATIONAL, dstate)
+            operational = dstate == OPERATIONAL
+            target = ca.if_else(operational, q_ref, hold)
+            following_error = target - q
+            own = ca.if_else(ca.fabs(following_error) > p["following_error_limit"], 1,
+                  ca.if_else(ca.fabs(i) > p["overcurrent_limit"], 2,
+                  ca.if_else(ca.fmax(mload, iload) > 1.0, 3,
+                  ca.if_else(ca.fabs(w) > p["overspeed_limit"], 4,
+                  ca.if_else(ca.logic_or(q < p["lower_limit"], q > p["upper_limit"]), 5, 0)))))
+            any_fault = ca.mmax(ca.fmax(own, ca.if_else(dstate == FAULT, 1, 0)))
+            entering = ca.logic_and(dstate != FAULT, any_fault > 0)
+            fcode = ca.if_else(entering, ca.if_else(own > 0, own, 8), fcode)
+            ramp = ca.if_else(entering, v, ramp)
+            dstate = ca.if_else(entering, FAULT, dstate)
+            faulted = dstate == FAULT
+            # -- error reaction: velocity ramp to standstill at the fault deceleration
+            ramp_next = ca.sign(ramp) * ca.fmax(ca.fabs(ramp) - p["fault_deceleration"] * h, 0.0)
+            # -- position loop (joint side) with velocity feed-forward
+            v_cmd = ca.if_else(faulted, ramp_next,
+                               ca.if_else(operational, p["ff_velocity"] * v_ref, 0.0) + p["kv_position"] * following_error)
+            a_ff = ca.if_else(faulted, (ramp_next - ramp) / h, ca.if_else(operational, a_ref, 0.0))
+            ramp = ramp_next
+            # -- velocity PI (motor side) with acceleration feed-forward, conditional integration
+            e_w = N * v_cmd - w
+            tau_raw = p["kp_velocity"] * e_w + vi + p["ff_inertia"] * N * a_ff
+            tau_cmd = _clamp(tau_raw, p["torque_limit"])
+            vel_free = ca.logic_or(ca.fabs(tau_raw) < p["torque_limit"], e_w * tau_raw < 0)
+            vi = ca.if_else(vel_free, vi + p["ki_velocity"] * h * e_w, vi)
+            i_cmd = _clamp(tau_cmd / p["torque_constant"], p["current_limit"])
+            # -- current PI (q axis) with back-EMF decoupling, limited by the DC-link voltage
+            e_i = i_cmd - i
+            u_raw = p["kp_current"] * e_i + ci + p["back_emf"] * w
+            u_d = -p["pole_pairs"] * w * p["inductance"] * i
+            u_max = voltage_limit(CASADI, u_dc, p)
+            u_q_max = ca.sqrt(ca.fmax(u_max * u_max - u_d * u_d, 0.0))
+            u_q = _clamp(u_raw, u_q_max)
+            cur_free = ca.logic_or(ca.fabs(u_raw) < u_q_max, e_i * u_raw < 0)
+            ci = ca.if_else(cur_free, ci + p["ki_current"] * h * e_i, ci)
+            # -- I2t monitors (first-order thermal models, explicit update)
+            mload = mload + h * ((i / p["motor_continuous_current"]) ** 2 - mload) / p["motor_thermal_tau"]
+            iload = iload + h * ((i / p["inverter_continuous_current"]) ** 2 - iload) / p["inverter_overload_tau"]
+            # -- plant: RK4 over one current-controller cycle, energy counters as quadrature states
+            k1, e1, tau_em = self._rhs(z, u_q, u_dc, p)
+            k2, e2, _ = self._rhs(z + 0.5 * h * k1, u_q, u_dc, p)
+            k3, e3, _ = self._rhs(z + 0.5 * h * k2, u_q, u_dc, p)
+            k4, e4, _ = self._rhs(z + h * k3, u_q, u_dc, p)
+            z = z + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+            energy = energy + h / 6.0 * (e1 + 2 * e2 + 2 * e3 + e4)
+        qn, vn, i_n = z[0:n], z[n:2 * n], z[2 * n:3 * n]
+        xn = ca.horzcat(qn, vn, i_n, vi, ci, mload, iload, dstate, fcode, ramp, hold, energy)
+        tau_out = p["torque_constant"] * i_n
+        y = ca.vertcat(ca.vec(xn), tau_out, u_q)
+        return ca.Function("energyopt_step", [x, ref, pm, glob], [xn, y], ["x", "ref", "p", "g"], ["x_next", "y"])
+
+
+# --------------------------------------------------------------------------- compilation
+def cache_dir() -> Path:
+    """Where compiled steps are kept: $ENERGYOPT_CACHE_DIR or ~/.cache/energyopt."""
+    root = os.environ.get("ENERGYOPT_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "energyopt")
+    return Path(root)
+
+
+_LOADED: dict[str, ca.Function] = {}
+
+
+def compiled_step(dynamics: SymbolicDynamics, substeps: int) -> ca.Function:
+    """The step function as compiled C (cached on disk by a hash of its source).
+
+    Falls back to casadi's virtual machine (same numbers, several times slower) when no C
+    compiler is available or ENERGYOPT_NO_COMPILE is set.
+    """
+    fn = StepBuilder(dynamics, substeps).build()
+    if os.environ.get("ENERGYOPT_NO_COMPILE"):
+        return fn
+    with tempfile.TemporaryDirectory() as tmp:
+        gen = ca.CodeGenerator("energyopt_step.c", {"with_header": False})
+        gen.add(fn)
+        gen.generate(tmp + os.sep)
+        source = Path(tmp, "energyopt_step.c").read_text()
+    digest = hashlib.sha256((source + __version__).encode()).hexdigest()[:20]
+    if digest in _LOADED:
+        return _LOADED[digest]
+    target = cache_dir() / f"step_{digest}.so"
+    if not target.exists():
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
+                c_file = Path(tmp, "step.c")
+                c_file.write_text(source)
+                so_tmp = Path(tmp, "step.so")
+                compiler = os.environ.get("CC", "cc")
+                subprocess.run([compiler, "-O2", "-shared", "-fPIC", "-o", str(so_tmp), str(c_file), "-lm"],
+                               check=True, capture_output=True, timeout=600)
+                os.replace(so_tmp, target)   # atomic: parallel runs never load a half-written file
+        except (OSError, subprocess.SubprocessError) as exc:
+            warnings.warn(f"energyopt: cannot compile the simulation step ({exc}); using casadi's "
+                          "interpreter, which gives the same numbers more slowly", RuntimeWarning, stacklevel=2)
+            return fn
+    loaded = ca.external("energyopt_step", str(target))
+    _LOADED[digest] = loaded
+    return loaded
+
+
+def parameter_matrix(values: dict[str, np.ndarray]) -> np.ndarray:
+    """Stack per-axis parameter arrays into the PARAMS-by-n matrix the step expects."""
+    missing = [name for name in PARAMS if name not in values]
+    if missing:
+        raise KeyError(f"missing step parameters: {missing}")
+    return np.vstack([np.asarray(values[name], dtype=float) for name in PARAMS])
+

@@ -1,0 +1,144 @@
+"""Drive-controlled positioning: the command side's sequence and each drive's own interpolator.
+
+The command side (PLC / robot controller) sends, every bus cycle, a target position with
+v/a/j limits and a start trigger. The drive interpolates a jerk-limited profile itself
+(ruckig, the open analogue of a drive's positioning generator); axes of a synchronised move
+share one ruckig problem with time synchronisation, as a controller that scales the
+limits for a common finish does.
+
+The sequence waits for the interpolator's "target reached" (command value at the target),
+read at the next bus cycle, then for the dwell; so the reference depends on commands only and is
+computed once, before the closed loop runs. Faults abort the reference inside the loop.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
+
+from .errors import InputError
+
+
+@dataclass(frozen=True)
+class Move:
+    """One positioning command: targets and joint-side limits per axis name, SI units.
+
+    ``dwell_s`` is the wait after the move's target is reached before the next command.
+    ``synchronized``: the axes finish together (time synchronisation).
+    """
+
+    targets: dict[str, float]
+    max_velocity: dict[str, float]
+    max_acceleration: dict[str, float]
+    max_jerk: dict[str, float]
+    dwell_s: float = 0.0
+    synchronized: bool = True
+
+
+@dataclass(frozen=True)
+class Reference:
+    """Interpolator output sampled at the drive's controller cycle.
+
+    ``t`` (K,) [s] are the sample instants; ``position``, ``velocity``, ``acceleration`` are
+    (K, n) [rad, rad/s, rad/s^2] joint side; ``tracking`` (K,) is 1 from the first start trigger on;
+    ``target`` (K, n) the target position last sent by the command side; ``move_index`` (K,)
+    the active move (-1 before the first). ``move_starts_s`` / ``move_ends_s`` per move.
+    """
+
+    t: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    tracking: np.ndarray
+    target: np.ndarray
+    move_index: np.ndarray
+    move_starts_s: tuple[float, ...]
+    move_ends_s: tuple[float, ...]
+    duration_s: float
+
+
+def _ceil_to(t: float, grid: float) -> float:
+    return math.ceil(t / grid - 1e-9) * grid
+
+
+def _sample_profile(profile, t_rel: np.ndarray):
+    """Evaluate one ruckig DoF profile (7 jerk phases) at times relative to its start."""
+    durations = np.asarray(profile.t, dtype=float)
+    bounds = np.concatenate(([0.0], np.cumsum(durations)))
+    jerk = np.asarray(profile.j, dtype=float)
+    a0 = np.asarray(profile.a, dtype=float)
+    v0 = np.asarray(profile.v, dtype=float)
+    p0 = np.asarray(profile.p, dtype=float)
+    t_rel = np.clip(t_rel, 0.0, bounds[-1])
+    k = np.clip(np.searchsorted(bounds, t_rel, side="right") - 1, 0, 6)
+    dt = t_rel - bounds[k]
+    j = jerk[k]
+    pos = p0[k] + dt * (v0[k] + dt * (a0[k] / 2.0 + dt * j / 6.0))
+    vel = v0[k] + dt * (a0[k] + dt * j / 2.0)
+    acc = a0[k] + dt * j
+    return pos, vel, acc
+
+
+def plan(axes: list[str], initial: np.ndarray, moves: list[Move], *, start_delay_s: float,
+         bus_cycle_s: float, sample_s: float, final_dwell_s: float | None = None, origin: str = "study") -> Reference:
+    """Run the command sequence and the drives' interpolators; sample at ``sample_s``.
+
+    Returns the reference for the whole run, from t = 0 to the last move's end plus its dwell
+    (rounded up to whole samples).
+    """
+    n = len(axes)
+    index = {name: k for k, name in enumerate(axes)}
+    state = np.array(initial, dtype=float)
+    segments = []  # (start_time, dofs, trajectory)
+    t_cmd = _ceil_to(start_delay_s, bus_cycle_s)
+    starts, ends = [], []
+    for m_idx, move in enumerate(moves):
+        dofs = [index[a] for a in move.targets]
+        inp = InputParameter(len(dofs))
+        inp.current_position = [state[k] for k in dofs]
+        inp.current_velocity = [0.0] * len(dofs)
+        inp.current_acceleration = [0.0] * len(dofs)
+        inp.target_position = [move.targets[a] for a in move.targets]
+        inp.target_velocity = [0.0] * len(dofs)
+        inp.max_velocity = [move.max_velocity[a] for a in move.targets]
+        inp.max_acceleration = [move.max_acceleration[a] for a in move.targets]
+        inp.max_jerk = [move.max_jerk[a] for a in move.targets]
+        inp.synchronization = Synchronization.Time if move.synchronized else Synchronization.No
+        traj = Trajectory(len(dofs))
+        result = Ruckig(len(dofs)).calculate(inp, traj)
+        if result not in (Result.Working, Result.Finished):
+            raise InputError(origin, f"moves[{m_idx}]", f"the drive interpolator rejects this move ({result})")
+        for profile in traj.profiles[0]:
+            if profile.brake.duration > 0.0:  # only happens for a start outside the limits
+                raise InputError(origin, f"moves[{m_idx}]", "start state violates the limits")
+        segments.append((t_cmd, dofs, traj))
+        starts.append(t_cmd)
+        end = t_cmd + traj.duration
+        ends.append(end)
+        for k, a in zip(dofs, move.targets):
+            state[k] = move.targets[a]
+        # target reached is read at the next bus cycle, then the dwell runs
+        t_cmd = _ceil_to(_ceil_to(end, bus_cycle_s) + move.dwell_s, bus_cycle_s)
+    last_dwell = moves[-1].dwell_s if moves else 0.0
+    total = (ends[-1] + last_dwell) if moves else start_delay_s
+    if final_dwell_s is not None:
+        total = max(total, final_dwell_s)
+    n_samples = int(math.ceil(total / sample_s - 1e-9))
+    t = np.arange(n_samples) * sample_s
+    pos = np.tile(np.asarray(initial, dtype=float), (n_samples, 1))
+    vel = np.zeros((n_samples, n))
+    acc = np.zeros((n_samples, n))
+    target = pos.copy()
+    move_index = np.full(n_samples, -1, dtype=int)
+    for m_idx, (t0, dofs, traj) in enumerate(segments):
+        active = t >= t0
+        move_index[active] = m_idx
+        for d, k in enumerate(dofs):
+            p, v, a = _sample_profile(traj.profiles[0][d], t[active] - t0)
+            pos[active, k], vel[active, k], acc[active, k] = p, v, a
+            target[active, k] = traj.profiles[0][d].pf
+    tracking = (t >= (starts[0] if starts else math.inf)).astype(float)
+    return Reference(t, pos, vel, acc, tracking, target, move_index, tuple(starts), tuple(ends), n_samples * sample_s)

@@ -1,0 +1,91 @@
+"""Loss and torque-transmission formulas shared by the closed-loop step and the fast tier.
+
+Each function takes an array namespace ``xp`` (:data:`NUMPY` or :data:`CASADI`) so that the
+compiled closed-loop simulator (casadi expressions) and the vectorised screening tier
+(numpy arrays) evaluate literally the same equations. All quantities SI; motor side unless
+a name says joint.
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import casadi as ca
+import numpy as np
+
+NUMPY = SimpleNamespace(sqrt=np.sqrt, tanh=np.tanh, fmax=np.maximum, fabs=np.abs, where=np.where,
+                        power=np.power)
+CASADI = SimpleNamespace(sqrt=ca.sqrt, tanh=ca.tanh, fmax=ca.fmax, fabs=ca.fabs, where=ca.if_else,
+                         power=ca.power)
+
+#: current below which the current magnitude is smoothed, sqrt(i^2 + eps^2) [A]
+CURRENT_SMOOTHING_A = 1e-3
+#: motor speed scale of the friction sign function tanh(w / w_s) [rad/s]
+FRICTION_SMOOTHING_RAD_S = 0.5
+
+
+def smooth_sign(xp, speed, scale=FRICTION_SMOOTHING_RAD_S):
+    """tanh(speed / scale): a sign function without the stiction chatter of an explicit integrator."""
+    return xp.tanh(speed / scale)
+
+
+def motor_drag_torques(xp, motor_speed, p):
+    """Friction and iron-loss drag torques of the motor [N m], both opposing the speed.
+
+    Friction: Coulomb + viscous. Iron loss P_fe = k_h |w| + k_e w^2 is written as a drag torque
+    k_h sgn(w) + k_e w, so it is supplied by the electromagnetic torque like any other drag.
+    """
+    s = smooth_sign(xp, motor_speed)
+    friction = p["motor_coulomb_nm"] * s + p["motor_viscous_nm_s"] * motor_speed
+    iron = p["iron_hysteresis_nm"] * s + p["iron_eddy_nm_s"] * motor_speed
+    return friction, iron
+
+
+def gear_transmission(xp, shaft_torque, joint_speed, p):
+    """Joint-side torques of the gear: (gear input N*tau, gear loss, joint friction) [N m].
+
+    Gear-loss convention: the loss torque is proportional to the transmitted torque,
+    (1 - eta_f) |N tau| while the motor drives the load, (1/eta_b - 1) |N tau| while the load
+    drives the motor, times sgn(joint speed). At standstill (speed 0) it vanishes, so a
+    machine held still receives exactly N * tau (no efficiency is applied to holding torque).
+    """
+    ratio = p["gear_ratio"]
+    sign = smooth_sign(xp, joint_speed * xp.fabs(ratio))
+    transmitted = ratio * shaft_torque
+    motoring = shaft_torque * ratio * joint_speed >= 0
+    k = xp.where(motoring, 1.0 - p["efficiency_forward"], 1.0 / p["efficiency_backward"] - 1.0)
+    gear_loss = k * xp.fabs(transmitted) * sign
+    joint_friction = p["joint_coulomb_nm"] * sign + p["joint_viscous_nm_s"] * joint_speed
+    return transmitted, gear_loss, joint_friction
+
+
+def inverter_loss(xp, current, voltage_q, voltage_d, dc_voltage, p):
+    """Power-stage loss of a 2-level three-phase inverter [W], rotation-averaged.
+
+    Standard datasheet method (Graovac & Puerschel, Infineon AN 2009): per device conduction
+    V0*I_hat*(1/(2 pi) +- m cos(phi)/8) + r*I_hat^2*(1/8 +- m cos(phi)/(3 pi)), switching
+    f_sw*(E_on+E_off+E_rec)*I_hat/(pi*I_ref)*(U_dc/U_ref)^Kv, times 6 devices, plus standby.
+    ``current`` is the rms phase current (I_hat = sqrt(2) * |i|); m cos(phi) is formed from the
+    voltage component along the current, so no division by |u| is needed.
+    At standstill the real distribution depends on rotor angle; the rotation average is used.
+    """
+    i_abs = xp.sqrt(current * current + CURRENT_SMOOTHING_A ** 2)
+    i_hat = math.sqrt(2.0) * i_abs
+    # modulation index m = u_hat / (U_dc / 2); m cos(phi) = 2 sqrt(2) (u . i/|i|) / U_dc
+    m_cos_phi = 2.0 * math.sqrt(2.0) * voltage_q * current / i_abs / dc_voltage
+    conduction = 6.0 * (
+        p["igbt_v0"] * i_hat * (1.0 / (2.0 * math.pi) + m_cos_phi / 8.0)
+        + p["igbt_r"] * i_hat ** 2 * (1.0 / 8.0 + m_cos_phi / (3.0 * math.pi))
+        + p["diode_v0"] * i_hat * (1.0 / (2.0 * math.pi) - m_cos_phi / 8.0)
+        + p["diode_r"] * i_hat ** 2 * (1.0 / 8.0 - m_cos_phi / (3.0 * math.pi)))
+    switching = (6.0 / math.pi) * p["switching_frequency_hz"] * p["switching_energy_j"] * (
+        i_hat / p["switching_reference_current_a"]) * xp.power(dc_voltage / p["switching_reference_voltage_v"],
+                                                              p["switching_voltage_exponent"])
+    return conduction + switching + p["standby_power_w"]
+
+
+def voltage_limit(xp, dc_voltage, p):
+    """Largest rms phase voltage the inverter can apply: m_max * U_dc / sqrt(6) [V]
+    (space-vector modulation: peak phase voltage U_dc / sqrt(3))."""
+    return p["max_modulation"] * dc_voltage / math.sqrt(6.0)

@@ -1,0 +1,148 @@
+"""Rigid multibody model of the machine: URDF -> pinocchio, payload, locked joints, reflected rotor inertia.
+
+The simulator's state is the reduced model (actuated joints only, the others locked at
+their given positions, their links merged into the parents by pinocchio). Rotor inertia
+reflected through the gear (J_rotor * N**2) is carried as pinocchio ``armature``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import InputError
+
+SUPPORTED_JOINTS = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelPX", "JointModelPY",
+                    "JointModelPZ", "JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned"}
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A rigid payload fixed to a frame: mass [kg], centre of mass [m] and principal inertia
+    about the centre of mass [kg m^2], both in the frame's axes."""
+
+    frame: str
+    mass_kg: float
+    center_of_mass_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    inertia_kg_m2: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def load_urdf(path: Path) -> pin.Model:
+    """Parse a URDF into a pinocchio model; parse errors become :class:`InputError`."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(str(path), "", "URDF file not found")
+    try:
+        return pin.buildModelFromUrdf(str(path))
+    except Exception as exc:  # pinocchio raises ValueError/RuntimeError with long messages
+        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise InputError(str(path), "", f"not a valid URDF ({message})") from None
+
+
+class Mechanics:
+    """Reduced pinocchio model of the actuated joints, with payload and reflected rotor inertia.
+
+    Parameters
+    ----------
+    full_model :
+        The robot as parsed from its URDF (all joints).
+    actuated_joints :
+        Names of the joints that have a drive, in any order; internally they are kept in
+        the model's tree order (``self.joint_names``).
+    locked_positions :
+        Positions of the other joints [rad or m]; missing ones are locked at 0.
+    armature_kg_m2 :
+        Joint-side reflected rotor inertia per actuated joint name, J_rotor * N**2.
+    payload :
+        Optional payload.
+    origin :
+        File name used in error messages.
+    """
+
+    def __init__(self, full_model: pin.Model, actuated_joints: list[str], locked_positions: dict[str, float],
+                 armature_kg_m2: dict[str, float], payload: Payload | None, origin: str,
+                 gravity_m_s2: tuple[float, float, float] = (0.0, 0.0, -9.81)):
+        model = full_model.copy()
+        names = list(model.names)
+        for joint in list(actuated_joints) + list(locked_positions):
+            if joint not in names or joint == "universe":
+                movable = [n for n, j in zip(names[1:], list(model.joints)[1:])]
+                raise InputError(origin, joint, f"no such joint in the robot; its joints are: {', '.join(movable)}")
+        for jid in range(1, model.njoints):
+            kind = model.joints[jid].shortname()
+            if kind not in SUPPORTED_JOINTS:
+                raise InputError(origin, model.names[jid], f"joint type {kind} is not supported "
+                                 "(allowed: revolute with limits, prismatic; continuous joints are not)")
+        model.gravity = pin.Motion(np.array(gravity_m_s2, dtype=float), np.zeros(3))
+        if payload is not None:
+            if not model.existFrame(payload.frame):
+                frames = [f.name for f in model.frames]
+                raise InputError(origin, "robot.payload.frame", f"no frame {payload.frame!r}; frames are: {', '.join(frames)}")
+            frame = model.frames[model.getFrameId(payload.frame)]
+            inertia = pin.Inertia(payload.mass_kg, np.array(payload.center_of_mass_m, dtype=float),
+                                  np.diag(np.array(payload.inertia_kg_m2, dtype=float)))
+            model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + frame.placement.act(inertia)
+        self.full_model = model
+        q_full = pin.neutral(model)
+        for joint, value in locked_positions.items():
+            jid = model.getJointId(joint)
+            self._check_limit(model, jid, value, origin, f"robot.locked_configuration.{joint}")
+            q_full[model.joints[jid].idx_q] = value
+        self.q_full_reference = q_full
+        actuated_ids = sorted(model.getJointId(j) for j in actuated_joints)
+        locked_ids = [jid for jid in range(1, model.njoints) if jid not in actuated_ids]
+        self.model = pin.buildReducedModel(model, locked_ids, q_full) if locked_ids else model.copy()
+        self.joint_names = [model.names[jid] for jid in actuated_ids]
+        self.data = self.model.createData()
+        for k, joint in enumerate(self.joint_names):
+            self.model.armature[k] = float(armature_kg_m2.get(joint, 0.0))
+        self.lower_limits = np.array(self.model.lowerPositionLimit, dtype=float)
+        self.upper_limits = np.array(self.model.upperPositionLimit, dtype=float)
+        self.velocity_limits = np.array(self.model.velocityLimit, dtype=float)
+
+    @staticmethod
+    def _check_limit(model: pin.Model, jid: int, value: float, origin: str, field: str) -> None:
+        idx = model.joints[jid].idx_q
+        lo, hi = model.lowerPositionLimit[idx], model.upperPositionLimit[idx]
+        if not lo <= value <= hi:
+            raise InputError(origin, field, f"is {value:g}; allowed: within the joint limits [{lo:g}, {hi:g}]")
+
+    @property
+    def n(self) -> int:
+        return self.model.nv
+
+    # -- numeric helpers (reference implementations, vectorised over samples) -------------------
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Joint-space inertia M(q) including armature [kg m^2 or kg]."""
+        M = pin.crba(self.model, self.data, np.asarray(q, dtype=float))
+        return np.triu(M) + np.triu(M, 1).T
+
+    def kinetic_energy(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Kinetic energy of links and rotors 0.5 v^T M(q) v for samples (N, n) [J]."""
+        q = np.atleast_2d(q)
+        v = np.atleast_2d(v)
+        return np.array([0.5 * vk @ self.mass_matrix(qk) @ vk for qk, vk in zip(q, v)])
+
+    def potential_energy(self, q: np.ndarray) -> np.ndarray:
+        """Gravitational potential energy for samples (N, n) [J] (pinocchio)."""
+        q = np.atleast_2d(q)
+        return np.array([pin.computePotentialEnergy(self.model, self.data, qk) for qk in q])
+
+    def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """Joint torques (N, n) from pinocchio RNEA (which includes armature * a) [N m or N]."""
+        q, v, a = (np.atleast_2d(x) for x in (q, v, a))
+        out = np.empty_like(q)
+        for k in range(q.shape[0]):
+            out[k] = pin.rnea(self.model, self.data, q[k], v[k], a[k])
+        return out
+
+    def gravity_torque(self, q: np.ndarray) -> np.ndarray:
+        """Static joint torque that holds the machine at q [N m]."""
+        return pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, dtype=float)).copy()
+
+    def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Joint accelerations from pinocchio ABA (armature included by pinocchio)."""
+        return pin.aba(self.model, self.data, np.asarray(q, float), np.asarray(v, float), np.asarray(tau, float)).copy()

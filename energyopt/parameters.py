@@ -1,0 +1,263 @@
+"""Drive-train parameter objects (motor, inverter, controller, gearbox) and their data files.
+
+All values are SI and referred to the side named in the field (motor side unless the
+name says joint). Objects are immutable and validated at construction, so a value
+that reaches the simulator is known to be finite and in range.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from .errors import InputError
+from .schema import SourcedTable, Table, check_number, read_toml
+
+SQRT3 = math.sqrt(3.0)
+RAD_S_PER_KRPM = 1000.0 * 2.0 * math.pi / 60.0
+
+
+def _validate(obj: Any, origin: str, rules: dict[str, dict[str, float]]) -> None:
+    for f in fields(obj):
+        if f.name in rules:
+            check_number(getattr(obj, f.name), origin, f.name, **rules[f.name])
+
+
+@dataclass(frozen=True)
+class Motor:
+    """PMSM data as a data sheet gives it (line-to-line R and L), motor side.
+
+    Current convention: ``current`` everywhere means the rms phase current of the
+    torque-producing (q) component; torque = ``torque_constant_nm_per_a`` * current and
+    copper loss = 3 * R_phase * current**2 with R_phase = R12 / 2 (star equivalent).
+    """
+
+    name: str
+    continuous_torque_nm: float
+    peak_torque_nm: float
+    max_speed_rad_s: float
+    pole_pairs: int
+    rotor_inertia_kg_m2: float
+    voltage_constant_v_per_krpm: float
+    torque_constant_nm_per_a: float
+    resistance_line_to_line_ohm: float
+    inductance_line_to_line_h: float
+    peak_current_a: float
+    coulomb_friction_nm: float
+    viscous_friction_nm_s_per_rad: float
+    iron_hysteresis_coefficient_nm: float
+    iron_eddy_coefficient_nm_s_per_rad: float
+    thermal_time_constant_s: float
+    origin: str = "motor"
+
+    def __post_init__(self):
+        pos = {"gt": 0.0}
+        nonneg = {"ge": 0.0}
+        _validate(self, self.origin, {
+            "continuous_torque_nm": pos, "peak_torque_nm": pos, "max_speed_rad_s": pos,
+            "rotor_inertia_kg_m2": pos, "voltage_constant_v_per_krpm": pos, "torque_constant_nm_per_a": pos,
+            "resistance_line_to_line_ohm": pos, "inductance_line_to_line_h": pos, "peak_current_a": pos,
+            "coulomb_friction_nm": nonneg, "viscous_friction_nm_s_per_rad": nonneg,
+            "iron_hysteresis_coefficient_nm": nonneg, "iron_eddy_coefficient_nm_s_per_rad": nonneg,
+            "thermal_time_constant_s": pos,
+        })
+        if not isinstance(self.pole_pairs, int) or self.pole_pairs < 1:
+            raise InputError(self.origin, "pole_pairs", f"is {self.pole_pairs!r}; allowed: an integer >= 1")
+        if self.peak_torque_nm < self.continuous_torque_nm:
+            raise InputError(self.origin, "peak_torque_nm", "must be >= continuous_torque_nm")
+        # K_T and K_E describe the same flux linkage; a factor-of-sqrt(2)/sqrt(3) slip between
+        # rms/peak or phase/line values is the classic data-entry error, so check consistency.
+        expected_kt = SQRT3 * self.voltage_constant_v_per_krpm / RAD_S_PER_KRPM
+        if abs(self.torque_constant_nm_per_a / expected_kt - 1.0) > 0.15:
+            raise InputError(self.origin, "torque_constant_nm_per_a",
+                             f"is {self.torque_constant_nm_per_a:g} Nm/A but voltage_constant_v_per_krpm implies "
+                             f"{expected_kt:.4g} Nm/A (sqrt(3)*KE/104.72); allowed: within 15 % of it")
+
+    @property
+    def phase_resistance_ohm(self) -> float:
+        """Star-equivalent phase resistance R = R12 / 2 [ohm]."""
+        return self.resistance_line_to_line_ohm / 2.0
+
+    @property
+    def phase_inductance_h(self) -> float:
+        """Star-equivalent phase (q-axis) inductance L = L12 / 2 [H]."""
+        return self.inductance_line_to_line_h / 2.0
+
+    @property
+    def back_emf_v_s_per_rad(self) -> float:
+        """rms phase back-EMF per mechanical rad/s, = K_T / 3 so that 3 e i = K_T i w [V s/rad]."""
+        return self.torque_constant_nm_per_a / 3.0
+
+
+@dataclass(frozen=True)
+class Inverter:
+    """Servo inverter (power stage) with the standard datasheet loss model."""
+
+    continuous_current_a: float
+    peak_current_a: float
+    overload_time_constant_s: float
+    igbt_threshold_voltage_v: float
+    igbt_slope_resistance_ohm: float
+    diode_threshold_voltage_v: float
+    diode_slope_resistance_ohm: float
+    switching_energy_j: float
+    recovery_energy_j: float
+    switching_reference_current_a: float
+    switching_reference_voltage_v: float
+    switching_voltage_exponent: float
+    switching_frequency_hz: float
+    standby_power_w: float
+    max_modulation: float
+    origin: str = "inverter"
+
+    def __post_init__(self):
+        nonneg = {"ge": 0.0}
+        pos = {"gt": 0.0}
+        _validate(self, self.origin, {
+            "continuous_current_a": pos, "peak_current_a": pos, "overload_time_constant_s": pos,
+            "igbt_threshold_voltage_v": nonneg, "igbt_slope_resistance_ohm": nonneg,
+            "diode_threshold_voltage_v": nonneg, "diode_slope_resistance_ohm": nonneg,
+            "switching_energy_j": nonneg, "recovery_energy_j": nonneg, "switching_reference_current_a": pos,
+            "switching_reference_voltage_v": pos, "switching_voltage_exponent": {"ge": 0.0, "le": 3.0},
+            "switching_frequency_hz": pos, "standby_power_w": nonneg, "max_modulation": {"gt": 0.0, "le": 1.15},
+        })
+        if self.peak_current_a < self.continuous_current_a:
+            raise InputError(self.origin, "peak_current_a", "must be >= continuous_current_a")
+
+
+@dataclass(frozen=True)
+class Controller:
+    """Firmware settings of the cascaded position / velocity / current control."""
+
+    current_loop_bandwidth_hz: float
+    velocity_loop_bandwidth_hz: float
+    velocity_integral_time_s: float
+    position_loop_gain_per_s: float
+    velocity_feedforward: float
+    acceleration_feedforward: float
+    following_error_limit_rad: float
+    overspeed_factor: float
+    overcurrent_factor: float
+    fault_deceleration_rad_s2: float
+    origin: str = "controller"
+
+    def __post_init__(self):
+        _validate(self, self.origin, {
+            "current_loop_bandwidth_hz": {"gt": 0.0}, "velocity_loop_bandwidth_hz": {"gt": 0.0},
+            "velocity_integral_time_s": {"gt": 0.0}, "position_loop_gain_per_s": {"ge": 0.0},
+            "velocity_feedforward": {"ge": 0.0, "le": 1.5}, "acceleration_feedforward": {"ge": 0.0, "le": 1.5},
+            "following_error_limit_rad": {"gt": 0.0}, "overspeed_factor": {"ge": 1.0, "le": 2.0},
+            "overcurrent_factor": {"ge": 1.0, "le": 3.0}, "fault_deceleration_rad_s2": {"gt": 0.0},
+        })
+
+
+@dataclass(frozen=True)
+class Gearbox:
+    """Gear between motor and joint, plus joint-side friction.
+
+    ``gear_ratio`` = motor speed / joint speed. Efficiency ``forward`` applies when the motor
+    drives the load (power flows motor -> joint), ``backward`` when the load drives the motor.
+    """
+
+    gear_ratio: float
+    efficiency_forward: float
+    efficiency_backward: float
+    coulomb_friction_nm: float = 0.0
+    viscous_friction_nm_s_per_rad: float = 0.0
+    origin: str = "gearbox"
+
+    def __post_init__(self):
+        _validate(self, self.origin, {
+            "efficiency_forward": {"gt": 0.0, "le": 1.0}, "efficiency_backward": {"gt": 0.0, "le": 1.0},
+            "coulomb_friction_nm": {"ge": 0.0}, "viscous_friction_nm_s_per_rad": {"ge": 0.0},
+        })
+        check_number(self.gear_ratio, self.origin, "gear_ratio")
+        if abs(self.gear_ratio) < 1e-9:
+            raise InputError(self.origin, "gear_ratio", "must not be 0 (motor speed / joint speed; negative reverses)")
+
+
+@dataclass(frozen=True)
+class DriveTrain:
+    """Everything between the DC link and one joint."""
+
+    motor: Motor
+    inverter: Inverter
+    controller: Controller
+    gearbox: Gearbox
+    sources: dict[str, str] = field(default_factory=dict, compare=False)
+
+    @property
+    def current_limit_a(self) -> float:
+        """Current the drive allows: the smaller of motor and inverter peak currents [A rms]."""
+        return min(self.motor.peak_current_a, self.inverter.peak_current_a)
+
+    @property
+    def torque_limit_nm(self) -> float:
+        """Motor-side torque limit [N m]: peak torque and the current limit."""
+        return min(self.motor.peak_torque_nm, self.current_limit_a * self.motor.torque_constant_nm_per_a)
+
+
+# --------------------------------------------------------------------------- files
+def _read_sourced(table_data: Any, cls: type, file: str, section: str, overrides: Table | None) -> tuple[Any, dict]:
+    """Build a dataclass from a ``{value, source}`` table, applying plain-number overrides."""
+    sourced = SourcedTable(table_data, file, section)
+    names = [f.name for f in fields(cls) if f.name != "origin"]
+    values: dict[str, Any] = {}
+    for name in names:
+        if name == "name":
+            values[name] = sourced.string(name) if sourced.has(name) else "motor"
+        elif name == "pole_pairs":
+            values[name] = sourced.integer(name, ge=1)
+        elif name in ("coulomb_friction_nm", "viscous_friction_nm_s_per_rad") and not sourced.has(name) and cls is Gearbox:
+            values[name] = 0.0
+        else:
+            values[name] = sourced.number(name)
+    sourced.finish()
+    sources = {f"{section}.{k}": v for k, v in sourced.sources.items()}
+    origin = f"{file} [{section}]"
+    if overrides is not None:
+        for name in overrides.keys():
+            if name not in names or name == "name":
+                raise overrides.error(name, f"unknown {section} parameter; allowed: {', '.join(n for n in names if n != 'name')}")
+            if name == "pole_pairs":
+                values[name] = overrides.integer(name, ge=1)
+            else:
+                values[name] = overrides.number(name)
+            sources[f"{section}.{name}"] = f"override in {overrides.file}"
+        overrides.finish()
+        origin = f"{origin} with overrides from {overrides.file} {overrides.path}"
+    return cls(**values, origin=origin), sources
+
+
+def load_motor(path: Path, overrides: Table | None = None) -> tuple[Motor, dict]:
+    doc = read_toml(path)
+    top = Table(doc, path)
+    motor, sources = _read_sourced(top.raw("motor"), Motor, str(path), "motor", overrides)
+    top.finish()
+    return motor, sources
+
+
+def load_drive(path: Path, inverter_overrides: Table | None = None,
+               controller_overrides: Table | None = None) -> tuple[Inverter, Controller, dict]:
+    doc = read_toml(path)
+    top = Table(doc, path)
+    inverter, s1 = _read_sourced(top.raw("inverter"), Inverter, str(path), "inverter", inverter_overrides)
+    controller, s2 = _read_sourced(top.raw("controller"), Controller, str(path), "controller", controller_overrides)
+    top.finish()
+    return inverter, controller, {**s1, **s2}
+
+
+def load_gearbox(path: Path, joint: str, overrides: Table | None = None) -> tuple[Gearbox, dict]:
+    doc = read_toml(path)
+    top = Table(doc, path)
+    if joint not in doc:
+        raise InputError(str(path), joint, f"no gearbox for joint {joint!r}; this file has: {', '.join(doc) or '(none)'}")
+    gearbox, sources = _read_sourced(doc[joint], Gearbox, str(path), joint, overrides)
+    return gearbox, {k.replace(f"{joint}.", "gearbox.", 1): v for k, v in sources.items()}
+
+
+def with_changes(obj: Any, **changes: Any) -> Any:
+    """A copy of a parameter object with some fields changed (validated again)."""
+    return replace(obj, **changes)

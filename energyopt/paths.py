@@ -1,0 +1,32 @@
+"""Where the shipped data files are, installed or in a source checkout."""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+
+def robots_dir() -> Path:
+    """The robots/ data folder (package ``energyopt.robots`` once installed)."""
+    try:
+        root = Path(str(resources.files("energyopt.robots")))
+        if (root / "drives").is_dir():
+            return root
+    except (ModuleNotFoundError, TypeError):
+        pass
+    return Path(__file__).resolve().parent.parent / "robots"
+
+
+def resolve(reference: str, kind: str, base: Path) -> Path:
+    """Resolve a data-file reference from a study.
+
+    A bare name (no ``/``, no suffix) is a shipped file: ``robots/<name>/robot.urdf`` for
+    kind ``robot``, ``robots/drives/<name>.toml`` for ``motor`` and ``drive``. Anything else is a
+    path, relative to the study file's folder.
+    """
+    if "/" not in reference and "\\" not in reference and "." not in reference:
+        if kind == "robot":
+            return robots_dir() / reference / "robot.urdf"
+        return robots_dir() / "drives" / f"{reference}.toml"
+    path = Path(reference)
+    return path if path.is_absolute() else (base / path)

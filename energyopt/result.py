@@ -1,0 +1,165 @@
+"""Simulation results: named time series with units, per-axis totals and the summary dict."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .closed_loop import FAULT, FAULT_CODES, S, STATE
+
+#: summary fields of one axis, with their units (docs/output-format.md lists the same)
+AXIS_FIELDS = {
+    "energy_j": "J", "consumed_energy_j": "J", "recovered_energy_j": "J", "mechanical_energy_j": "J",
+    "copper_loss_j": "J", "iron_loss_j": "J", "friction_loss_j": "J", "gear_loss_j": "J", "inverter_loss_j": "J",
+    "magnetic_energy_change_j": "J", "user_model_energy_j": "J", "peak_current_a": "A", "rms_current_a": "A",
+    "peak_torque_nm": "N m", "max_following_error": "rad",
+}
+_ENERGY_MAP = {"consumed_energy_j": "e_consumed", "recovered_energy_j": "e_recovered",
+               "mechanical_energy_j": "e_mechanical", "copper_loss_j": "e_copper", "iron_loss_j": "e_iron",
+               "friction_loss_j": "e_friction", "gear_loss_j": "e_gear", "inverter_loss_j": "e_inverter",
+               "magnetic_energy_change_j": "e_magnetic"}
+
+
+@dataclass
+class SimulationResult:
+    """Time series (rows = ``time_s``, columns = axes in ``axis_names``) and totals of one run.
+
+    Arrays (N+1, n_axes) unless noted, joint side unless noted:
+    ``position`` [rad], ``velocity`` [rad/s], ``position_command`` [rad] (interpolator output),
+    ``following_error`` [rad], ``current_a`` [A rms, torque-producing], ``torque_nm`` [N m, motor
+    electromagnetic], ``voltage_q_v`` [V rms phase], ``power_w`` [W, DC side, > 0 drawn, mean over the
+    step ending at that row], ``energy_j`` [J, net DC-side energy since t = 0], ``drive_state`` (1 ready,
+    2 operational, 3 fault), ``energies`` (dict of (N+1, n) cumulative energy terms [J]).
+    """
+
+    study_name: str
+    axis_names: list[str]
+    step_s: float
+    time_s: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    position_command: np.ndarray
+    following_error: np.ndarray
+    current_a: np.ndarray
+    torque_nm: np.ndarray
+    voltage_q_v: np.ndarray
+    power_w: np.ndarray
+    energy_j: np.ndarray
+    drive_state: np.ndarray
+    energies: dict[str, np.ndarray]
+    faults: list[dict[str, Any]]
+    move_starts_s: tuple[float, ...]
+    move_ends_s: tuple[float, ...]
+    phase_resistance_ohm: np.ndarray
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def from_run(cls, study, ref, x0, x_all, y_all, params) -> "SimulationResult":
+        n = len(study.axes)
+        n_steps = x_all.shape[0]
+        ns = study.simulation.substeps
+        step = study.simulation.step_s
+        x = np.concatenate([x0[None], x_all], axis=0)          # (N+1, n, nstate)
+        t = np.arange(n_steps + 1) * step
+        idx = np.minimum(np.arange(n_steps + 1) * ns, len(ref.t) - 1)
+        command = ref.position[idx]
+        state = x[:, :, S["drive_state"]]
+        following = np.where(state == FAULT, 0.0, command - x[:, :, S["q"]])
+        nstate = len(STATE)
+        tau = np.concatenate([x0[:, S["i"]][None] * params["torque_constant"],
+                              y_all[n * nstate:n * nstate + n].T], axis=0)
+        u_q = np.concatenate([x0[:, S["cur_integral"]][None], y_all[n * nstate + n:n * nstate + 2 * n].T], axis=0)
+        energies = {key: x[:, :, S[col]] for key, col in _ENERGY_MAP.items()}
+        net = energies["consumed_energy_j"] - energies["recovered_energy_j"]
+        power = np.diff(net, axis=0) / step
+        power = np.concatenate([power[:1], power], axis=0)
+        faults = []
+        codes = x[:, :, S["fault_code"]]
+        for k, name in enumerate(study.axis_names):
+            hit = np.nonzero(codes[:, k] > 0)[0]
+            if hit.size:
+                code = int(codes[hit[0], k])
+                faults.append({"axis": name, "time_s": float(t[hit[0]]), "code": code, "cause": FAULT_CODES.get(code, "unknown")})
+        return cls(study_name=study.name, axis_names=study.axis_names, step_s=step, time_s=t,
+                   position=x[:, :, S["q"]], velocity=x[:, :, S["v"]], position_command=command,
+                   following_error=following, current_a=x[:, :, S["i"]], torque_nm=tau, voltage_q_v=u_q,
+                   power_w=power, energy_j=net, drive_state=state, energies=energies, faults=faults,
+                   move_starts_s=ref.move_starts_s, move_ends_s=ref.move_ends_s,
+                   phase_resistance_ohm=params["resistance"])
+
+    # -- totals ------------------------------------------------------------------------------
+    @property
+    def duration_s(self) -> float:
+        return float(self.time_s[-1])
+
+    def axis_summary(self, k: int) -> dict[str, Any]:
+        final = {key: float(v[-1, k]) for key, v in self.energies.items()}
+        energy = final["consumed_energy_j"] - final["recovered_energy_j"]
+        rms = math.sqrt(max(final["copper_loss_j"], 0.0) / (3.0 * self.phase_resistance_ohm[k] * self.duration_s))
+        out = {"energy_j": energy}
+        out.update({key: final[key] for key in _ENERGY_MAP})
+        # generic user model: motor torque x motor speed + I^2 R, i.e. everything but the inverter
+        # (and the stored magnetic energy); the air-gap power is mechanical + friction + iron + gear
+        out["user_model_energy_j"] = (final["mechanical_energy_j"] + final["friction_loss_j"] + final["iron_loss_j"]
+                                      + final["gear_loss_j"] + final["copper_loss_j"])
+        out["peak_current_a"] = float(np.max(np.abs(self.current_a[:, k])))
+        out["rms_current_a"] = rms
+        out["peak_torque_nm"] = float(np.max(np.abs(self.torque_nm[:, k])))
+        out["max_following_error"] = float(np.max(np.abs(self.following_error[:, k])))
+        out["faults"] = [f for f in self.faults if f["axis"] == self.axis_names[k]]
+        return out
+
+    def summary(self) -> dict[str, Any]:
+        """The content of summary.json (see docs/output-format.md)."""
+        axes = {name: self.axis_summary(k) for k, name in enumerate(self.axis_names)}
+        summary = {
+            "study": self.study_name,
+            "duration_s": self.duration_s,
+            "step_s": self.step_s,
+            "total_energy_j": float(sum(a["energy_j"] for a in axes.values())),
+            "total_user_model_energy_j": float(sum(a["user_model_energy_j"] for a in axes.values())),
+            "axes": axes,
+            "faults": list(self.faults),
+            "units": {**AXIS_FIELDS, "duration_s": "s", "step_s": "s", "total_energy_j": "J"},
+        }
+        summary.update(self.extra.get("summary", {}))
+        return summary
+
+    # -- files -------------------------------------------------------------------------------
+    def timeseries_columns(self) -> dict[str, np.ndarray]:
+        cols: dict[str, np.ndarray] = {"time_s": self.time_s}
+        for k, name in enumerate(self.axis_names):
+            cols[f"{name}.position_command"] = self.position_command[:, k]
+            cols[f"{name}.position"] = self.position[:, k]
+            cols[f"{name}.velocity"] = self.velocity[:, k]
+            cols[f"{name}.torque_nm"] = self.torque_nm[:, k]
+            cols[f"{name}.current_a"] = self.current_a[:, k]
+            cols[f"{name}.power_w"] = self.power_w[:, k]
+            cols[f"{name}.energy_j"] = self.energy_j[:, k]
+            cols[f"{name}.following_error"] = self.following_error[:, k]
+            cols[f"{name}.drive_state"] = self.drive_state[:, k]
+        cols.update(self.extra.get("timeseries", {}))
+        return cols
+
+    def write(self, out_dir: Path, plots: bool = True) -> list[Path]:
+        """Write summary.json, timeseries.csv and (optionally) PNG plots into ``out_dir``."""
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        written = []
+        summary_path = out_dir / "summary.json"
+        summary_path.write_text(json.dumps(self.summary(), indent=2) + "\n")
+        written.append(summary_path)
+        cols = self.timeseries_columns()
+        csv_path = out_dir / "timeseries.csv"
+        np.savetxt(csv_path, np.column_stack(list(cols.values())), delimiter=",", header=",".join(cols),
+                   comments="", fmt="%.10g")
+        written.append(csv_path)
+        if plots:
+            from .plots import plot_result
+            written.extend(plot_result(self, out_dir))
+        return written

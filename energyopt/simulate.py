@@ -1,0 +1,194 @@
+"""``simulate(study)``: the closed-loop forward simulation of drives + multibody dynamics.
+
+The one small interface every optimiser, sweep and report calls. It plans the reference
+(command sequence + drive interpolators), runs the compiled closed-loop step over the whole
+run in one casadi ``mapaccum`` call and returns a :class:`SimulationResult`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+
+import numpy as np
+
+from .closed_loop import PARAMS, READY, STATE, S, compiled_step, parameter_matrix
+from .errors import InputError
+from .interpolator import Reference, plan
+from .result import SimulationResult
+from .study import Study, initial_positions
+from .symbolic_dynamics import SymbolicDynamics
+
+_STEP_CACHE: dict[tuple[str, int], object] = {}
+
+
+def _model_fingerprint(study: Study) -> str:
+    model = study.mechanics.model
+    parts = [repr(model.nq), repr(list(model.names)), repr(np.array(model.armature).tolist()),
+             repr(np.array(model.gravity.linear).tolist())]
+    for jid in range(1, model.njoints):
+        parts.append(model.joints[jid].shortname())
+        parts.append(repr(np.array(model.jointPlacements[jid].homogeneous).round(15).tolist()))
+        inertia = model.inertias[jid]
+        parts.append(repr([inertia.mass, np.array(inertia.lever).tolist(), np.array(inertia.inertia).tolist()]))
+    return hashlib.sha256("|".join(parts).encode()).hexdigest()
+
+
+def step_function(study: Study):
+    """The compiled closed-loop step for this study's mechanics (built once per process)."""
+    key = (_model_fingerprint(study), study.simulation.substeps)
+    if key not in _STEP_CACHE:
+        _STEP_CACHE[key] = compiled_step(SymbolicDynamics(study.mechanics.model), study.simulation.substeps)
+    return _STEP_CACHE[key]
+
+
+def axis_parameters(study: Study) -> dict[str, np.ndarray]:
+    """Per-axis values of every step parameter (see closed_loop.PARAMS), SI units.
+
+    The velocity-loop gains are set the way a commissioning tool does: from the velocity-loop
+    bandwidth and the axis' own inertia at the start configuration, motor side,
+    J = M_kk(q0) / N^2 (links and rotor). Current loop: pole-zero cancellation, Kp = L w_c, Ki = R w_c.
+    """
+    q0 = initial_positions(study)
+    M0 = study.mechanics.mass_matrix(q0)
+    values: dict[str, list[float]] = {name: [] for name in PARAMS}
+    for k, axis in enumerate(study.axes):
+        dt = axis.drivetrain
+        m, inv, c, g = dt.motor, dt.inverter, dt.controller, dt.gearbox
+        N = g.gear_ratio
+        inertia_motor_side = M0[k, k] / N ** 2
+        w_c = 2 * math.pi * c.current_loop_bandwidth_hz
+        kp_v = inertia_motor_side * 2 * math.pi * c.velocity_loop_bandwidth_hz
+        row = {
+            "gear_ratio": N, "efficiency_forward": g.efficiency_forward, "efficiency_backward": g.efficiency_backward,
+            "joint_coulomb_nm": g.coulomb_friction_nm, "joint_viscous_nm_s": g.viscous_friction_nm_s_per_rad,
+            "torque_constant": m.torque_constant_nm_per_a, "back_emf": m.back_emf_v_s_per_rad,
+            "resistance": m.phase_resistance_ohm, "inductance": m.phase_inductance_h, "pole_pairs": m.pole_pairs,
+            "motor_coulomb_nm": m.coulomb_friction_nm, "motor_viscous_nm_s": m.viscous_friction_nm_s_per_rad,
+            "iron_hysteresis_nm": m.iron_hysteresis_coefficient_nm, "iron_eddy_nm_s": m.iron_eddy_coefficient_nm_s_per_rad,
+            "current_limit": dt.current_limit_a, "torque_limit": dt.torque_limit_nm,
+            "motor_continuous_current": m.continuous_torque_nm / m.torque_constant_nm_per_a,
+            "motor_thermal_tau": m.thermal_time_constant_s,
+            "inverter_continuous_current": inv.continuous_current_a, "inverter_overload_tau": inv.overload_time_constant_s,
+            "igbt_v0": inv.igbt_threshold_voltage_v, "igbt_r": inv.igbt_slope_resistance_ohm,
+            "diode_v0": inv.diode_threshold_voltage_v, "diode_r": inv.diode_slope_resistance_ohm,
+            "switching_energy_j": inv.switching_energy_j + inv.recovery_energy_j,
+            "switching_reference_current_a": inv.switching_reference_current_a,
+            "switching_reference_voltage_v": inv.switching_reference_voltage_v,
+            "switching_voltage_exponent": inv.switching_voltage_exponent,
+            "switching_frequency_hz": inv.switching_frequency_hz, "standby_power_w": inv.standby_power_w,
+            "max_modulation": inv.max_modulation,
+            "kp_current": m.phase_inductance_h * w_c, "ki_current": m.phase_resistance_ohm * w_c,
+            "kp_velocity": kp_v, "ki_velocity": kp_v / c.velocity_integral_time_s,
+            "kv_position": c.position_loop_gain_per_s, "ff_velocity": c.velocity_feedforward,
+            "ff_inertia": c.acceleration_feedforward * inertia_motor_side,
+            "following_error_limit": c.following_error_limit_rad,
+            "overspeed_limit": c.overspeed_factor * m.max_speed_rad_s,
+            "overcurrent_limit": c.overcurrent_factor * dt.current_limit_a,
+            "fault_deceleration": c.fault_deceleration_rad_s2,
+            "lower_limit": study.mechanics.lower_limits[k], "upper_limit": study.mechanics.upper_limits[k],
+        }
+        for name in PARAMS:
+            values[name].append(float(row[name]))
+    return {name: np.array(v) for name, v in values.items()}
+
+
+def initial_state(study: Study, params: dict[str, np.ndarray]) -> np.ndarray:
+    """Drives enabled and holding the start configuration in steady state (ready)."""
+    q0 = initial_positions(study)
+    n = len(q0)
+    holding_joint = study.mechanics.gravity_torque(q0)
+    shaft = holding_joint / params["gear_ratio"]       # no gear loss at standstill (see losses.py)
+    current = shaft / params["torque_constant"]
+    for k, axis in enumerate(study.axes):
+        if abs(current[k]) > params["current_limit"][k]:
+            raise InputError(str(study.path), f"axes.{axis.name}.initial_position_rad",
+                             f"holding this position needs {abs(current[k]):.3g} A, above the current limit "
+                             f"{params['current_limit'][k]:.3g} A; allowed: a position the drive can hold")
+    x = np.zeros((n, len(STATE)))
+    x[:, S["q"]] = q0
+    x[:, S["i"]] = current
+    x[:, S["vel_integral"]] = shaft
+    x[:, S["cur_integral"]] = params["resistance"] * current
+    x[:, S["motor_load"]] = study.simulation.initial_thermal_load
+    x[:, S["inverter_load"]] = study.simulation.initial_thermal_load
+    x[:, S["drive_state"]] = READY
+    x[:, S["hold_position"]] = q0
+    return x
+
+
+def reference_for(study: Study) -> Reference:
+    """The drives' interpolator output for the study's move sequence, at the controller cycle."""
+    sim = study.simulation
+    return plan(study.axis_names, initial_positions(study), list(study.moves), start_delay_s=sim.start_delay_s,
+                bus_cycle_s=sim.bus_cycle_s, sample_s=sim.substep_s, origin=str(study.path))
+
+
+#: chunk lengths of the cached multi-step functions; building a casadi mapaccum costs ~70 us per
+#: step, so a few fixed lengths are built once and a run is split into them
+_CHUNKS = (512, 64, 8, 1)
+_RUNNERS: dict[tuple[int, int], object] = {}
+
+
+def run_steps(step, x0: np.ndarray, ref_matrix: np.ndarray, pm: np.ndarray, glob: np.ndarray, n_steps: int):
+    """Advance the compiled step ``n_steps`` times; returns all states and outputs, horizontally stacked."""
+    cols = ref_matrix.shape[1] // n_steps
+    xs, ys = [], []
+    x = x0
+    done = 0
+    for size in _CHUNKS:
+        key = (id(step), size)
+        while n_steps - done >= size:
+            if key not in _RUNNERS:
+                _RUNNERS[key] = (step, step.mapaccum(f"energyopt_run{size}", size))
+            runner = _RUNNERS[key][1]
+            x_chunk, y_chunk = runner(x, ref_matrix[:, done * cols:(done + size) * cols], pm, glob)
+            x_chunk, y_chunk = x_chunk.full(), y_chunk.full()
+            xs.append(x_chunk)
+            ys.append(y_chunk)
+            x = x_chunk[:, -x0.shape[1]:]
+            done += size
+    return np.concatenate(xs, axis=1), np.concatenate(ys, axis=1)
+
+
+def simulate(study: Study, reference: Reference | None = None) -> SimulationResult:
+    """Closed-loop simulation of the study; returns named arrays and the summary.
+
+    Parameters
+    ----------
+    study :
+        From :func:`energyopt.load_study`.
+    reference :
+        Optional precomputed interpolator output (from :func:`reference_for`), e.g. when an
+        optimiser has built it already.
+    """
+    sim = study.simulation
+    ref = reference if reference is not None else reference_for(study)
+    n, ns = len(study.axes), sim.substeps
+    n_steps = int(math.ceil(ref.duration_s / sim.step_s - 1e-9))
+    if n_steps > 10_000_000:
+        raise InputError(str(study.path), "moves", f"the run lasts {ref.duration_s:g} s; allowed: up to 10^7 steps")
+    needed = n_steps * ns
+    pad = needed - len(ref.t)
+
+    def padded(a):
+        a = np.asarray(a, dtype=float)
+        if pad > 0:
+            a = np.concatenate([a, np.repeat(a[-1:], pad, axis=0)], axis=0)
+        return a[:needed]
+
+    channels = [padded(ref.position), padded(ref.velocity), padded(ref.acceleration),
+                np.repeat(padded(ref.tracking)[:, None], n, axis=1)]
+    # layout per step: n x (4 * ns), channel-major, substep-minor; steps stacked horizontally
+    stacked = np.stack([c.reshape(n_steps, ns, n) for c in channels], axis=1)   # (steps, 4, ns, n)
+    ref_matrix = stacked.transpose(3, 0, 1, 2).reshape(n, n_steps * 4 * ns)
+    params = axis_parameters(study)
+    pm = parameter_matrix(params)
+    x0 = initial_state(study, params)
+    step = step_function(study)
+    x_all, y_all = run_steps(step, x0, ref_matrix, pm, np.array([sim.substep_s, study.bus.dc_voltage_v]), n_steps)
+    x_all = x_all.reshape(n, n_steps, len(STATE)).transpose(1, 0, 2)  # (steps, n, nstate)
+    if not np.all(np.isfinite(x_all)):
+        from .errors import SimulationError
+        raise SimulationError("the simulation diverged (non-finite state); reduce simulation.step_s or check gains")
+    return SimulationResult.from_run(study, ref, x0, x_all, y_all, params)

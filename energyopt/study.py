@@ -1,0 +1,263 @@
+"""Study files: robot, axes with their drive trains, motion sequence and simulation settings.
+
+``load_study(path, overrides)`` reads and validates a study TOML (format in docs/study-format.md)
+and every data file it names, and returns an immutable :class:`Study`. Errors name the file,
+the field and what is allowed.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import InputError
+from .interpolator import Move
+from .mechanics import Mechanics, Payload, load_urdf
+from .parameters import DriveTrain, load_drive, load_gearbox, load_motor
+from .paths import resolve
+from .schema import Table, apply_override, read_toml
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One actuated joint with its drive train, joint-side default limits and start position."""
+
+    name: str
+    joint: str
+    drivetrain: DriveTrain
+    initial_position: float
+    max_velocity: float
+    max_acceleration: float
+    max_jerk: float
+    sources: dict[str, str] = field(default_factory=dict, compare=False)
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """Time grid: step [s], current-controller cycles per step, bus (command) cycle [s]."""
+
+    step_s: float = 1e-3
+    substeps: int = 8
+    bus_cycle_s: float = 2e-3
+    start_delay_s: float = 0.1
+    initial_thermal_load: float = 0.0
+
+    @property
+    def substep_s(self) -> float:
+        return self.step_s / self.substeps
+
+
+@dataclass(frozen=True)
+class BusSettings:
+    """DC link seen by the drives. ``ideal``: a stiff supply at ``dc_voltage_v``."""
+
+    dc_voltage_v: float = 540.0
+
+
+@dataclass(frozen=True, eq=False)
+class Study:
+    """A validated study, ready to simulate."""
+
+    path: Path
+    name: str
+    description: str
+    mechanics: Mechanics
+    axes: tuple[Axis, ...]
+    moves: tuple[Move, ...]
+    simulation: SimulationSettings
+    bus: BusSettings
+    document: dict[str, Any]
+
+    @property
+    def axis_names(self) -> list[str]:
+        return [a.name for a in self.axes]
+
+
+def load_study(path: str | Path, overrides: list[str] | dict[str, Any] | None = None) -> Study:
+    """Read a study TOML, apply ``KEY=VALUE`` overrides (dotted paths), validate everything.
+
+    Parameters
+    ----------
+    path :
+        The study file.
+    overrides :
+        ``["simulation.step_s=0.0005", ...]`` or ``{"simulation.step_s": 0.0005}``.
+    """
+    path = Path(path)
+    document = read_toml(path)
+    for key, text in _override_items(overrides):
+        apply_override(document, key, text)
+    return study_from_document(document, path)
+
+
+def _override_items(overrides) -> list[tuple[str, str]]:
+    if not overrides:
+        return []
+    if isinstance(overrides, dict):
+        return [(k, _toml_literal(v)) for k, v in overrides.items()]
+    items = []
+    for item in overrides:
+        if "=" not in item:
+            raise InputError("--set", str(item), "must be KEY=VALUE, e.g. simulation.step_s=0.0005")
+        key, text = item.split("=", 1)
+        items.append((key.strip(), text.strip()))
+    return items
+
+
+def _toml_literal(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_literal(v) for v in value) + "]"
+    return repr(float(value)) if isinstance(value, float) else str(value)
+
+
+def study_from_document(document: dict[str, Any], path: Path) -> Study:
+    """Validate a parsed study document (``path`` is used for messages and relative paths)."""
+    document = copy.deepcopy(document)
+    file = str(path)
+    base = path.parent
+    top = Table(document, file)
+    head = top.table("study", {})
+    name = head.string("name", path.parent.name if path.stem == "study" else path.stem)
+    description = head.string("description", "")
+    head.finish()
+
+    sim_t = top.table("simulation", {})
+    step_s = sim_t.number("step_s", 1e-3, gt=0.0, le=0.01)
+    substeps = sim_t.integer("substeps", 8, ge=1, le=64)
+    bus_cycle_s = sim_t.number("bus_cycle_s", 2e-3, gt=0.0, le=0.1)
+    if abs(bus_cycle_s / step_s - round(bus_cycle_s / step_s)) > 1e-6 or round(bus_cycle_s / step_s) < 1:
+        raise sim_t.error("bus_cycle_s", f"is {bus_cycle_s:g} s; allowed: a whole multiple of step_s ({step_s:g} s)")
+    simulation = SimulationSettings(
+        step_s=step_s, substeps=substeps, bus_cycle_s=bus_cycle_s,
+        start_delay_s=sim_t.number("start_delay_s", 0.1, ge=0.0, le=60.0),
+        initial_thermal_load=sim_t.number("initial_thermal_load", 0.0, ge=0.0, lt=1.0))
+    sim_t.finish()
+
+    bus_t = top.table("bus", {})
+    bus = BusSettings(dc_voltage_v=bus_t.number("dc_voltage_v", 540.0, gt=24.0, le=1200.0))
+    bus_t.finish()
+
+    robot_t = top.table("robot")
+    robot_ref = robot_t.string("model")
+    urdf = resolve(robot_ref, "robot", base)
+    if not urdf.is_file():
+        raise robot_t.error("model", f"{robot_ref!r} resolves to {urdf}, which does not exist; allowed: a shipped robot "
+                            "name (a folder of robots/) or a path to a URDF")
+    gear_path = urdf.parent / "gearboxes.toml"
+    if robot_t.has("gearboxes"):  # a path relative to the study; default: beside the URDF
+        gear_path = base / robot_t.string("gearboxes")
+    gravity = robot_t.vector("gravity_m_s2", 3, (0.0, 0.0, -9.81))
+    locked_t = robot_t.table("locked_configuration", {})
+    locked = {k: locked_t.number(k) for k in locked_t.keys()}
+    locked_t.finish()
+    payload = None
+    if robot_t.has("payload"):
+        pt = robot_t.table("payload")
+        payload = Payload(frame=pt.string("frame"), mass_kg=pt.number("mass_kg", ge=0.0, le=1e4),
+                          center_of_mass_m=pt.vector("center_of_mass_m", 3, (0.0, 0.0, 0.0)),
+                          inertia_kg_m2=pt.vector("inertia_kg_m2", 3, (0.0, 0.0, 0.0), ge=0.0))
+        pt.finish()
+    robot_t.finish()
+    full_model = load_urdf(urdf)
+
+    axes_t = top.table("axes")
+    if not axes_t.keys():
+        raise InputError(file, "axes", "at least one axis is required")
+    axes: list[Axis] = []
+    for axis_name in axes_t.keys():
+        at = axes_t.table(axis_name)
+        joint = at.string("joint")
+        if joint in locked:
+            raise at.error("joint", f"{joint!r} is also in robot.locked_configuration; an axis joint cannot be locked")
+        if joint in [a.joint for a in axes]:
+            raise at.error("joint", f"{joint!r} is already driven by another axis")
+        motor, s_motor = load_motor(resolve(at.string("motor"), "motor", base),
+                                    at.table("motor_overrides") if at.has("motor_overrides") else None)
+        inverter, controller, s_drive = load_drive(
+            resolve(at.string("drive"), "drive", base),
+            at.table("inverter_overrides") if at.has("inverter_overrides") else None,
+            at.table("controller_overrides") if at.has("controller_overrides") else None)
+        if joint not in list(full_model.names)[1:]:
+            raise at.error("joint", f"no such joint in {urdf.name}; its joints are: {', '.join(list(full_model.names)[1:])}")
+        gearbox, s_gear = load_gearbox(gear_path, joint, at.table("gearbox_overrides") if at.has("gearbox_overrides") else None)
+        drivetrain = DriveTrain(motor, inverter, controller, gearbox, {**s_motor, **s_drive, **s_gear})
+        jid = full_model.getJointId(joint)
+        idx = full_model.joints[jid].idx_q
+        lo, hi = float(full_model.lowerPositionLimit[idx]), float(full_model.upperPositionLimit[idx])
+        v_joint_max = min(float(full_model.velocityLimit[idx]) or math.inf, motor.max_speed_rad_s / abs(gearbox.gear_ratio))
+        q0 = at.number("initial_position_rad")
+        if not lo <= q0 <= hi:
+            raise at.error("initial_position_rad", f"is {q0:g} rad; allowed: within the joint limits [{lo:g}, {hi:g}] rad")
+        vmax = at.number("max_velocity_rad_s", v_joint_max, gt=0.0, le=v_joint_max)
+        amax = at.number("max_acceleration_rad_s2", 10.0, gt=0.0, le=1e4)
+        jmax = at.number("max_jerk_rad_s3", 100.0, gt=0.0, le=1e6)
+        at.finish()
+        axes.append(Axis(axis_name, joint, drivetrain, q0, vmax, amax, jmax, drivetrain.sources))
+    axes_t.finish()
+
+    armature = {a.joint: a.drivetrain.motor.rotor_inertia_kg_m2 * a.drivetrain.gearbox.gear_ratio ** 2 for a in axes}
+    mechanics = Mechanics(full_model, [a.joint for a in axes], locked, armature, payload, file, gravity)
+    # keep axes in the model's joint order: the simulator's vectors follow it
+    order = {j: k for k, j in enumerate(mechanics.joint_names)}
+    axes.sort(key=lambda a: order[a.joint])
+
+    moves = tuple(_read_moves(top, axes, mechanics))
+    top.finish()
+    return Study(path=path, name=name, description=description, mechanics=mechanics, axes=tuple(axes), moves=moves,
+                 simulation=simulation, bus=bus, document=document)
+
+
+def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics) -> list[Move]:
+    by_name = {a.name: a for a in axes}
+    moves = []
+    for mt in top.list_of_tables("moves"):
+        targets_t = mt.table("targets_rad")
+        if not targets_t.keys():
+            raise mt.error("targets_rad", "at least one axis target is required")
+        targets = {}
+        for axis_name in targets_t.keys():
+            if axis_name not in by_name:
+                raise targets_t.error(axis_name, f"unknown axis; axes are: {', '.join(by_name)}")
+            value = targets_t.number(axis_name)
+            k = mechanics.joint_names.index(by_name[axis_name].joint)
+            lo, hi = mechanics.lower_limits[k], mechanics.upper_limits[k]
+            if not lo <= value <= hi:
+                raise targets_t.error(axis_name, f"is {value:g} rad; allowed: within the joint limits [{lo:g}, {hi:g}] rad")
+            targets[axis_name] = value
+        targets_t.finish()
+        limits = {}
+        for key, attr in (("max_velocity_rad_s", "max_velocity"), ("max_acceleration_rad_s2", "max_acceleration"),
+                          ("max_jerk_rad_s3", "max_jerk")):
+            lt = mt.table(key, {})
+            values = {}
+            for axis_name in targets:
+                default = getattr(by_name[axis_name], attr)
+                upper = by_name[axis_name].max_velocity if attr == "max_velocity" else None
+                if upper is not None:
+                    values[axis_name] = lt.number(axis_name, default, gt=0.0, le=upper * (1 + 1e-12))
+                else:
+                    values[axis_name] = lt.number(axis_name, default, gt=0.0)
+            for extra in lt.keys():
+                if extra not in targets:
+                    raise lt.error(extra, f"no target for this axis in this move; moving axes: {', '.join(targets)}")
+            lt.finish()
+            limits[attr] = values
+        moves.append(Move(targets=targets, dwell_s=mt.number("dwell_s", 0.0, ge=0.0, le=3600.0),
+                          synchronized=mt.boolean("synchronized", True), **limits))
+        mt.finish()
+    if not moves:
+        raise top.error("moves", "at least one move is required")
+    return moves
+
+
+def initial_positions(study: Study) -> np.ndarray:
+    return np.array([a.initial_position for a in study.axes], dtype=float)
