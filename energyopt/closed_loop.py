@@ -26,7 +26,8 @@ import casadi as ca
 import numpy as np
 
 from ._version import __version__
-from .losses import CASADI, gear_transmission, inverter_loss, motor_drag_torques, voltage_limit
+from .losses import (CASADI, drag_signs, gear_transmission, inverter_loss, motor_drag_torques,
+                     switching_voltage_factor, voltage_limit)
 from .symbolic_dynamics import SymbolicDynamics
 
 # per-axis parameters, in this order (row index of the parameter matrix)
@@ -80,22 +81,23 @@ class StepBuilder:
         self.n = dynamics.n
         self.substeps = substeps
 
-    def _rhs(self, z, u_q, dc_voltage, p):
+    def _rhs(self, z, u_q, dc_voltage, voltage_factor, p):
         """Time derivative of [q, v, i, energy counters] with the voltage u_q held."""
         n = self.n
         q, v, i = z[0:n], z[n:2 * n], z[2 * n:3 * n]
         N = p["gear_ratio"]
         w = N * v
         tau_em = p["torque_constant"] * i
-        friction_m, iron = motor_drag_torques(CASADI, w, p)
+        sign_m, sign_j = drag_signs(CASADI, w, p)
+        friction_m, iron = motor_drag_torques(CASADI, w, sign_m, p)
         shaft = tau_em - friction_m - iron
-        transmitted, gear_loss, friction_j = gear_transmission(CASADI, shaft, v, p)
+        transmitted, gear_loss, friction_j = gear_transmission(CASADI, shaft, v, sign_j, p)
         tau_joint = transmitted - gear_loss - friction_j
         qdd = self.dyn.acceleration(q, v, tau_joint)
         di = (u_q - p["resistance"] * i - p["back_emf"] * w) / p["inductance"]
         u_d = -p["pole_pairs"] * w * p["inductance"] * i
         p_motor = 3.0 * u_q * i
-        p_inv = inverter_loss(CASADI, i, u_q, u_d, dc_voltage, p)
+        p_inv = inverter_loss(CASADI, i, u_q, u_d, dc_voltage, voltage_factor, p)
         p_dc = p_motor + p_inv
         power = ca.horzcat(
             ca.fmax(p_dc, 0), ca.fmax(-p_dc, 0), tau_joint * v, 3.0 * p["resistance"] * i * i,
@@ -166,10 +168,11 @@ class StepBuilder:
             mload = mload + h * ((i / p["motor_continuous_current"]) ** 2 - mload) / p["motor_thermal_tau"]
             iload = iload + h * ((i / p["inverter_continuous_current"]) ** 2 - iload) / p["inverter_overload_tau"]
             # -- plant: RK4 over one current-controller cycle, energy counters as quadrature states
-            k1, e1, tau_em = self._rhs(z, u_q, u_dc, p)
-            k2, e2, _ = self._rhs(z + 0.5 * h * k1, u_q, u_dc, p)
-            k3, e3, _ = self._rhs(z + 0.5 * h * k2, u_q, u_dc, p)
-            k4, e4, _ = self._rhs(z + h * k3, u_q, u_dc, p)
+            vf = switching_voltage_factor(CASADI, u_dc, p)
+            k1, e1, tau_em = self._rhs(z, u_q, u_dc, vf, p)
+            k2, e2, _ = self._rhs(z + 0.5 * h * k1, u_q, u_dc, vf, p)
+            k3, e3, _ = self._rhs(z + 0.5 * h * k2, u_q, u_dc, vf, p)
+            k4, e4, _ = self._rhs(z + h * k3, u_q, u_dc, vf, p)
             z = z + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
             energy = energy + h / 6.0 * (e1 + 2 * e2 + 2 * e3 + e4)
         qn, vn, i_n = z[0:n], z[n:2 * n], z[2 * n:3 * n]

@@ -83,11 +83,11 @@ def _sample_profile(profile, t_rel: np.ndarray):
 
 
 def plan(axes: list[str], initial: np.ndarray, moves: list[Move], *, start_delay_s: float,
-         bus_cycle_s: float, sample_s: float, final_dwell_s: float | None = None, origin: str = "study") -> Reference:
+         bus_cycle_s: float, sample_s: float, min_duration_s: float = 0.0, origin: str = "study") -> Reference:
     """Run the command sequence and the drives' interpolators; sample at ``sample_s``.
 
-    Returns the reference for the whole run, from t = 0 to the last move's end plus its dwell
-    (rounded up to whole samples).
+    Returns the reference for the whole run, from t = 0 to the last move's end plus its dwell,
+    at least ``min_duration_s`` (rounded up to whole samples).
     """
     n = len(axes)
     index = {name: k for k, name in enumerate(axes)}
@@ -123,9 +123,7 @@ def plan(axes: list[str], initial: np.ndarray, moves: list[Move], *, start_delay
         # target reached is read at the next bus cycle, then the dwell runs
         t_cmd = _ceil_to(_ceil_to(end, bus_cycle_s) + move.dwell_s, bus_cycle_s)
     last_dwell = moves[-1].dwell_s if moves else 0.0
-    total = (ends[-1] + last_dwell) if moves else start_delay_s
-    if final_dwell_s is not None:
-        total = max(total, final_dwell_s)
+    total = max((ends[-1] + last_dwell) if moves else start_delay_s, min_duration_s, sample_s)
     n_samples = int(math.ceil(total / sample_s - 1e-9))
     t = np.arange(n_samples) * sample_s
     pos = np.tile(np.asarray(initial, dtype=float), (n_samples, 1))

@@ -30,28 +30,28 @@ def smooth_sign(xp, speed, scale=FRICTION_SMOOTHING_RAD_S):
     return xp.tanh(speed / scale)
 
 
-def motor_drag_torques(xp, motor_speed, p):
+def motor_drag_torques(xp, motor_speed, s, p):
     """Friction and iron-loss drag torques of the motor [N m], both opposing the speed.
 
+    ``s`` is ``smooth_sign(motor_speed)`` (computed once by the caller and shared with the gear).
     Friction: Coulomb + viscous. Iron loss P_fe = k_h |w| + k_e w^2 is written as a drag torque
     k_h sgn(w) + k_e w, so it is supplied by the electromagnetic torque like any other drag.
     """
-    s = smooth_sign(xp, motor_speed)
     friction = p["motor_coulomb_nm"] * s + p["motor_viscous_nm_s"] * motor_speed
     iron = p["iron_hysteresis_nm"] * s + p["iron_eddy_nm_s"] * motor_speed
     return friction, iron
 
 
-def gear_transmission(xp, shaft_torque, joint_speed, p):
+def gear_transmission(xp, shaft_torque, joint_speed, sign, p):
     """Joint-side torques of the gear: (gear input N*tau, gear loss, joint friction) [N m].
 
     Gear-loss convention: the loss torque is proportional to the transmitted torque,
     (1 - eta_f) |N tau| while the motor drives the load, (1/eta_b - 1) |N tau| while the load
     drives the motor, times sgn(joint speed). At standstill (speed 0) it vanishes, so a
     machine held still receives exactly N * tau (no efficiency is applied to holding torque).
+    ``sign`` is the smoothed sgn(joint speed), = sgn(N) * smooth_sign(motor speed).
     """
     ratio = p["gear_ratio"]
-    sign = smooth_sign(xp, joint_speed * xp.fabs(ratio))
     transmitted = ratio * shaft_torque
     motoring = shaft_torque * ratio * joint_speed >= 0
     k = xp.where(motoring, 1.0 - p["efficiency_forward"], 1.0 / p["efficiency_backward"] - 1.0)
@@ -60,12 +60,24 @@ def gear_transmission(xp, shaft_torque, joint_speed, p):
     return transmitted, gear_loss, joint_friction
 
 
-def inverter_loss(xp, current, voltage_q, voltage_d, dc_voltage, p):
+def switching_voltage_factor(xp, dc_voltage, p):
+    """(U_dc / U_ref)^Kv, the DC-voltage scaling of the switching energies."""
+    return xp.power(dc_voltage / p["switching_reference_voltage_v"], p["switching_voltage_exponent"])
+
+
+def drag_signs(xp, motor_speed, p):
+    """Smoothed signs of motor and joint speed (one tanh serves both)."""
+    s_motor = smooth_sign(xp, motor_speed)
+    return s_motor, s_motor * xp.where(p["gear_ratio"] >= 0, 1.0, -1.0)
+
+
+def inverter_loss(xp, current, voltage_q, voltage_d, dc_voltage, voltage_factor, p):
     """Power-stage loss of a 2-level three-phase inverter [W], rotation-averaged.
 
     Standard datasheet method (Graovac & Puerschel, Infineon AN 2009): per device conduction
     V0*I_hat*(1/(2 pi) +- m cos(phi)/8) + r*I_hat^2*(1/8 +- m cos(phi)/(3 pi)), switching
     f_sw*(E_on+E_off+E_rec)*I_hat/(pi*I_ref)*(U_dc/U_ref)^Kv, times 6 devices, plus standby.
+    ``voltage_factor`` is :func:`switching_voltage_factor` at ``dc_voltage``.
     ``current`` is the rms phase current (I_hat = sqrt(2) * |i|); m cos(phi) is formed from the
     voltage component along the current, so no division by |u| is needed.
     At standstill the real distribution depends on rotor angle; the rotation average is used.
@@ -80,8 +92,7 @@ def inverter_loss(xp, current, voltage_q, voltage_d, dc_voltage, p):
         + p["diode_v0"] * i_hat * (1.0 / (2.0 * math.pi) - m_cos_phi / 8.0)
         + p["diode_r"] * i_hat ** 2 * (1.0 / 8.0 - m_cos_phi / (3.0 * math.pi)))
     switching = (6.0 / math.pi) * p["switching_frequency_hz"] * p["switching_energy_j"] * (
-        i_hat / p["switching_reference_current_a"]) * xp.power(dc_voltage / p["switching_reference_voltage_v"],
-                                                              p["switching_voltage_exponent"])
+        i_hat / p["switching_reference_current_a"]) * voltage_factor
     return conduction + switching + p["standby_power_w"]
 
 

@@ -227,8 +227,13 @@ def _read_sourced(table_data: Any, cls: type, file: str, section: str, overrides
                 values[name] = overrides.number(name)
             sources[f"{section}.{name}"] = f"override in {overrides.file}"
         overrides.finish()
-        origin = f"{origin} with overrides from {overrides.file} {overrides.path}"
-    return cls(**values, origin=origin), sources
+    try:
+        return cls(**values, origin=origin), sources
+    except InputError as exc:
+        # a bad value that came from the study's override table is reported there
+        if overrides is not None and exc.field in overrides.keys():
+            raise overrides.error(exc.field, exc.problem) from None
+        raise
 
 
 def load_motor(path: Path, overrides: Table | None = None) -> tuple[Motor, dict]:

@@ -121,7 +121,8 @@ def reference_for(study: Study) -> Reference:
     """The drives' interpolator output for the study's move sequence, at the controller cycle."""
     sim = study.simulation
     return plan(study.axis_names, initial_positions(study), list(study.moves), start_delay_s=sim.start_delay_s,
-                bus_cycle_s=sim.bus_cycle_s, sample_s=sim.substep_s, origin=str(study.path))
+                bus_cycle_s=sim.bus_cycle_s, sample_s=sim.substep_s, min_duration_s=sim.min_duration_s,
+                origin=str(study.path))
 
 
 #: chunk lengths of the cached multi-step functions; building a casadi mapaccum costs ~70 us per

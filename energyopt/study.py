@@ -46,6 +46,7 @@ class SimulationSettings:
     bus_cycle_s: float = 2e-3
     start_delay_s: float = 0.1
     initial_thermal_load: float = 0.0
+    min_duration_s: float = 0.0
 
     @property
     def substep_s(self) -> float:
@@ -139,7 +140,8 @@ def study_from_document(document: dict[str, Any], path: Path) -> Study:
     simulation = SimulationSettings(
         step_s=step_s, substeps=substeps, bus_cycle_s=bus_cycle_s,
         start_delay_s=sim_t.number("start_delay_s", 0.1, ge=0.0, le=60.0),
-        initial_thermal_load=sim_t.number("initial_thermal_load", 0.0, ge=0.0, lt=1.0))
+        initial_thermal_load=sim_t.number("initial_thermal_load", 0.0, ge=0.0, lt=1.0),
+        min_duration_s=sim_t.number("min_duration_s", 0.0, ge=0.0, le=3600.0))
     sim_t.finish()
 
     bus_t = top.table("bus", {})
@@ -219,7 +221,7 @@ def study_from_document(document: dict[str, Any], path: Path) -> Study:
 def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics) -> list[Move]:
     by_name = {a.name: a for a in axes}
     moves = []
-    for mt in top.list_of_tables("moves"):
+    for mt in top.list_of_tables("moves", []):
         targets_t = mt.table("targets_rad")
         if not targets_t.keys():
             raise mt.error("targets_rad", "at least one axis target is required")
@@ -254,8 +256,6 @@ def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics) -> list[Move
         moves.append(Move(targets=targets, dwell_s=mt.number("dwell_s", 0.0, ge=0.0, le=3600.0),
                           synchronized=mt.boolean("synchronized", True), **limits))
         mt.finish()
-    if not moves:
-        raise top.error("moves", "at least one move is required")
     return moves
 
 

@@ -1,0 +1,60 @@
+"""Shared helpers: small studies on the closed-form test machines, written to a temp folder."""
+
+from __future__ import annotations
+
+import copy
+import os
+from pathlib import Path
+
+import pytest
+import tomli_w
+
+import energyopt
+
+REPO = Path(__file__).resolve().parent.parent
+REFERENCE_STUDY = REPO / "studies" / "pick_and_place" / "study.toml"
+
+#: losses switched off, for closed-form checks
+LOSSLESS_MOTOR = {"coulomb_friction_nm": 0.0, "viscous_friction_nm_s_per_rad": 0.0,
+                  "iron_hysteresis_coefficient_nm": 0.0, "iron_eddy_coefficient_nm_s_per_rad": 0.0}
+IDEAL_GEAR = {"efficiency_forward": 1.0, "efficiency_backward": 1.0}
+
+
+def axis(joint: str, q0: float, **extra) -> dict:
+    base = {"joint": joint, "motor": "msk050b_0600", "drive": "compact_servo_400v", "initial_position_rad": q0}
+    base.update(extra)
+    return base
+
+
+def write_study(tmp_path: Path, document: dict, name: str = "study.toml") -> Path:
+    path = Path(tmp_path) / name
+    path.write_text(tomli_w.dumps(document))
+    return path
+
+
+def single_axis_document(robot: str, joint: str, q0: float, moves: list[dict], **axis_extra) -> dict:
+    return {
+        "study": {"name": f"{robot}_test"},
+        "robot": {"model": robot},
+        "axes": {"X": axis(joint, q0, **axis_extra)},
+        "simulation": {"step_s": 0.001, "substeps": 8, "bus_cycle_s": 0.002, "start_delay_s": 0.05},
+        "moves": moves,
+    }
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _cache_dir(tmp_path_factory):
+    # compiled steps are cached per user; tests use a private cache unless one is set
+    if "ENERGYOPT_CACHE_DIR" not in os.environ:
+        os.environ["ENERGYOPT_CACHE_DIR"] = str(tmp_path_factory.mktemp("energyopt-cache"))
+    yield
+
+
+@pytest.fixture(scope="session")
+def reference_result():
+    study = energyopt.load_study(REFERENCE_STUDY)
+    return study, energyopt.simulate(study)
+
+
+def deep(document: dict) -> dict:
+    return copy.deepcopy(document)
