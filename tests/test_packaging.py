@@ -34,6 +34,6 @@ def test_installed_package_finds_its_robot_data(tmp_path):
     if proc.returncode != 0:
         pytest.skip("energyopt is not installed in this interpreter (running from the source tree)")
     location, found = proc.stdout.splitlines()[:2]
-    if str(REPO) in location:
+    if location.startswith(str(REPO / "energyopt")):
         pytest.skip("energyopt is installed in editable mode; the source tree's robots/ is used")
     assert found == "True True"
