@@ -3,7 +3,7 @@
 Library entry points::
 
     import energyopt
-    study = energyopt.load_study("studies/pick_and_place/study.toml", overrides=["bus.dc_voltage_v=560"])
+    study = energyopt.load_study("studies/pick_and_place/study.toml", overrides=["bus.supply_overrides.mains_voltage_v=415"])
     result = energyopt.simulate(study)
     result.summary()["total_energy_j"]
 """

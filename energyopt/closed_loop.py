@@ -28,6 +28,7 @@ import numpy as np
 from ._version import __version__
 from .losses import (CASADI, drag_signs, gear_transmission, inverter_loss, motor_drag_torques,
                      switching_voltage_factor, voltage_limit)
+from .bus import BP, BS, BUS_PARAMS, BUS_STATE
 from .symbolic_dynamics import SymbolicDynamics
 
 # per-axis parameters, in this order (row index of the parameter matrix)
@@ -55,14 +56,15 @@ STATE = (
 )
 S = {name: k for k, name in enumerate(STATE)}
 P = {name: k for k, name in enumerate(PARAMS)}
-N_CONTINUOUS = 3
 ENERGY_STATES = STATE[S["e_consumed"]:]
-# per-axis logged outputs (besides the state): electromagnetic torque, q voltage
-OUTPUTS = ("torque_nm", "voltage_q_v")
+BUS_ENERGY_STATES = BUS_STATE[BS["e_import"]:]
+# logged outputs besides the states: per axis electromagnetic torque and q voltage, per bus the
+# supply current and the grid power at the end of the step
+OUTPUTS = ("torque_nm", "voltage_q_v", "supply_current_a", "grid_power_w")
 
 READY, OPERATIONAL, FAULT = 1.0, 2.0, 3.0
 FAULT_CODES = {1: "following_error", 2: "overcurrent", 3: "overload_i2t", 4: "overspeed",
-               5: "position_limit", 8: "stopped_by_other_axis"}
+               5: "position_limit", 6: "undervoltage", 7: "overvoltage", 8: "stopped_by_other_axis"}
 
 
 def _pdict(pm):
@@ -74,15 +76,16 @@ def _clamp(x, limit):
 
 
 class StepBuilder:
-    """Builds the symbolic step for a reduced robot model with ``n`` actuated axes."""
+    """Builds the symbolic step for a reduced robot model with ``n`` axes on ``n_buses`` DC links."""
 
-    def __init__(self, dynamics: SymbolicDynamics, substeps: int):
+    def __init__(self, dynamics: SymbolicDynamics, substeps: int, n_buses: int = 1):
         self.dyn = dynamics
         self.n = dynamics.n
         self.substeps = substeps
+        self.n_buses = n_buses
 
-    def _rhs(self, z, u_q, dc_voltage, voltage_factor, p):
-        """Time derivative of [q, v, i, energy counters] with the voltage u_q held."""
+    def _axes_rhs(self, z, u_q, dc_voltage, voltage_factor, p):
+        """Drive trains: d/dt [q, v, i], the per-axis power terms, the DC-side power."""
         n = self.n
         q, v, i = z[0:n], z[n:2 * n], z[2 * n:3 * n]
         N = p["gear_ratio"]
@@ -102,39 +105,80 @@ class StepBuilder:
         power = ca.horzcat(
             ca.fmax(p_dc, 0), ca.fmax(-p_dc, 0), tau_joint * v, 3.0 * p["resistance"] * i * i,
             3.0 * p["inductance"] * i * di, iron * w, friction_m * w + friction_j * v, gear_loss * v, p_inv)
-        return ca.vertcat(v, qdd, di), power, tau_em
+        return ca.vertcat(v, qdd, di), power, p_dc
+
+    @staticmethod
+    def _bus_rhs(voltage, p_dc, chopper_on, membership, b):
+        """DC links: dU/dt, supply current, grid power and the bus power terms."""
+        drawn = ca.mtimes(membership, p_dc)                      # net drive power per bus
+        braking = ca.mtimes(membership, ca.fmax(-p_dc, 0))
+        motoring = ca.mtimes(membership, ca.fmax(p_dc, 0))
+        p_chop = chopper_on * voltage * voltage / b["chopper_resistance"]
+        load = drawn + p_chop + b["standby_power"]
+        diode = ca.fmax(0.0, (b["rectifier_emf"] - b["diode_drop"] - voltage) / b["source_resistance"])
+        limit = ca.fmin(b["current_limit"], b["power_limit"] / voltage)
+        regen = _clamp(b["voltage_gain"] * (b["nominal_voltage"] - voltage), limit)
+        ideal = load / voltage
+        kind = b["supply_type"]
+        i_s = ca.if_else(kind == 0, ideal, ca.if_else(kind == 1, diode, regen))
+        p_link = voltage * i_s
+        p_grid = ca.if_else(kind == 1, b["rectifier_emf"] * i_s,
+                            ca.if_else(kind == 2, ca.if_else(i_s >= 0, p_link / b["efficiency"], p_link * b["efficiency"]),
+                                       p_link))
+        p_cap = ca.if_else(kind == 0, 0.0, p_link - load)
+        dv = p_cap / (b["capacitance"] * voltage)
+        power = ca.horzcat(ca.fmax(p_grid, 0), ca.fmax(-p_grid, 0), p_chop, p_grid - p_link, b["standby_power"], p_cap, ca.fmin(braking, motoring), i_s * i_s)
+        return dv, power, i_s, p_grid
 
     def build(self) -> ca.Function:
-        n, ns = self.n, self.substeps
+        n, ns, nb = self.n, self.substeps, self.n_buses
         x = ca.SX.sym("x", n, len(STATE))
+        xb = ca.SX.sym("xb", nb, len(BUS_STATE))
         ref = ca.SX.sym("ref", n, 4 * ns)   # q_ref, v_ref, a_ref, tracking flag per substep
         pm = ca.SX.sym("p", len(PARAMS), n)
-        glob = ca.SX.sym("g", 2)            # [substep h, dc voltage]
-        h, u_dc = glob[0], glob[1]
+        pbm = ca.SX.sym("pb", len(BUS_PARAMS), nb)
+        membership = ca.SX.sym("A", nb, n)  # A[b, k] = 1: axis k on bus b
+        h = ca.SX.sym("h")                  # controller cycle [s]
         p = _pdict(pm)
+        b = {name: pbm[BP[name], :].T for name in BUS_PARAMS}
         col = {name: x[:, S[name]] for name in STATE}
-        z = ca.vertcat(col["q"], col["v"], col["i"])
+        bcol = {name: xb[:, BS[name]] for name in BUS_STATE}
+        z = ca.vertcat(col["q"], col["v"], col["i"], bcol["voltage"])
         energy = ca.horzcat(*[col[name] for name in ENERGY_STATES])
+        bus_energy = ca.horzcat(*[bcol[name] for name in BUS_ENERGY_STATES])
         vi, ci = col["vel_integral"], col["cur_integral"]
         mload, iload = col["motor_load"], col["inverter_load"]
         dstate, fcode, ramp, hold = col["drive_state"], col["fault_code"], col["ramp_velocity"], col["hold_position"]
-        tau_em = ca.SX.zeros(n)
+        chopper, v_min, v_max = bcol["chopper_state"], bcol["min_voltage"], bcol["max_voltage"]
         u_q = ca.SX.zeros(n)
+
+        def rhs(zz, u_q, u_axes, vf, chopper):
+            dz, power, p_dc = self._axes_rhs(zz[:3 * n], u_q, u_axes, vf, p)
+            dv, bpower, _, _ = self._bus_rhs(zz[3 * n:], p_dc, chopper, membership, b)
+            return ca.vertcat(dz, dv), power, bpower
+
         for s in range(ns):
-            q, v, i = z[0:n], z[n:2 * n], z[2 * n:3 * n]
+            q, v, i, u_bus = z[0:n], z[n:2 * n], z[2 * n:3 * n], z[3 * n:]
+            u_axes = ca.mtimes(membership.T, u_bus)      # each drive sees its own bus
             q_ref, v_ref, a_ref, track = (ref[:, k * ns + s] for k in range(4))
             N = p["gear_ratio"]
             w = N * v
+            # -- brake chopper with hysteresis, sampled like the drives
+            chopper = ca.if_else(u_bus > b["chopper_on"], 1.0, ca.if_else(u_bus < b["chopper_off"], 0.0, chopper))
+            v_min, v_max = ca.fmin(v_min, u_bus), ca.fmax(v_max, u_bus)
             # -- state machine: ready -> operational on the start trigger, any -> fault on an error
             dstate = ca.if_else(ca.logic_and(dstate == READY, track > 0.5), OPERATIONAL, dstate)
             operational = dstate == OPERATIONAL
             target = ca.if_else(operational, q_ref, hold)
             following_error = target - q
+            under = ca.mtimes(membership.T, ca.if_else(u_bus < b["undervoltage"], 1, 0))
+            over = ca.mtimes(membership.T, ca.if_else(u_bus > b["overvoltage"], 1, 0))
             own = ca.if_else(ca.fabs(following_error) > p["following_error_limit"], 1,
                   ca.if_else(ca.fabs(i) > p["overcurrent_limit"], 2,
                   ca.if_else(ca.fmax(mload, iload) > 1.0, 3,
                   ca.if_else(ca.fabs(w) > p["overspeed_limit"], 4,
-                  ca.if_else(ca.logic_or(q < p["lower_limit"], q > p["upper_limit"]), 5, 0)))))
+                  ca.if_else(ca.logic_or(q < p["lower_limit"], q > p["upper_limit"]), 5,
+                  ca.if_else(under > 0, 6, ca.if_else(over > 0, 7, 0)))))))
             any_fault = ca.mmax(ca.fmax(own, ca.if_else(dstate == FAULT, 1, 0)))
             entering = ca.logic_and(dstate != FAULT, any_fault > 0)
             fcode = ca.if_else(entering, ca.if_else(own > 0, own, 8), fcode)
@@ -159,7 +203,7 @@ class StepBuilder:
             e_i = i_cmd - i
             u_raw = p["kp_current"] * e_i + ci + p["back_emf"] * w
             u_d = -p["pole_pairs"] * w * p["inductance"] * i
-            u_max = voltage_limit(CASADI, u_dc, p)
+            u_max = voltage_limit(CASADI, u_axes, p)
             u_q_max = ca.sqrt(ca.fmax(u_max * u_max - u_d * u_d, 0.0))
             u_q = _clamp(u_raw, u_q_max)
             cur_free = ca.logic_or(ca.fabs(u_raw) < u_q_max, e_i * u_raw < 0)
@@ -167,19 +211,26 @@ class StepBuilder:
             # -- I2t monitors (first-order thermal models, explicit update)
             mload = mload + h * ((i / p["motor_continuous_current"]) ** 2 - mload) / p["motor_thermal_tau"]
             iload = iload + h * ((i / p["inverter_continuous_current"]) ** 2 - iload) / p["inverter_overload_tau"]
-            # -- plant: RK4 over one current-controller cycle, energy counters as quadrature states
-            vf = switching_voltage_factor(CASADI, u_dc, p)
-            k1, e1, tau_em = self._rhs(z, u_q, u_dc, vf, p)
-            k2, e2, _ = self._rhs(z + 0.5 * h * k1, u_q, u_dc, vf, p)
-            k3, e3, _ = self._rhs(z + 0.5 * h * k2, u_q, u_dc, vf, p)
-            k4, e4, _ = self._rhs(z + h * k3, u_q, u_dc, vf, p)
+            # -- plant + DC links: RK4 over one controller cycle, energy counters as quadrature states
+            #    (the inverter-loss voltage terms use the sampled DC voltage of the cycle)
+            vf = switching_voltage_factor(CASADI, u_axes, p)
+            k1, e1, f1 = rhs(z, u_q, u_axes, vf, chopper)
+            k2, e2, f2 = rhs(z + 0.5 * h * k1, u_q, u_axes, vf, chopper)
+            k3, e3, f3 = rhs(z + 0.5 * h * k2, u_q, u_axes, vf, chopper)
+            k4, e4, f4 = rhs(z + h * k3, u_q, u_axes, vf, chopper)
             z = z + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
             energy = energy + h / 6.0 * (e1 + 2 * e2 + 2 * e3 + e4)
-        qn, vn, i_n = z[0:n], z[n:2 * n], z[2 * n:3 * n]
+            bus_energy = bus_energy + h / 6.0 * (f1 + 2 * f2 + 2 * f3 + f4)
+        qn, vn, i_n, u_bus = z[0:n], z[n:2 * n], z[2 * n:3 * n], z[3 * n:]
         xn = ca.horzcat(qn, vn, i_n, vi, ci, mload, iload, dstate, fcode, ramp, hold, energy)
-        tau_out = p["torque_constant"] * i_n
-        y = ca.vertcat(ca.vec(xn), tau_out, u_q)
-        return ca.Function("energyopt_step", [x, ref, pm, glob], [xn, y], ["x", "ref", "p", "g"], ["x_next", "y"])
+        xbn = ca.horzcat(u_bus, chopper, ca.fmin(v_min, u_bus), ca.fmax(v_max, u_bus), bus_energy)
+        # supply current and grid power at the end of the step, with the voltage held of the last cycle
+        u_axes = ca.mtimes(membership.T, u_bus)
+        _, _, p_dc_end = self._axes_rhs(z[:3 * n], u_q, u_axes, switching_voltage_factor(CASADI, u_axes, p), p)
+        _, _, i_s_end, p_grid_end = self._bus_rhs(u_bus, p_dc_end, chopper, membership, b)
+        y = ca.vertcat(p["torque_constant"] * i_n, u_q, i_s_end, p_grid_end)
+        return ca.Function("energyopt_step", [x, xb, ref, pm, pbm, membership, h], [xn, xbn, y],
+                           ["x", "xb", "ref", "p", "pb", "A", "h"], ["x_next", "xb_next", "y"])
 
 
 # --------------------------------------------------------------------------- compilation
@@ -192,13 +243,13 @@ def cache_dir() -> Path:
 _LOADED: dict[str, ca.Function] = {}
 
 
-def compiled_step(dynamics: SymbolicDynamics, substeps: int) -> ca.Function:
+def compiled_step(dynamics: SymbolicDynamics, substeps: int, n_buses: int = 1) -> ca.Function:
     """The step function as compiled C (cached on disk by a hash of its source).
 
     Falls back to casadi's virtual machine (same numbers, several times slower) when no C
     compiler is available or ENERGYOPT_NO_COMPILE is set.
     """
-    fn = StepBuilder(dynamics, substeps).build()
+    fn = StepBuilder(dynamics, substeps, n_buses).build()
     if os.environ.get("ENERGYOPT_NO_COMPILE"):
         return fn
     with tempfile.TemporaryDirectory() as tmp:

@@ -109,6 +109,7 @@ class Inverter:
     switching_voltage_exponent: float
     switching_frequency_hz: float
     standby_power_w: float
+    dc_link_capacitance_f: float
     max_modulation: float
     origin: str = "inverter"
 
@@ -121,7 +122,9 @@ class Inverter:
             "diode_threshold_voltage_v": nonneg, "diode_slope_resistance_ohm": nonneg,
             "switching_energy_j": nonneg, "recovery_energy_j": nonneg, "switching_reference_current_a": pos,
             "switching_reference_voltage_v": pos, "switching_voltage_exponent": {"ge": 0.0, "le": 3.0},
-            "switching_frequency_hz": pos, "standby_power_w": nonneg, "max_modulation": {"gt": 0.0, "le": 1.15},
+            "switching_frequency_hz": pos, "standby_power_w": nonneg, "dc_link_capacitance_f": {"gt": 0.0, "le": 1.0},
+            # m cos(phi) must stay below ~1.15 for the diode conduction terms to stay positive
+            "max_modulation": {"gt": 0.0, "le": 1.0},
         })
         if self.peak_current_a < self.continuous_current_a:
             raise InputError(self.origin, "peak_current_a", "must be >= continuous_current_a")

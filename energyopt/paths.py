@@ -21,12 +21,14 @@ def resolve(reference: str, kind: str, base: Path) -> Path:
     """Resolve a data-file reference from a study.
 
     A bare name (no ``/``, no suffix) is a shipped file: ``robots/<name>/robot.urdf`` for
-    kind ``robot``, ``robots/drives/<name>.toml`` for ``motor`` and ``drive``. Anything else is a
-    path, relative to the study file's folder.
+    kind ``robot``, ``robots/drives/<name>.toml`` for ``motor`` and ``drive``,
+    ``robots/supplies/<name>.toml`` for ``supply`` and ``chopper``. Anything else is a path,
+    relative to the study file's folder.
     """
     if "/" not in reference and "\\" not in reference and "." not in reference:
         if kind == "robot":
             return robots_dir() / reference / "robot.urdf"
-        return robots_dir() / "drives" / f"{reference}.toml"
+        folder = "supplies" if kind in ("supply", "chopper") else "drives"
+        return robots_dir() / folder / f"{reference}.toml"
     path = Path(reference)
     return path if path.is_absolute() else (base / path)

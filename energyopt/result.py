@@ -10,7 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from .closed_loop import FAULT, FAULT_CODES, S, STATE
+from .bus import BS
+from .closed_loop import FAULT, FAULT_CODES, S
 
 #: summary fields of one axis, with their units (docs/output-format.md lists the same)
 AXIS_FIELDS = {
@@ -56,10 +57,12 @@ class SimulationResult:
     move_starts_s: tuple[float, ...]
     move_ends_s: tuple[float, ...]
     phase_resistance_ohm: np.ndarray
+    buses: list["BusResult"] = field(default_factory=list)
+    axis_bus: dict[str, str] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
-    def from_run(cls, study, ref, x0, x_all, y_all, params) -> "SimulationResult":
+    def from_run(cls, study, ref, x0, x_all, y_all, params, xb0, xb_all) -> "SimulationResult":
         n = len(study.axes)
         n_steps = x_all.shape[0]
         ns = study.simulation.substeps
@@ -70,10 +73,8 @@ class SimulationResult:
         command = ref.position[idx]
         state = x[:, :, S["drive_state"]]
         following = np.where(state == FAULT, 0.0, command - x[:, :, S["q"]])
-        nstate = len(STATE)
-        tau = np.concatenate([x0[:, S["i"]][None] * params["torque_constant"],
-                              y_all[n * nstate:n * nstate + n].T], axis=0)
-        u_q = np.concatenate([x0[:, S["cur_integral"]][None], y_all[n * nstate + n:n * nstate + 2 * n].T], axis=0)
+        tau = np.concatenate([x0[:, S["i"]][None] * params["torque_constant"], y_all[0:n].T], axis=0)
+        u_q = np.concatenate([x0[:, S["cur_integral"]][None], y_all[n:2 * n].T], axis=0)
         energies = {key: x[:, :, S[col]] for key, col in _ENERGY_MAP.items()}
         net = energies["consumed_energy_j"] - energies["recovered_energy_j"]
         power = np.diff(net, axis=0) / step
@@ -85,12 +86,20 @@ class SimulationResult:
             if hit.size:
                 code = int(codes[hit[0], k])
                 faults.append({"axis": name, "time_s": float(t[hit[0]]), "code": code, "cause": FAULT_CODES.get(code, "unknown")})
+        nb = len(study.buses)
+        xb = np.concatenate([xb0[None], xb_all], axis=0)        # (N+1, nb, nbstate)
+        supply_current = y_all[2 * n:2 * n + nb].T               # (N, nb), at step ends
+        grid_power = y_all[2 * n + nb:2 * n + 2 * nb].T
+        buses = []
+        for b, bus in enumerate(study.buses):
+            buses.append(BusResult.from_states(bus, t, xb[:, b, :], supply_current[:, b], grid_power[:, b], step))
+        axis_bus = {a: bus.name for bus in study.buses for a in bus.axes}
         return cls(study_name=study.name, axis_names=study.axis_names, step_s=step, time_s=t,
                    position=x[:, :, S["q"]], velocity=x[:, :, S["v"]], position_command=command,
                    following_error=following, current_a=x[:, :, S["i"]], torque_nm=tau, voltage_q_v=u_q,
                    power_w=power, energy_j=net, drive_state=state, energies=energies, faults=faults,
                    move_starts_s=ref.move_starts_s, move_ends_s=ref.move_ends_s,
-                   phase_resistance_ohm=params["resistance"])
+                   phase_resistance_ohm=params["resistance"], buses=buses, axis_bus=axis_bus)
 
     # -- totals ------------------------------------------------------------------------------
     @property
@@ -112,6 +121,7 @@ class SimulationResult:
         out["peak_torque_nm"] = float(np.max(np.abs(self.torque_nm[:, k])))
         out["max_following_error"] = float(np.max(np.abs(self.following_error[:, k])))
         out["faults"] = [f for f in self.faults if f["axis"] == self.axis_names[k]]
+        out["bus"] = self.axis_bus.get(self.axis_names[k], "")
         return out
 
     def summary(self) -> dict[str, Any]:
@@ -127,6 +137,15 @@ class SimulationResult:
             "faults": list(self.faults),
             "units": {**AXIS_FIELDS, "duration_s": "s", "step_s": "s", "total_energy_j": "J"},
         }
+        bus_summaries = {bus.name: bus.summary(axes) for bus in self.buses}
+        if len(bus_summaries) == 1:
+            summary["bus"] = next(iter(bus_summaries.values()))
+        else:
+            summary["buses"] = bus_summaries
+        summary["total_grid_energy_j"] = float(sum(b["grid_import_energy_j"] - b["grid_export_energy_j"]
+                                                   for b in bus_summaries.values()))
+        summary["units"].update(BUS_FIELDS)
+        summary["units"]["total_grid_energy_j"] = "J"
         summary.update(self.extra.get("summary", {}))
         return summary
 
@@ -143,6 +162,11 @@ class SimulationResult:
             cols[f"{name}.energy_j"] = self.energy_j[:, k]
             cols[f"{name}.following_error"] = self.following_error[:, k]
             cols[f"{name}.drive_state"] = self.drive_state[:, k]
+        for bus in self.buses:
+            cols[f"{bus.name}.voltage_v"] = bus.voltage_v
+            cols[f"{bus.name}.supply_power_w"] = bus.supply_power_w
+            cols[f"{bus.name}.supply_current_a"] = bus.supply_current_a
+            cols[f"{bus.name}.chopper_power_w"] = bus.chopper_power_w
         cols.update(self.extra.get("timeseries", {}))
         return cols
 
@@ -163,3 +187,89 @@ class SimulationResult:
             from .plots import plot_result
             written.extend(plot_result(self, out_dir))
         return written
+
+
+#: summary fields of one DC link, with their units
+BUS_FIELDS = {
+    "grid_import_energy_j": "J", "grid_export_energy_j": "J", "chopper_energy_j": "J",
+    "capacitor_energy_change_j": "J", "supply_loss_j": "J", "standby_energy_j": "J", "reused_recuperation_j": "J",
+    "peak_supply_current_a": "A", "rms_supply_current_a": "A", "peak_supply_power_w": "W",
+    "peak_chopper_power_w": "W", "min_voltage_v": "V", "max_voltage_v": "V", "books_residual_j": "J",
+}
+
+
+@dataclass
+class BusResult:
+    """Time series of one DC link (rows as in :class:`SimulationResult`).
+
+    ``voltage_v`` [V] and ``supply_current_a`` [A, DC side, > 0 into the link] at the row's instant;
+    ``supply_power_w`` [W, grid side, > 0 drawn from the mains] and ``chopper_power_w`` [W] as means over
+    the step ending at the row; ``energies`` cumulative [J].
+    """
+
+    name: str
+    supply: str
+    axes: tuple[str, ...]
+    capacitance_f: float
+    chopper_on_v: float | None
+    chopper_off_v: float | None
+    voltage_v: np.ndarray
+    supply_current_a: np.ndarray
+    supply_power_w: np.ndarray
+    chopper_power_w: np.ndarray
+    energies: dict[str, np.ndarray]
+    min_voltage_v: float
+    max_voltage_v: float
+    duration_s: float
+
+    @classmethod
+    def from_states(cls, bus, t, xb, supply_current_end, grid_power_end, step) -> "BusResult":
+        energies = {key: xb[:, BS[key]] for key in ("e_import", "e_export", "e_chopper", "e_supply_loss", "e_standby",
+                                                    "e_capacitor", "e_reused", "e_supply_current2")}
+
+        def mean_power(e):
+            p = np.diff(e) / step
+            return np.concatenate([p[:1], p])
+
+        # the step's first sample: the supply current of the steady initial state
+        current = np.concatenate([[supply_current_end[0] if len(supply_current_end) else 0.0], supply_current_end])
+        grid = mean_power(energies["e_import"] - energies["e_export"])
+        chopper = bus.chopper
+        result = cls(name=bus.name, supply=bus.supply.type, axes=bus.axes, capacitance_f=bus.capacitance_f,
+                     chopper_on_v=chopper.on_voltage_v if chopper else None,
+                     chopper_off_v=chopper.off_voltage_v if chopper else None,
+                     voltage_v=xb[:, BS["voltage"]], supply_current_a=current, supply_power_w=grid,
+                     chopper_power_w=mean_power(energies["e_chopper"]), energies=energies,
+                     min_voltage_v=float(xb[-1, BS["min_voltage"]]), max_voltage_v=float(xb[-1, BS["max_voltage"]]),
+                     duration_s=float(t[-1]))
+        result._grid_power_end = grid_power_end
+        return result
+
+    def summary(self, axes_summary: dict[str, dict]) -> dict[str, Any]:
+        e = {k: float(v[-1]) for k, v in self.energies.items()}
+        v0, v1 = float(self.voltage_v[0]), float(self.voltage_v[-1])
+        capacitor = 0.5 * self.capacitance_f * (v1 * v1 - v0 * v0)
+        drives = sum(axes_summary[a]["energy_j"] for a in self.axes)
+        out = {
+            "supply": self.supply,
+            "axes": list(self.axes),
+            "capacitance_f": self.capacitance_f,
+            "grid_import_energy_j": e["e_import"],
+            "grid_export_energy_j": e["e_export"],
+            "chopper_energy_j": e["e_chopper"],
+            "capacitor_energy_change_j": capacitor,
+            "supply_loss_j": e["e_supply_loss"],
+            "standby_energy_j": e["e_standby"],
+            "reused_recuperation_j": e["e_reused"],
+            "peak_supply_current_a": float(np.max(np.abs(self.supply_current_a))),
+            "rms_supply_current_a": float(np.sqrt(max(e["e_supply_current2"], 0.0) / self.duration_s)),
+            "peak_supply_power_w": float(max(np.max(self.supply_power_w), np.max(self._grid_power_end))),
+            "peak_chopper_power_w": float(np.max(self.chopper_power_w)),
+            "min_voltage_v": self.min_voltage_v,
+            "max_voltage_v": self.max_voltage_v,
+        }
+        # grid import - export = drives + chopper + capacitor + supply loss + standby (to the integrator's error)
+        out["books_residual_j"] = (out["grid_import_energy_j"] - out["grid_export_energy_j"]
+                                   - (drives + out["chopper_energy_j"] + capacitor + out["supply_loss_j"]
+                                      + out["standby_energy_j"]))
+        return out

@@ -12,11 +12,13 @@ import math
 
 import numpy as np
 
+from .bus import BS, BUS_STATE, bus_parameter_matrix, steady_voltage
 from .closed_loop import PARAMS, READY, STATE, S, compiled_step, parameter_matrix
 from .errors import InputError
 from .interpolator import Reference, plan
+from .losses import NUMPY, inverter_loss, switching_voltage_factor
 from .result import SimulationResult
-from .study import Study, initial_positions
+from .study import Study, bus_membership, initial_positions
 from .symbolic_dynamics import SymbolicDynamics
 
 _STEP_CACHE: dict[tuple[str, int], object] = {}
@@ -36,9 +38,10 @@ def _model_fingerprint(study: Study) -> str:
 
 def step_function(study: Study):
     """The compiled closed-loop step for this study's mechanics (built once per process)."""
-    key = (_model_fingerprint(study), study.simulation.substeps)
+    key = (_model_fingerprint(study), study.simulation.substeps, len(study.buses))
     if key not in _STEP_CACHE:
-        _STEP_CACHE[key] = compiled_step(SymbolicDynamics(study.mechanics.model), study.simulation.substeps)
+        _STEP_CACHE[key] = compiled_step(SymbolicDynamics(study.mechanics.model), study.simulation.substeps,
+                                         len(study.buses))
     return _STEP_CACHE[key]
 
 
@@ -117,6 +120,26 @@ def initial_state(study: Study, params: dict[str, np.ndarray]) -> np.ndarray:
     return x
 
 
+def initial_bus_state(study: Study, params: dict[str, np.ndarray], x0: np.ndarray) -> np.ndarray:
+    """Each DC link in steady state with the drives' holding power and its standby drawn."""
+    current = x0[:, S["i"]]
+    voltage_q = x0[:, S["cur_integral"]]
+    A = bus_membership(study)
+    xb = np.zeros((len(study.buses), len(BUS_STATE)))
+    for b, bus in enumerate(study.buses):
+        on_bus = A[b] > 0
+        voltage = bus.supply.nominal_voltage_v
+        for _ in range(4):  # fixed point: the inverter loss depends on the DC voltage
+            p_inv = inverter_loss(NUMPY, current, voltage_q, 0.0, voltage, switching_voltage_factor(NUMPY, voltage, params),
+                                  params)
+            load = float(np.sum((3.0 * voltage_q * current + p_inv)[on_bus])) + bus.supply.standby_power_w
+            voltage = steady_voltage(bus, load)
+        xb[b, BS["voltage"]] = voltage
+        xb[b, BS["min_voltage"]] = voltage
+        xb[b, BS["max_voltage"]] = voltage
+    return xb
+
+
 def reference_for(study: Study) -> Reference:
     """The drives' interpolator output for the study's move sequence, at the controller cycle."""
     sim = study.simulation
@@ -131,25 +154,28 @@ _CHUNKS = (512, 64, 8, 1)
 _RUNNERS: dict[tuple[int, int], object] = {}
 
 
-def run_steps(step, x0: np.ndarray, ref_matrix: np.ndarray, pm: np.ndarray, glob: np.ndarray, n_steps: int):
-    """Advance the compiled step ``n_steps`` times; returns all states and outputs, horizontally stacked."""
+def run_steps(step, x0: np.ndarray, xb0: np.ndarray, ref_matrix: np.ndarray, pm: np.ndarray, pbm: np.ndarray,
+              membership: np.ndarray, h: float, n_steps: int):
+    """Advance the compiled step ``n_steps`` times; returns axis states, bus states and outputs,
+    each horizontally stacked over the steps."""
     cols = ref_matrix.shape[1] // n_steps
-    xs, ys = [], []
-    x = x0
+    xs, xbs, ys = [], [], []
+    x, xb = x0, xb0
     done = 0
     for size in _CHUNKS:
         key = (id(step), size)
         while n_steps - done >= size:
             if key not in _RUNNERS:
-                _RUNNERS[key] = (step, step.mapaccum(f"energyopt_run{size}", size))
+                _RUNNERS[key] = (step, step.mapaccum(f"energyopt_run{size}", size, [0, 1], [0, 1]))
             runner = _RUNNERS[key][1]
-            x_chunk, y_chunk = runner(x, ref_matrix[:, done * cols:(done + size) * cols], pm, glob)
-            x_chunk, y_chunk = x_chunk.full(), y_chunk.full()
+            out = runner(x, xb, ref_matrix[:, done * cols:(done + size) * cols], pm, pbm, membership, h)
+            x_chunk, xb_chunk, y_chunk = (o.full() for o in out)
             xs.append(x_chunk)
+            xbs.append(xb_chunk)
             ys.append(y_chunk)
-            x = x_chunk[:, -x0.shape[1]:]
+            x, xb = x_chunk[:, -x0.shape[1]:], xb_chunk[:, -xb0.shape[1]:]
             done += size
-    return np.concatenate(xs, axis=1), np.concatenate(ys, axis=1)
+    return np.concatenate(xs, axis=1), np.concatenate(xbs, axis=1), np.concatenate(ys, axis=1)
 
 
 def simulate(study: Study, reference: Reference | None = None) -> SimulationResult:
@@ -186,10 +212,14 @@ def simulate(study: Study, reference: Reference | None = None) -> SimulationResu
     params = axis_parameters(study)
     pm = parameter_matrix(params)
     x0 = initial_state(study, params)
+    xb0 = initial_bus_state(study, params, x0)
     step = step_function(study)
-    x_all, y_all = run_steps(step, x0, ref_matrix, pm, np.array([sim.substep_s, study.bus.dc_voltage_v]), n_steps)
-    x_all = x_all.reshape(n, n_steps, len(STATE)).transpose(1, 0, 2)  # (steps, n, nstate)
-    if not np.all(np.isfinite(x_all)):
+    x_all, xb_all, y_all = run_steps(step, x0, xb0, ref_matrix, pm, bus_parameter_matrix(study.buses),
+                                     bus_membership(study), sim.substep_s, n_steps)
+    x_all = x_all.reshape(n, n_steps, len(STATE)).transpose(1, 0, 2)          # (steps, n, nstate)
+    nb = len(study.buses)
+    xb_all = xb_all.reshape(nb, n_steps, len(BUS_STATE)).transpose(1, 0, 2)  # (steps, nb, nbstate)
+    if not (np.all(np.isfinite(x_all)) and np.all(np.isfinite(xb_all))):
         from .errors import SimulationError
         raise SimulationError("the simulation diverged (non-finite state); reduce simulation.step_s or check gains")
-    return SimulationResult.from_run(study, ref, x0, x_all, y_all, params)
+    return SimulationResult.from_run(study, ref, x0, x_all, y_all, params, xb0, xb_all)

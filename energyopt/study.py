@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
+from .bus import Bus, read_buses
 from .interpolator import Move
 from .mechanics import Mechanics, Payload, load_urdf
 from .parameters import DriveTrain, load_drive, load_gearbox, load_motor
@@ -53,13 +54,6 @@ class SimulationSettings:
         return self.step_s / self.substeps
 
 
-@dataclass(frozen=True)
-class BusSettings:
-    """DC link seen by the drives. ``ideal``: a stiff supply at ``dc_voltage_v``."""
-
-    dc_voltage_v: float = 540.0
-
-
 @dataclass(frozen=True, eq=False)
 class Study:
     """A validated study, ready to simulate."""
@@ -71,7 +65,7 @@ class Study:
     axes: tuple[Axis, ...]
     moves: tuple[Move, ...]
     simulation: SimulationSettings
-    bus: BusSettings
+    buses: tuple[Bus, ...]
     document: dict[str, Any]
 
     @property
@@ -144,10 +138,6 @@ def study_from_document(document: dict[str, Any], path: Path) -> Study:
         min_duration_s=sim_t.number("min_duration_s", 0.0, ge=0.0, le=3600.0))
     sim_t.finish()
 
-    bus_t = top.table("bus", {})
-    bus = BusSettings(dc_voltage_v=bus_t.number("dc_voltage_v", 540.0, gt=24.0, le=1200.0))
-    bus_t.finish()
-
     robot_t = top.table("robot")
     robot_ref = robot_t.string("model")
     urdf = resolve(robot_ref, "robot", base)
@@ -213,9 +203,11 @@ def study_from_document(document: dict[str, Any], path: Path) -> Study:
     axes.sort(key=lambda a: order[a.joint])
 
     moves = tuple(_read_moves(top, axes, mechanics))
+    buses = read_buses(top, [a.name for a in axes], {a.name: a.drivetrain.inverter.dc_link_capacitance_f for a in axes},
+                       base, simulation.substep_s, resolve)
     top.finish()
     return Study(path=path, name=name, description=description, mechanics=mechanics, axes=tuple(axes), moves=moves,
-                 simulation=simulation, bus=bus, document=document)
+                 simulation=simulation, buses=buses, document=document)
 
 
 def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics) -> list[Move]:
@@ -257,6 +249,16 @@ def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics) -> list[Move
                           synchronized=mt.boolean("synchronized", True), **limits))
         mt.finish()
     return moves
+
+
+def bus_membership(study: Study) -> np.ndarray:
+    """A[b, k] = 1 when axis k is on bus b."""
+    names = study.axis_names
+    A = np.zeros((len(study.buses), len(names)))
+    for b, bus in enumerate(study.buses):
+        for a in bus.axes:
+            A[b, names.index(a)] = 1.0
+    return A
 
 
 def initial_positions(study: Study) -> np.ndarray:

@@ -144,7 +144,7 @@ def test_low_bus_voltage_limits_speed(tmp_path):
                                    max_velocity_rad_s=18.0, max_acceleration_rad_s2=100.0, max_jerk_rad_s3=2000.0,
                                    gearbox_overrides={"gear_ratio": 30.0},
                                    controller_overrides={"following_error_limit_rad": 100.0})
-        doc["bus"] = {"dc_voltage_v": voltage}
+        doc["bus"] = {"supply": "ideal_540v", "supply_overrides": {"voltage_v": voltage}}
         return energyopt.simulate(energyopt.load_study(write_study(tmp_path, doc, f"s{voltage}.toml")))
     fast, slow = run(540.0), run(150.0)
     # 18 rad/s * 30 = 540 rad/s at the motor: back-EMF K_T/3 * 540 = 143 V rms phase; a 150 V bus

@@ -1,0 +1,238 @@
+"""Shared DC links: capacitor, supply unit (ideal, diode rectifier, regenerative), brake chopper.
+
+A study has one or more buses; each names the axes (drives) on it. What one drive brakes, the
+others on the same bus can use; the supply sees only the rest. The bus model itself runs inside
+the compiled closed-loop step (closed_loop.py); this module holds the validated parameters,
+the per-bus parameter matrix and the steady initial voltage.
+
+Supply models (DC side, i_s > 0 charges the link):
+
+- ``ideal``: holds ``voltage_v`` exactly, both directions, lossless.
+- ``diode``: i_s = max(0, (1.35 U_LL - U_F - U_dc) / R_s); grid power 1.35 U_LL i_s; it can only draw.
+- ``regenerative``: regulates ``voltage_v`` with a proportional voltage loop
+  (i_s = C 2 pi f_bw (U_ref - U_dc)), limited to min(I_max, P_max / U_dc) both ways; grid power
+  U_dc i_s / eta when drawing, U_dc i_s eta when feeding back.
+
+Chopper: on above ``on_voltage_v``, off below ``off_voltage_v`` (hysteresis, sampled every
+current-controller cycle); it burns U_dc^2 / R while on.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .schema import SourcedTable, Table, read_toml
+
+SUPPLY_TYPES = {"ideal": 0.0, "diode": 1.0, "regenerative": 2.0}
+RECTIFIER_FACTOR = 3.0 * math.sqrt(2.0) / math.pi   # 1.35: mean of the 6-pulse rectified line voltage
+
+BUS_PARAMS = ("supply_type", "nominal_voltage", "rectifier_emf", "source_resistance", "diode_drop",
+              "efficiency", "current_limit", "power_limit", "voltage_gain", "capacitance", "standby_power",
+              "chopper_on", "chopper_off", "chopper_resistance", "undervoltage", "overvoltage")
+BUS_STATE = ("voltage", "chopper_state", "min_voltage", "max_voltage",
+             "e_import", "e_export", "e_chopper", "e_supply_loss", "e_standby", "e_capacitor", "e_reused",
+             "e_supply_current2")
+BS = {name: k for k, name in enumerate(BUS_STATE)}
+BP = {name: k for k, name in enumerate(BUS_PARAMS)}
+
+_SUPPLY_FIELDS = {
+    "ideal": ("voltage_v",),
+    "diode": ("mains_voltage_v", "source_resistance_ohm", "diode_forward_voltage_v", "max_current_a"),
+    "regenerative": ("voltage_v", "efficiency", "max_power_w", "max_current_a", "voltage_loop_bandwidth_hz"),
+}
+_COMMON_FIELDS = ("dc_link_capacitance_f", "standby_power_w", "undervoltage_v", "overvoltage_v")
+
+
+@dataclass(frozen=True)
+class Supply:
+    """Supply unit of a DC link; fields not used by its ``type`` are 0."""
+
+    type: str
+    nominal_voltage_v: float
+    dc_link_capacitance_f: float
+    standby_power_w: float
+    undervoltage_v: float
+    overvoltage_v: float
+    mains_voltage_v: float = 0.0
+    source_resistance_ohm: float = 0.0
+    diode_forward_voltage_v: float = 0.0
+    max_current_a: float = math.inf
+    efficiency: float = 1.0
+    max_power_w: float = math.inf
+    voltage_loop_bandwidth_hz: float = 0.0
+
+
+@dataclass(frozen=True)
+class Chopper:
+    """Brake chopper with hysteresis and its braking resistor."""
+
+    on_voltage_v: float
+    off_voltage_v: float
+    resistance_ohm: float
+    continuous_power_w: float
+    peak_power_w: float
+
+
+@dataclass(frozen=True)
+class Bus:
+    """One DC link: its axes, supply, optional chopper and total capacitance [F]."""
+
+    name: str
+    axes: tuple[str, ...]
+    supply: Supply
+    chopper: Chopper | None
+    capacitance_f: float
+    sources: dict[str, str]
+
+
+def load_supply(path: Path, overrides: Table | None) -> tuple[Supply, dict]:
+    doc = read_toml(path)
+    top = Table(doc, path)
+    table = SourcedTable(top.raw("supply"), path, "supply")
+    top.finish()
+    kind = table.string("type", choices=tuple(SUPPLY_TYPES))
+    names = _SUPPLY_FIELDS[kind] + _COMMON_FIELDS
+    ranges = {"voltage_v": {"gt": 24.0, "le": 1200.0}, "mains_voltage_v": {"gt": 24.0, "le": 900.0},
+              "source_resistance_ohm": {"gt": 0.0, "le": 100.0}, "diode_forward_voltage_v": {"ge": 0.0, "le": 10.0},
+              "max_current_a": {"gt": 0.0}, "efficiency": {"gt": 0.5, "le": 1.0}, "max_power_w": {"gt": 0.0},
+              "voltage_loop_bandwidth_hz": {"gt": 0.0, "le": 2000.0}, "dc_link_capacitance_f": {"gt": 0.0, "le": 10.0},
+              "standby_power_w": {"ge": 0.0}, "undervoltage_v": {"ge": 0.0}, "overvoltage_v": {"gt": 0.0}}
+    values = {name: table.number(name, **ranges[name]) for name in names}
+    table.finish()
+    sources = {f"supply.{k}": v for k, v in table.sources.items()}
+    if overrides is not None:
+        for name in overrides.keys():
+            if name not in names:
+                raise overrides.error(name, f"not a parameter of a {kind} supply; allowed: {', '.join(names)}")
+            values[name] = overrides.number(name, **ranges[name])
+            sources[f"supply.{name}"] = f"override in {overrides.file}"
+        overrides.finish()
+    nominal = values.pop("voltage_v", RECTIFIER_FACTOR * values.get("mains_voltage_v", 0.0))
+    supply = Supply(type=kind, nominal_voltage_v=nominal, **values)
+    if not supply.undervoltage_v < nominal < supply.overvoltage_v:
+        origin = overrides.file if overrides is not None else str(path)
+        raise InputError(origin, "supply.undervoltage_v / supply.overvoltage_v",
+                         f"the nominal DC voltage {nominal:.1f} V must lie between undervoltage "
+                         f"({supply.undervoltage_v:g} V) and overvoltage ({supply.overvoltage_v:g} V)")
+    return supply, sources
+
+
+def load_chopper(path: Path, overrides: Table | None) -> tuple[Chopper, dict]:
+    doc = read_toml(path)
+    top = Table(doc, path)
+    table = SourcedTable(top.raw("chopper"), path, "chopper")
+    top.finish()
+    ranges = {"on_voltage_v": {"gt": 0.0, "le": 1200.0}, "off_voltage_v": {"gt": 0.0, "le": 1200.0},
+              "resistance_ohm": {"gt": 0.0}, "continuous_power_w": {"gt": 0.0}, "peak_power_w": {"gt": 0.0}}
+    values = {name: table.number(name, **r) for name, r in ranges.items()}
+    table.finish()
+    sources = {f"chopper.{k}": v for k, v in table.sources.items()}
+    if overrides is not None:
+        for name in overrides.keys():
+            if name not in ranges:
+                raise overrides.error(name, f"not a chopper parameter; allowed: {', '.join(ranges)}")
+            values[name] = overrides.number(name, **ranges[name])
+            sources[f"chopper.{name}"] = f"override in {overrides.file}"
+        overrides.finish()
+    return Chopper(**values), sources
+
+
+def read_buses(top: Table, axis_names: list[str], axis_capacitance: dict[str, float], base: Path,
+               substep_s: float, resolve) -> tuple[Bus, ...]:
+    """Parse ``[bus]`` (one bus, default all axes) or ``[buses.<name>]``; none: one ideal 540 V bus."""
+    if top.has("bus") and top.has("buses"):
+        raise top.error("buses", "use either [bus] (one DC link) or [buses.<name>] (several), not both")
+    if top.has("buses"):
+        buses_t = top.table("buses")
+        tables = [(name, buses_t.table(name)) for name in buses_t.keys()]
+        if not tables:
+            raise buses_t.error("", "at least one bus is required")
+        buses_t.finish()
+        single = False
+    else:
+        tables = [("bus", top.table("bus", {"supply": "ideal_540v"}))]
+        single = True
+    buses = []
+    owner: dict[str, str] = {}
+    for name, bt in tables:
+        if single and not bt.has("axes"):
+            axes = list(axis_names)
+        else:
+            axes = bt.raw("axes")
+            if not isinstance(axes, list) or not axes or not all(isinstance(a, str) for a in axes):
+                raise bt.error("axes", "must be a non-empty list of axis names")
+        for a in axes:
+            if a not in axis_names:
+                raise bt.error("axes", f"unknown axis {a!r}; axes are: {', '.join(axis_names)}")
+            if a in owner:
+                raise bt.error("axes", f"axis {a!r} is already on bus {owner[a]!r}; a drive is on exactly one bus")
+            owner[a] = name
+        supply, s1 = load_supply(resolve(bt.string("supply"), "supply", base),
+                                 bt.table("supply_overrides") if bt.has("supply_overrides") else None)
+        chopper, s2 = None, {}
+        if bt.has("chopper"):
+            chopper, s2 = load_chopper(resolve(bt.string("chopper"), "chopper", base),
+                                       bt.table("chopper_overrides") if bt.has("chopper_overrides") else None)
+        extra = bt.number("extra_capacitance_f", 0.0, ge=0.0, le=10.0)
+        bt.finish()
+        capacitance = supply.dc_link_capacitance_f + extra + sum(axis_capacitance[a] for a in axes)
+        field = bt.field("chopper")
+        if chopper is not None:
+            if not chopper.off_voltage_v < chopper.on_voltage_v:
+                raise InputError(bt.file, field, f"off_voltage_v ({chopper.off_voltage_v:g} V) must be below "
+                                 f"on_voltage_v ({chopper.on_voltage_v:g} V)")
+            if not chopper.off_voltage_v > supply.nominal_voltage_v:
+                raise InputError(bt.file, field, f"off_voltage_v ({chopper.off_voltage_v:g} V) must be above the "
+                                 f"nominal DC voltage {supply.nominal_voltage_v:.1f} V, else it burns supply energy")
+            if not chopper.on_voltage_v < supply.overvoltage_v:
+                raise InputError(bt.file, field, f"on_voltage_v ({chopper.on_voltage_v:g} V) must be below the "
+                                 f"overvoltage trip ({supply.overvoltage_v:g} V)")
+        if supply.type == "diode" and supply.source_resistance_ohm * capacitance < substep_s:
+            raise InputError(bt.file, bt.field("supply_overrides.source_resistance_ohm"),
+                             f"R_s * C = {supply.source_resistance_ohm * capacitance * 1e6:.1f} us is shorter than the "
+                             f"controller cycle ({substep_s * 1e6:.1f} us); allowed: source_resistance_ohm >= "
+                             f"{substep_s / capacitance:.3g} ohm, or more substeps")
+        buses.append(Bus(name, tuple(axes), supply, chopper, capacitance, {**s1, **s2}))
+    missing = [a for a in axis_names if a not in owner]
+    if missing:
+        raise top.error("buses", f"axis {missing[0]!r} is on no bus; every drive must be on exactly one bus")
+    return tuple(buses)
+
+
+def bus_parameter_matrix(buses) -> np.ndarray:
+    """BUS_PARAMS-by-B matrix for the compiled step."""
+    cols = []
+    for bus in buses:
+        s, c = bus.supply, bus.chopper
+        row = {
+            "supply_type": SUPPLY_TYPES[s.type], "nominal_voltage": s.nominal_voltage_v,
+            "rectifier_emf": RECTIFIER_FACTOR * s.mains_voltage_v, "source_resistance": s.source_resistance_ohm or 1.0,
+            "diode_drop": s.diode_forward_voltage_v, "efficiency": s.efficiency,
+            "current_limit": min(s.max_current_a, 1e9), "power_limit": min(s.max_power_w, 1e12),
+            "voltage_gain": bus.capacitance_f * 2.0 * math.pi * s.voltage_loop_bandwidth_hz,
+            "capacitance": bus.capacitance_f, "standby_power": s.standby_power_w,
+            "chopper_on": c.on_voltage_v if c else 1e9, "chopper_off": c.off_voltage_v if c else 1e9,
+            "chopper_resistance": c.resistance_ohm if c else 1.0,
+            "undervoltage": s.undervoltage_v, "overvoltage": s.overvoltage_v,
+        }
+        cols.append([float(row[name]) for name in BUS_PARAMS])
+    return np.array(cols, dtype=float).T
+
+
+def steady_voltage(bus: Bus, load_power_w: float) -> float:
+    """DC-link voltage in steady state with ``load_power_w`` drawn (drives + standby)."""
+    s = bus.supply
+    if s.type == "ideal":
+        return s.nominal_voltage_v
+    if s.type == "diode":
+        emf = RECTIFIER_FACTOR * s.mains_voltage_v - s.diode_forward_voltage_v
+        disc = emf * emf - 4.0 * s.source_resistance_ohm * max(load_power_w, 0.0)
+        return 0.5 * (emf + math.sqrt(max(disc, 0.0)))
+    gain = bus.capacitance_f * 2.0 * math.pi * s.voltage_loop_bandwidth_hz
+    disc = s.nominal_voltage_v ** 2 - 4.0 * load_power_w / gain
+    return 0.5 * (s.nominal_voltage_v + math.sqrt(max(disc, 0.0)))
