@@ -78,5 +78,41 @@ def plot_result(result, out_dir: Path) -> list[Path]:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     written.append(path)
-    written.extend(result.extra.get("plot_hook", lambda r, d: [])(result, out_dir))
+    for bus in result.buses:
+        written.append(plot_bus(result, bus, out_dir))
     return written
+
+
+def plot_bus(result, bus, out_dir: Path) -> Path:
+    """DC link: voltage with chopper thresholds, supply and chopper power, stacked per-axis power."""
+    plt = _pyplot()
+    t = result.time_s
+    fig, axes = plt.subplots(4, 1, figsize=(9, 9.5), sharex=True)
+    axes[0].plot(t, bus.voltage_v, color="C0", label="DC-link voltage")
+    if bus.chopper_on_v is not None:
+        axes[0].axhline(bus.chopper_on_v, color="C3", ls="--", lw=1, label="chopper on")
+        axes[0].axhline(bus.chopper_off_v, color="C3", ls=":", lw=1, label="chopper off")
+    axes[0].set_ylabel("voltage [V]")
+    axes[1].plot(t, bus.supply_power_w, color="C2")
+    axes[1].set_ylabel(f"supply power [W]\n({bus.supply}; > 0 from grid)")
+    axes[2].plot(t, bus.chopper_power_w, color="C3")
+    axes[2].set_ylabel("chopper power [W]")
+    names = [a for a in result.axis_names if a in bus.axes]
+    idx = [result.axis_names.index(a) for a in names]
+    power = result.power_w[:, idx]
+    axes[3].stackplot(t, *np.clip(power, 0, None).T, labels=[f"{a} drawn" for a in names], alpha=0.8)
+    axes[3].stackplot(t, *np.clip(power, None, 0).T, labels=[f"{a} braking" for a in names], alpha=0.5)
+    axes[3].plot(t, power.sum(axis=1), color="k", lw=1, label="net")
+    axes[3].set_ylabel("drive DC power [W]")
+    axes[3].set_xlabel("time [s]")
+    for ax in axes:
+        _mark_moves(ax, result)
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="best", fontsize=7)
+    fig.suptitle(f"{result.study_name}: DC link '{bus.name}' ({', '.join(names)})")
+    fig.tight_layout()
+    path = Path(out_dir) / f"bus_{bus.name}.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

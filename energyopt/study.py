@@ -84,10 +84,32 @@ def load_study(path: str | Path, overrides: list[str] | dict[str, Any] | None = 
         ``["simulation.step_s=0.0005", ...]`` or ``{"simulation.step_s": 0.0005}``.
     """
     path = Path(path)
-    document = read_toml(path)
+    document = _read_with_base(path, ())
     for key, text in _override_items(overrides):
         apply_override(document, key, text)
     return study_from_document(document, path)
+
+
+def _read_with_base(path: Path, chain: tuple[Path, ...]) -> dict[str, Any]:
+    """Read a study; ``extends = "base.toml"`` starts from the base study, and every top-level
+    table (or value) the variant defines replaces the base's one whole."""
+    document = read_toml(path)
+    if "extends" not in document:
+        return document
+    reference = document.pop("extends")
+    if not isinstance(reference, str):
+        raise InputError(str(path), "extends", "must be the path of a base study file (relative to this file)")
+    base_path = (path.parent / reference).resolve()
+    if base_path in chain or base_path == path.resolve():
+        raise InputError(str(path), "extends", f"{reference!r} leads back to this file (circular extends)")
+    if not base_path.is_file():
+        raise InputError(str(path), "extends", f"base study {reference!r} ({base_path}) does not exist")
+    merged = _read_with_base(base_path, chain + (path.resolve(),))
+    if "bus" in document or "buses" in document:  # a variant's DC links replace the base's in either form
+        merged.pop("bus", None)
+        merged.pop("buses", None)
+    merged.update(document)
+    return merged
 
 
 def _override_items(overrides) -> list[tuple[str, str]]:
