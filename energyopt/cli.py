@@ -24,6 +24,21 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a study field by its dotted path, e.g. --set simulation.step_s=0.0005 (repeatable)")
     sim.add_argument("--no-plots", action="store_true", help="write summary.json and timeseries.csv only")
+
+    opt = sub.add_parser("optimise", help="choose per-move v/a/j limits that minimise energy / peak supply current")
+    opt.add_argument("study", help="study TOML file")
+    opt.add_argument("--objective", choices=("energy", "peak-current", "weighted"), default="energy",
+                     help="cycle grid energy, peak supply current, or energy/E0 + W * current/I0 (default: energy)")
+    opt.add_argument("--max-cycle-time", type=float, default=None, metavar="S",
+                     help="cycle time to meet [s] (default: the study's own)")
+    opt.add_argument("--weight", type=float, default=1.0, metavar="W", help="weight W of the weighted objective")
+    opt.add_argument("--pareto", action="store_true", help="also compute the energy / peak current / cycle time front")
+    opt.add_argument("--out", default=None, help="output folder (default: out/<study name>_optimised)")
+    opt.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a study field by its dotted path (repeatable)")
+    opt.add_argument("--seed", type=int, default=0, help="seed of the search (default 0)")
+    opt.add_argument("--generations", type=int, default=40, help="differential evolution generations (default 40)")
+    opt.add_argument("--population", type=int, default=8, help="population per decision variable (default 8)")
     return parser
 
 
@@ -68,6 +83,30 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_optimise(args) -> int:
+    from .optimise import optimise, print_progress
+    from .study import load_study
+
+    if args.generations < 1 or args.population < 1:
+        raise InputError("--generations/--population", "", "must be >= 1")
+    study = load_study(args.study, args.overrides)
+    out = Path(args.out) if args.out else Path("out") / f"{study.name}_optimised"
+    print(f"optimising {study.name} for {args.objective} ...", file=sys.stderr)
+    result = optimise(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time, weight=args.weight,
+                      pareto=args.pareto, seed=args.seed, generations=args.generations, population=args.population,
+                      progress=print_progress())
+    files = _write_atomically(out, result.write)
+    d = result.to_dict()
+    s = d["savings"]
+    print(f"cycle time {d['cycle_time_s']:.3f} s (closed loop)")
+    print(f"cycle grid energy     {d['baseline']['cycle_energy_j']:10.2f} J -> {d['optimised']['cycle_energy_j']:10.2f} J "
+          f"({s['energy_percent']:+.1f} % saved)")
+    print(f"peak supply current   {d['baseline']['peak_supply_current_a']:10.3f} A -> "
+          f"{d['optimised']['peak_supply_current_a']:10.3f} A ({s['peak_supply_current_percent']:+.1f} % lower)")
+    print(f"wrote {', '.join(str(f) for f in files)}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     try:
@@ -77,6 +116,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "simulate":
             return cmd_simulate(args)
+        if args.command == "optimise":
+            return cmd_optimise(args)
     except InputError as exc:
         print(f"energyopt: error: {exc}", file=sys.stderr)
         return 2

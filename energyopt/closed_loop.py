@@ -243,42 +243,47 @@ def cache_dir() -> Path:
 _LOADED: dict[str, ca.Function] = {}
 
 
-def compiled_step(dynamics: SymbolicDynamics, substeps: int, n_buses: int = 1) -> ca.Function:
-    """The step function as compiled C (cached on disk by a hash of its source).
+def compiled(fn: ca.Function) -> ca.Function:
+    """``fn`` as compiled C, cached on disk by a hash of its generated source.
 
     Falls back to casadi's virtual machine (same numbers, several times slower) when no C
     compiler is available or ENERGYOPT_NO_COMPILE is set.
     """
-    fn = StepBuilder(dynamics, substeps, n_buses).build()
     if os.environ.get("ENERGYOPT_NO_COMPILE"):
         return fn
+    name = fn.name()
     with tempfile.TemporaryDirectory() as tmp:
-        gen = ca.CodeGenerator("energyopt_step.c", {"with_header": False})
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
         gen.add(fn)
         gen.generate(tmp + os.sep)
-        source = Path(tmp, "energyopt_step.c").read_text()
+        source = Path(tmp, f"{name}.c").read_text()
     digest = hashlib.sha256((source + __version__).encode()).hexdigest()[:20]
     if digest in _LOADED:
         return _LOADED[digest]
-    target = cache_dir() / f"step_{digest}.so"
+    target = cache_dir() / f"{name}_{digest}.so"
     if not target.exists():
         try:
             target.parent.mkdir(parents=True, exist_ok=True)
             with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
-                c_file = Path(tmp, "step.c")
+                c_file = Path(tmp, "fn.c")
                 c_file.write_text(source)
-                so_tmp = Path(tmp, "step.so")
+                so_tmp = Path(tmp, "fn.so")
                 compiler = os.environ.get("CC", "cc")
                 subprocess.run([compiler, "-O2", "-shared", "-fPIC", "-o", str(so_tmp), str(c_file), "-lm"],
                                check=True, capture_output=True, timeout=600)
                 os.replace(so_tmp, target)   # atomic: parallel runs never load a half-written file
         except (OSError, subprocess.SubprocessError) as exc:
-            warnings.warn(f"energyopt: cannot compile the simulation step ({exc}); using casadi's "
-                          "interpreter, which gives the same numbers more slowly", RuntimeWarning, stacklevel=2)
+            warnings.warn(f"energyopt: cannot compile {name} ({exc}); using casadi's interpreter, which gives "
+                          "the same numbers more slowly", RuntimeWarning, stacklevel=2)
             return fn
-    loaded = ca.external("energyopt_step", str(target))
+    loaded = ca.external(name, str(target))
     _LOADED[digest] = loaded
     return loaded
+
+
+def compiled_step(dynamics: SymbolicDynamics, substeps: int, n_buses: int = 1) -> ca.Function:
+    """The closed-loop step as compiled C (see :func:`compiled`)."""
+    return compiled(StepBuilder(dynamics, substeps, n_buses).build())
 
 
 def parameter_matrix(values: dict[str, np.ndarray]) -> np.ndarray:

@@ -26,7 +26,8 @@ from .errors import InputError
 class Move:
     """One positioning command: targets and joint-side limits per axis name, SI units.
 
-    ``dwell_s`` is the wait after the move's target is reached before the next command.
+    ``dwell_s`` is the wait after the move's target is reached before the next command;
+    ``min_dwell_s`` the least the process allows (an optimiser may shorten the dwell to it).
     ``synchronized``: the axes finish together (time synchronisation).
     """
 
@@ -36,6 +37,7 @@ class Move:
     max_jerk: dict[str, float]
     dwell_s: float = 0.0
     synchronized: bool = True
+    min_dwell_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -82,19 +84,15 @@ def _sample_profile(profile, t_rel: np.ndarray):
     return pos, vel, acc
 
 
-def plan(axes: list[str], initial: np.ndarray, moves: list[Move], *, start_delay_s: float,
-         bus_cycle_s: float, sample_s: float, min_duration_s: float = 0.0, origin: str = "study") -> Reference:
-    """Run the command sequence and the drives' interpolators; sample at ``sample_s``.
+def interpolate(axes: list[str], initial: np.ndarray, moves: list[Move], origin: str = "study"):
+    """Each move's ruckig trajectory (the moving axes' indices and the trajectory).
 
-    Returns the reference for the whole run, from t = 0 to the last move's end plus its dwell,
-    at least ``min_duration_s`` (rounded up to whole samples).
+    A move starts at rest from the previous targets, so its trajectory does not depend on when
+    it starts: timing (bus cycles, dwells) is applied afterwards by :func:`schedule`.
     """
-    n = len(axes)
     index = {name: k for k, name in enumerate(axes)}
     state = np.array(initial, dtype=float)
-    segments = []  # (start_time, dofs, trajectory)
-    t_cmd = _ceil_to(start_delay_s, bus_cycle_s)
-    starts, ends = [], []
+    out = []
     for m_idx, move in enumerate(moves):
         dofs = [index[a] for a in move.targets]
         inp = InputParameter(len(dofs))
@@ -114,16 +112,40 @@ def plan(axes: list[str], initial: np.ndarray, moves: list[Move], *, start_delay
         for profile in traj.profiles[0]:
             if profile.brake.duration > 0.0:  # only happens for a start outside the limits
                 raise InputError(origin, f"moves[{m_idx}]", "start state violates the limits")
-        segments.append((t_cmd, dofs, traj))
-        starts.append(t_cmd)
-        end = t_cmd + traj.duration
-        ends.append(end)
+        out.append((dofs, traj))
         for k, a in zip(dofs, move.targets):
             state[k] = move.targets[a]
-        # target reached is read at the next bus cycle, then the dwell runs
-        t_cmd = _ceil_to(_ceil_to(end, bus_cycle_s) + move.dwell_s, bus_cycle_s)
-    last_dwell = moves[-1].dwell_s if moves else 0.0
-    total = max((ends[-1] + last_dwell) if moves else start_delay_s, min_duration_s, sample_s)
+    return out
+
+
+def schedule(durations: list[float], dwells: list[float], start_delay_s: float, bus_cycle_s: float):
+    """Command times: each move starts on a bus cycle, after the previous move's target reached
+    (read at the next bus cycle) and its dwell. Returns (starts, ends, end of the last dwell)."""
+    t_cmd = _ceil_to(start_delay_s, bus_cycle_s)
+    starts, ends = [], []
+    for duration, dwell in zip(durations, dwells):
+        starts.append(t_cmd)
+        ends.append(t_cmd + duration)
+        t_cmd = _ceil_to(_ceil_to(t_cmd + duration, bus_cycle_s) + dwell, bus_cycle_s)
+    finish = (ends[-1] + dwells[-1]) if durations else start_delay_s
+    return starts, ends, finish
+
+
+def plan(axes: list[str], initial: np.ndarray, moves: list[Move], *, start_delay_s: float,
+         bus_cycle_s: float, sample_s: float, min_duration_s: float = 0.0, origin: str = "study",
+         trajectories=None) -> Reference:
+    """Run the command sequence and the drives' interpolators; sample at ``sample_s``.
+
+    Returns the reference for the whole run, from t = 0 to the last move's end plus its dwell,
+    at least ``min_duration_s`` (rounded up to whole samples). ``trajectories`` (from
+    :func:`interpolate` for the same moves) skips the ruckig calls.
+    """
+    n = len(axes)
+    if trajectories is None:
+        trajectories = interpolate(axes, initial, moves, origin)
+    starts, ends, finish = schedule([t.duration for _, t in trajectories], [m.dwell_s for m in moves],
+                                    start_delay_s, bus_cycle_s)
+    total = max(finish, min_duration_s, sample_s)
     n_samples = int(math.ceil(total / sample_s - 1e-9))
     t = np.arange(n_samples) * sample_s
     pos = np.tile(np.asarray(initial, dtype=float), (n_samples, 1))
@@ -131,7 +153,7 @@ def plan(axes: list[str], initial: np.ndarray, moves: list[Move], *, start_delay
     acc = np.zeros((n_samples, n))
     target = pos.copy()
     move_index = np.full(n_samples, -1, dtype=int)
-    for m_idx, (t0, dofs, traj) in enumerate(segments):
+    for m_idx, (t0, (dofs, traj)) in enumerate(zip(starts, trajectories)):
         active = t >= t0
         move_index[active] = m_idx
         for d, k in enumerate(dofs):

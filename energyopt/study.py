@@ -35,6 +35,7 @@ class Axis:
     max_velocity: float
     max_acceleration: float
     max_jerk: float
+    velocity_limit: float = math.inf     # hard limit: min(URDF, motor max speed / N) [rad/s]
     sources: dict[str, str] = field(default_factory=dict, compare=False)
 
 
@@ -215,7 +216,7 @@ def study_from_document(document: dict[str, Any], path: Path) -> Study:
         amax = at.number("max_acceleration_rad_s2", 10.0, gt=0.0, le=1e4)
         jmax = at.number("max_jerk_rad_s3", 100.0, gt=0.0, le=1e6)
         at.finish()
-        axes.append(Axis(axis_name, joint, drivetrain, q0, vmax, amax, jmax, drivetrain.sources))
+        axes.append(Axis(axis_name, joint, drivetrain, q0, vmax, amax, jmax, v_joint_max, drivetrain.sources))
     axes_t.finish()
 
     armature = {a.joint: a.drivetrain.motor.rotor_inertia_kg_m2 * a.drivetrain.gearbox.gear_ratio ** 2 for a in axes}
@@ -257,7 +258,7 @@ def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics) -> list[Move
             values = {}
             for axis_name in targets:
                 default = getattr(by_name[axis_name], attr)
-                upper = by_name[axis_name].max_velocity if attr == "max_velocity" else None
+                upper = by_name[axis_name].velocity_limit if attr == "max_velocity" else None
                 if upper is not None:
                     values[axis_name] = lt.number(axis_name, default, gt=0.0, le=upper * (1 + 1e-12))
                 else:
@@ -267,8 +268,9 @@ def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics) -> list[Move
                     raise lt.error(extra, f"no target for this axis in this move; moving axes: {', '.join(targets)}")
             lt.finish()
             limits[attr] = values
-        moves.append(Move(targets=targets, dwell_s=mt.number("dwell_s", 0.0, ge=0.0, le=3600.0),
-                          synchronized=mt.boolean("synchronized", True), **limits))
+        dwell = mt.number("dwell_s", 0.0, ge=0.0, le=3600.0)
+        moves.append(Move(targets=targets, dwell_s=dwell, synchronized=mt.boolean("synchronized", True),
+                          min_dwell_s=mt.number("min_dwell_s", dwell, ge=0.0, le=dwell), **limits))
         mt.finish()
     return moves
 

@@ -1,0 +1,74 @@
+"""Speed of the limit optimiser.
+
+    python benchmarks/optimise.py [N_CANDIDATES]
+
+1. Fast tier: N (default 10 000) random candidate limit sets of the reference study, each planned
+   (ruckig), decoded to the study's cycle time and evaluated (inverse dynamics, losses, DC link)
+   in batches as the optimiser does. Prints candidates per second and the time for N
+   (target of issue 5: 10 000 in <= 60 s on this 2-core machine), and the same figure relative
+   to one closed-loop simulation of the baseline in the same process.
+2. The wall time of a full ``optimise`` run on its defaults (40 generations).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+import energyopt
+from energyopt.fast import FastEvaluator, study_limits
+from energyopt.optimise import SearchSpace, _Problem, cycle_energy, optimise, peak_supply_current
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def main() -> None:
+    count = int(sys.argv[1]) if len(sys.argv) > 1 else 10_000
+    study = energyopt.load_study(REPO / "studies" / "pick_and_place" / "study.toml")
+    baseline = energyopt.simulate(study)
+    t0 = time.perf_counter()
+    energyopt.simulate(study)
+    closed_loop_s = time.perf_counter() - t0
+    space = SearchSpace(study)
+    evaluator = FastEvaluator(study)
+    cycle = baseline.duration_s - study.simulation.start_delay_s
+    problem = _Problem(study, space, evaluator, cycle, "energy", 0.0,
+                       (cycle_energy(baseline.summary()), peak_supply_current(baseline)))
+    rng = np.random.default_rng(0)
+    X = rng.random((space.dim, count))
+    problem(X[:, :50])                               # warm-up (compiled inverse dynamics)
+    t0 = time.perf_counter()
+    batch = 112                                      # the optimiser's population size
+    for k in range(0, count, batch):
+        problem(X[:, k:k + batch])
+    fast_s = time.perf_counter() - t0
+    per = fast_s / count
+    print(f"fast tier: {count} candidates of {study.name} in {fast_s:.1f} s = {count / fast_s:.0f} candidates/s "
+          f"(target: 10 000 in <= 60 s)")
+    print(f"           one candidate = {per * 1e3:.2f} ms = {per / closed_loop_s:.3f} closed-loop simulations "
+          f"({closed_loop_s * 1e3:.1f} ms each)")
+    fitted = sum(1 for r in problem.records[50:] if np.isfinite(r[2]))
+    print(f"           {fitted} of {count} met the cycle time and were evaluated in full (the others are rejected "
+          f"after planning); per fully evaluated candidate at most {fast_s / max(fitted, 1) * 1e3:.2f} ms")
+    # the same number of candidates that all meet the cycle time: the baseline's neighbourhood
+    x0 = space.encode(tuple(study_limits(study)))
+    near = np.clip(x0[:, None] + 0.03 * rng.standard_normal((space.dim, 2000)), 0, 1)
+    t0 = time.perf_counter()
+    for k in range(0, near.shape[1], batch):
+        problem(near[:, k:k + batch])
+    near_s = time.perf_counter() - t0
+    print(f"           2000 candidates near the baseline (all evaluated in full): {2000 / near_s:.0f} candidates/s")
+    t0 = time.perf_counter()
+    result = optimise(study)
+    wall = time.perf_counter() - t0
+    s = result.savings()
+    print(f"optimise (defaults: population {result.stats['population']}, {result.stats['generations']} generations, "
+          f"{result.stats['candidates_evaluated']} candidates): {wall:.1f} s wall time; "
+          f"saving {s['energy_percent']:.1f} % energy, {s['peak_supply_current_percent']:.1f} % peak supply current")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,229 @@
+"""Fast evaluation tier: a motion's energy from its reference trajectory, no closed loop.
+
+For screening thousands of candidate limit sets. Each candidate's interpolator reference
+(the same ruckig planning as the closed loop) is taken as the actual motion; inverse dynamics
+over all samples at once gives the joint torques, and the *same* gear, motor, inverter
+formulas as the closed-loop step (``losses.py``) give currents, voltages and DC-side power.
+The DC links are modelled quasi-statically: the capacitor stores braking energy between the
+supply's level and the chopper threshold, the diode supplies deficits, the chopper burns the
+excess, a regenerative supply feeds it back.
+
+Inverse dynamics: ``backend="compiled"`` evaluates energyopt's symbolic RNEA (held to
+``pinocchio.rnea`` to 1e-9 by the tests) as compiled C mapped over all samples;
+``backend="pinocchio"`` calls ``pinocchio.rnea`` sample by sample (the reference, slower).
+What the tier leaves out: tracking error, current-loop lag, the voltage limit's effect on the
+motion (it is only checked), DC-link voltage variation in the losses.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from .bus import RECTIFIER_FACTOR
+from .closed_loop import compiled
+from .interpolator import Move, Reference, plan
+from .losses import NUMPY, gear_transmission, inverter_loss, motor_drag_torques, smooth_sign, switching_voltage_factor
+from .simulate import axis_parameters, initial_bus_state, initial_state
+from .study import Study, bus_membership, initial_positions
+from .symbolic_dynamics import SymbolicDynamics
+from .bus import BS
+
+#: samples per call of the compiled inverse dynamics
+_CHUNK = 4096
+
+
+@dataclass(frozen=True)
+class MoveLimits:
+    """Deployable parameters of one move: per-axis joint-side limits and the dwell after it."""
+
+    max_velocity: dict[str, float]
+    max_acceleration: dict[str, float]
+    max_jerk: dict[str, float]
+    dwell_s: float
+
+
+def study_limits(study: Study) -> tuple[MoveLimits, ...]:
+    """The limits a study's own moves use."""
+    return tuple(MoveLimits(dict(m.max_velocity), dict(m.max_acceleration), dict(m.max_jerk), m.dwell_s)
+                 for m in study.moves)
+
+
+def moves_with(study: Study, limits: tuple[MoveLimits, ...]) -> list[Move]:
+    return [Move(targets=m.targets, max_velocity=l.max_velocity, max_acceleration=l.max_acceleration,
+                 max_jerk=l.max_jerk, dwell_s=l.dwell_s, synchronized=m.synchronized)
+            for m, l in zip(study.moves, limits)]
+
+
+def reference_with(study: Study, limits: tuple[MoveLimits, ...], sample_s: float, min_duration_s: float = 0.0,
+                   trajectories=None) -> Reference:
+    sim = study.simulation
+    return plan(study.axis_names, initial_positions(study), moves_with(study, limits), start_delay_s=sim.start_delay_s,
+                bus_cycle_s=sim.bus_cycle_s, sample_s=sample_s, min_duration_s=max(min_duration_s, sim.min_duration_s),
+                origin=str(study.path), trajectories=trajectories)
+
+
+@dataclass
+class FastResult:
+    """Per-candidate metrics (first axis: candidate). Energies [J], currents [A], torques [N m]."""
+
+    axis_energy_j: np.ndarray          # (C, n) net DC-side energy per axis
+    copper_loss_j: np.ndarray          # (C, n)
+    inverter_loss_j: np.ndarray        # (C, n)
+    peak_current_a: np.ndarray         # (C, n)
+    peak_torque_nm: np.ndarray         # (C, n)
+    current_ratio: np.ndarray          # (C,) max over axes of peak current / current limit
+    torque_ratio: np.ndarray           # (C,) ... of peak torque / torque limit
+    voltage_ratio: np.ndarray          # (C,) ... of the needed voltage / the inverter's limit at nominal DC voltage
+    speed_ratio: np.ndarray            # (C,) ... of motor speed / max speed
+    grid_import_j: np.ndarray          # (C,) summed over DC links
+    grid_export_j: np.ndarray          # (C,)
+    chopper_j: np.ndarray              # (C,)
+    capacitor_change_j: np.ndarray     # (C,)
+    peak_supply_current_a: np.ndarray  # (C,) of the summed supply currents
+    duration_s: np.ndarray             # (C,)
+
+    @property
+    def cycle_energy_j(self) -> np.ndarray:
+        """Grid import - export - energy left in the DC links: what the cycle costs in periodic operation."""
+        return self.grid_import_j - self.grid_export_j - self.capacitor_change_j
+
+
+class FastEvaluator:
+    """Batch evaluation of reference trajectories of one study (see the module docstring)."""
+
+    def __init__(self, study: Study, backend: str = "compiled"):
+        if backend not in ("compiled", "pinocchio"):
+            raise ValueError("backend must be 'compiled' or 'pinocchio'")
+        self.study = study
+        self.backend = backend
+        self.sample_s = study.simulation.step_s
+        self.params = axis_parameters(study)
+        self.n = len(study.axes)
+        self.membership = bus_membership(study)
+        x0 = initial_state(study, self.params)
+        self.bus_voltage = initial_bus_state(study, self.params, x0)[:, BS["voltage"]]
+        if backend == "compiled":
+            dyn = SymbolicDynamics(study.mechanics.model)
+            q, v, a = (ca.SX.sym(s, self.n) for s in ("q", "v", "a"))
+            M, b = dyn.terms(q, v)
+            single = ca.Function("energyopt_invdyn", [q, v, a], [ca.mtimes(M, a) + b])
+            # the loop over samples is part of the generated C code: one call per chunk of samples
+            self._invdyn = compiled(single.map(f"energyopt_invdyn_{_CHUNK}", "serial", _CHUNK, [], []))
+
+    # -- pieces ----------------------------------------------------------------------------
+    def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """Joint torques for samples (S, n) [N m], links + reflected rotors."""
+        if self.backend == "pinocchio":
+            return self.study.mechanics.inverse_dynamics(q, v, a)
+        count = q.shape[0]
+        chunks = -(-count // _CHUNK)
+        padded = chunks * _CHUNK
+        out = np.empty((self.n, padded))
+        args = [np.zeros((self.n, padded)) for _ in range(3)]
+        for arr, x in zip(args, (q, v, a)):
+            arr[:, :count] = x.T
+        for k in range(chunks):
+            cols = slice(k * _CHUNK, (k + 1) * _CHUNK)
+            out[:, cols] = self._invdyn(args[0][:, cols], args[1][:, cols], args[2][:, cols]).full()
+        return out[:, :count].T
+
+    def evaluate(self, references: list[Reference]) -> FastResult:
+        """Metrics of candidates given by their references (all sampled at ``sample_s``)."""
+        length = max(len(r.t) for r in references)
+        C, n = len(references), self.n
+
+        def stack(attr):
+            out = np.empty((C, length, n))
+            for c, r in enumerate(references):
+                arr = getattr(r, attr)
+                out[c, :len(arr)] = arr
+                out[c, len(arr):] = arr[-1] if attr == "position" else 0.0
+            return out
+
+        q, v, a = stack("position"), stack("velocity"), stack("acceleration")
+        # candidates of different lengths share the batch: samples past a candidate's end do not count
+        valid = (np.arange(length)[None, :] < np.array([len(r.t) for r in references])[:, None]).astype(float)
+        tau = self.inverse_dynamics(q.reshape(-1, n), v.reshape(-1, n), a.reshape(-1, n)).reshape(C, length, n)
+        p = self.params
+        N = p["gear_ratio"]
+        w = N * v
+        s_motor = smooth_sign(NUMPY, w)
+        s_joint = s_motor * np.where(N >= 0, 1.0, -1.0)
+        # invert the gear model of losses.gear_transmission (the loss depends on the direction of power flow)
+        joint_friction = p["joint_coulomb_nm"] * s_joint + p["joint_viscous_nm_s"] * v
+        needed = tau + joint_friction
+        motoring = needed * v >= 0
+        transmitted = np.where(motoring, needed / (1.0 - (1.0 - p["efficiency_forward"]) * np.abs(s_joint)),
+                               needed / (1.0 + (1.0 / p["efficiency_backward"] - 1.0) * np.abs(s_joint)))
+        shaft = transmitted / N
+        friction_m, iron = motor_drag_torques(NUMPY, w, s_motor, p)
+        tau_em = shaft + friction_m + iron
+        current = tau_em / p["torque_constant"]
+        di = np.gradient(current, self.sample_s, axis=1)
+        u_q = p["resistance"] * current + p["inductance"] * di + p["back_emf"] * w
+        u_d = -p["pole_pairs"] * w * p["inductance"] * current
+        dc = self.membership.T @ self.bus_voltage                      # (n,) each axis' link voltage
+        p_inv = inverter_loss(NUMPY, current, u_q, u_d, dc, switching_voltage_factor(NUMPY, dc, p), p)
+        p_dc = (3.0 * u_q * current + p_inv) * valid[:, :, None]
+        current = current * valid[:, :, None]
+        p_inv = p_inv * valid[:, :, None]
+        dt = self.sample_s
+        energy = p_dc.sum(axis=1) * dt
+        u_max = p["max_modulation"] * dc / math.sqrt(6.0)
+        grid = self._buses(p_dc, valid)
+        return FastResult(
+            axis_energy_j=energy, copper_loss_j=(3.0 * p["resistance"] * current ** 2).sum(axis=1) * dt,
+            inverter_loss_j=p_inv.sum(axis=1) * dt,
+            peak_current_a=np.abs(current).max(axis=1), peak_torque_nm=np.abs(tau_em).max(axis=1),
+            current_ratio=(np.abs(current).max(axis=1) / p["current_limit"]).max(axis=1),
+            torque_ratio=(np.abs(tau_em).max(axis=1) / p["torque_limit"]).max(axis=1),
+            voltage_ratio=(np.sqrt(u_q ** 2 + u_d ** 2).max(axis=1) / u_max).max(axis=1),
+            speed_ratio=(np.abs(w).max(axis=1) / (p["overspeed_limit"] / 1.1)).max(axis=1),
+            duration_s=np.array([r.duration_s for r in references]), **grid)
+
+    def _buses(self, p_dc: np.ndarray, valid: np.ndarray) -> dict[str, np.ndarray]:
+        """Quasi-static DC links, vectorised over candidates, stepped over samples."""
+        C, S, _ = p_dc.shape
+        dt = self.sample_s
+        totals = {k: np.zeros(C) for k in ("grid_import_j", "grid_export_j", "chopper_j", "capacitor_change_j")}
+        supply_current = np.zeros((C, S))
+        for b, bus in enumerate(self.study.buses):
+            load = p_dc[:, :, self.membership[b] > 0].sum(axis=2) + bus.supply.standby_power_w * valid   # (C, S)
+            s = bus.supply
+            v0 = float(self.bus_voltage[b])
+            if s.type == "ideal":
+                totals["grid_import_j"] += np.clip(load, 0, None).sum(axis=1) * dt
+                totals["grid_export_j"] += np.clip(-load, 0, None).sum(axis=1) * dt
+                supply_current += load / v0
+                continue
+            top = bus.chopper.on_voltage_v if bus.chopper else s.overvoltage_v
+            capacity = 0.5 * bus.capacitance_f * (top ** 2 - v0 ** 2)
+            stored = np.zeros(C)
+            if s.type == "diode":
+                emf = RECTIFIER_FACTOR * s.mains_voltage_v
+                for k in range(S):
+                    demand = load[:, k] * dt
+                    used = np.minimum(stored, np.clip(demand, 0, None))
+                    stored = stored - used + np.clip(-demand, 0, None)
+                    burnt = np.clip(stored - capacity, 0, None)
+                    stored -= burnt
+                    totals["chopper_j"] += burnt
+                    i_s = (np.clip(demand, 0, None) - used) / dt / v0
+                    supply_current[:, k] += i_s
+                    # rectified mains emf behind the diode drops and R_s: grid = emf * i_s
+                    totals["grid_import_j"] += emf * i_s * dt
+            else:  # regenerative: holds the voltage; feeds back up to its power limit
+                limit = s.max_power_w
+                drawn = np.clip(load, 0, None)
+                fed = np.clip(-load, 0, None)
+                totals["chopper_j"] += np.clip(fed - limit, 0, None).sum(axis=1) * dt
+                totals["grid_import_j"] += (np.minimum(drawn, limit) / s.efficiency).sum(axis=1) * dt
+                totals["grid_export_j"] += (np.minimum(fed, limit) * s.efficiency).sum(axis=1) * dt
+                supply_current += (np.minimum(drawn, limit) - np.minimum(fed, limit)) / v0
+            totals["capacitor_change_j"] += stored
+        totals["peak_supply_current_a"] = np.abs(supply_current).max(axis=1)
+        return totals

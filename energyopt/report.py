@@ -1,0 +1,110 @@
+"""Optimisation report: before/after plots, the Pareto front and a Markdown summary."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .plots import _pyplot
+
+
+def _before_after(result, out_dir: Path) -> Path:
+    plt = _pyplot()
+    base, opt = result.baseline, result.optimised
+    names = base.axis_names
+    fig, axes = plt.subplots(4, 1, figsize=(9.5, 10), sharex=True)
+    for k, name in enumerate(names):
+        color = f"C{k}"
+        axes[0].plot(base.time_s, np.rad2deg(base.position[:, k]), color=color, ls="--", lw=1, label=f"{name} baseline")
+        axes[0].plot(opt.time_s, np.rad2deg(opt.position[:, k]), color=color, label=f"{name} optimised")
+        axes[1].plot(base.time_s, base.current_a[:, k], color=color, ls="--", lw=1)
+        axes[1].plot(opt.time_s, opt.current_a[:, k], color=color, label=name)
+    for r, ls, label in ((base, "--", "baseline"), (opt, "-", "optimised")):
+        grid = np.sum([b.supply_power_w for b in r.buses], axis=0)
+        energy = np.cumsum(grid) * r.step_s
+        axes[2].plot(r.time_s, grid, color="k", ls=ls, lw=1, label=label)
+        axes[3].plot(r.time_s, energy, color="k", ls=ls, lw=1, label=label)
+    axes[0].set_ylabel("position [deg]")
+    axes[1].set_ylabel("current [A rms]")
+    axes[2].set_ylabel("grid power [W]")
+    axes[3].set_ylabel("grid energy [J]")
+    axes[3].set_xlabel("time [s]")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    s = result.savings()
+    fig.suptitle(f"{result.study.name}: baseline (dashed) vs optimised — {s['energy_percent']:.1f} % less cycle energy, "
+                 f"{s['peak_supply_current_percent']:.1f} % lower peak supply current")
+    fig.tight_layout()
+    path = out_dir / "before_after.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _pareto(result, out_dir: Path) -> Path | None:
+    if not result.pareto:
+        return None
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 5))
+    pts = np.array([[p["cycle_energy_j"], p["peak_supply_current_a"], p["cycle_time_s"]] for p in result.pareto])
+    sc = ax.scatter(pts[:, 0], pts[:, 1], c=pts[:, 2], cmap="viridis", s=40, label="front (closed loop)")
+    fig.colorbar(sc, ax=ax, label="cycle time [s]")
+    opt = result.to_dict()
+    ax.scatter([opt["baseline"]["cycle_energy_j"]], [opt["baseline"]["peak_supply_current_a"]], marker="x", c="r",
+               s=80, label="baseline")
+    ax.set_xlabel("cycle grid energy [J]")
+    ax.set_ylabel("peak supply current [A]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{result.study.name}: energy vs peak supply current vs cycle time")
+    fig.tight_layout()
+    path = out_dir / "pareto.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_report(result, out_dir: Path) -> list[Path]:
+    out_dir = Path(out_dir)
+    figures = [_before_after(result, out_dir)]
+    pareto = _pareto(result, out_dir)
+    if pareto:
+        figures.append(pareto)
+    d = result.to_dict()
+    s = d["savings"]
+    lines = [f"# Limit optimisation: {result.study.name}", "",
+             f"Objective **{result.objective}**" + (f" (weight {result.weight:g})" if result.objective == "weighted" else "")
+             + f", cycle time {result.cycle_time_s:.3f} s. All numbers are closed-loop simulations.", "",
+             "| | baseline | optimised | saving |", "|---|---|---|---|",
+             f"| cycle grid energy [J] | {d['baseline']['cycle_energy_j']:.2f} | {d['optimised']['cycle_energy_j']:.2f} | "
+             f"{s['energy_j']:.2f} J ({s['energy_percent']:.1f} %) |",
+             f"| peak supply current [A] | {d['baseline']['peak_supply_current_a']:.3f} | "
+             f"{d['optimised']['peak_supply_current_a']:.3f} | {s['peak_supply_current_percent']:.1f} % |",
+             f"| drives' net energy [J] | {d['baseline']['total_energy_j']:.2f} | {d['optimised']['total_energy_j']:.2f} | |",
+             "", "## Limits (deployable parameter set)", "",
+             "| move | axis | v [rad/s] (was) | a [rad/s²] (was) | j [rad/s³] (was) | dwell after [s] (was) |",
+             "|---|---|---|---|---|---|"]
+    for new, old in zip(d["limits"], d["baseline_limits"]):
+        for axis, lim in new["axes"].items():
+            o = old["axes"][axis]
+            lines.append(f"| {new['move']} | {axis} | {lim['max_velocity_rad_s']:.3f} ({o['max_velocity_rad_s']:.3f}) | "
+                         f"{lim['max_acceleration_rad_s2']:.3f} ({o['max_acceleration_rad_s2']:.3f}) | "
+                         f"{lim['max_jerk_rad_s3']:.2f} ({o['max_jerk_rad_s3']:.2f}) | "
+                         f"{new['dwell_s']:.3f} ({old['dwell_s']:.3f}) |")
+    st = d["solver"]
+    lines += ["", "## Solver", "",
+              f"{st['method']}, seed {st['seed']}, population {st['population']}, {st['generations']} generations, "
+              f"{st['candidates_evaluated']} candidates in the fast tier ({st['fast_tier_seconds']:.1f} s), "
+              f"{st['closed_loop_candidates']} re-simulated in closed loop; wall time {st['wall_time_s']:.1f} s.", ""]
+    if result.pareto:
+        lines += ["## Pareto front (closed loop)", "", "| cycle time [s] | cycle energy [J] | peak supply current [A] |",
+                  "|---|---|---|"]
+        lines += [f"| {p['cycle_time_s']:.3f} | {p['cycle_energy_j']:.2f} | {p['peak_supply_current_a']:.3f} |"
+                  for p in result.pareto]
+        lines.append("")
+    lines += [f"![{f.stem}]({f.name})" for f in figures]
+    path = out_dir / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return figures + [path]
