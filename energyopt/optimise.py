@@ -193,7 +193,9 @@ class SearchSpace:
         limits = tuple(dataclasses.replace(minimal[m], dwell_s=dwell[m]) for m in range(len(study.moves)))
         ref = reference_with(study, limits, sample_s, min_duration_s=sim.start_delay_s + cycle_time_s,
                              trajectories=trajectories)
-        overrun = ref.duration_s - (sim.start_delay_s + cycle_time_s)
+        # the run ends on a whole sample: compare with the sampled end of the cycle
+        target = math.ceil((sim.start_delay_s + cycle_time_s) / sample_s - 1e-9) * sample_s
+        overrun = ref.duration_s - target
         return limits, ref, max(overrun - 1e-9, 0.0)
 
 
@@ -299,7 +301,7 @@ def _search(problem: _Problem, x0: np.ndarray, seed: int, population: int, gener
             progress(state["generation"], float(intermediate_result.fun), problem.evaluations, time.perf_counter() - t0)
 
     result = differential_evolution(problem, bounds=[(0.0, 1.0)] * dim, init=init, seed=seed, maxiter=generations,
-                                    tol=1e-7, atol=0.0, polish=False, vectorized=True, updating="deferred",
+                                    tol=0.0, atol=0.0, polish=False, vectorized=True, updating="deferred",
                                     mutation=(0.5, 1.0), recombination=0.8, callback=callback)
     return {"method": "scipy differential_evolution (vectorised over the fast tier)", "seed": seed,
             "population": pop, "generations": int(result.nit), "candidates_evaluated": problem.evaluations,
@@ -396,7 +398,8 @@ def optimise(study: Study, *, objective: str = "energy", max_cycle_time_s: float
 
 def pareto_front(study, space, evaluator, own_cycle, fastest_cycle, norm, seed, progress, points: int = 8):
     """Non-dominated (cycle energy, peak supply current, cycle time) points, each re-simulated in closed loop."""
-    cycles = sorted({own_cycle, 0.5 * (own_cycle + max(fastest_cycle, 0.8 * own_cycle)), max(fastest_cycle, 0.8 * own_cycle)})
+    shortest = max(1.05 * fastest_cycle, 0.8 * own_cycle)
+    cycles = sorted({own_cycle, 0.5 * (own_cycle + shortest), shortest})
     records = []
     for cycle in cycles:
         for objective, weight in (("energy", 0.0), ("weighted", 1.0), ("peak-current", 0.0)):
