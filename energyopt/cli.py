@@ -39,6 +39,12 @@ def _parser() -> argparse.ArgumentParser:
     opt.add_argument("--seed", type=int, default=0, help="seed of the search (default 0)")
     opt.add_argument("--generations", type=int, default=40, help="differential evolution generations (default 40)")
     opt.add_argument("--population", type=int, default=8, help="population per decision variable (default 8)")
+
+    val = sub.add_parser("validate", help="run the validation cases against independent references")
+    val.add_argument("--out", default=None, help="folder for validation.json and validation.md")
+    val.add_argument("--json", default=None, metavar="FILE", help="write the cases as a JSON list to FILE")
+    val.add_argument("--measured", default=None, metavar="PATH",
+                     help="voraus-AD parquet file (default: ../shared/validation/voraus-ad/test.parquet)")
     return parser
 
 
@@ -107,6 +113,36 @@ def cmd_optimise(args) -> int:
     return 0
 
 
+def cmd_validate(args) -> int:
+    import json
+
+    from .validation import format_table, run_validation
+
+    if args.measured is not None and not Path(args.measured).is_file():
+        raise InputError("--measured", "", f"{args.measured} does not exist; allowed: the path of a voraus-AD parquet file")
+    cases = run_validation(Path(args.measured) if args.measured else None,
+                           progress=lambda label: print(f"validating: {label} ...", file=sys.stderr, flush=True))
+    table = format_table(cases)
+    print(table)
+    payload = json.dumps([c.to_dict() for c in cases], indent=2) + "\n"
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(payload)
+    if args.out:
+        def write(folder):
+            (folder / "validation.json").write_text(payload)
+            (folder / "validation.md").write_text("```\n" + table + "\n```\n")
+            return [folder / "validation.json", folder / "validation.md"]
+        _write_atomically(Path(args.out), write)
+    failed = [c.name for c in cases if c.passed is False]
+    skipped = [c.name for c in cases if c.skipped]
+    passed = [c.name for c in cases if c.passed]
+    reported = len(cases) - len(passed) - len(failed) - len(skipped)
+    print(f"validation: {len(passed)} cases passed, {len(failed)} failed, {len(skipped)} skipped, "
+          f"{reported} reported without a verdict")
+    return 1 if failed else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     try:
@@ -118,6 +154,8 @@ def main(argv: list[str] | None = None) -> int:
             return cmd_simulate(args)
         if args.command == "optimise":
             return cmd_optimise(args)
+        if args.command == "validate":
+            return cmd_validate(args)
     except InputError as exc:
         print(f"energyopt: error: {exc}", file=sys.stderr)
         return 2
