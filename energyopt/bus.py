@@ -90,28 +90,39 @@ class Bus:
     sources: dict[str, str]
 
 
+_SUPPLY_RANGES = {
+    "voltage_v": {"gt": 24.0, "le": 1200.0}, "mains_voltage_v": {"gt": 24.0, "le": 900.0},
+    "source_resistance_ohm": {"gt": 0.0, "le": 100.0}, "diode_forward_voltage_v": {"ge": 0.0, "le": 10.0},
+    "max_current_a": {"gt": 0.0}, "efficiency": {"gt": 0.5, "le": 1.0}, "max_power_w": {"gt": 0.0},
+    "voltage_loop_bandwidth_hz": {"gt": 0.0, "le": 2000.0}, "dc_link_capacitance_f": {"gt": 0.0, "le": 10.0},
+    "standby_power_w": {"ge": 0.0}, "undervoltage_v": {"ge": 0.0}, "overvoltage_v": {"gt": 0.0}}
+_CHOPPER_RANGES = {"on_voltage_v": {"gt": 0.0, "le": 1200.0}, "off_voltage_v": {"gt": 0.0, "le": 1200.0},
+                   "resistance_ohm": {"gt": 0.0}, "continuous_power_w": {"gt": 0.0}, "peak_power_w": {"gt": 0.0}}
+
+
+def _parameters(table: SourcedTable, ranges: dict[str, dict], overrides: Table | None, what: str):
+    """Read ``{value, source}`` numbers, then apply the study's plain-number overrides (same names)."""
+    values = {name: table.number(name, **r) for name, r in ranges.items()}
+    table.finish()
+    sources = {f"{table.path}.{k}": v for k, v in table.sources.items()}
+    if overrides is not None:
+        for name in overrides.keys():
+            if name not in ranges:
+                raise overrides.error(name, f"not a parameter of {what}; allowed: {', '.join(ranges)}")
+            values[name] = overrides.number(name, **ranges[name])
+            sources[f"{table.path}.{name}"] = f"override in {overrides.file}"
+        overrides.finish()
+    return values, sources
+
+
 def load_supply(path: Path, overrides: Table | None) -> tuple[Supply, dict]:
     doc = read_toml(path)
     top = Table(doc, path)
     table = SourcedTable(top.raw("supply"), path, "supply")
     top.finish()
     kind = table.string("type", choices=tuple(SUPPLY_TYPES))
-    names = _SUPPLY_FIELDS[kind] + _COMMON_FIELDS
-    ranges = {"voltage_v": {"gt": 24.0, "le": 1200.0}, "mains_voltage_v": {"gt": 24.0, "le": 900.0},
-              "source_resistance_ohm": {"gt": 0.0, "le": 100.0}, "diode_forward_voltage_v": {"ge": 0.0, "le": 10.0},
-              "max_current_a": {"gt": 0.0}, "efficiency": {"gt": 0.5, "le": 1.0}, "max_power_w": {"gt": 0.0},
-              "voltage_loop_bandwidth_hz": {"gt": 0.0, "le": 2000.0}, "dc_link_capacitance_f": {"gt": 0.0, "le": 10.0},
-              "standby_power_w": {"ge": 0.0}, "undervoltage_v": {"ge": 0.0}, "overvoltage_v": {"gt": 0.0}}
-    values = {name: table.number(name, **ranges[name]) for name in names}
-    table.finish()
-    sources = {f"supply.{k}": v for k, v in table.sources.items()}
-    if overrides is not None:
-        for name in overrides.keys():
-            if name not in names:
-                raise overrides.error(name, f"not a parameter of a {kind} supply; allowed: {', '.join(names)}")
-            values[name] = overrides.number(name, **ranges[name])
-            sources[f"supply.{name}"] = f"override in {overrides.file}"
-        overrides.finish()
+    ranges = {name: _SUPPLY_RANGES[name] for name in _SUPPLY_FIELDS[kind] + _COMMON_FIELDS}
+    values, sources = _parameters(table, ranges, overrides, f"a {kind} supply")
     nominal = values.pop("voltage_v", RECTIFIER_FACTOR * values.get("mains_voltage_v", 0.0))
     supply = Supply(type=kind, nominal_voltage_v=nominal, **values)
     if not supply.undervoltage_v < nominal < supply.overvoltage_v:
@@ -127,18 +138,7 @@ def load_chopper(path: Path, overrides: Table | None) -> tuple[Chopper, dict]:
     top = Table(doc, path)
     table = SourcedTable(top.raw("chopper"), path, "chopper")
     top.finish()
-    ranges = {"on_voltage_v": {"gt": 0.0, "le": 1200.0}, "off_voltage_v": {"gt": 0.0, "le": 1200.0},
-              "resistance_ohm": {"gt": 0.0}, "continuous_power_w": {"gt": 0.0}, "peak_power_w": {"gt": 0.0}}
-    values = {name: table.number(name, **r) for name, r in ranges.items()}
-    table.finish()
-    sources = {f"chopper.{k}": v for k, v in table.sources.items()}
-    if overrides is not None:
-        for name in overrides.keys():
-            if name not in ranges:
-                raise overrides.error(name, f"not a chopper parameter; allowed: {', '.join(ranges)}")
-            values[name] = overrides.number(name, **ranges[name])
-            sources[f"chopper.{name}"] = f"override in {overrides.file}"
-        overrides.finish()
+    values, sources = _parameters(table, _CHOPPER_RANGES, overrides, "a brake chopper")
     return Chopper(**values), sources
 
 

@@ -105,10 +105,11 @@ def cmd_optimise(args) -> int:
     d = result.to_dict()
     s = d["savings"]
     print(f"cycle time {d['cycle_time_s']:.3f} s (closed loop)")
+    energy, current = s["energy_percent"], s["peak_supply_current_percent"]
     print(f"cycle grid energy     {d['baseline']['cycle_energy_j']:10.2f} J -> {d['optimised']['cycle_energy_j']:10.2f} J "
-          f"({s['energy_percent']:+.1f} % saved)")
+          f"({abs(energy):.1f} % {'less' if energy >= 0 else 'more'})")
     print(f"peak supply current   {d['baseline']['peak_supply_current_a']:10.3f} A -> "
-          f"{d['optimised']['peak_supply_current_a']:10.3f} A ({s['peak_supply_current_percent']:+.1f} % lower)")
+          f"{d['optimised']['peak_supply_current_a']:10.3f} A ({abs(current):.1f} % {'lower' if current >= 0 else 'higher'})")
     print(f"wrote {', '.join(str(f) for f in files)}")
     return 0
 

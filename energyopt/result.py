@@ -59,7 +59,6 @@ class SimulationResult:
     phase_resistance_ohm: np.ndarray
     buses: list["BusResult"] = field(default_factory=list)
     axis_bus: dict[str, str] = field(default_factory=dict)
-    extra: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
     def from_run(cls, study, ref, x0, x_all, y_all, params, xb0, xb_all) -> "SimulationResult":
@@ -146,7 +145,6 @@ class SimulationResult:
                                                    for b in bus_summaries.values()))
         summary["units"].update(BUS_FIELDS)
         summary["units"]["total_grid_energy_j"] = "J"
-        summary.update(self.extra.get("summary", {}))
         return summary
 
     # -- files -------------------------------------------------------------------------------
@@ -167,7 +165,6 @@ class SimulationResult:
             cols[f"{bus.name}.supply_power_w"] = bus.supply_power_w
             cols[f"{bus.name}.supply_current_a"] = bus.supply_current_a
             cols[f"{bus.name}.chopper_power_w"] = bus.chopper_power_w
-        cols.update(self.extra.get("timeseries", {}))
         return cols
 
     def write(self, out_dir: Path, plots: bool = True) -> list[Path]:

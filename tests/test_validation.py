@@ -22,7 +22,8 @@ def test_validate_passes_every_case(tmp_path, capsys):
     for case in cases:
         assert set(case) >= {"name", "reference", "simulated", "relative_error", "tolerance", "passed", "source"}
         assert case["passed"] in (True, None)
-        if case["comparison"] == "relative":
+        assert case["passed"] is True or case["skipped"] or case["comparison"] == "report"
+        if case["comparison"] == "relative" and not case["skipped"]:
             assert case["tolerance"] <= 0.05 and case["relative_error"] <= case["tolerance"]
     # the closed-form and MuJoCo tolerances are those of the issue
     assert all(c["tolerance"] <= 0.01 for c in cases if c["name"].startswith("closed_form"))
