@@ -6,15 +6,24 @@ from importlib import resources
 from pathlib import Path
 
 
-def robots_dir() -> Path:
-    """The robots/ data folder (package ``energyopt.robots`` once installed)."""
+def _data_dir(package: str, folder: str, marker: str) -> Path:
     try:
-        root = Path(str(resources.files("energyopt.robots")))
-        if (root / "drives").is_dir():
+        root = Path(str(resources.files(package)))
+        if (root / marker).exists():
             return root
     except (ModuleNotFoundError, TypeError):
         pass
-    return Path(__file__).resolve().parent.parent / "robots"
+    return Path(__file__).resolve().parent.parent / folder
+
+
+def robots_dir() -> Path:
+    """The robots/ data folder (package ``energyopt.robots`` once installed)."""
+    return _data_dir("energyopt.robots", "robots", "drives")
+
+
+def studies_dir() -> Path:
+    """The studies/ folder (package ``energyopt.studies`` once installed; study files only)."""
+    return _data_dir("energyopt.studies", "studies", "pick_and_place")
 
 
 def resolve(reference: str, kind: str, base: Path) -> Path:

@@ -24,10 +24,9 @@ from typing import Any, Callable
 import numpy as np
 import tomli_w
 
-from .paths import robots_dir
+from .paths import robots_dir, studies_dir
 
 REPO = Path(__file__).resolve().parent.parent
-STUDIES = REPO / "studies"
 G = 9.81
 
 
@@ -194,8 +193,8 @@ def mujoco_cases(tmp: Path) -> list[Case]:
     from .fast import FastEvaluator
 
     cases = []
-    for label, path in (("pick_and_place", STUDIES / "pick_and_place" / "study.toml"),
-                        ("kr10_swing", STUDIES / "validation" / "kr10_swing.toml")):
+    for label, path in (("pick_and_place", studies_dir() / "pick_and_place" / "study.toml"),
+                        ("kr10_swing", studies_dir() / "validation" / "kr10_swing.toml")):
         study = energyopt.load_study(path)
         result = energyopt.simulate(study)
         dt = study.simulation.step_s
@@ -333,7 +332,7 @@ def voraus_cases(measured: Path | None) -> list[Case]:
 def seed_cases(tmp: Path) -> list[Case]:
     import energyopt
 
-    study = energyopt.load_study(STUDIES / "pick_and_place" / "study.toml")
+    study = energyopt.load_study(studies_dir() / "pick_and_place" / "study.toml")
     result = energyopt.simulate(study)
     t = result.time_s
     k0, k1 = np.searchsorted(t, result.move_starts_s[0]), np.searchsorted(t, result.move_ends_s[0])
