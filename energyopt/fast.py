@@ -23,14 +23,13 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .bus import RECTIFIER_FACTOR
+from .bus import BS, RECTIFIER_FACTOR
 from .closed_loop import compiled
 from .interpolator import Move, Reference, plan
-from .losses import NUMPY, gear_transmission, inverter_loss, motor_drag_torques, smooth_sign, switching_voltage_factor
+from .losses import NUMPY, gear_input_torque, inverter_loss, motor_drag_torques, smooth_sign, switching_voltage_factor
 from .simulate import axis_parameters, initial_bus_state, initial_state
 from .study import Study, bus_membership, initial_positions
 from .symbolic_dynamics import SymbolicDynamics
-from .bus import BS
 
 #: samples per call of the compiled inverse dynamics
 _CHUNK = 4096
@@ -153,13 +152,7 @@ class FastEvaluator:
         w = N * v
         s_motor = smooth_sign(NUMPY, w)
         s_joint = s_motor * np.where(N >= 0, 1.0, -1.0)
-        # invert the gear model of losses.gear_transmission (the loss depends on the direction of power flow)
-        joint_friction = p["joint_coulomb_nm"] * s_joint + p["joint_viscous_nm_s"] * v
-        needed = tau + joint_friction
-        motoring = needed * v >= 0
-        transmitted = np.where(motoring, needed / (1.0 - (1.0 - p["efficiency_forward"]) * np.abs(s_joint)),
-                               needed / (1.0 + (1.0 / p["efficiency_backward"] - 1.0) * np.abs(s_joint)))
-        shaft = transmitted / N
+        shaft = gear_input_torque(NUMPY, tau, v, s_joint, p) / N
         friction_m, iron = motor_drag_torques(NUMPY, w, s_motor, p)
         tau_em = shaft + friction_m + iron
         current = tau_em / p["torque_constant"]

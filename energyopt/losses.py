@@ -71,6 +71,21 @@ def drag_signs(xp, motor_speed, p):
     return s_motor, s_motor * xp.where(p["gear_ratio"] >= 0, 1.0, -1.0)
 
 
+def gear_input_torque(xp, joint_torque, joint_speed, sign, p):
+    """Inverse of :func:`gear_transmission`: the gear input N * tau_shaft [N m, joint side] that
+    delivers ``joint_torque`` to the joint at ``joint_speed`` (used by the fast tier).
+
+    With T = N tau and needed = joint_torque + joint friction, gear_transmission gives
+    needed = T - k |T| s; the power direction (sign of T * speed) equals the sign of
+    needed * speed, so T = needed / (1 - (1 - eta_f) |s|) when motoring and
+    needed / (1 + (1/eta_b - 1) |s|) when the load drives the motor.
+    """
+    needed = joint_torque + p["joint_coulomb_nm"] * sign + p["joint_viscous_nm_s"] * joint_speed
+    motoring = needed * joint_speed >= 0
+    return xp.where(motoring, needed / (1.0 - (1.0 - p["efficiency_forward"]) * xp.fabs(sign)),
+                    needed / (1.0 + (1.0 / p["efficiency_backward"] - 1.0) * xp.fabs(sign)))
+
+
 def inverter_loss(xp, current, voltage_q, voltage_d, dc_voltage, voltage_factor, p):
     """Power-stage loss of a 2-level three-phase inverter [W], rotation-averaged.
 

@@ -313,7 +313,7 @@ def _closed_loop_candidates(study, problem, cycle_time_s, top):
     """Re-simulate the best distinct fast-tier candidates in closed loop: (score, valid, limits, result)."""
     records = sorted((r for r in problem.records if r[4]), key=lambda r: r[1])
     chosen, seen = [], []
-    for x, score, energy, current, _ in records:
+    for x, *_ in records:
         if any(np.max(np.abs(x - s)) < 1e-3 for s in seen):
             continue
         seen.append(x)

@@ -259,7 +259,6 @@ def load_drive(path: Path, inverter_overrides: Table | None = None,
 
 def load_gearbox(path: Path, joint: str, overrides: Table | None = None) -> tuple[Gearbox, dict]:
     doc = read_toml(path)
-    top = Table(doc, path)
     if joint not in doc:
         raise InputError(str(path), joint, f"no gearbox for joint {joint!r}; this file has: {', '.join(doc) or '(none)'}")
     gearbox, sources = _read_sourced(doc[joint], Gearbox, str(path), joint, overrides)

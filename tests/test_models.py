@@ -10,7 +10,7 @@ from ruckig import InputParameter, Ruckig, Trajectory
 import energyopt
 from conftest import REPO, single_axis_document, write_study
 from energyopt.interpolator import Move, _sample_profile, plan
-from energyopt.losses import NUMPY, inverter_loss
+from energyopt.losses import NUMPY, gear_input_torque, gear_transmission, inverter_loss, smooth_sign
 from energyopt.mechanics import Mechanics, Payload, load_urdf
 from energyopt.symbolic_dynamics import SymbolicDynamics
 
@@ -149,3 +149,17 @@ def test_user_model_misses_inverter_losses_most_at_high_torque_low_speed(tmp_pat
             a["inverter_loss_j"] + a["magnetic_energy_change_j"], rel=1e-9)
         return (a["energy_j"] - a["user_model_energy_j"]) / a["energy_j"]
     assert share(30.0, 0.3) > share(0.0, 2.0)
+
+
+def test_fast_tier_gear_inversion_inverts_the_gear_model():
+    """The fast tier's inverse gear gives back exactly the shaft torque the closed loop's gear model used."""
+    rng = np.random.default_rng(4)
+    p = {"gear_ratio": np.full(1000, -120.0), "efficiency_forward": 0.83, "efficiency_backward": 0.78,
+         "joint_coulomb_nm": 1.5, "joint_viscous_nm_s": 0.7}
+    shaft = rng.uniform(-9, 9, 1000)
+    speed = rng.uniform(-2, 2, 1000) * (rng.random(1000) > 0.1)   # some exactly at standstill
+    sign = smooth_sign(NUMPY, speed * 120.0)
+    transmitted, gear_loss, friction = gear_transmission(NUMPY, shaft, speed, sign, p)
+    joint = transmitted - gear_loss - friction
+    np.testing.assert_allclose(gear_input_torque(NUMPY, joint, speed, sign, p), p["gear_ratio"] * shaft, rtol=1e-12,
+                               atol=1e-9)

@@ -34,7 +34,7 @@ def table(results) -> str:
     rows = ["| layout | grid import [J] | grid export [J] | left in DC links [J] | cycle energy [J] | "
             "chopper [J] | reused braking [J] | peak supply current [A] | peak grid power [W] | drives [J] |",
             "|---|---|---|---|---|---|---|---|---|---|"]
-    for key, (label, result) in results.items():
+    for label, result in results.values():
         s = result.summary()
         buses = s["buses"] if "buses" in s else {"bus": s["bus"]}
         imp = sum(b["grid_import_energy_j"] for b in buses.values())
@@ -58,7 +58,7 @@ def figure(results, out: Path) -> Path:
 
     fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
     styles = ("-", "--", ":")
-    for index, (key, (label, result)) in enumerate(results.items()):
+    for index, (label, result) in enumerate(results.values()):
         t = result.time_s
         color = f"C{index}"
         for k, bus in enumerate(result.buses):
