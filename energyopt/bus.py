@@ -204,6 +204,25 @@ def read_buses(top: Table, axis_names: list[str], axis_capacitance: dict[str, fl
     return tuple(buses)
 
 
+def supply_flow(xp, kind: str, voltage, load, b):
+    """DC-side supply current i_s (> 0 into the link) and grid power (> 0 from the mains) of one supply.
+
+    ``load`` is what the link delivers (drives + chopper + standby) [W]; only the ideal supply uses it.
+    Written for ``xp`` = losses.NUMPY or losses.CASADI, so the compiled step and the post-processing
+    share it; ``kind`` is known when the step is built, so each link compiles only its own branch.
+    """
+    if kind == "ideal":
+        current = load / voltage
+        return current, voltage * current
+    if kind == "diode":
+        current = xp.fmax(0.0, (b["rectifier_emf"] - b["diode_drop"] - voltage) / b["source_resistance"])
+        return current, b["rectifier_emf"] * current
+    limit = xp.fmin(b["current_limit"], b["power_limit"] / voltage)
+    current = xp.fmin(xp.fmax(b["voltage_gain"] * (b["nominal_voltage"] - voltage), -limit), limit)
+    link = voltage * current
+    return current, xp.where(current >= 0, link / b["efficiency"], link * b["efficiency"])
+
+
 def bus_parameter_matrix(buses) -> np.ndarray:
     """BUS_PARAMS-by-B matrix for the compiled step."""
     cols = []

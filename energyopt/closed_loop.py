@@ -28,7 +28,7 @@ import numpy as np
 from ._version import __version__
 from .losses import (CASADI, drag_signs, gear_transmission, inverter_loss, motor_drag_torques,
                      switching_voltage_factor, voltage_limit)
-from .bus import BP, BS, BUS_PARAMS, BUS_STATE
+from .bus import BP, BS, BUS_PARAMS, BUS_STATE, supply_flow
 from .symbolic_dynamics import SymbolicDynamics
 
 # per-axis parameters, in this order (row index of the parameter matrix)
@@ -58,11 +58,13 @@ S = {name: k for k, name in enumerate(STATE)}
 P = {name: k for k, name in enumerate(PARAMS)}
 ENERGY_STATES = STATE[S["e_consumed"]:]
 BUS_ENERGY_STATES = BUS_STATE[BS["e_import"]:]
-# logged outputs besides the states: per axis electromagnetic torque and q voltage, per bus the
-# supply current and the grid power at the end of the step
-OUTPUTS = ("torque_nm", "voltage_q_v", "supply_current_a", "grid_power_w")
+# logged outputs besides the states, per axis: electromagnetic torque, q voltage
+OUTPUTS = ("torque_nm", "voltage_q_v")
 
-READY, OPERATIONAL, FAULT = 1.0, 2.0, 3.0
+DISABLED, READY, OPERATIONAL, FAULT = 0.0, 1.0, 2.0, 3.0
+#: reference channels per controller cycle: position, velocity, acceleration, start trigger, enable
+REF_CHANNELS = 5
+STATE_NAMES = {0: "disabled", 1: "ready", 2: "operational", 3: "fault"}
 FAULT_CODES = {1: "following_error", 2: "overcurrent", 3: "overload_i2t", 4: "overspeed",
                5: "position_limit", 6: "undervoltage", 7: "overvoltage", 8: "stopped_by_other_axis"}
 
@@ -78,14 +80,17 @@ def _clamp(x, limit):
 class StepBuilder:
     """Builds the symbolic step for a reduced robot model with ``n`` axes on ``n_buses`` DC links."""
 
-    def __init__(self, dynamics: SymbolicDynamics, substeps: int, n_buses: int = 1):
+    def __init__(self, dynamics: SymbolicDynamics, substeps: int, supply_types: tuple[str, ...] = ("ideal",)):
         self.dyn = dynamics
         self.n = dynamics.n
         self.substeps = substeps
-        self.n_buses = n_buses
+        self.supply_types = tuple(supply_types)
+        self.n_buses = len(self.supply_types)
 
-    def _axes_rhs(self, z, u_q, dc_voltage, voltage_factor, p):
-        """Drive trains: d/dt [q, v, i], the per-axis power terms, the DC-side power."""
+    def _axes_rhs(self, z, u_q, dc_voltage, voltage_factor, p, braked=None):
+        """Drive trains: d/dt [q, v, i], the per-axis power terms, the DC-side power.
+
+        ``braked``: 1 where the holding brake holds the joint (disabled drive): no acceleration."""
         n = self.n
         q, v, i = z[0:n], z[n:2 * n], z[2 * n:3 * n]
         N = p["gear_ratio"]
@@ -97,6 +102,8 @@ class StepBuilder:
         transmitted, gear_loss, friction_j = gear_transmission(CASADI, shaft, v, sign_j, p)
         tau_joint = transmitted - gear_loss - friction_j
         qdd = self.dyn.acceleration(q, v, tau_joint)
+        if braked is not None:
+            qdd = ca.if_else(braked > 0.5, 0.0, qdd)
         di = (u_q - p["resistance"] * i - p["back_emf"] * w) / p["inductance"]
         u_d = -p["pole_pairs"] * w * p["inductance"] * i
         p_motor = 3.0 * u_q * i
@@ -107,34 +114,30 @@ class StepBuilder:
             3.0 * p["inductance"] * i * di, iron * w, friction_m * w + friction_j * v, gear_loss * v, p_inv)
         return ca.vertcat(v, qdd, di), power, p_dc
 
-    @staticmethod
-    def _bus_rhs(voltage, p_dc, chopper_on, membership, b):
-        """DC links: dU/dt, supply current, grid power and the bus power terms."""
+    def _bus_rhs(self, voltage, p_dc, chopper_on, membership, b):
+        """DC links: dU/dt and the bus power terms (supply physics in bus.supply_flow)."""
         drawn = ca.mtimes(membership, p_dc)                      # net drive power per bus
         braking = ca.mtimes(membership, ca.fmax(-p_dc, 0))
         motoring = ca.mtimes(membership, ca.fmax(p_dc, 0))
         p_chop = chopper_on * voltage * voltage / b["chopper_resistance"]
         load = drawn + p_chop + b["standby_power"]
-        diode = ca.fmax(0.0, (b["rectifier_emf"] - b["diode_drop"] - voltage) / b["source_resistance"])
-        limit = ca.fmin(b["current_limit"], b["power_limit"] / voltage)
-        regen = _clamp(b["voltage_gain"] * (b["nominal_voltage"] - voltage), limit)
-        ideal = load / voltage
-        kind = b["supply_type"]
-        i_s = ca.if_else(kind == 0, ideal, ca.if_else(kind == 1, diode, regen))
+        flows = [supply_flow(CASADI, kind, voltage[j], load[j], {k: v[j] for k, v in b.items()})
+                 for j, kind in enumerate(self.supply_types)]
+        i_s = ca.vertcat(*[f[0] for f in flows])
+        p_grid = ca.vertcat(*[f[1] for f in flows])
         p_link = voltage * i_s
-        p_grid = ca.if_else(kind == 1, b["rectifier_emf"] * i_s,
-                            ca.if_else(kind == 2, ca.if_else(i_s >= 0, p_link / b["efficiency"], p_link * b["efficiency"]),
-                                       p_link))
-        p_cap = ca.if_else(kind == 0, 0.0, p_link - load)
+        ideal = ca.DM([1.0 if kind == "ideal" else 0.0 for kind in self.supply_types])
+        p_cap = (1.0 - ideal) * (p_link - load)                  # an ideal source holds its voltage
         dv = p_cap / (b["capacitance"] * voltage)
-        power = ca.horzcat(ca.fmax(p_grid, 0), ca.fmax(-p_grid, 0), p_chop, p_grid - p_link, b["standby_power"], p_cap, ca.fmin(braking, motoring), i_s * i_s)
-        return dv, power, i_s, p_grid
+        power = ca.horzcat(ca.fmax(p_grid, 0), ca.fmax(-p_grid, 0), p_chop, p_grid - p_link, b["standby_power"], p_cap,
+                           ca.fmin(braking, motoring), i_s * i_s)
+        return dv, power
 
     def build(self) -> ca.Function:
         n, ns, nb = self.n, self.substeps, self.n_buses
         x = ca.SX.sym("x", n, len(STATE))
         xb = ca.SX.sym("xb", nb, len(BUS_STATE))
-        ref = ca.SX.sym("ref", n, 4 * ns)   # q_ref, v_ref, a_ref, tracking flag per substep
+        ref = ca.SX.sym("ref", n, REF_CHANNELS * ns)   # see REF_CHANNELS, substep-minor
         pm = ca.SX.sym("p", len(PARAMS), n)
         pbm = ca.SX.sym("pb", len(BUS_PARAMS), nb)
         membership = ca.SX.sym("A", nb, n)  # A[b, k] = 1: axis k on bus b
@@ -152,17 +155,28 @@ class StepBuilder:
         chopper, v_min, v_max = bcol["chopper_state"], bcol["min_voltage"], bcol["max_voltage"]
         u_q = ca.SX.zeros(n)
 
-        def rhs(zz, u_q, u_axes, vf, chopper):
-            dz, power, p_dc = self._axes_rhs(zz[:3 * n], u_q, u_axes, vf, p)
-            dv, bpower, _, _ = self._bus_rhs(zz[3 * n:], p_dc, chopper, membership, b)
+        # holding torque at the step's start (used when a drive is enabled with torque pre-control;
+        # the joints are braked while disabled, so q does not change before that)
+        gravity_shaft = self.dyn.terms(z[0:n], ca.SX.zeros(n))[1] / p["gear_ratio"]
+
+        def rhs(zz, u_q, u_axes, vf, chopper, braked):
+            dz, power, p_dc = self._axes_rhs(zz[:3 * n], u_q, u_axes, vf, p, braked)
+            dv, bpower = self._bus_rhs(zz[3 * n:], p_dc, chopper, membership, b)
             return ca.vertcat(dz, dv), power, bpower
 
         for s in range(ns):
             q, v, i, u_bus = z[0:n], z[n:2 * n], z[2 * n:3 * n], z[3 * n:]
             u_axes = ca.mtimes(membership.T, u_bus)      # each drive sees its own bus
-            q_ref, v_ref, a_ref, track = (ref[:, k * ns + s] for k in range(4))
+            q_ref, v_ref, a_ref, track, enable = (ref[:, k * ns + s] for k in range(REF_CHANNELS))
             N = p["gear_ratio"]
             w = N * v
+            # -- disabled -> ready on the enable command: power stage on, position held, velocity integrator
+            #    preset with the holding torque (torque pre-control), brake released
+            enabling = ca.logic_and(dstate == DISABLED, enable > 0.5)
+            hold = ca.if_else(enabling, q, hold)
+            vi = ca.if_else(enabling, gravity_shaft, vi)
+            dstate = ca.if_else(enabling, READY, dstate)
+            disabled = dstate == DISABLED
             # -- brake chopper with hysteresis, sampled like the drives
             chopper = ca.if_else(u_bus > b["chopper_on"], 1.0, ca.if_else(u_bus < b["chopper_off"], 0.0, chopper))
             v_min, v_max = ca.fmin(v_min, u_bus), ca.fmax(v_max, u_bus)
@@ -173,12 +187,12 @@ class StepBuilder:
             following_error = target - q
             under = ca.mtimes(membership.T, ca.if_else(u_bus < b["undervoltage"], 1, 0))
             over = ca.mtimes(membership.T, ca.if_else(u_bus > b["overvoltage"], 1, 0))
-            own = ca.if_else(ca.fabs(following_error) > p["following_error_limit"], 1,
+            own = ca.if_else(disabled, 0, ca.if_else(ca.fabs(following_error) > p["following_error_limit"], 1,
                   ca.if_else(ca.fabs(i) > p["overcurrent_limit"], 2,
                   ca.if_else(ca.fmax(mload, iload) > 1.0, 3,
                   ca.if_else(ca.fabs(w) > p["overspeed_limit"], 4,
                   ca.if_else(ca.logic_or(q < p["lower_limit"], q > p["upper_limit"]), 5,
-                  ca.if_else(under > 0, 6, ca.if_else(over > 0, 7, 0)))))))
+                  ca.if_else(under > 0, 6, ca.if_else(over > 0, 7, 0))))))))
             any_fault = ca.mmax(ca.fmax(own, ca.if_else(dstate == FAULT, 1, 0)))
             entering = ca.logic_and(dstate != FAULT, any_fault > 0)
             fcode = ca.if_else(entering, ca.if_else(own > 0, own, 8), fcode)
@@ -197,7 +211,7 @@ class StepBuilder:
             tau_raw = p["kp_velocity"] * e_w + vi + p["ff_inertia"] * N * a_ff
             tau_cmd = _clamp(tau_raw, p["torque_limit"])
             vel_free = ca.logic_or(ca.fabs(tau_raw) < p["torque_limit"], e_w * tau_raw < 0)
-            vi = ca.if_else(vel_free, vi + p["ki_velocity"] * h * e_w, vi)
+            vi = ca.if_else(disabled, 0.0, ca.if_else(vel_free, vi + p["ki_velocity"] * h * e_w, vi))
             i_cmd = _clamp(tau_cmd / p["torque_constant"], p["current_limit"])
             # -- current PI (q axis) with back-EMF decoupling, limited by the DC-link voltage
             e_i = i_cmd - i
@@ -205,30 +219,28 @@ class StepBuilder:
             u_d = -p["pole_pairs"] * w * p["inductance"] * i
             u_max = voltage_limit(CASADI, u_axes, p)
             u_q_max = ca.sqrt(ca.fmax(u_max * u_max - u_d * u_d, 0.0))
-            u_q = _clamp(u_raw, u_q_max)
+            u_q = ca.if_else(disabled, 0.0, _clamp(u_raw, u_q_max))   # power stage off: no voltage
             cur_free = ca.logic_or(ca.fabs(u_raw) < u_q_max, e_i * u_raw < 0)
-            ci = ca.if_else(cur_free, ci + p["ki_current"] * h * e_i, ci)
+            ci = ca.if_else(disabled, 0.0, ca.if_else(cur_free, ci + p["ki_current"] * h * e_i, ci))
             # -- I2t monitors (first-order thermal models, explicit update)
             mload = mload + h * ((i / p["motor_continuous_current"]) ** 2 - mload) / p["motor_thermal_tau"]
             iload = iload + h * ((i / p["inverter_continuous_current"]) ** 2 - iload) / p["inverter_overload_tau"]
             # -- plant + DC links: RK4 over one controller cycle, energy counters as quadrature states
             #    (the inverter-loss voltage terms use the sampled DC voltage of the cycle)
             vf = switching_voltage_factor(CASADI, u_axes, p)
-            k1, e1, f1 = rhs(z, u_q, u_axes, vf, chopper)
-            k2, e2, f2 = rhs(z + 0.5 * h * k1, u_q, u_axes, vf, chopper)
-            k3, e3, f3 = rhs(z + 0.5 * h * k2, u_q, u_axes, vf, chopper)
-            k4, e4, f4 = rhs(z + h * k3, u_q, u_axes, vf, chopper)
+            braked = ca.if_else(disabled, 1.0, 0.0)
+            k1, e1, f1 = rhs(z, u_q, u_axes, vf, chopper, braked)
+            k2, e2, f2 = rhs(z + 0.5 * h * k1, u_q, u_axes, vf, chopper, braked)
+            k3, e3, f3 = rhs(z + 0.5 * h * k2, u_q, u_axes, vf, chopper, braked)
+            k4, e4, f4 = rhs(z + h * k3, u_q, u_axes, vf, chopper, braked)
             z = z + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
             energy = energy + h / 6.0 * (e1 + 2 * e2 + 2 * e3 + e4)
             bus_energy = bus_energy + h / 6.0 * (f1 + 2 * f2 + 2 * f3 + f4)
         qn, vn, i_n, u_bus = z[0:n], z[n:2 * n], z[2 * n:3 * n], z[3 * n:]
         xn = ca.horzcat(qn, vn, i_n, vi, ci, mload, iload, dstate, fcode, ramp, hold, energy)
         xbn = ca.horzcat(u_bus, chopper, ca.fmin(v_min, u_bus), ca.fmax(v_max, u_bus), bus_energy)
-        # supply current and grid power at the end of the step, with the voltage held of the last cycle
-        u_axes = ca.mtimes(membership.T, u_bus)
-        _, _, p_dc_end = self._axes_rhs(z[:3 * n], u_q, u_axes, switching_voltage_factor(CASADI, u_axes, p), p)
-        _, _, i_s_end, p_grid_end = self._bus_rhs(u_bus, p_dc_end, chopper, membership, b)
-        y = ca.vertcat(p["torque_constant"] * i_n, u_q, i_s_end, p_grid_end)
+        y = ca.vertcat(p["torque_constant"] * i_n, u_q)
+        xn, xbn, y = ca.cse([xn, xbn, y])   # common subexpressions of the RK4 stages: ~12 % fewer operations
         return ca.Function("energyopt_step", [x, xb, ref, pm, pbm, membership, h], [xn, xbn, y],
                            ["x", "xb", "ref", "p", "pb", "A", "h"], ["x_next", "xb_next", "y"])
 
@@ -269,7 +281,7 @@ def compiled(fn: ca.Function) -> ca.Function:
                 c_file.write_text(source)
                 so_tmp = Path(tmp, "fn.so")
                 compiler = os.environ.get("CC", "cc")
-                subprocess.run([compiler, "-O2", "-shared", "-fPIC", "-o", str(so_tmp), str(c_file), "-lm"],
+                subprocess.run([compiler, "-O2", *os.environ.get("ENERGYOPT_CFLAGS", "").split(), "-shared", "-fPIC", "-o", str(so_tmp), str(c_file), "-lm"],
                                check=True, capture_output=True, timeout=600)
                 os.replace(so_tmp, target)   # atomic: parallel runs never load a half-written file
         except (OSError, subprocess.SubprocessError) as exc:
@@ -281,9 +293,9 @@ def compiled(fn: ca.Function) -> ca.Function:
     return loaded
 
 
-def compiled_step(dynamics: SymbolicDynamics, substeps: int, n_buses: int = 1) -> ca.Function:
+def compiled_step(dynamics: SymbolicDynamics, substeps: int, supply_types: tuple[str, ...] = ("ideal",)) -> ca.Function:
     """The closed-loop step as compiled C (see :func:`compiled`)."""
-    return compiled(StepBuilder(dynamics, substeps, n_buses).build())
+    return compiled(StepBuilder(dynamics, substeps, supply_types).build())
 
 
 def parameter_matrix(values: dict[str, np.ndarray]) -> np.ndarray:

@@ -154,11 +154,11 @@ def plan(axes: list[str], initial: np.ndarray, moves: list[Move], *, start_delay
     target = pos.copy()
     move_index = np.full(n_samples, -1, dtype=int)
     for m_idx, (t0, (dofs, traj)) in enumerate(zip(starts, trajectories)):
-        active = t >= t0
-        move_index[active] = m_idx
+        first = int(np.searchsorted(t, t0 - 1e-12))       # t is sorted: a move holds from its start on
+        move_index[first:] = m_idx
         for d, k in enumerate(dofs):
-            p, v, a = _sample_profile(traj.profiles[0][d], t[active] - t0)
-            pos[active, k], vel[active, k], acc[active, k] = p, v, a
-            target[active, k] = traj.profiles[0][d].pf
+            p, v, a = _sample_profile(traj.profiles[0][d], t[first:] - t0)
+            pos[first:, k], vel[first:, k], acc[first:, k] = p, v, a
+            target[first:, k] = traj.profiles[0][d].pf
     tracking = (t >= (starts[0] if starts else math.inf)).astype(float)
     return Reference(t, pos, vel, acc, tracking, target, move_index, tuple(starts), tuple(ends), n_samples * sample_s)

@@ -14,9 +14,9 @@ from types import SimpleNamespace
 import casadi as ca
 import numpy as np
 
-NUMPY = SimpleNamespace(sqrt=np.sqrt, tanh=np.tanh, fmax=np.maximum, fabs=np.abs, where=np.where,
+NUMPY = SimpleNamespace(sqrt=np.sqrt, tanh=np.tanh, fmax=np.maximum, fmin=np.minimum, fabs=np.abs, where=np.where,
                         power=np.power)
-CASADI = SimpleNamespace(sqrt=ca.sqrt, tanh=ca.tanh, fmax=ca.fmax, fabs=ca.fabs, where=ca.if_else,
+CASADI = SimpleNamespace(sqrt=ca.sqrt, tanh=ca.tanh, fmax=ca.fmax, fmin=ca.fmin, fabs=ca.fabs, where=ca.if_else,
                          power=ca.power)
 
 #: current below which the current magnitude is smoothed, sqrt(i^2 + eps^2) [A]

@@ -10,7 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from .bus import BS
+from .bus import BS, BUS_PARAMS, supply_flow
+from .losses import NUMPY
 from .closed_loop import FAULT, FAULT_CODES, S
 
 #: summary fields of one axis, with their units (docs/output-format.md lists the same)
@@ -61,7 +62,7 @@ class SimulationResult:
     axis_bus: dict[str, str] = field(default_factory=dict)
 
     @classmethod
-    def from_run(cls, study, ref, x0, x_all, y_all, params, xb0, xb_all) -> "SimulationResult":
+    def from_run(cls, study, ref, x0, x_all, y_all, params, xb0, xb_all, bus_params) -> "SimulationResult":
         n = len(study.axes)
         n_steps = x_all.shape[0]
         ns = study.simulation.substeps
@@ -85,13 +86,12 @@ class SimulationResult:
             if hit.size:
                 code = int(codes[hit[0], k])
                 faults.append({"axis": name, "time_s": float(t[hit[0]]), "code": code, "cause": FAULT_CODES.get(code, "unknown")})
-        nb = len(study.buses)
         xb = np.concatenate([xb0[None], xb_all], axis=0)        # (N+1, nb, nbstate)
-        supply_current = y_all[2 * n:2 * n + nb].T               # (N, nb), at step ends
-        grid_power = y_all[2 * n + nb:2 * n + 2 * nb].T
         buses = []
         for b, bus in enumerate(study.buses):
-            buses.append(BusResult.from_states(bus, t, xb[:, b, :], supply_current[:, b], grid_power[:, b], step))
+            on_bus = [study.axis_names.index(a) for a in bus.axes]
+            buses.append(BusResult.from_states(bus, t, xb[:, b, :], power[:, on_bus].sum(axis=1),
+                                               {name: bus_params[k, b] for k, name in enumerate(BUS_PARAMS)}, step))
         axis_bus = {a: bus.name for bus in study.buses for a in bus.axes}
         return cls(study_name=study.name, axis_names=study.axis_names, step_s=step, time_s=t,
                    position=x[:, :, S["q"]], velocity=x[:, :, S["v"]], position_command=command,
@@ -220,7 +220,8 @@ class BusResult:
     duration_s: float
 
     @classmethod
-    def from_states(cls, bus, t, xb, supply_current_end, grid_power_end, step) -> "BusResult":
+    def from_states(cls, bus, t, xb, drive_power, b, step) -> "BusResult":
+        """``drive_power``: the drives' net DC power per row [W]; ``b``: the link's BUS_PARAMS values."""
         energies = {key: xb[:, BS[key]] for key in ("e_import", "e_export", "e_chopper", "e_supply_loss", "e_standby",
                                                     "e_capacitor", "e_reused", "e_supply_current2")}
 
@@ -228,18 +229,22 @@ class BusResult:
             p = np.diff(e) / step
             return np.concatenate([p[:1], p])
 
-        # the step's first sample: the supply current of the steady initial state
-        current = np.concatenate([[supply_current_end[0] if len(supply_current_end) else 0.0], supply_current_end])
         grid = mean_power(energies["e_import"] - energies["e_export"])
+        chopper_power = mean_power(energies["e_chopper"])
+        voltage = xb[:, BS["voltage"]]
+        # supply current and grid power at each row's instant, from the link voltage (diode, regenerative)
+        # or the power balance (ideal), with the same formula the step integrates
+        current, grid_now = supply_flow(NUMPY, bus.supply.type, voltage, drive_power + chopper_power
+                                        + bus.supply.standby_power_w, b)
         chopper = bus.chopper
         result = cls(name=bus.name, supply=bus.supply.type, axes=bus.axes, capacitance_f=bus.capacitance_f,
                      chopper_on_v=chopper.on_voltage_v if chopper else None,
                      chopper_off_v=chopper.off_voltage_v if chopper else None,
-                     voltage_v=xb[:, BS["voltage"]], supply_current_a=current, supply_power_w=grid,
-                     chopper_power_w=mean_power(energies["e_chopper"]), energies=energies,
+                     voltage_v=voltage, supply_current_a=np.asarray(current, dtype=float), supply_power_w=grid,
+                     chopper_power_w=chopper_power, energies=energies,
                      min_voltage_v=float(xb[-1, BS["min_voltage"]]), max_voltage_v=float(xb[-1, BS["max_voltage"]]),
                      duration_s=float(t[-1]))
-        result._grid_power_end = grid_power_end
+        result._grid_power_now = np.asarray(grid_now, dtype=float)
         return result
 
     def summary(self, axes_summary: dict[str, dict]) -> dict[str, Any]:
@@ -260,7 +265,7 @@ class BusResult:
             "reused_recuperation_j": e["e_reused"],
             "peak_supply_current_a": float(np.max(np.abs(self.supply_current_a))),
             "rms_supply_current_a": float(np.sqrt(max(e["e_supply_current2"], 0.0) / self.duration_s)),
-            "peak_supply_power_w": float(max(np.max(self.supply_power_w), np.max(self._grid_power_end))),
+            "peak_supply_power_w": float(max(np.max(self.supply_power_w), np.max(self._grid_power_now))),
             "peak_chopper_power_w": float(np.max(self.chopper_power_w)),
             "min_voltage_v": self.min_voltage_v,
             "max_voltage_v": self.max_voltage_v,

@@ -10,10 +10,11 @@ from __future__ import annotations
 import hashlib
 import math
 
+import casadi as ca
 import numpy as np
 
 from .bus import BS, BUS_STATE, bus_parameter_matrix, steady_voltage
-from .closed_loop import PARAMS, READY, STATE, S, compiled_step, parameter_matrix
+from .closed_loop import DISABLED, PARAMS, READY, REF_CHANNELS, STATE, S, compiled_step, parameter_matrix
 from .errors import InputError
 from .interpolator import Reference, plan
 from .losses import NUMPY, inverter_loss, switching_voltage_factor
@@ -38,10 +39,11 @@ def _model_fingerprint(study: Study) -> str:
 
 def step_function(study: Study):
     """The compiled closed-loop step for this study's mechanics (built once per process)."""
-    key = (_model_fingerprint(study), study.simulation.substeps, len(study.buses))
+    supply_types = tuple(bus.supply.type for bus in study.buses)
+    key = (_model_fingerprint(study), study.simulation.substeps, supply_types)
     if key not in _STEP_CACHE:
         _STEP_CACHE[key] = compiled_step(SymbolicDynamics(study.mechanics.model), study.simulation.substeps,
-                                         len(study.buses))
+                                         supply_types)
     return _STEP_CACHE[key]
 
 
@@ -97,9 +99,18 @@ def axis_parameters(study: Study) -> dict[str, np.ndarray]:
 
 
 def initial_state(study: Study, params: dict[str, np.ndarray]) -> np.ndarray:
-    """Drives enabled and holding the start configuration in steady state (ready)."""
+    """Drives enabled and holding the start configuration in steady state (ready), or, with
+    ``simulation.enable_time_s`` > 0, disabled with the brakes holding (no current)."""
     q0 = initial_positions(study)
     n = len(q0)
+    if study.simulation.enable_time_s > 0:
+        x = np.zeros((n, len(STATE)))
+        x[:, S["q"]] = q0
+        x[:, S["drive_state"]] = DISABLED
+        x[:, S["hold_position"]] = q0
+        x[:, S["motor_load"]] = study.simulation.initial_thermal_load
+        x[:, S["inverter_load"]] = study.simulation.initial_thermal_load
+        return x
     holding_joint = study.mechanics.gravity_torque(q0)
     shaft = holding_joint / params["gear_ratio"]       # no gear loss at standstill (see losses.py)
     current = shaft / params["torque_constant"]
@@ -154,28 +165,58 @@ _CHUNKS = (512, 64, 8, 1)
 _RUNNERS: dict[tuple[int, int], object] = {}
 
 
+def _runner(step, size: int):
+    """``size`` steps in one call, the constant inputs given once (mapaccum wants them repeated)."""
+    x, xb, ref = (ca.MX.sym(name, step.size_in(k)[0], step.size_in(k)[1] * (size if k == 2 else 1))
+                  for k, name in enumerate(("x", "xb", "ref")))
+    constants = [ca.MX.sym(step.name_in(k), *step.size_in(k)) for k in range(3, step.n_in())]
+    chained = step.mapaccum(f"energyopt_chain{size}", size, [0, 1], [0, 1])
+    outputs = chained(x, xb, ref, *[ca.repmat(c, 1, size) for c in constants])
+    return ca.Function(f"energyopt_run{size}", [x, xb, ref, *constants], list(outputs))
+
+
 def run_steps(step, x0: np.ndarray, xb0: np.ndarray, ref_matrix: np.ndarray, pm: np.ndarray, pbm: np.ndarray,
               membership: np.ndarray, h: float, n_steps: int):
     """Advance the compiled step ``n_steps`` times; returns axis states, bus states and outputs,
-    each horizontally stacked over the steps."""
+    each horizontally stacked over the steps.
+
+    Evaluation goes through casadi's function buffers, reading and writing numpy memory in place:
+    converting the outputs through casadi.DM costs more than the simulation step itself.
+    """
     cols = ref_matrix.shape[1] // n_steps
-    xs, xbs, ys = [], [], []
-    x, xb = x0, xb0
+    n, nx = x0.shape
+    nb, nxb = xb0.shape
+    ny = step.size1_out(2)
+    x_all = np.empty((n, n_steps * nx), order="F")
+    xb_all = np.empty((nb, n_steps * nxb), order="F")
+    y_all = np.empty((ny, n_steps), order="F")
+    constants = [np.asfortranarray(a, dtype=float) for a in (pm, pbm, membership, np.array([[h]]))]
+    x, xb = np.asfortranarray(x0, dtype=float), np.asfortranarray(xb0, dtype=float)
     done = 0
     for size in _CHUNKS:
         key = (id(step), size)
         while n_steps - done >= size:
             if key not in _RUNNERS:
-                _RUNNERS[key] = (step, step.mapaccum(f"energyopt_run{size}", size, [0, 1], [0, 1]))
+                _RUNNERS[key] = (step, _runner(step, size))
             runner = _RUNNERS[key][1]
-            out = runner(x, xb, ref_matrix[:, done * cols:(done + size) * cols], pm, pbm, membership, h)
-            x_chunk, xb_chunk, y_chunk = (o.full() for o in out)
-            xs.append(x_chunk)
-            xbs.append(xb_chunk)
-            ys.append(y_chunk)
-            x, xb = x_chunk[:, -x0.shape[1]:], xb_chunk[:, -xb0.shape[1]:]
+            buffer, evaluate = runner.buffer()
+            ref_chunk = np.asfortranarray(ref_matrix[:, done * cols:(done + size) * cols])
+            out_x = np.empty((n, size * nx), order="F")
+            out_xb = np.empty((nb, size * nxb), order="F")
+            out_y = np.empty((ny, size), order="F")
+            # casadi reads column-major memory; a Fortran-ordered array's transpose is the C-contiguous
+            # view of that memory, which is what the buffer interface accepts
+            for k, arg in enumerate([x, xb, ref_chunk, *constants]):
+                buffer.set_arg(k, memoryview(arg.T))
+            for k, res in enumerate((out_x, out_xb, out_y)):
+                buffer.set_res(k, memoryview(res.T))
+            evaluate()
+            x_all[:, done * nx:(done + size) * nx] = out_x
+            xb_all[:, done * nxb:(done + size) * nxb] = out_xb
+            y_all[:, done:done + size] = out_y
+            x, xb = np.asfortranarray(out_x[:, -nx:]), np.asfortranarray(out_xb[:, -nxb:])
             done += size
-    return np.concatenate(xs, axis=1), np.concatenate(xbs, axis=1), np.concatenate(ys, axis=1)
+    return x_all, xb_all, y_all
 
 
 def simulate(study: Study, reference: Reference | None = None) -> SimulationResult:
@@ -204,11 +245,13 @@ def simulate(study: Study, reference: Reference | None = None) -> SimulationResu
             a = np.concatenate([a, np.repeat(a[-1:], pad, axis=0)], axis=0)
         return a[:needed]
 
+    t_samples = np.arange(needed) * sim.substep_s
+    enabled = (t_samples >= sim.enable_time_s - 1e-12).astype(float)
     channels = [padded(ref.position), padded(ref.velocity), padded(ref.acceleration),
-                np.repeat(padded(ref.tracking)[:, None], n, axis=1)]
-    # layout per step: n x (4 * ns), channel-major, substep-minor; steps stacked horizontally
-    stacked = np.stack([c.reshape(n_steps, ns, n) for c in channels], axis=1)   # (steps, 4, ns, n)
-    ref_matrix = stacked.transpose(3, 0, 1, 2).reshape(n, n_steps * 4 * ns)
+                np.repeat(padded(ref.tracking)[:, None], n, axis=1), np.repeat(enabled[:, None], n, axis=1)]
+    # layout per step: n x (REF_CHANNELS * ns), channel-major, substep-minor; steps stacked horizontally
+    stacked = np.stack([c.reshape(n_steps, ns, n) for c in channels], axis=1)   # (steps, channels, ns, n)
+    ref_matrix = stacked.transpose(3, 0, 1, 2).reshape(n, n_steps * REF_CHANNELS * ns)
     params = axis_parameters(study)
     pm = parameter_matrix(params)
     x0 = initial_state(study, params)
@@ -222,4 +265,4 @@ def simulate(study: Study, reference: Reference | None = None) -> SimulationResu
     if not (np.all(np.isfinite(x_all)) and np.all(np.isfinite(xb_all))):
         from .errors import SimulationError
         raise SimulationError("the simulation diverged (non-finite state); reduce simulation.step_s or check gains")
-    return SimulationResult.from_run(study, ref, x0, x_all, y_all, params, xb0, xb_all)
+    return SimulationResult.from_run(study, ref, x0, x_all, y_all, params, xb0, xb_all, bus_parameter_matrix(study.buses))

@@ -49,6 +49,7 @@ class SimulationSettings:
     start_delay_s: float = 0.1
     initial_thermal_load: float = 0.0
     min_duration_s: float = 0.0
+    enable_time_s: float = 0.0
 
     @property
     def substep_s(self) -> float:
@@ -158,7 +159,11 @@ def study_from_document(document: dict[str, Any], path: Path) -> Study:
         step_s=step_s, substeps=substeps, bus_cycle_s=bus_cycle_s,
         start_delay_s=sim_t.number("start_delay_s", 0.1, ge=0.0, le=60.0),
         initial_thermal_load=sim_t.number("initial_thermal_load", 0.0, ge=0.0, lt=1.0),
-        min_duration_s=sim_t.number("min_duration_s", 0.0, ge=0.0, le=3600.0))
+        min_duration_s=sim_t.number("min_duration_s", 0.0, ge=0.0, le=3600.0),
+        enable_time_s=sim_t.number("enable_time_s", 0.0, ge=0.0, le=60.0))
+    if simulation.enable_time_s > simulation.start_delay_s:
+        raise sim_t.error("enable_time_s", f"is {simulation.enable_time_s:g} s; allowed: <= start_delay_s "
+                          f"({simulation.start_delay_s:g} s): the drives must be enabled before the first command")
     sim_t.finish()
 
     robot_t = top.table("robot")

@@ -163,3 +163,34 @@ def test_fast_tier_gear_inversion_inverts_the_gear_model():
     joint = transmitted - gear_loss - friction
     np.testing.assert_allclose(gear_input_torque(NUMPY, joint, speed, sign, p), p["gear_ratio"] * shaft, rtol=1e-12,
                                atol=1e-9)
+
+
+def test_enable_sequence_disabled_ready_operational(tmp_path):
+    """Disabled drives hold nothing (brakes do, no current); on enable the torque pre-control takes the load
+    without the arm sagging; the first start trigger makes them operational."""
+    doc = single_axis_document("pendulum", "hinge", 0.8, [{"targets_rad": {"X": 0.2}, "dwell_s": 0.2}],
+                               max_velocity_rad_s=2.0, max_acceleration_rad_s2=8.0, max_jerk_rad_s3=80.0)
+    doc["simulation"].update(enable_time_s=0.03, start_delay_s=0.1)
+    result = energyopt.simulate(energyopt.load_study(write_study(tmp_path, doc)))
+    t, state = result.time_s, result.drive_state[:, 0]
+    before = t < 0.03 - 1e-9
+    assert np.all(state[before] == 0) and np.all(result.current_a[before, 0] == 0.0)
+    assert np.all(result.position[before, 0] == 0.8)
+    ready = (t > 0.035) & (t < 0.1)
+    assert np.all(state[ready] == 1)
+    assert np.max(np.abs(result.position[ready, 0] - 0.8)) < 1e-4
+    holding = 10 * 9.81 * 0.5 * np.sin(0.8) / 50
+    assert abs(result.torque_nm[np.argmax(t > 0.09), 0]) == pytest.approx(holding, rel=1e-3)
+    assert state[-1] == 2
+    # the energy books still close against pinocchio with the braked phase
+    mech = energyopt.load_study(write_study(tmp_path, doc)).mechanics
+    delta = mech.potential_energy(result.position[-1])[0] - mech.potential_energy(result.position[0])[0]
+    assert result.summary()["axes"]["X"]["mechanical_energy_j"] == pytest.approx(delta, abs=1e-6)
+
+
+def test_enable_after_the_first_command_is_rejected(tmp_path, capsys):
+    from energyopt.cli import main
+    doc = single_axis_document("pendulum", "hinge", 0.0, [{"targets_rad": {"X": 0.2}}])
+    doc["simulation"].update(enable_time_s=0.2, start_delay_s=0.1)
+    assert main(["simulate", str(write_study(tmp_path, doc))]) == 2
+    assert "enable_time_s" in capsys.readouterr().err
