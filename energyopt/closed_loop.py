@@ -9,8 +9,10 @@ power identity (DC = motor input + inverter loss = mechanical + copper + iron + 
 gear + magnetic + inverter) holds exactly and the books close to round-off; what remains,
 ∫P_mech - Δ(KE + PE), is the integrator's own error (O(h^4), tested to 1e-6).
 
-State vector per axis (columns of the n-by-NSTATE matrix, see ``STATE``) and parameters
-per axis (rows of the PARAMS-by-n matrix, see ``PARAMS``) are documented in docs/model.md.
+The state per axis is a row of the n-by-len(STATE) matrix (columns named in ``STATE``), the
+parameters per axis a column of the len(PARAMS)-by-n matrix (rows named in ``PARAMS``); the DC
+links have their own state and parameter matrices (``bus.BUS_STATE``, ``bus.BUS_PARAMS``). The
+equations are written out in docs/model.md.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 The one small interface every optimiser, sweep and report calls. It plans the reference
 (command sequence + drive interpolators), runs the compiled closed-loop step over the whole
-run in one casadi ``mapaccum`` call and returns a :class:`SimulationResult`.
+run in a few chunked casadi ``mapaccum`` calls and returns a :class:`SimulationResult`.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from .result import SimulationResult
 from .study import Study, bus_membership, initial_positions
 from .symbolic_dynamics import SymbolicDynamics
 
-_STEP_CACHE: dict[tuple[str, int], object] = {}
+_STEP_CACHE: dict[tuple, object] = {}
 
 
 def _model_fingerprint(study: Study) -> str:
