@@ -6,11 +6,14 @@ Library entry points::
     study = energyopt.load_study("studies/pick_and_place/study.toml", overrides=["bus.supply_overrides.mains_voltage_v=415"])
     result = energyopt.simulate(study)
     result.summary()["total_energy_j"]
+    best = energyopt.optimise(study, objective="energy", seed=0)   # closed-loop verified limits
+    best.savings()["energy_percent"]
 """
 
 from ._version import __version__
 from .errors import EnergyoptError, InputError, SimulationError
 from .simulate import simulate
 from .study import load_study
+from .optimise import optimise  # noqa: E402  (the function; the module stays importable as energyopt.optimise)
 
-__all__ = ["__version__", "load_study", "simulate", "EnergyoptError", "InputError", "SimulationError"]
+__all__ = ["__version__", "load_study", "simulate", "optimise", "EnergyoptError", "InputError", "SimulationError"]

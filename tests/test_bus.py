@@ -171,3 +171,30 @@ def test_bad_bus_input(tmp_path, capsys, case):
     err = capsys.readouterr().err
     assert status == 2 and phrase in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+def test_overvoltage_trips_the_drive(tmp_path):
+    """Braking into a diode link without a chopper: the link climbs to the overvoltage trip and the drive faults."""
+    doc = _flywheel_brake_doc(supply_overrides={"standby_power_w": 0.0, "dc_link_capacitance_f": 1e-4,
+                                                 "source_resistance_ohm": 2.0})
+    result = energyopt.simulate(energyopt.load_study(write_study(tmp_path, doc)))
+    faults = result.summary()["faults"]
+    assert [f["cause"] for f in faults] == ["overvoltage"]
+    k = np.searchsorted(result.time_s, faults[0]["time_s"])
+    assert result.buses[0].voltage_v[k - 1] > 875.0 - 20.0
+    assert result.buses[0].max_voltage_v > 875.0
+
+
+def test_undervoltage_trips_the_drive(tmp_path):
+    doc = single_axis_document("flywheel", "shaft", 0.0, [{"targets_rad": {"X": 40.0}, "dwell_s": 0.05}],
+                               max_velocity_rad_s=19.0, max_acceleration_rad_s2=400.0, max_jerk_rad_s3=40000.0,
+                               gearbox_overrides={"gear_ratio": 30.0},
+                               controller_overrides={"following_error_limit_rad": 100.0})
+    doc["bus"] = {"supply": "diode_rectifier_400v",
+                  "supply_overrides": {"source_resistance_ohm": 20.0, "undervoltage_v": 450.0}}
+    result = energyopt.simulate(energyopt.load_study(write_study(tmp_path, doc)))
+    faults = result.summary()["faults"]
+    assert [f["cause"] for f in faults] == ["undervoltage"]
+    k = np.searchsorted(result.time_s, faults[0]["time_s"])
+    assert result.buses[0].voltage_v[k - 1] < 450.0 + 10.0 and result.buses[0].min_voltage_v < 450.0
+    assert result.drive_state[-1, 0] == 3

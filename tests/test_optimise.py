@@ -98,3 +98,19 @@ def test_reference_study_optimum_resimulates_to_the_reported_numbers(tmp_path, c
     assert again["duration_s"] == pytest.approx(baseline["duration_s"])   # same cycle time
     for name in ("report.md", "before_after.png"):
         assert (out / name).stat().st_size > 0
+
+
+def test_library_call_is_deterministic(tmp_path):
+    study = _small_study(tmp_path)
+    first = energyopt.optimise(study, objective="weighted", weight=0.5, seed=7, generations=4, population=5)
+    second = energyopt.optimise(study, objective="weighted", weight=0.5, seed=7, generations=4, population=5)
+    assert first.to_dict()["limits"] == second.to_dict()["limits"]
+    assert first.to_dict()["optimised"]["total_energy_j"] == second.to_dict()["optimised"]["total_energy_j"]
+
+
+def test_bad_optimiser_arguments_exit_2(tmp_path, capsys):
+    path = write_study(tmp_path, _small_study(tmp_path).document, "small.toml")
+    assert main(["optimise", str(path), "--weight", "-1", "--objective", "weighted"]) == 2
+    assert "weight" in capsys.readouterr().err
+    assert main(["optimise", str(path), "--generations", "0"]) == 2
+    assert main(["optimise", str(path), "--objective", "cheapest"]) == 2
