@@ -103,6 +103,7 @@ class FastEvaluator:
         self.params = axis_parameters(study)
         self.n = len(study.axes)
         self.membership = bus_membership(study)
+        self.max_speed = np.array([a.drivetrain.motor.max_speed_rad_s for a in study.axes])
         x0 = initial_state(study, self.params)
         self.bus_voltage = initial_bus_state(study, self.params, x0)[:, BS["voltage"]]
         if backend == "compiled":
@@ -175,7 +176,7 @@ class FastEvaluator:
             current_ratio=(np.abs(current).max(axis=1) / p["current_limit"]).max(axis=1),
             torque_ratio=(np.abs(tau_em).max(axis=1) / p["torque_limit"]).max(axis=1),
             voltage_ratio=(np.sqrt(u_q ** 2 + u_d ** 2).max(axis=1) / u_max).max(axis=1),
-            speed_ratio=(np.abs(w).max(axis=1) / (p["overspeed_limit"] / 1.1)).max(axis=1),
+            speed_ratio=(np.abs(w).max(axis=1) / self.max_speed).max(axis=1),
             duration_s=np.array([r.duration_s for r in references]), **grid)
 
     def _buses(self, p_dc: np.ndarray, valid: np.ndarray) -> dict[str, np.ndarray]:
