@@ -271,7 +271,8 @@ def compiled(fn: ca.Function) -> ca.Function:
         gen.add(fn)
         gen.generate(tmp + os.sep)
         source = Path(tmp, f"{name}.c").read_text()
-    digest = hashlib.sha256((source + __version__).encode()).hexdigest()[:20]
+    flags = os.environ.get("ENERGYOPT_CFLAGS", "")
+    digest = hashlib.sha256((source + __version__ + flags).encode()).hexdigest()[:20]
     if digest in _LOADED:
         return _LOADED[digest]
     target = cache_dir() / f"{name}_{digest}.so"
@@ -283,7 +284,7 @@ def compiled(fn: ca.Function) -> ca.Function:
                 c_file.write_text(source)
                 so_tmp = Path(tmp, "fn.so")
                 compiler = os.environ.get("CC", "cc")
-                subprocess.run([compiler, "-O2", *os.environ.get("ENERGYOPT_CFLAGS", "").split(), "-shared", "-fPIC", "-o", str(so_tmp), str(c_file), "-lm"],
+                subprocess.run([compiler, "-O2", *flags.split(), "-shared", "-fPIC", "-o", str(so_tmp), str(c_file), "-lm"],
                                check=True, capture_output=True, timeout=600)
                 os.replace(so_tmp, target)   # atomic: parallel runs never load a half-written file
         except (OSError, subprocess.SubprocessError) as exc:
