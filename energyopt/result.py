@@ -199,9 +199,9 @@ BUS_FIELDS = {
 class BusResult:
     """Time series of one DC link (rows as in :class:`SimulationResult`).
 
-    ``voltage_v`` [V] and ``supply_current_a`` [A, DC side, > 0 into the link] at the row's instant;
-    ``supply_power_w`` [W, grid side, > 0 drawn from the mains] and ``chopper_power_w`` [W] as means over
-    the step ending at the row; ``energies`` cumulative [J].
+    ``voltage_v`` [V], ``supply_current_a`` [A, DC side, > 0 into the link] and ``grid_power_now_w``
+    [W] at the row's instant; ``supply_power_w`` [W, grid side, > 0 drawn from the mains] and
+    ``chopper_power_w`` [W] as means over the step ending at the row; ``energies`` cumulative [J].
     """
 
     name: str
@@ -213,6 +213,7 @@ class BusResult:
     voltage_v: np.ndarray
     supply_current_a: np.ndarray
     supply_power_w: np.ndarray
+    grid_power_now_w: np.ndarray
     chopper_power_w: np.ndarray
     energies: dict[str, np.ndarray]
     min_voltage_v: float
@@ -237,15 +238,14 @@ class BusResult:
         current, grid_now = supply_flow(NUMPY, bus.supply.type, voltage, drive_power + chopper_power
                                         + bus.supply.standby_power_w, b)
         chopper = bus.chopper
-        result = cls(name=bus.name, supply=bus.supply.type, axes=bus.axes, capacitance_f=bus.capacitance_f,
-                     chopper_on_v=chopper.on_voltage_v if chopper else None,
-                     chopper_off_v=chopper.off_voltage_v if chopper else None,
-                     voltage_v=voltage, supply_current_a=np.asarray(current, dtype=float), supply_power_w=grid,
-                     chopper_power_w=chopper_power, energies=energies,
-                     min_voltage_v=float(xb[-1, BS["min_voltage"]]), max_voltage_v=float(xb[-1, BS["max_voltage"]]),
-                     duration_s=float(t[-1]))
-        result._grid_power_now = np.asarray(grid_now, dtype=float)
-        return result
+        return cls(name=bus.name, supply=bus.supply.type, axes=bus.axes, capacitance_f=bus.capacitance_f,
+                   chopper_on_v=chopper.on_voltage_v if chopper else None,
+                   chopper_off_v=chopper.off_voltage_v if chopper else None,
+                   voltage_v=voltage, supply_current_a=np.asarray(current, dtype=float), supply_power_w=grid,
+                   grid_power_now_w=np.asarray(grid_now, dtype=float), chopper_power_w=chopper_power,
+                   energies=energies,
+                   min_voltage_v=float(xb[-1, BS["min_voltage"]]), max_voltage_v=float(xb[-1, BS["max_voltage"]]),
+                   duration_s=float(t[-1]))
 
     def summary(self, axes_summary: dict[str, dict]) -> dict[str, Any]:
         e = {k: float(v[-1]) for k, v in self.energies.items()}
@@ -265,7 +265,7 @@ class BusResult:
             "reused_recuperation_j": e["e_reused"],
             "peak_supply_current_a": float(np.max(np.abs(self.supply_current_a))),
             "rms_supply_current_a": float(np.sqrt(max(e["e_supply_current2"], 0.0) / self.duration_s)),
-            "peak_supply_power_w": float(max(np.max(self.supply_power_w), np.max(self._grid_power_now))),
+            "peak_supply_power_w": float(max(np.max(self.supply_power_w), np.max(self.grid_power_now_w))),
             "peak_chopper_power_w": float(np.max(self.chopper_power_w)),
             "min_voltage_v": self.min_voltage_v,
             "max_voltage_v": self.max_voltage_v,
