@@ -134,6 +134,7 @@ class Inverter:
 class Controller:
     """Firmware settings of the cascaded position / velocity / current control."""
 
+    control_cycle_s: float
     current_loop_bandwidth_hz: float
     velocity_loop_bandwidth_hz: float
     velocity_integral_time_s: float
@@ -148,6 +149,7 @@ class Controller:
 
     def __post_init__(self):
         _validate(self, self.origin, {
+            "control_cycle_s": {"gt": 0.0, "le": 0.01},
             "current_loop_bandwidth_hz": {"gt": 0.0}, "velocity_loop_bandwidth_hz": {"gt": 0.0},
             "velocity_integral_time_s": {"gt": 0.0}, "position_loop_gain_per_s": {"ge": 0.0},
             "velocity_feedforward": {"ge": 0.0, "le": 1.5}, "acceleration_feedforward": {"ge": 0.0, "le": 1.5},

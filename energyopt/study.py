@@ -151,19 +151,18 @@ def study_from_document(document: dict[str, Any], path: Path) -> Study:
 
     sim_t = top.table("simulation", {})
     step_s = sim_t.number("step_s", 1e-3, gt=0.0, le=0.01)
-    substeps = sim_t.integer("substeps", 8, ge=1, le=64)
+    substeps = sim_t.integer("substeps", ge=1, le=64) if sim_t.has("substeps") else None
     bus_cycle_s = sim_t.number("bus_cycle_s", 2e-3, gt=0.0, le=0.1)
     if abs(bus_cycle_s / step_s - round(bus_cycle_s / step_s)) > 1e-6 or round(bus_cycle_s / step_s) < 1:
         raise sim_t.error("bus_cycle_s", f"is {bus_cycle_s:g} s; allowed: a whole multiple of step_s ({step_s:g} s)")
-    simulation = SimulationSettings(
-        step_s=step_s, substeps=substeps, bus_cycle_s=bus_cycle_s,
+    timing = dict(
         start_delay_s=sim_t.number("start_delay_s", 0.1, ge=0.0, le=60.0),
         initial_thermal_load=sim_t.number("initial_thermal_load", 0.0, ge=0.0, lt=1.0),
         min_duration_s=sim_t.number("min_duration_s", 0.0, ge=0.0, le=3600.0),
         enable_time_s=sim_t.number("enable_time_s", 0.0, ge=0.0, le=60.0))
-    if simulation.enable_time_s > simulation.start_delay_s:
-        raise sim_t.error("enable_time_s", f"is {simulation.enable_time_s:g} s; allowed: <= start_delay_s "
-                          f"({simulation.start_delay_s:g} s): the drives must be enabled before the first command")
+    if timing["enable_time_s"] > timing["start_delay_s"]:
+        raise sim_t.error("enable_time_s", f"is {timing['enable_time_s']:g} s; allowed: <= start_delay_s "
+                          f"({timing['start_delay_s']:g} s): the drives must be enabled before the first command")
     sim_t.finish()
 
     robot_t = top.table("robot")
@@ -223,6 +222,18 @@ def study_from_document(document: dict[str, Any], path: Path) -> Study:
         at.finish()
         axes.append(Axis(axis_name, joint, drivetrain, q0, vmax, amax, jmax, v_joint_max, drivetrain.sources))
     axes_t.finish()
+
+    if substeps is None:  # the simulation's controller cycle is the drives' own
+        cycles = {a.drivetrain.controller.control_cycle_s for a in axes}
+        if len(cycles) > 1:
+            raise sim_t.error("substeps", "the drives have different control_cycle_s; allowed: set substeps "
+                              "explicitly (all drives of a study run one controller cycle)")
+        ratio = step_s / cycles.pop()
+        if abs(ratio - round(ratio)) > 1e-6 or not 1 <= round(ratio) <= 64:
+            raise sim_t.error("step_s", f"is {step_s:g} s; allowed: a whole multiple (1..64) of the drives' "
+                              f"control_cycle_s ({step_s / ratio:g} s), or set substeps explicitly")
+        substeps = int(round(ratio))
+    simulation = SimulationSettings(step_s=step_s, substeps=substeps, bus_cycle_s=bus_cycle_s, **timing)
 
     armature = {a.joint: a.drivetrain.motor.rotor_inertia_kg_m2 * a.drivetrain.gearbox.gear_ratio ** 2 for a in axes}
     mechanics = Mechanics(full_model, [a.joint for a in axes], locked, armature, payload, file, gravity)

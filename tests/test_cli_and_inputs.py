@@ -92,6 +92,8 @@ BAD_CASES = {
                            "axes.P.motor_overrides.pole_pairs", ">= 1"),
     "velocity_above_motor": (lambda d: d["axes"]["P"].update(max_velocity_rad_s=100.0), "axes.P.max_velocity_rad_s",
                              "<="),
+    "step_not_a_multiple_of_the_drive_cycle": (lambda d: d["simulation"].update(step_s=0.0002), "simulation.step_s",
+                                               "control_cycle_s"),
 }
 
 
@@ -149,6 +151,15 @@ def test_cli_subprocess_exit_status_and_no_traceback(tmp_path):
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr and "moves[0].targets_rad.P" in proc.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_controller_cycle_comes_from_the_drive(tmp_path):
+    import energyopt
+    doc = _pendulum_doc()
+    doc["simulation"]["step_s"] = 0.0005
+    study = energyopt.load_study(write_study(tmp_path, doc))
+    cycle = study.axes[0].drivetrain.controller.control_cycle_s
+    assert study.simulation.substeps == 4 and study.simulation.substep_s == pytest.approx(cycle)
 
 
 def test_reference_study_file_is_valid():
