@@ -160,6 +160,9 @@ def main(argv: list[str] | None = None) -> int:
     except InputError as exc:
         print(f"energyopt: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # an output folder that cannot be written (a file in the way, no permission)
+        print(f"energyopt: error: cannot write the output: {exc}", file=sys.stderr)
+        return 2
     except EnergyoptError as exc:
         print(f"energyopt: error: {exc}", file=sys.stderr)
         return 1

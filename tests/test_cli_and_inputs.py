@@ -153,6 +153,14 @@ def test_cli_subprocess_exit_status_and_no_traceback(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+def test_unwritable_output_is_a_clear_error(tmp_path, capsys):
+    study = write_study(tmp_path, _pendulum_doc())
+    blocker = tmp_path / "taken"
+    blocker.write_text("a file where the output folder should go")
+    status, stdout, stderr = _run(["simulate", str(study), "--out", str(blocker), "--no-plots"], capsys)
+    assert status == 2 and "cannot write the output" in stderr and "Traceback" not in stderr
+
+
 def test_controller_cycle_comes_from_the_drive(tmp_path):
     import energyopt
     doc = _pendulum_doc()
