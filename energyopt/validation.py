@@ -24,7 +24,7 @@ from typing import Any, Callable
 import numpy as np
 import tomli_w
 
-from .paths import robots_dir, studies_dir
+from .paths import resolve, studies_dir
 
 REPO = Path(__file__).resolve().parent.parent
 G = 9.81
@@ -160,9 +160,7 @@ def closed_form_cases(tmp: Path) -> list[Case]:
 def _mujoco_model(study):
     import mujoco
 
-    urdf = Path(study.document["robot"]["model"])
-    path = robots_dir() / study.document["robot"]["model"] / "robot.urdf" if urdf.suffix != ".urdf" else \
-        (Path(study.path).parent / urdf)
+    path = resolve(study.document["robot"]["model"], "robot", Path(study.path).parent)
     spec = mujoco.MjSpec.from_file(str(path))
     payload = study.document["robot"].get("payload")
     if payload:
