@@ -115,11 +115,16 @@ def _parameters(table: SourcedTable, ranges: dict[str, dict], overrides: Table |
     return values, sources
 
 
-def load_supply(path: Path, overrides: Table | None) -> tuple[Supply, dict]:
-    doc = read_toml(path)
-    top = Table(doc, path)
-    table = SourcedTable(top.raw("supply"), path, "supply")
+def _section(path: Path, name: str) -> SourcedTable:
+    """The one ``[name]`` table of a data file (any other top-level key is an error)."""
+    top = Table(read_toml(path), path)
+    table = SourcedTable(top.raw(name), path, name)
     top.finish()
+    return table
+
+
+def load_supply(path: Path, overrides: Table | None) -> tuple[Supply, dict]:
+    table = _section(path, "supply")
     kind = table.string("type", choices=tuple(SUPPLY_TYPES))
     ranges = {name: _SUPPLY_RANGES[name] for name in _SUPPLY_FIELDS[kind] + _COMMON_FIELDS}
     values, sources = _parameters(table, ranges, overrides, f"a {kind} supply")
@@ -134,10 +139,7 @@ def load_supply(path: Path, overrides: Table | None) -> tuple[Supply, dict]:
 
 
 def load_chopper(path: Path, overrides: Table | None) -> tuple[Chopper, dict]:
-    doc = read_toml(path)
-    top = Table(doc, path)
-    table = SourcedTable(top.raw("chopper"), path, "chopper")
-    top.finish()
+    table = _section(path, "chopper")
     values, sources = _parameters(table, _CHOPPER_RANGES, overrides, "a brake chopper")
     return Chopper(**values), sources
 
