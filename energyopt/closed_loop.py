@@ -296,6 +296,24 @@ def compiled(fn: ca.Function) -> ca.Function:
     return loaded
 
 
+def call_in_place(fn: ca.Function, args: list[np.ndarray]) -> list[np.ndarray]:
+    """Evaluate ``fn`` on numpy arrays through casadi's function buffers, without casadi.DM copies.
+
+    Converting to and from casadi.DM costs more than a compiled step itself. casadi reads and writes
+    column-major memory; a Fortran-ordered array's transpose is the C-contiguous view of that memory,
+    which is what the buffer interface accepts.
+    """
+    buffer, evaluate = fn.buffer()
+    inputs = [np.asfortranarray(a, dtype=float) for a in args]
+    outputs = [np.empty(fn.size_out(k), order="F") for k in range(fn.n_out())]
+    for k, arg in enumerate(inputs):
+        buffer.set_arg(k, memoryview(arg.T))
+    for k, res in enumerate(outputs):
+        buffer.set_res(k, memoryview(res.T))
+    evaluate()
+    return outputs
+
+
 def compiled_step(dynamics: SymbolicDynamics, substeps: int, supply_types: tuple[str, ...] = ("ideal",)) -> ca.Function:
     """The closed-loop step as compiled C (see :func:`compiled`)."""
     return compiled(StepBuilder(dynamics, substeps, supply_types).build())

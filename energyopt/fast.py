@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from .bus import BS, RECTIFIER_FACTOR
-from .closed_loop import compiled
+from .closed_loop import call_in_place, compiled
 from .interpolator import Move, Reference, plan
 from .losses import NUMPY, gear_input_torque, inverter_loss, motor_drag_torques, smooth_sign, switching_voltage_factor
 from .simulate import axis_parameters, initial_bus_state, initial_state
@@ -128,7 +128,7 @@ class FastEvaluator:
             arr[:, :count] = x.T
         for k in range(chunks):
             cols = slice(k * _CHUNK, (k + 1) * _CHUNK)
-            out[:, cols] = self._invdyn(args[0][:, cols], args[1][:, cols], args[2][:, cols]).full()
+            out[:, cols] = call_in_place(self._invdyn, [arg[:, cols] for arg in args])[0]
         return out[:, :count].T
 
     def evaluate(self, references: list[Reference]) -> FastResult:

@@ -14,7 +14,8 @@ import casadi as ca
 import numpy as np
 
 from .bus import BS, BUS_STATE, bus_parameter_matrix, steady_voltage
-from .closed_loop import DISABLED, PARAMS, READY, REF_CHANNELS, STATE, S, compiled_step, parameter_matrix
+from .closed_loop import (DISABLED, PARAMS, READY, REF_CHANNELS, STATE, S, call_in_place, compiled_step,
+                          parameter_matrix)
 from .errors import InputError
 from .interpolator import Reference, plan
 from .losses import NUMPY, inverter_loss, switching_voltage_factor
@@ -178,11 +179,7 @@ def _runner(step, size: int):
 def run_steps(step, x0: np.ndarray, xb0: np.ndarray, ref_matrix: np.ndarray, pm: np.ndarray, pbm: np.ndarray,
               membership: np.ndarray, h: float, n_steps: int):
     """Advance the compiled step ``n_steps`` times; returns axis states, bus states and outputs,
-    each horizontally stacked over the steps.
-
-    Evaluation goes through casadi's function buffers, reading and writing numpy memory in place:
-    converting the outputs through casadi.DM costs more than the simulation step itself.
-    """
+    each horizontally stacked over the steps (evaluated in place, see closed_loop.call_in_place)."""
     cols = ref_matrix.shape[1] // n_steps
     n, nx = x0.shape
     nb, nxb = xb0.shape
@@ -190,31 +187,20 @@ def run_steps(step, x0: np.ndarray, xb0: np.ndarray, ref_matrix: np.ndarray, pm:
     x_all = np.empty((n, n_steps * nx), order="F")
     xb_all = np.empty((nb, n_steps * nxb), order="F")
     y_all = np.empty((ny, n_steps), order="F")
-    constants = [np.asfortranarray(a, dtype=float) for a in (pm, pbm, membership, np.array([[h]]))]
-    x, xb = np.asfortranarray(x0, dtype=float), np.asfortranarray(xb0, dtype=float)
+    constants = [pm, pbm, membership, np.array([[h]])]
+    x, xb = x0, xb0
     done = 0
     for size in _CHUNKS:
         key = (id(step), size)
         while n_steps - done >= size:
             if key not in _RUNNERS:
                 _RUNNERS[key] = (step, _runner(step, size))
-            runner = _RUNNERS[key][1]
-            buffer, evaluate = runner.buffer()
-            ref_chunk = np.asfortranarray(ref_matrix[:, done * cols:(done + size) * cols])
-            out_x = np.empty((n, size * nx), order="F")
-            out_xb = np.empty((nb, size * nxb), order="F")
-            out_y = np.empty((ny, size), order="F")
-            # casadi reads column-major memory; a Fortran-ordered array's transpose is the C-contiguous
-            # view of that memory, which is what the buffer interface accepts
-            for k, arg in enumerate([x, xb, ref_chunk, *constants]):
-                buffer.set_arg(k, memoryview(arg.T))
-            for k, res in enumerate((out_x, out_xb, out_y)):
-                buffer.set_res(k, memoryview(res.T))
-            evaluate()
+            ref_chunk = ref_matrix[:, done * cols:(done + size) * cols]
+            out_x, out_xb, out_y = call_in_place(_RUNNERS[key][1], [x, xb, ref_chunk, *constants])
             x_all[:, done * nx:(done + size) * nx] = out_x
             xb_all[:, done * nxb:(done + size) * nxb] = out_xb
             y_all[:, done:done + size] = out_y
-            x, xb = np.asfortranarray(out_x[:, -nx:]), np.asfortranarray(out_xb[:, -nxb:])
+            x, xb = out_x[:, -nx:], out_xb[:, -nxb:]
             done += size
     return x_all, xb_all, y_all
 
