@@ -20,6 +20,7 @@ current-controller cycle); it burns U_dc^2 / R while on.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -146,11 +147,18 @@ def load_chopper(path: Path, overrides: Table | None) -> tuple[Chopper, dict]:
 
 def read_buses(top: Table, axis_names: list[str], axis_capacitance: dict[str, float], base: Path,
                substep_s: float, resolve) -> tuple[Bus, ...]:
-    """Parse ``[bus]`` (one bus, default all axes) or ``[buses.<name>]``; none: one ideal 540 V bus."""
+    """Parse ``[bus]`` (one bus, default all axes) or ``[buses.<name>]``; none: one ideal 540 V bus.
+
+    ``resolve(table, field, kind, base)`` finds the data file a field names (and says which field
+    when it does not exist)."""
     if top.has("bus") and top.has("buses"):
         raise top.error("buses", "use either [bus] (one DC link) or [buses.<name>] (several), not both")
     if top.has("buses"):
         buses_t = top.table("buses")
+        for name in buses_t.keys():
+            if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_-]{0,63}", name):
+                raise buses_t.error(name[:64], "is not a valid bus name; allowed: a letter or _, then letters, "
+                                    "digits, _ or -, at most 64 characters")
         tables = [(name, buses_t.table(name)) for name in buses_t.keys()]
         if not tables:
             raise buses_t.error("", "at least one bus is required")
@@ -174,11 +182,11 @@ def read_buses(top: Table, axis_names: list[str], axis_capacitance: dict[str, fl
             if a in owner:
                 raise bt.error("axes", f"axis {a!r} is already on bus {owner[a]!r}; a drive is on exactly one bus")
             owner[a] = name
-        supply, s1 = load_supply(resolve(bt.string("supply"), "supply", base),
+        supply, s1 = load_supply(resolve(bt, "supply", "supply", base),
                                  bt.table("supply_overrides") if bt.has("supply_overrides") else None)
         chopper, s2 = None, {}
         if bt.has("chopper"):
-            chopper, s2 = load_chopper(resolve(bt.string("chopper"), "chopper", base),
+            chopper, s2 = load_chopper(resolve(bt, "chopper", "chopper", base),
                                        bt.table("chopper_overrides") if bt.has("chopper_overrides") else None)
         extra = bt.number("extra_capacitance_f", 0.0, ge=0.0, le=10.0)
         bt.finish()

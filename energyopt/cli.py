@@ -13,6 +13,7 @@ import tempfile
 from pathlib import Path
 
 from .errors import EnergyoptError, InputError
+from .paths import safe_file_name
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -80,7 +81,7 @@ def cmd_simulate(args) -> int:
     from .study import load_study
 
     study = load_study(args.study, args.overrides)
-    out = Path(args.out) if args.out else Path("out") / study.name
+    out = Path(args.out) if args.out else Path("out") / safe_file_name(study.name)
     print(f"simulating {study.name}: {len(study.axes)} axes, {len(study.moves)} moves ...", file=sys.stderr)
     result = simulate(study)
     files = _write_atomically(out, lambda d: result.write(d, plots=not args.no_plots))
@@ -90,13 +91,13 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_optimise(args) -> int:
-    from .optimise import optimise, print_progress
+    from .optimise import check_options, optimise, print_progress
     from .study import load_study
 
-    if args.generations < 1 or args.population < 1:
-        raise InputError("--generations/--population", "", "must be >= 1")
+    check_options(seed=args.seed, population=args.population, generations=args.generations,
+                  max_cycle_time_s=args.max_cycle_time, weight=args.weight)
     study = load_study(args.study, args.overrides)
-    out = Path(args.out) if args.out else Path("out") / f"{study.name}_optimised"
+    out = Path(args.out) if args.out else Path("out") / f"{safe_file_name(study.name)}_optimised"
     print(f"optimising {study.name} for {args.objective} ...", file=sys.stderr)
     result = optimise(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time, weight=args.weight,
                       pareto=args.pareto, seed=args.seed, generations=args.generations, population=args.population,
@@ -117,10 +118,13 @@ def cmd_optimise(args) -> int:
 def cmd_validate(args) -> int:
     import json
 
-    from .validation import format_table, run_validation
+    from .validation import check_measured, format_table, run_validation
 
-    if args.measured is not None and not Path(args.measured).is_file():
-        raise InputError("--measured", "", f"{args.measured} does not exist; allowed: the path of a voraus-AD parquet file")
+    if args.measured is not None:
+        if not Path(args.measured).is_file():
+            raise InputError("--measured", "", f"{args.measured} does not exist; allowed: the path of a voraus-AD "
+                             "parquet file")
+        check_measured(Path(args.measured))
     cases = run_validation(Path(args.measured) if args.measured else None,
                            progress=lambda label: print(f"validating: {label} ...", file=sys.stderr, flush=True))
     table = format_table(cases)
@@ -144,6 +148,12 @@ def cmd_validate(args) -> int:
     return 1 if failed else 0
 
 
+def _one_line(message: str, limit: int = 2000) -> str:
+    """A message as one line (a user's value may hold a newline), cut to ``limit`` characters."""
+    flat = " ".join(message.split("\n"))
+    return flat if len(flat) <= limit else flat[:limit] + " ..."
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     try:
@@ -158,13 +168,17 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "validate":
             return cmd_validate(args)
     except InputError as exc:
-        print(f"energyopt: error: {exc}", file=sys.stderr)
+        print(f"energyopt: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
     except OSError as exc:  # an output folder that cannot be written (a file in the way, no permission)
-        print(f"energyopt: error: cannot write the output: {exc}", file=sys.stderr)
+        print(f"energyopt: error: cannot write the output: {_one_line(str(exc))}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print("energyopt: error: out of memory; the run is larger than this machine can hold (shorten it or "
+              "raise simulation.step_s)", file=sys.stderr)
         return 2
     except EnergyoptError as exc:
-        print(f"energyopt: error: {exc}", file=sys.stderr)
+        print(f"energyopt: error: {_one_line(str(exc))}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("energyopt: interrupted", file=sys.stderr)

@@ -17,6 +17,7 @@ motion (it is only checked), DC-link voltage variation in the losses.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -27,12 +28,15 @@ from .bus import BS, RECTIFIER_FACTOR
 from .closed_loop import call_in_place, compiled
 from .interpolator import Move, Reference, plan
 from .losses import NUMPY, gear_input_torque, inverter_loss, motor_drag_torques, smooth_sign, switching_voltage_factor
-from .simulate import axis_parameters, initial_bus_state, initial_state
+from .simulate import axis_parameters, initial_bus_state, initial_state, max_samples
 from .study import Study, bus_membership, initial_positions
 from .symbolic_dynamics import SymbolicDynamics
 
 #: samples per call of the compiled inverse dynamics
 _CHUNK = 4096
+#: memory of one evaluation batch [bytes], and the (candidate, sample, axis) arrays it holds at once
+BATCH_BYTES = 256 * 1024 ** 2
+ARRAYS_PER_SAMPLE = 24
 
 
 @dataclass(frozen=True)
@@ -62,7 +66,7 @@ def reference_with(study: Study, limits: tuple[MoveLimits, ...], sample_s: float
     sim = study.simulation
     return plan(study.axis_names, initial_positions(study), moves_with(study, limits), start_delay_s=sim.start_delay_s,
                 bus_cycle_s=sim.bus_cycle_s, sample_s=sample_s, min_duration_s=max(min_duration_s, sim.min_duration_s),
-                origin=str(study.path), trajectories=trajectories)
+                origin=str(study.path), trajectories=trajectories, max_samples=max_samples(study, sample_s))
 
 
 @dataclass
@@ -132,8 +136,18 @@ class FastEvaluator:
         return out[:, :count].T
 
     def evaluate(self, references: list[Reference]) -> FastResult:
-        """Metrics of candidates given by their references (all sampled at ``sample_s``)."""
+        """Metrics of candidates given by their references (all sampled at ``sample_s``), evaluated in
+        batches whose arrays stay within :data:`BATCH_BYTES` whatever the population."""
         length = max(len(r.t) for r in references)
+        batch = max(1, int(BATCH_BYTES // (length * self.n * 8 * ARRAYS_PER_SAMPLE)))
+        if len(references) <= batch:
+            return self._evaluate(references, length)
+        # every batch padded to the same length, so a candidate's figures do not depend on its batch
+        parts = [self._evaluate(references[k:k + batch], length) for k in range(0, len(references), batch)]
+        return FastResult(**{f.name: np.concatenate([getattr(part, f.name) for part in parts])
+                             for f in dataclasses.fields(FastResult)})
+
+    def _evaluate(self, references: list[Reference], length: int) -> FastResult:
         C, n = len(references), self.n
 
         def stack(attr):

@@ -21,6 +21,13 @@ from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
 
 from .errors import InputError
 
+#: documented bounds of the joint-side move limits (docs/study-format.md); ruckig itself fails on
+#: values far outside them (1e-300, 1e300) with errors of its own
+MIN_VELOCITY, MIN_ACCELERATION, MIN_JERK = 1e-3, 1e-3, 1e-3        # [rad/s, rad/s^2, rad/s^3]
+MAX_ACCELERATION, MAX_JERK = 1e5, 1e8                               # [rad/s^2, rad/s^3]
+#: the longest single move [s]
+MAX_MOVE_DURATION_S = 3600.0
+
 
 @dataclass(frozen=True)
 class Move:
@@ -106,9 +113,19 @@ def interpolate(axes: list[str], initial: np.ndarray, moves: list[Move], origin:
         inp.max_jerk = [move.max_jerk[a] for a in move.targets]
         inp.synchronization = Synchronization.Time if move.synchronized else Synchronization.No
         traj = Trajectory(len(dofs))
-        result = Ruckig(len(dofs)).calculate(inp, traj)
+        try:
+            result = Ruckig(len(dofs)).calculate(inp, traj)
+        except Exception as exc:   # RuckigError, or a result code its Python enum does not know (ValueError)
+            reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise InputError(origin, f"moves[{m_idx}]", f"the drive interpolator cannot plan this move ({reason}); "
+                             "allowed: limits that give a move of at most "
+                             f"{MAX_MOVE_DURATION_S:g} s") from None
         if result not in (Result.Working, Result.Finished):
             raise InputError(origin, f"moves[{m_idx}]", f"the drive interpolator rejects this move ({result})")
+        if not traj.duration <= MAX_MOVE_DURATION_S:
+            raise InputError(origin, f"moves[{m_idx}]", f"with these limits the move lasts {traj.duration:.4g} s; "
+                             f"allowed: at most {MAX_MOVE_DURATION_S:g} s (raise max_velocity_rad_s, "
+                             "max_acceleration_rad_s2 or max_jerk_rad_s3)")
         for profile in traj.profiles[0]:
             if profile.brake.duration > 0.0:  # only happens for a start outside the limits
                 raise InputError(origin, f"moves[{m_idx}]", "start state violates the limits")
@@ -133,12 +150,14 @@ def schedule(durations: list[float], dwells: list[float], start_delay_s: float, 
 
 def plan(axes: list[str], initial: np.ndarray, moves: list[Move], *, start_delay_s: float,
          bus_cycle_s: float, sample_s: float, min_duration_s: float = 0.0, origin: str = "study",
-         trajectories=None) -> Reference:
+         trajectories=None, max_samples: int | None = None) -> Reference:
     """Run the command sequence and the drives' interpolators; sample at ``sample_s``.
 
     Returns the reference for the whole run, from t = 0 to the last move's end plus its dwell,
     at least ``min_duration_s`` (rounded up to whole samples). ``trajectories`` (from
-    :func:`interpolate` for the same moves) skips the ruckig calls.
+    :func:`interpolate` for the same moves) skips the ruckig calls. ``max_samples``: the run is
+    rejected (naming the field that makes it long) before anything is allocated when it needs more.
+    Each move is sampled over its own span only, so the cost is linear in the number of moves.
     """
     n = len(axes)
     if trajectories is None:
@@ -147,18 +166,40 @@ def plan(axes: list[str], initial: np.ndarray, moves: list[Move], *, start_delay
                                     start_delay_s, bus_cycle_s)
     total = max(finish, min_duration_s, sample_s)
     n_samples = int(math.ceil(total / sample_s - 1e-9))
+    if max_samples is not None and n_samples > max_samples:
+        longest = max(range(len(moves)), key=lambda m: ends[m] - starts[m] + moves[m].dwell_s, default=None)
+        if min_duration_s >= finish or longest is None:
+            field = "simulation.min_duration_s"
+        elif moves[longest].dwell_s > ends[longest] - starts[longest]:
+            field = f"moves[{longest}].dwell_s"
+        else:
+            field = f"moves[{longest}]"
+        raise InputError(origin, field, f"the run would last {total:.6g} s = {n_samples} controller cycles of "
+                         f"{sample_s * 1e6:g} us; allowed: at most {max_samples} cycles "
+                         f"({max_samples * sample_s:.6g} s) for this study (the memory limit of one run, "
+                         "docs/study-format.md)")
     t = np.arange(n_samples) * sample_s
     pos = np.tile(np.asarray(initial, dtype=float), (n_samples, 1))
     vel = np.zeros((n_samples, n))
     acc = np.zeros((n_samples, n))
     target = pos.copy()
     move_index = np.full(n_samples, -1, dtype=int)
+    # a move is sampled from its start to the next move's start; its end state holds after that
+    # (an axis a move leaves alone holds its last target at rest: filled once per gap, at the end)
+    firsts = [int(np.searchsorted(t, t0 - 1e-12)) for t0 in starts] + [n_samples]
+    held_from = np.zeros(n, dtype=int)            # first sample of each axis' current hold
+    held = np.asarray(initial, dtype=float).copy()
     for m_idx, (t0, (dofs, traj)) in enumerate(zip(starts, trajectories)):
-        first = int(np.searchsorted(t, t0 - 1e-12))       # t is sorted: a move holds from its start on
-        move_index[first:] = m_idx
+        first, last = firsts[m_idx], firsts[m_idx + 1]
+        move_index[first:last] = m_idx
         for d, k in enumerate(dofs):
-            p, v, a = _sample_profile(traj.profiles[0][d], t[first:] - t0)
-            pos[first:, k], vel[first:, k], acc[first:, k] = p, v, a
-            target[first:, k] = traj.profiles[0][d].pf
+            profile = traj.profiles[0][d]
+            pos[held_from[k]:first, k] = target[held_from[k]:first, k] = held[k]
+            p, v, a = _sample_profile(profile, t[first:last] - t0)
+            pos[first:last, k], vel[first:last, k], acc[first:last, k] = p, v, a
+            target[first:last, k] = profile.pf
+            held_from[k], held[k] = last, profile.pf
+    for k in range(n):
+        pos[held_from[k]:, k] = target[held_from[k]:, k] = held[k]
     tracking = (t >= (starts[0] if starts else math.inf)).astype(float)
     return Reference(t, pos, vel, acc, tracking, target, move_index, tuple(starts), tuple(ends), n_samples * sample_s)

@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InputError
+from .urdf import check_urdf
 
 SUPPORTED_JOINTS = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelPX", "JointModelPY",
                     "JointModelPZ", "JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned"}
@@ -31,10 +32,14 @@ class Payload:
 
 
 def load_urdf(path: Path) -> pin.Model:
-    """Parse a URDF into a pinocchio model; parse errors become :class:`InputError`."""
+    """Parse a URDF into a pinocchio model; parse errors become :class:`InputError`.
+
+    The file is first checked as data (:func:`energyopt.urdf.check_urdf`): pinocchio's parser
+    silently drops values it cannot read, so nothing reaches it unchecked."""
     path = Path(path)
     if not path.is_file():
         raise InputError(str(path), "", "URDF file not found")
+    check_urdf(path)
     try:
         return pin.buildModelFromUrdf(str(path))
     except Exception as exc:  # pinocchio raises ValueError/RuntimeError with long messages

@@ -31,10 +31,31 @@ from .fast import FastEvaluator, MoveLimits, moves_with, reference_with, study_l
 from .interpolator import interpolate, schedule
 from .paths import resolve
 from .result import SimulationResult
-from .simulate import simulate
+from .simulate import max_samples, simulate
 from .study import Study, initial_positions
 
 OBJECTIVES = ("energy", "peak-current", "weighted")
+#: documented bounds of the search (docs/cli.md): options, decision variables, candidates per generation
+MAX_GENERATIONS = 10_000
+MAX_POPULATION = 1_000
+MAX_VARIABLES = 600
+MAX_CANDIDATES_PER_GENERATION = 20_000
+MAX_CYCLE_TIME_S = 3600.0
+
+
+def check_options(*, seed: int, population: int, generations: int, max_cycle_time_s: float | None,
+                  weight: float) -> None:
+    """Reject optimiser options outside their documented ranges (named as the CLI spells them)."""
+    for option, value, low, high in (("--seed", seed, 0, 2 ** 32 - 1), ("--population", population, 1, MAX_POPULATION),
+                                     ("--generations", generations, 1, MAX_GENERATIONS)):
+        if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+            raise InputError(option, "", f"is {value!r}; allowed: an integer from {low} to {high}")
+    if max_cycle_time_s is not None and not (isinstance(max_cycle_time_s, (int, float)) and
+                                             0 < max_cycle_time_s <= MAX_CYCLE_TIME_S):
+        raise InputError("--max-cycle-time", "", f"is {max_cycle_time_s!r}; allowed: a cycle time > 0 and <= "
+                         f"{MAX_CYCLE_TIME_S:g} s")
+    if not (isinstance(weight, (int, float)) and 0 <= weight <= 1e6):
+        raise InputError("--weight", "", f"is {weight!r}; allowed: a finite number >= 0 and <= 1e6")
 #: constraint margins in the fast tier (the closed loop needs a little more than the reference)
 FAST_MARGIN = 0.95
 
@@ -235,6 +256,22 @@ def study_document(study: Study, limits: tuple[MoveLimits, ...], cycle_time_s: f
     return doc
 
 
+def _check_search_size(study: Study, space: SearchSpace, population: int, cycle_time_s: float) -> None:
+    """Bounds before work: variables, candidates per generation and the memory of one generation's batch."""
+    if space.dim > MAX_VARIABLES:
+        raise InputError(str(study.path), "moves", f"the search has {space.dim} decision variables (3 per moving axis "
+                         f"and move, plus dwell shares); allowed: at most {MAX_VARIABLES} (optimise fewer moves)")
+    candidates = max(population, 5) * space.dim
+    if candidates > MAX_CANDIDATES_PER_GENERATION:
+        raise InputError("--population", "", f"gives {candidates} candidates per generation ({space.dim} variables); "
+                         f"allowed: at most {MAX_CANDIDATES_PER_GENERATION}")
+    sim = study.simulation
+    longest = max_samples(study, sim.substep_s) * sim.substep_s - sim.start_delay_s   # of one closed-loop run
+    if cycle_time_s > longest:
+        raise InputError("--max-cycle-time", "", f"is {cycle_time_s:.6g} s; allowed: at most {longest:.6g} s for this "
+                         "study (the memory limit of one closed-loop run, docs/study-format.md)")
+
+
 # --------------------------------------------------------------------------- optimiser
 class _Problem:
     """Vectorised objective over the fast tier, with a record of every evaluation."""
@@ -352,9 +389,9 @@ def optimise(study: Study, *, objective: str = "energy", max_cycle_time_s: float
         ``callable(generation, best, evaluations, elapsed_s)``, e.g. :func:`print_progress`.
     """
     if objective not in OBJECTIVES:
-        raise InputError("optimise", "objective", f"is {objective!r}; allowed: {', '.join(OBJECTIVES)}")
-    if not (weight >= 0 and math.isfinite(weight)):
-        raise InputError("optimise", "weight", f"is {weight!r}; allowed: a finite number >= 0")
+        raise InputError("--objective", "", f"is {objective!r}; allowed: {', '.join(OBJECTIVES)}")
+    check_options(seed=seed, population=population, generations=generations, max_cycle_time_s=max_cycle_time_s,
+                  weight=weight)
     if not study.moves:
         raise InputError(str(study.path), "moves", "the study has no moves to optimise")
     t_start = time.perf_counter()
@@ -363,6 +400,7 @@ def optimise(study: Study, *, objective: str = "energy", max_cycle_time_s: float
     own_cycle = baseline.duration_s - study.simulation.start_delay_s
     cycle_time_s = own_cycle if max_cycle_time_s is None else float(max_cycle_time_s)
     space = SearchSpace(study)
+    _check_search_size(study, space, population, max(cycle_time_s, own_cycle))
     evaluator = FastEvaluator(study)
     # fastest possible cycle: every limit at its bound, minimal dwells
     _, _, fastest_cycle = space.tightest(np.ones(space.dim))

@@ -53,18 +53,21 @@ class Motor:
     origin: str = "motor"
 
     def __post_init__(self):
-        pos = {"gt": 0.0}
-        nonneg = {"ge": 0.0}
+        # documented ranges (docs/study-format.md): wide enough for any industrial servo motor,
+        # narrow enough that no value can overflow the simulation
         _validate(self, self.origin, {
-            "continuous_torque_nm": pos, "peak_torque_nm": pos, "max_speed_rad_s": pos,
-            "rotor_inertia_kg_m2": pos, "voltage_constant_v_per_krpm": pos, "torque_constant_nm_per_a": pos,
-            "resistance_line_to_line_ohm": pos, "inductance_line_to_line_h": pos, "peak_current_a": pos,
-            "coulomb_friction_nm": nonneg, "viscous_friction_nm_s_per_rad": nonneg,
-            "iron_hysteresis_coefficient_nm": nonneg, "iron_eddy_coefficient_nm_s_per_rad": nonneg,
-            "thermal_time_constant_s": pos,
+            "continuous_torque_nm": {"gt": 0.0, "le": 1e5}, "peak_torque_nm": {"gt": 0.0, "le": 1e5},
+            "max_speed_rad_s": {"gt": 0.0, "le": 1e5}, "rotor_inertia_kg_m2": {"ge": 1e-9, "le": 1e3},
+            "voltage_constant_v_per_krpm": {"gt": 0.0, "le": 1e5}, "torque_constant_nm_per_a": {"gt": 0.0, "le": 1e4},
+            "resistance_line_to_line_ohm": {"ge": 1e-6, "le": 1e4}, "inductance_line_to_line_h": {"ge": 1e-7, "le": 10.0},
+            "peak_current_a": {"gt": 0.0, "le": 1e5},
+            "coulomb_friction_nm": {"ge": 0.0, "le": 1e4}, "viscous_friction_nm_s_per_rad": {"ge": 0.0, "le": 1e4},
+            "iron_hysteresis_coefficient_nm": {"ge": 0.0, "le": 1e4},
+            "iron_eddy_coefficient_nm_s_per_rad": {"ge": 0.0, "le": 1e4},
+            "thermal_time_constant_s": {"gt": 0.0, "le": 1e6},
         })
-        if not isinstance(self.pole_pairs, int) or self.pole_pairs < 1:
-            raise InputError(self.origin, "pole_pairs", f"is {self.pole_pairs!r}; allowed: an integer >= 1")
+        if isinstance(self.pole_pairs, bool) or not isinstance(self.pole_pairs, int) or not 1 <= self.pole_pairs <= 100:
+            raise InputError(self.origin, "pole_pairs", f"is {self.pole_pairs!r}; allowed: an integer 1..100")
         if self.peak_torque_nm < self.continuous_torque_nm:
             raise InputError(self.origin, "peak_torque_nm", "must be >= continuous_torque_nm")
         # K_T and K_E describe the same flux linkage; a factor-of-sqrt(2)/sqrt(3) slip between
@@ -114,15 +117,16 @@ class Inverter:
     origin: str = "inverter"
 
     def __post_init__(self):
-        nonneg = {"ge": 0.0}
-        pos = {"gt": 0.0}
         _validate(self, self.origin, {
-            "continuous_current_a": pos, "peak_current_a": pos, "overload_time_constant_s": pos,
-            "igbt_threshold_voltage_v": nonneg, "igbt_slope_resistance_ohm": nonneg,
-            "diode_threshold_voltage_v": nonneg, "diode_slope_resistance_ohm": nonneg,
-            "switching_energy_j": nonneg, "recovery_energy_j": nonneg, "switching_reference_current_a": pos,
-            "switching_reference_voltage_v": pos, "switching_voltage_exponent": {"ge": 0.0, "le": 3.0},
-            "switching_frequency_hz": pos, "standby_power_w": nonneg, "dc_link_capacitance_f": {"gt": 0.0, "le": 1.0},
+            "continuous_current_a": {"gt": 0.0, "le": 1e5}, "peak_current_a": {"gt": 0.0, "le": 1e5},
+            "overload_time_constant_s": {"gt": 0.0, "le": 1e6},
+            "igbt_threshold_voltage_v": {"ge": 0.0, "le": 10.0}, "igbt_slope_resistance_ohm": {"ge": 0.0, "le": 100.0},
+            "diode_threshold_voltage_v": {"ge": 0.0, "le": 10.0}, "diode_slope_resistance_ohm": {"ge": 0.0, "le": 100.0},
+            "switching_energy_j": {"ge": 0.0, "le": 10.0}, "recovery_energy_j": {"ge": 0.0, "le": 10.0},
+            "switching_reference_current_a": {"gt": 0.0, "le": 1e5},
+            "switching_reference_voltage_v": {"ge": 1.0, "le": 1e4}, "switching_voltage_exponent": {"ge": 0.0, "le": 3.0},
+            "switching_frequency_hz": {"gt": 0.0, "le": 1e6}, "standby_power_w": {"ge": 0.0, "le": 1e5},
+            "dc_link_capacitance_f": {"gt": 0.0, "le": 1.0},
             # m cos(phi) must stay below ~1.15 for the diode conduction terms to stay positive
             "max_modulation": {"gt": 0.0, "le": 1.0},
         })
@@ -149,12 +153,12 @@ class Controller:
 
     def __post_init__(self):
         _validate(self, self.origin, {
-            "control_cycle_s": {"gt": 0.0, "le": 0.01},
-            "current_loop_bandwidth_hz": {"gt": 0.0}, "velocity_loop_bandwidth_hz": {"gt": 0.0},
-            "velocity_integral_time_s": {"gt": 0.0}, "position_loop_gain_per_s": {"ge": 0.0},
+            "control_cycle_s": {"ge": 1e-6, "le": 0.01},
+            "current_loop_bandwidth_hz": {"gt": 0.0, "le": 1e5}, "velocity_loop_bandwidth_hz": {"gt": 0.0, "le": 1e4},
+            "velocity_integral_time_s": {"ge": 1e-5, "le": 100.0}, "position_loop_gain_per_s": {"ge": 0.0, "le": 1e4},
             "velocity_feedforward": {"ge": 0.0, "le": 1.5}, "acceleration_feedforward": {"ge": 0.0, "le": 1.5},
-            "following_error_limit_rad": {"gt": 0.0}, "overspeed_factor": {"ge": 1.0, "le": 2.0},
-            "overcurrent_factor": {"ge": 1.0, "le": 3.0}, "fault_deceleration_rad_s2": {"gt": 0.0},
+            "following_error_limit_rad": {"gt": 0.0, "le": 1e3}, "overspeed_factor": {"ge": 1.0, "le": 2.0},
+            "overcurrent_factor": {"ge": 1.0, "le": 3.0}, "fault_deceleration_rad_s2": {"gt": 0.0, "le": 1e6},
         })
 
 
@@ -175,12 +179,13 @@ class Gearbox:
 
     def __post_init__(self):
         _validate(self, self.origin, {
-            "efficiency_forward": {"gt": 0.0, "le": 1.0}, "efficiency_backward": {"gt": 0.0, "le": 1.0},
-            "coulomb_friction_nm": {"ge": 0.0}, "viscous_friction_nm_s_per_rad": {"ge": 0.0},
+            "efficiency_forward": {"ge": 0.05, "le": 1.0}, "efficiency_backward": {"ge": 0.05, "le": 1.0},
+            "coulomb_friction_nm": {"ge": 0.0, "le": 1e5}, "viscous_friction_nm_s_per_rad": {"ge": 0.0, "le": 1e5},
         })
-        check_number(self.gear_ratio, self.origin, "gear_ratio")
-        if abs(self.gear_ratio) < 1e-9:
-            raise InputError(self.origin, "gear_ratio", "must not be 0 (motor speed / joint speed; negative reverses)")
+        check_number(self.gear_ratio, self.origin, "gear_ratio", ge=-1e5, le=1e5)
+        if abs(self.gear_ratio) < 1e-3:
+            raise InputError(self.origin, "gear_ratio", f"is {self.gear_ratio:g}; allowed: |ratio| >= 0.001 and <= "
+                             "1e5 (motor speed / joint speed; negative reverses)")
 
 
 @dataclass(frozen=True)
@@ -214,7 +219,7 @@ def _read_sourced(table_data: Any, cls: type, file: str, section: str, overrides
         if name == "name":
             values[name] = sourced.string(name) if sourced.has(name) else "motor"
         elif name == "pole_pairs":
-            values[name] = sourced.integer(name, ge=1)
+            values[name] = sourced.integer(name, ge=1, le=100)
         elif name in ("coulomb_friction_nm", "viscous_friction_nm_s_per_rad") and not sourced.has(name) and cls is Gearbox:
             values[name] = 0.0
         else:
@@ -227,7 +232,7 @@ def _read_sourced(table_data: Any, cls: type, file: str, section: str, overrides
             if name not in names or name == "name":
                 raise overrides.error(name, f"unknown {section} parameter; allowed: {', '.join(n for n in names if n != 'name')}")
             if name == "pole_pairs":
-                values[name] = overrides.integer(name, ge=1)
+                values[name] = overrides.integer(name, ge=1, le=100)
             else:
                 values[name] = overrides.number(name)
             sources[f"{section}.{name}"] = f"override in {overrides.file}"
@@ -257,6 +262,16 @@ def load_drive(path: Path, inverter_overrides: Table | None = None,
     controller, s2 = _read_sourced(top.raw("controller"), Controller, str(path), "controller", controller_overrides)
     top.finish()
     return inverter, controller, {**s1, **s2}
+
+
+def check_gearbox_file(path: Path, joints: list[str]) -> None:
+    """Validate every entry of a gearboxes file, driven joint or not: a bad value for a joint that
+    has no axis today is still a bad value, and it would surface the day an axis is added."""
+    doc = read_toml(path, "robot.gearboxes")
+    for joint, entry in doc.items():
+        if joint not in joints:
+            raise InputError(str(path), joint, f"no such joint in the robot; its joints are: {', '.join(joints)}")
+        _read_sourced(entry, Gearbox, str(path), joint, None)
 
 
 def load_gearbox(path: Path, joint: str, overrides: Table | None = None) -> tuple[Gearbox, dict]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from importlib import resources
 from pathlib import Path
 
@@ -41,3 +42,9 @@ def resolve(reference: str, kind: str, base: Path) -> Path:
         return robots_dir() / folder / f"{reference}.toml"
     path = Path(reference)
     return path if path.is_absolute() else (base / path)
+
+
+def safe_file_name(name: str) -> str:
+    """``name`` as one path component inside an output folder: no separators, no leading dot, <= 100 characters."""
+    cleaned = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).lstrip("._-")[:100]
+    return cleaned or "study"

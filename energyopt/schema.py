@@ -9,6 +9,7 @@ never read (typos must not be silently ignored).
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -18,18 +19,52 @@ from .errors import InputError
 _MISSING = object()
 
 
-def read_toml(path: Path) -> dict[str, Any]:
-    """Parse a TOML file; a missing or unparsable file raises :class:`InputError`."""
+#: documented limits of any TOML input (docs/study-format.md): file size, nesting depth, --set key parts
+MAX_TOML_BYTES = 10_000_000
+MAX_DEPTH = 32
+#: integers beyond this are not exact as floats; no count or index in a study comes near it
+MAX_INTEGER = 2 ** 53
+
+
+def read_toml(path: Path, field: str = "") -> dict[str, Any]:
+    """Parse a TOML file; a missing, oversized, too deeply nested or unparsable file raises
+    :class:`InputError` (``field``: the study field that names this file, for the message)."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(str(path), "", "file not found")
+    where = f" (named by {field})" if field else ""
+    try:
+        size = path.stat().st_size if path.is_file() else None
+    except (OSError, ValueError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else type(exc).__name__
+        raise InputError(str(path)[:300], field, f"cannot be read ({reason}){where}") from None
+    if size is None:
+        raise InputError(str(path), field, f"file not found{where}")
+    if size > MAX_TOML_BYTES:
+        raise InputError(str(path), field, f"is {size} bytes; allowed: at most {MAX_TOML_BYTES}")
     try:
         with path.open("rb") as fh:
-            return tomllib.load(fh)
+            document = tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(str(path), "", f"not valid TOML ({exc})") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(str(path), "", f"cannot be read ({exc})") from None
+        raise InputError(str(path), field, f"not valid TOML ({exc})") from None
+    except RecursionError:
+        raise InputError(str(path), field, f"nested too deeply; allowed: at most {MAX_DEPTH} levels") from None
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else type(exc).__name__
+        raise InputError(str(path), field, f"cannot be read ({reason}){where}") from None
+    check_depth(document, str(path))
+    return document
+
+
+def check_depth(document: Any, file: str) -> None:
+    """Reject documents nested deeper than :data:`MAX_DEPTH` (iteratively: no recursion limit to hit)."""
+    stack = [(document, 0, "")]
+    while stack:
+        node, depth, where = stack.pop()
+        if depth > MAX_DEPTH:
+            raise InputError(file, where, f"nested too deeply; allowed: at most {MAX_DEPTH} levels of tables and arrays")
+        if isinstance(node, dict):
+            stack.extend((v, depth + 1, f"{where}.{k}" if where else str(k)) for k, v in node.items())
+        elif isinstance(node, list):
+            stack.extend((v, depth + 1, f"{where}[{k}]") for k, v in enumerate(node))
 
 
 def _describe_range(gt=None, ge=None, lt=None, le=None) -> str:
@@ -45,6 +80,16 @@ def _describe_range(gt=None, ge=None, lt=None, le=None) -> str:
     return " and ".join(parts) if parts else "any finite number"
 
 
+def _short(value: Any, limit: int = 60) -> str:
+    """repr of a value for a message, cut to ``limit`` characters."""
+    return cut(repr(value), limit)
+
+
+def cut(text: str, limit: int = 60) -> str:
+    """``text`` for a message, cut to ``limit`` characters."""
+    return text if len(text) <= limit else text[:limit] + f"... ({len(text)} characters)"
+
+
 class Table:
     """One TOML table with its origin, read field by field."""
 
@@ -58,6 +103,8 @@ class Table:
 
     # -- helpers ---------------------------------------------------------
     def field(self, name: str) -> str:
+        if not name:
+            return self.path
         return f"{self.path}.{name}" if self.path else name
 
     def error(self, name: str, problem: str) -> InputError:
@@ -85,29 +132,30 @@ class Table:
     def integer(self, name: str, default: Any = _MISSING, *, ge=None, le=None) -> int:
         value = self._get(name, default)
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(name, f"must be an integer, got {value!r}")
-        if (ge is not None and value < ge) or (le is not None and value > le):
-            raise self.error(name, f"is {value}; allowed: {_describe_range(ge=ge, le=le)}")
+            raise self.error(name, f"must be an integer, got {_short(value)}")
+        le = MAX_INTEGER if le is None else le
+        if (ge is not None and value < ge) or value > le or value < -MAX_INTEGER:
+            raise self.error(name, f"is {_short(value)}; allowed: an integer {_describe_range(ge=ge, le=le)}")
         return value
 
     def string(self, name: str, default: Any = _MISSING, *, choices: tuple[str, ...] | None = None) -> str:
         value = self._get(name, default)
         if not isinstance(value, str):
-            raise self.error(name, f"must be a string, got {value!r}")
+            raise self.error(name, f"must be a string, got {_short(value)}")
         if choices is not None and value not in choices:
-            raise self.error(name, f"is {value!r}; allowed: {', '.join(repr(c) for c in choices)}")
+            raise self.error(name, f"is {_short(value)}; allowed: {', '.join(repr(c) for c in choices)}")
         return value
 
     def boolean(self, name: str, default: Any = _MISSING) -> bool:
         value = self._get(name, default)
         if not isinstance(value, bool):
-            raise self.error(name, f"must be true or false, got {value!r}")
+            raise self.error(name, f"must be true or false, got {_short(value)}")
         return value
 
     def vector(self, name: str, length: int, default: Any = _MISSING, **limits) -> tuple[float, ...]:
         value = self._get(name, default)
         if not isinstance(value, (list, tuple)) or len(value) != length:
-            raise self.error(name, f"must be a list of {length} numbers, got {value!r}")
+            raise self.error(name, f"must be a list of {length} numbers, got {_short(value)}")
         return tuple(check_number(v, self.file, f"{self.field(name)}[{k}]", **limits) for k, v in enumerate(value))
 
     def table(self, name: str, default: Any = _MISSING) -> "Table":
@@ -133,10 +181,13 @@ class Table:
 
 def check_number(value: Any, file: str, field: str, *, gt=None, ge=None, lt=None, le=None) -> float:
     """Validate one number (not bool, finite, in range) and return it as float."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputError(file, field, f"must be a number, got {value!r}")
-    value = float(value)
     allowed = _describe_range(gt, ge, lt, le)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(file, field, f"must be a number, got {_short(value)}")
+    try:
+        value = float(value)
+    except OverflowError:   # an integer with hundreds of digits
+        raise InputError(file, field, f"is an integer of {len(str(abs(value)))} digits; allowed: {allowed}") from None
     if not math.isfinite(value):
         raise InputError(file, field, f"is {value}; allowed: {allowed}")
     if (gt is not None and not value > gt) or (ge is not None and not value >= ge) or (
@@ -179,12 +230,22 @@ def apply_override(data: dict[str, Any], dotted: str, value_text: str) -> None:
     ``VALUE`` is parsed as a TOML value (``1.5``, ``true``, ``[1, 2]``, ``"text"``);
     anything that does not parse is taken as a plain string.
     """
+    shown = cut(dotted)
     if not dotted or any(part == "" for part in dotted.split(".")):
-        raise InputError("--set", dotted, "KEY must be a dotted path such as simulation.step_s")
+        raise InputError("--set", shown, "KEY must be a dotted path such as simulation.step_s")
+    if len(dotted.split(".")) > MAX_DEPTH:
+        raise InputError("--set", shown, f"has {len(dotted.split('.'))} parts; allowed: at most {MAX_DEPTH}")
+    if any(not ch.isprintable() for ch in dotted + value_text):
+        raise InputError("--set", shown, "KEY=VALUE must be one line of printable characters (no newline, tab or "
+                         "control character)")
     try:
-        value = tomllib.loads(f"v = {value_text}")["v"]
+        parsed = tomllib.loads(f"v = {value_text}")
+        value = parsed["v"]
     except tomllib.TOMLDecodeError:
         value = value_text
+    except RecursionError:
+        raise InputError("--set", shown, f"the value is nested too deeply; allowed: at most {MAX_DEPTH} levels") from None
+    check_depth(value, "--set")
     parts = dotted.split(".")
     node: Any = data
     for depth, part in enumerate(parts[:-1]):
@@ -196,12 +257,13 @@ def apply_override(data: dict[str, Any], dotted: str, value_text: str) -> None:
     elif isinstance(node, dict):
         node[last] = value
     else:
-        raise InputError("--set", dotted, f"{'.'.join(parts[:-1])} is a value, not a table")
+        raise InputError("--set", cut(dotted), f"{'.'.join(parts[:-1])} is a value, not a table")
 
 
 def _index(node: list, part: str, dotted: str) -> int:
-    if not part.isdigit() or int(part) >= len(node):
-        raise InputError("--set", dotted, f"index {part!r} is not in 0..{len(node) - 1}")
+    # ASCII digits only: str.isdigit() admits superscripts and other scripts' digits that int() rejects
+    if not re.fullmatch("[0-9]{1,9}", part) or int(part) >= len(node):
+        raise InputError("--set", cut(dotted), f"index {_short(part)} is not in 0..{len(node) - 1}")
     return int(part)
 
 
@@ -209,9 +271,9 @@ def _child(node: Any, part: str, dotted: str, create: bool) -> Any:
     if isinstance(node, list):
         return node[_index(node, part, dotted)]
     if not isinstance(node, dict):
-        raise InputError("--set", dotted, "cannot descend into a value")
+        raise InputError("--set", cut(dotted), "cannot descend into a value")
     if part not in node:
         if not create:
-            raise InputError("--set", dotted, "no such field")
+            raise InputError("--set", cut(dotted), "no such field")
         node[part] = {}
     return node[part]

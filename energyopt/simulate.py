@@ -152,12 +152,32 @@ def initial_bus_state(study: Study, params: dict[str, np.ndarray], x0: np.ndarra
     return xb
 
 
+#: the most memory the time series of one run may take [bytes] (docs/study-format.md); the run's
+#: length is checked against it before anything is allocated
+MAX_RUN_BYTES = 2 * 1024 ** 3
+
+
+def bytes_per_sample(study: Study, sample_s: float) -> float:
+    """Memory one sample of the run costs [bytes], counting the planner's reference (t, position, velocity,
+    acceleration, target, tracking, move index: 3 + 4n values), the step's input channels and their
+    copies (~16n), and per 1 ms step the states, outputs and result arrays (~60n + 30 per DC link)."""
+    n, nb = len(study.axes), len(study.buses)
+    per_step = 60.0 * n + 30.0 * nb
+    samples_per_step = max(study.simulation.step_s / sample_s, 1.0)
+    return 8.0 * (3.0 + 20.0 * n + per_step / samples_per_step)
+
+
+def max_samples(study: Study, sample_s: float, copies: int = 1) -> int:
+    """How many samples at ``sample_s`` one run (``copies`` runs at once) may have within :data:`MAX_RUN_BYTES`."""
+    return int(MAX_RUN_BYTES / (bytes_per_sample(study, sample_s) * max(copies, 1)))
+
+
 def reference_for(study: Study) -> Reference:
     """The drives' interpolator output for the study's move sequence, at the controller cycle."""
     sim = study.simulation
     return plan(study.axis_names, initial_positions(study), list(study.moves), start_delay_s=sim.start_delay_s,
                 bus_cycle_s=sim.bus_cycle_s, sample_s=sim.substep_s, min_duration_s=sim.min_duration_s,
-                origin=str(study.path))
+                origin=str(study.path), max_samples=max_samples(study, sim.substep_s))
 
 
 #: chunk lengths of the cached multi-step functions; building a casadi mapaccum costs ~70 us per

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -17,11 +18,11 @@ import numpy as np
 
 from .errors import InputError
 from .bus import Bus, read_buses
-from .interpolator import Move
+from .interpolator import MAX_ACCELERATION, MAX_JERK, MIN_ACCELERATION, MIN_JERK, MIN_VELOCITY, Move
 from .mechanics import Mechanics, Payload, load_urdf
-from .parameters import DriveTrain, load_drive, load_gearbox, load_motor
+from .parameters import DriveTrain, check_gearbox_file, load_drive, load_gearbox, load_motor
 from .paths import resolve
-from .schema import Table, apply_override, read_toml
+from .schema import _MISSING, Table, _short, apply_override, check_depth, cut, read_toml
 
 
 @dataclass(frozen=True)
@@ -86,32 +87,61 @@ def load_study(path: str | Path, overrides: list[str] | dict[str, Any] | None = 
         ``["simulation.step_s=0.0005", ...]`` or ``{"simulation.step_s": 0.0005}``.
     """
     path = Path(path)
-    document = _read_with_base(path, ())
-    for key, text in _override_items(overrides):
+    document, origins = _read_with_base(path, ())
+    items = _override_items(overrides)
+    for key, text in items:
         apply_override(document, key, text)
-    return study_from_document(document, path)
+    try:
+        return study_from_document(document, path, origins)
+    except InputError as exc:
+        # a bad value that came from --set is reported as the user wrote it there
+        for key, text in items:
+            if exc.file in (str(p) for p in set(origins.values()) | {path}) and _same_field(exc.field, key):
+                field = re.sub(r"\[([0-9]+)\]", r".\1", exc.field)     # in --set's own notation
+                raise InputError("--set", cut(field), f"{exc.problem} (from --set {cut(key)}={cut(text)})") from None
+        raise
 
 
-def _read_with_base(path: Path, chain: tuple[Path, ...]) -> dict[str, Any]:
+def _same_field(field: str, dotted: str) -> bool:
+    """``moves[0].dwell_s`` (a message's field) is the --set key ``moves.0.dwell_s``."""
+    normalised = re.sub(r"\[([0-9]+)\]", r".\1", field)
+    return normalised == dotted or normalised.startswith(dotted + ".")
+
+
+#: how many files an ``extends`` chain may have
+MAX_EXTENDS = 16
+
+
+def _read_with_base(path: Path, chain: tuple[Path, ...]) -> tuple[dict[str, Any], dict[str, Path]]:
     """Read a study; ``extends = "base.toml"`` starts from the base study, and every top-level
-    table (or value) the variant defines replaces the base's one whole."""
-    document = read_toml(path)
+    table (or value) the variant defines replaces the base's one whole. Returns the merged
+    document and, per top-level key, the file that defined it (messages name that file, and
+    relative data-file paths in it are relative to that file's folder)."""
+    document = read_toml(path, "extends" if chain else "")
     if "extends" not in document:
-        return document
+        return document, {key: path for key in document}
     reference = document.pop("extends")
-    if not isinstance(reference, str):
+    if not isinstance(reference, str) or not reference.strip():
         raise InputError(str(path), "extends", "must be the path of a base study file (relative to this file)")
-    base_path = (path.parent / reference).resolve()
+    if len(chain) >= MAX_EXTENDS:
+        raise InputError(str(path), "extends", f"the chain of base studies is longer than {MAX_EXTENDS} files")
+    try:
+        base_path = (path.parent / reference).resolve()
+        exists = base_path.is_file()
+    except (OSError, ValueError) as exc:
+        raise InputError(str(path), "extends", f"{_short(reference)} cannot be a file ({type(exc).__name__})") from None
     if base_path in chain or base_path == path.resolve():
-        raise InputError(str(path), "extends", f"{reference!r} leads back to this file (circular extends)")
-    if not base_path.is_file():
-        raise InputError(str(path), "extends", f"base study {reference!r} ({base_path}) does not exist")
-    merged = _read_with_base(base_path, chain + (path.resolve(),))
+        raise InputError(str(path), "extends", f"{_short(reference)} leads back to this file (circular extends)")
+    if not exists:
+        raise InputError(str(path), "extends", f"base study {_short(reference)} ({base_path}) does not exist")
+    merged, origins = _read_with_base(base_path, chain + (path.resolve(),))
     if "bus" in document or "buses" in document:  # a variant's DC links replace the base's in either form
-        merged.pop("bus", None)
-        merged.pop("buses", None)
+        for key in ("bus", "buses"):
+            merged.pop(key, None)
+            origins.pop(key, None)
     merged.update(document)
-    return merged
+    origins.update({key: path for key in document})
+    return merged, origins
 
 
 def _override_items(overrides) -> list[tuple[str, str]]:
@@ -138,19 +168,80 @@ def _toml_literal(value: Any) -> str:
     return repr(float(value)) if isinstance(value, float) else str(value)
 
 
-def study_from_document(document: dict[str, Any], path: Path) -> Study:
-    """Validate a parsed study document (``path`` is used for messages and relative paths)."""
+class _StudyTable(Table):
+    """The top level of a study: each table is read with the file it came from (``extends``)."""
+
+    def __init__(self, data: Any, file: str, origins: dict[str, Path]):
+        super().__init__(data, file)
+        self.origins = origins
+
+    def file_of(self, name: str) -> str:
+        return str(self.origins.get(name, self.file))
+
+    def base_of(self, name: str) -> Path:
+        return Path(self.file_of(name)).parent
+
+    def table(self, name: str, default: Any = _MISSING) -> Table:
+        value = self._get(name, default)
+        return Table(value, self.file_of(name), name)
+
+    def list_of_tables(self, name: str, default: Any = _MISSING) -> list[Table]:
+        value = self._get(name, default)
+        if not isinstance(value, list):
+            raise InputError(self.file_of(name), name, f"must be an array of tables, got {type(value).__name__}")
+        return [Table(item, self.file_of(name), f"{name}[{k}]") for k, item in enumerate(value)]
+
+
+#: names of axes and DC links: they become CSV column prefixes and file names
+NAME_PATTERN = re.compile(r"[A-Za-z_][A-Za-z0-9_-]{0,63}")
+#: documented limits of a study (docs/study-format.md)
+MAX_AXES = 32
+MAX_MOVES = 10_000
+
+
+def check_name(table: Table, name: str, what: str) -> str:
+    if not NAME_PATTERN.fullmatch(name):
+        raise table.error(name if len(name) <= 64 else name[:64] + "...",
+                          f"is not a valid {what} name; allowed: a letter or _, then letters, digits, _ or -, "
+                          "at most 64 characters")
+    return name
+
+
+def data_file(table: Table, name: str, kind: str, base: Path) -> Path:
+    """Resolve the data-file reference in field ``name`` and check that it exists; a message names the field."""
+    reference = table.string(name)
+    if not reference.strip() or len(reference) > 1000 or "\0" in reference:
+        raise table.error(name, f"is {_short(reference)}; allowed: a shipped {kind} name or a path to a file")
+    try:
+        path = (base / reference) if kind == "gearboxes" else resolve(reference, kind, base)
+        exists = path.is_file()
+    except (OSError, ValueError) as exc:
+        raise table.error(name, f"{_short(reference)} cannot be a file name ({type(exc).__name__}); allowed: a shipped "
+                          f"{kind} name or a path to a file") from None
+    if not exists:
+        shipped = "a folder of robots/" if kind == "robot" else ("a file of robots/supplies/" if kind in ("supply", "chopper")
+                                                                  else "a file of robots/drives/")
+        raise table.error(name, f"{_short(reference)} resolves to {path}, which does not exist; allowed: a shipped "
+                          f"{kind} name ({shipped}) or a path to a file")
+    return path
+
+
+def study_from_document(document: dict[str, Any], path: Path, origins: dict[str, Path] | None = None) -> Study:
+    """Validate a parsed study document (``path`` is used for messages and relative paths;
+    ``origins``: per top-level key the file that defined it, when ``extends`` merged several)."""
+    check_depth(document, str(path))
     document = copy.deepcopy(document)
     file = str(path)
-    base = path.parent
-    top = Table(document, file)
+    top = _StudyTable(document, file, origins or {})
     head = top.table("study", {})
     name = head.string("name", path.parent.name if path.stem == "study" else path.stem)
+    if not name.strip() or len(name) > 200 or not name.isprintable():
+        raise head.error("name", f"is {_short(name)}; allowed: one line of at most 200 printable characters")
     description = head.string("description", "")
     head.finish()
 
     sim_t = top.table("simulation", {})
-    step_s = sim_t.number("step_s", 1e-3, gt=0.0, le=0.01)
+    step_s = sim_t.number("step_s", 1e-3, ge=1e-5, le=0.01)
     substeps = sim_t.integer("substeps", ge=1, le=64) if sim_t.has("substeps") else None
     bus_cycle_s = sim_t.number("bus_cycle_s", 2e-3, gt=0.0, le=0.1)
     if abs(bus_cycle_s / step_s - round(bus_cycle_s / step_s)) > 1e-6 or round(bus_cycle_s / step_s) < 1:
@@ -166,43 +257,48 @@ def study_from_document(document: dict[str, Any], path: Path) -> Study:
     sim_t.finish()
 
     robot_t = top.table("robot")
-    robot_ref = robot_t.string("model")
-    urdf = resolve(robot_ref, "robot", base)
-    if not urdf.is_file():
-        raise robot_t.error("model", f"{robot_ref!r} resolves to {urdf}, which does not exist; allowed: a shipped robot "
-                            "name (a folder of robots/) or a path to a URDF")
+    urdf = data_file(robot_t, "model", "robot", top.base_of("robot"))
     gear_path = urdf.parent / "gearboxes.toml"
     if robot_t.has("gearboxes"):  # a path relative to the study; default: beside the URDF
-        gear_path = base / robot_t.string("gearboxes")
-    gravity = robot_t.vector("gravity_m_s2", 3, (0.0, 0.0, -9.81))
+        gear_path = data_file(robot_t, "gearboxes", "gearboxes", top.base_of("robot"))
+    gravity = robot_t.vector("gravity_m_s2", 3, (0.0, 0.0, -9.81), ge=-1e3, le=1e3)
     locked_t = robot_t.table("locked_configuration", {})
-    locked = {k: locked_t.number(k) for k in locked_t.keys()}
+    locked = {k: locked_t.number(k, ge=-1e3, le=1e3) for k in locked_t.keys()}
     locked_t.finish()
     payload = None
     if robot_t.has("payload"):
         pt = robot_t.table("payload")
         payload = Payload(frame=pt.string("frame"), mass_kg=pt.number("mass_kg", ge=0.0, le=1e4),
-                          center_of_mass_m=pt.vector("center_of_mass_m", 3, (0.0, 0.0, 0.0)),
-                          inertia_kg_m2=pt.vector("inertia_kg_m2", 3, (0.0, 0.0, 0.0), ge=0.0))
+                          center_of_mass_m=pt.vector("center_of_mass_m", 3, (0.0, 0.0, 0.0), ge=-100.0, le=100.0),
+                          inertia_kg_m2=pt.vector("inertia_kg_m2", 3, (0.0, 0.0, 0.0), ge=0.0, le=1e5))
+        moments = sorted(payload.inertia_kg_m2)
+        if moments[0] + moments[1] < moments[2] * (1 - 1e-9):
+            raise pt.error("inertia_kg_m2", f"is {list(payload.inertia_kg_m2)}; allowed: principal moments a rigid "
+                           "body can have (I1 + I2 >= I3)")
         pt.finish()
     robot_t.finish()
     full_model = load_urdf(urdf)
 
     axes_t = top.table("axes")
     if not axes_t.keys():
-        raise InputError(file, "axes", "at least one axis is required")
+        raise axes_t.error("", "at least one axis is required")
+    if len(axes_t.keys()) > MAX_AXES:
+        raise axes_t.error("", f"has {len(axes_t.keys())} axes; allowed: at most {MAX_AXES}")
+    check_gearbox_file(gear_path, [str(n) for n in list(full_model.names)[1:]])
     axes: list[Axis] = []
+    base = top.base_of("axes")
     for axis_name in axes_t.keys():
+        check_name(axes_t, axis_name, "axis")
         at = axes_t.table(axis_name)
         joint = at.string("joint")
         if joint in locked:
             raise at.error("joint", f"{joint!r} is also in robot.locked_configuration; an axis joint cannot be locked")
         if joint in [a.joint for a in axes]:
             raise at.error("joint", f"{joint!r} is already driven by another axis")
-        motor, s_motor = load_motor(resolve(at.string("motor"), "motor", base),
+        motor, s_motor = load_motor(data_file(at, "motor", "motor", base),
                                     at.table("motor_overrides") if at.has("motor_overrides") else None)
         inverter, controller, s_drive = load_drive(
-            resolve(at.string("drive"), "drive", base),
+            data_file(at, "drive", "drive", base),
             at.table("inverter_overrides") if at.has("inverter_overrides") else None,
             at.table("controller_overrides") if at.has("controller_overrides") else None)
         if joint not in list(full_model.names)[1:]:
@@ -216,9 +312,9 @@ def study_from_document(document: dict[str, Any], path: Path) -> Study:
         q0 = at.number("initial_position_rad")
         if not lo <= q0 <= hi:
             raise at.error("initial_position_rad", f"is {q0:g} rad; allowed: within the joint limits [{lo:g}, {hi:g}] rad")
-        vmax = at.number("max_velocity_rad_s", v_joint_max, gt=0.0, le=v_joint_max)
-        amax = at.number("max_acceleration_rad_s2", 10.0, gt=0.0, le=1e4)
-        jmax = at.number("max_jerk_rad_s3", 100.0, gt=0.0, le=1e6)
+        vmax = at.number("max_velocity_rad_s", v_joint_max, ge=MIN_VELOCITY, le=v_joint_max)
+        amax = at.number("max_acceleration_rad_s2", 10.0, ge=MIN_ACCELERATION, le=MAX_ACCELERATION)
+        jmax = at.number("max_jerk_rad_s3", 100.0, ge=MIN_JERK, le=MAX_JERK)
         at.finish()
         axes.append(Axis(axis_name, joint, drivetrain, q0, vmax, amax, jmax, v_joint_max, drivetrain.sources))
     axes_t.finish()
@@ -234,6 +330,7 @@ def study_from_document(document: dict[str, Any], path: Path) -> Study:
                               f"control_cycle_s ({step_s / ratio:g} s), or set substeps explicitly")
         substeps = int(round(ratio))
     simulation = SimulationSettings(step_s=step_s, substeps=substeps, bus_cycle_s=bus_cycle_s, **timing)
+    _check_sampling(sim_t, axes, simulation)
 
     armature = {a.joint: a.drivetrain.motor.rotor_inertia_kg_m2 * a.drivetrain.gearbox.gear_ratio ** 2 for a in axes}
     mechanics = Mechanics(full_model, [a.joint for a in axes], locked, armature, payload, file, gravity)
@@ -243,16 +340,37 @@ def study_from_document(document: dict[str, Any], path: Path) -> Study:
 
     moves = tuple(_read_moves(top, axes, mechanics))
     buses = read_buses(top, [a.name for a in axes], {a.name: a.drivetrain.inverter.dc_link_capacitance_f for a in axes},
-                       base, simulation.substep_s, resolve)
+                       top.base_of("bus") if top.has("bus") else top.base_of("buses"), simulation.substep_s,
+                       lambda table, name, kind, base: data_file(table, name, kind, base))
     top.finish()
     return Study(path=path, name=name, description=description, mechanics=mechanics, axes=tuple(axes), moves=moves,
                  simulation=simulation, buses=buses, document=document)
 
 
+def _check_sampling(sim_t: Table, axes: list[Axis], simulation: SimulationSettings) -> None:
+    """The controller cycle must resolve the loops it samples, else the closed loop (and RK4 on it) is
+    unstable and the run diverges: w_c h <= 1 for the current and velocity loops, h R / L <= 1 for the
+    winding (RK4 is stable to about 2.8 on the real axis)."""
+    h = simulation.substep_s
+    where = "substeps" if sim_t.has("substeps") else "step_s"
+    for a in axes:
+        c, m = a.drivetrain.controller, a.drivetrain.motor
+        for what, rate in (("current_loop_bandwidth_hz", 2 * math.pi * c.current_loop_bandwidth_hz),
+                           ("velocity_loop_bandwidth_hz", 2 * math.pi * c.velocity_loop_bandwidth_hz),
+                           ("the winding's R/L", m.phase_resistance_ohm / m.phase_inductance_h)):
+            if rate * h > 1.0:
+                raise sim_t.error(where, f"gives a controller cycle of {h * 1e6:.4g} us, too long for axis {a.name}'s "
+                                  f"{what} ({rate:.4g} 1/s): the sampled loop would be unstable; allowed: a cycle of at "
+                                  f"most {1e6 / rate:.4g} us (a smaller step_s or more substeps)")
+
+
 def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics) -> list[Move]:
     by_name = {a.name: a for a in axes}
     moves = []
-    for mt in top.list_of_tables("moves", []):
+    tables = top.list_of_tables("moves", [])
+    if len(tables) > MAX_MOVES:
+        raise InputError(top.file_of("moves"), "moves", f"has {len(tables)} moves; allowed: at most {MAX_MOVES}")
+    for mt in tables:
         targets_t = mt.table("targets_rad")
         if not targets_t.keys():
             raise mt.error("targets_rad", "at least one axis target is required")
@@ -276,9 +394,11 @@ def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics) -> list[Move
                 default = getattr(by_name[axis_name], attr)
                 upper = by_name[axis_name].velocity_limit if attr == "max_velocity" else None
                 if upper is not None:
-                    values[axis_name] = lt.number(axis_name, default, gt=0.0, le=upper * (1 + 1e-12))
+                    values[axis_name] = lt.number(axis_name, default, ge=MIN_VELOCITY, le=upper * (1 + 1e-12))
+                elif attr == "max_acceleration":
+                    values[axis_name] = lt.number(axis_name, default, ge=MIN_ACCELERATION, le=MAX_ACCELERATION)
                 else:
-                    values[axis_name] = lt.number(axis_name, default, gt=0.0)
+                    values[axis_name] = lt.number(axis_name, default, ge=MIN_JERK, le=MAX_JERK)
             for extra in lt.keys():
                 if extra not in targets:
                     raise lt.error(extra, f"no target for this axis in this move; moving axes: {', '.join(targets)}")

@@ -24,6 +24,7 @@ from typing import Any, Callable
 import numpy as np
 import tomli_w
 
+from .errors import InputError
 from .paths import resolve, studies_dir
 
 REPO = Path(__file__).resolve().parent.parent
@@ -238,16 +239,45 @@ def default_measured_path() -> Path:
     return (REPO / ".." / "shared" / "validation" / "voraus-ad" / "test.parquet").resolve()
 
 
+#: columns the voraus-AD loss identification reads
+VORAUS_COLUMNS = ("sample", "time", "robot_voltage", "robot_current") + tuple(
+    f"{name}_{j}" for j in range(1, 7) for name in ("motor_iq", "motor_id", "power_motor_el", "power_motor_mech",
+                                                     "motor_velocity"))
+
+
 def _voraus_cycles(path: Path):
+    """The measured cycles of a voraus-AD parquet file; any file that is not one is an :class:`InputError`
+    naming ``--measured`` and what is wrong (unreadable, a column missing or not numeric, too few cycles)."""
     import pyarrow.parquet as pq
 
-    table = pq.read_table(path)
-    data = {c: np.asarray(table.column(c).to_numpy(), dtype=float) for c in table.column_names
-            if c not in ("setting", "action")}
+    try:
+        table = pq.read_table(path, columns=None)
+    except Exception as exc:   # pyarrow raises ArrowInvalid / ArrowIOError / OSError for files that are not parquet
+        reason = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__
+        raise InputError("--measured", str(path), f"not a readable parquet file ({reason})") from None
+    missing = [c for c in VORAUS_COLUMNS if c not in table.column_names]
+    if missing:
+        raise InputError("--measured", str(path), f"column {missing[0]!r} is missing ({len(missing)} of the "
+                         f"{len(VORAUS_COLUMNS)} voraus-AD columns are); allowed: a voraus-AD file")
+    data = {}
+    for c in VORAUS_COLUMNS:
+        try:
+            column = np.asarray(table.column(c).to_numpy(zero_copy_only=False), dtype=float)
+        except (TypeError, ValueError, Exception):   # strings, nested or null-only columns
+            raise InputError("--measured", f"{path}: {c}", "is not a numeric column") from None
+        if column.ndim != 1 or not np.all(np.isfinite(column)):
+            raise InputError("--measured", f"{path}: {c}", "holds missing or non-finite values; allowed: finite numbers")
+        data[c] = column
+    if len(np.unique(data["sample"])) < 3:
+        raise InputError("--measured", str(path), f"has {len(np.unique(data['sample']))} cycles (column 'sample'); "
+                         "allowed: at least 3 (two to identify the losses, one or more to predict)")
     cycles = {}
     for sample in np.unique(data["sample"]):
         m = data["sample"] == sample
         t = data["time"][m]
+        if t.size < 2 or not np.all(np.diff(t) > 0):
+            raise InputError("--measured", f"{path}: time", f"cycle {sample:g} has no increasing time column; "
+                             "allowed: at least two samples per cycle, time strictly increasing")
         cyc = {"t": t, "dc_power": data["robot_voltage"][m] * data["robot_current"][m], "axes": []}
         for j in range(1, 7):
             iq, id_ = data[f"motor_iq_{j}"][m], data[f"motor_id_{j}"][m]
@@ -255,6 +285,15 @@ def _voraus_cycles(path: Path):
                                 "i": np.sqrt(iq ** 2 + id_ ** 2), "w": data[f"motor_velocity_{j}"][m]})
         cycles[int(sample)] = cyc
     return cycles
+
+
+def check_measured(path: Path) -> None:
+    """Read a ``--measured`` file up front, so a bad one fails before the other cases run."""
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        return                               # the case is skipped with its own note
+    _voraus_cycles(Path(path))
 
 
 def _integrate(t, p):
@@ -313,6 +352,9 @@ def voraus_cases(measured: Path | None) -> list[Case]:
         total_i2 = sum(ax["i"] ** 2 for ax in c["axes"])
         p_dc = sum(predicted_el) + inverter[0] * total_i + inverter[1] * total_i2 + inverter[2]
         measured_dc = _integrate(c["t"], c["dc_power"])
+        if not measured_dc > 0:
+            raise InputError("--measured", f"{path}: robot_voltage, robot_current", f"cycle {k} draws "
+                             f"{measured_dc:.4g} J from the DC input; allowed: a cycle that draws energy")
         predicted_dc = _integrate(c["t"], p_dc)
         cases.append(Case(f"voraus_cycle{k}_dc_input_energy", measured_dc, predicted_dc, 0.05, source, unit="J",
                           note=note))

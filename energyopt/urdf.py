@@ -1,0 +1,250 @@
+"""URDF files read as data and checked before pinocchio sees them.
+
+pinocchio's URDF parser (urdfdom) is tolerant where a simulator must not be: a ``<mass>`` or
+``<inertia>`` value that does not parse makes it drop the link's whole ``<inertial>`` (the robot
+then runs lighter, silently), a negative or indefinite inertia is accepted, and so are reversed
+joint limits or a zero joint axis. :func:`check_urdf` reads the file with the standard library's
+XML parser and rejects each of these with a message naming the URDF, the link or joint and the
+attribute. It also returns what the simulator needs from the file besides pinocchio's model.
+"""
+
+from __future__ import annotations
+
+import re
+import warnings
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+#: a decimal number as URDF parsers read it: ASCII digits only, optional sign, fraction, exponent
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+#: the largest URDF file read [bytes]; robot descriptions are a few hundred kB at most
+MAX_URDF_BYTES = 20_000_000
+#: documented bounds of physical values (docs/study-format.md)
+MAX_MASS_KG = 1e5
+MAX_INERTIA_KG_M2 = 1e5
+MAX_OFFSET_M = 100.0
+MAX_ANGLE_RAD = 1e3
+MAX_JOINT_RANGE = 1e3
+#: relative tolerance of the triangle inequality of principal moments (rounding in data files)
+TRIANGLE_TOLERANCE = 1e-6
+
+JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+
+
+@dataclass(frozen=True)
+class UrdfJoint:
+    """What the URDF says of one joint beyond pinocchio's model (SI units, joint side)."""
+
+    name: str
+    type: str
+    parent: str
+    child: str
+    damping: float | None = None            # <dynamics damping> [N m s/rad or N s/m]
+    friction: float | None = None           # <dynamics friction> [N m or N]
+    mimic: tuple[str, float, float] | None = None   # (leader joint, multiplier, offset)
+
+
+@dataclass(frozen=True)
+class UrdfInfo:
+    """The checked URDF: its joints by name, in file order."""
+
+    path: Path
+    joints: dict[str, UrdfJoint]
+
+
+def _where(path: Path, element: str, name: str) -> str:
+    return f"{element} {name!r}"
+
+
+def _number(text: str | None, path: Path, where: str, attribute: str, *, default: float | None = None) -> float:
+    if text is None:
+        if default is None:
+            raise InputError(str(path), f"{where}: {attribute}", "missing; allowed: a finite number")
+        return default
+    value = text.strip()
+    if not _NUMBER.fullmatch(value):
+        raise InputError(str(path), f"{where}: {attribute}", f"is {text!r}; allowed: a finite decimal number")
+    number = float(value)
+    if not np.isfinite(number):
+        raise InputError(str(path), f"{where}: {attribute}", f"is {text!r}; allowed: a finite number")
+    return number
+
+
+def _vector(text: str | None, path: Path, where: str, attribute: str, default: tuple[float, ...],
+            bound: float) -> np.ndarray:
+    if text is None:
+        return np.array(default, dtype=float)
+    parts = text.split()
+    if len(parts) != 3:
+        raise InputError(str(path), f"{where}: {attribute}", f"is {text!r}; allowed: three numbers")
+    values = np.array([_number(p, path, where, attribute) for p in parts])
+    if np.any(np.abs(values) > bound):
+        raise InputError(str(path), f"{where}: {attribute}", f"is {text!r}; allowed: each |value| <= {bound:g}")
+    return values
+
+
+def _origin(element: ET.Element, path: Path, where: str) -> None:
+    origin = element.find("origin")
+    if origin is not None:
+        _vector(origin.get("xyz"), path, where, "origin xyz", (0.0, 0.0, 0.0), MAX_OFFSET_M)
+        _vector(origin.get("rpy"), path, where, "origin rpy", (0.0, 0.0, 0.0), MAX_ANGLE_RAD)
+
+
+def _check_inertial(link: ET.Element, path: Path) -> None:
+    inertial = link.find("inertial")
+    if inertial is None:
+        return                                   # a massless frame link: allowed, pinocchio gives it no inertia
+    where = _where(path, "link", link.get("name", "?"))
+    _origin(inertial, path, where + " inertial")
+    mass_el = inertial.find("mass")
+    if mass_el is None:
+        raise InputError(str(path), f"{where}: inertial mass", "missing; an <inertial> needs <mass value=...>")
+    mass = _number(mass_el.get("value"), path, where, "mass value")
+    if not 0.0 < mass <= MAX_MASS_KG:
+        raise InputError(str(path), f"{where}: mass value", f"is {mass:g} kg; allowed: > 0 and <= {MAX_MASS_KG:g} kg "
+                         "(a link without mass has no <inertial>)")
+    inertia_el = inertial.find("inertia")
+    if inertia_el is None:
+        raise InputError(str(path), f"{where}: inertial inertia", "missing; an <inertial> needs <inertia ixx=... izz=...>")
+    names = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+    ixx, ixy, ixz, iyy, iyz, izz = (_number(inertia_el.get(n), path, where, f"inertia {n}") for n in names)
+    for n, value in zip(names, (ixx, ixy, ixz, iyy, iyz, izz)):
+        if abs(value) > MAX_INERTIA_KG_M2:
+            raise InputError(str(path), f"{where}: inertia {n}", f"is {value:g} kg m^2; allowed: |value| <= "
+                             f"{MAX_INERTIA_KG_M2:g}")
+    tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    principal = np.linalg.eigvalsh(tensor)
+    scale = max(float(np.max(np.abs(principal))), 1e-300)
+    # A body of non-negative density has a positive semi-definite inertia whose principal moments
+    # satisfy I_a + I_b >= I_c. Semi-definite, not definite: a point mass (all zero) or a thin rod
+    # (one zero moment) is physical, and the link's mass keeps the mass matrix regular.
+    if principal[0] < -TRIANGLE_TOLERANCE * scale:
+        raise InputError(str(path), f"{where}: inertia", f"principal moments {', '.join(f'{p:.4g}' for p in principal)} "
+                         "kg m^2; allowed: a positive semi-definite tensor (no negative principal moment)")
+    if principal[0] + principal[1] < principal[2] * (1.0 - TRIANGLE_TOLERANCE) - TRIANGLE_TOLERANCE * scale:
+        raise InputError(str(path), f"{where}: inertia", f"principal moments {', '.join(f'{p:.4g}' for p in principal)} "
+                         "kg m^2 break the triangle inequality I1 + I2 >= I3; allowed: moments a rigid body can have")
+
+
+def _check_joint(joint: ET.Element, path: Path, links: set[str]) -> UrdfJoint:
+    name = joint.get("name")
+    if not name:
+        raise InputError(str(path), "joint", "a <joint> without a name attribute")
+    where = _where(path, "joint", name)
+    kind = joint.get("type")
+    if kind not in JOINT_TYPES:
+        raise InputError(str(path), f"{where}: type", f"is {kind!r}; allowed: {', '.join(JOINT_TYPES)}")
+    ends = {}
+    for end in ("parent", "child"):
+        element = joint.find(end)
+        link = element.get("link") if element is not None else None
+        if not link:
+            raise InputError(str(path), f"{where}: {end}", f"missing; allowed: <{end} link=\"...\"/>")
+        if link not in links:
+            raise InputError(str(path), f"{where}: {end} link", f"{link!r} is not a link of this URDF")
+        ends[end] = link
+    _origin(joint, path, where)
+    if kind in ("revolute", "continuous", "prismatic"):
+        axis_el = joint.find("axis")
+        axis = _vector(axis_el.get("xyz") if axis_el is not None else None, path, where, "axis xyz", (1.0, 0.0, 0.0),
+                       1e6)
+        if not np.linalg.norm(axis) > 1e-9:
+            raise InputError(str(path), f"{where}: axis xyz", "is the zero vector; allowed: a non-zero direction")
+    if kind in ("revolute", "prismatic"):
+        limit = joint.find("limit")
+        if limit is None:
+            raise InputError(str(path), f"{where}: limit", f"missing; a {kind} joint needs <limit lower upper effort "
+                             "velocity>")
+        lower = _number(limit.get("lower"), path, where, "limit lower", default=0.0)
+        upper = _number(limit.get("upper"), path, where, "limit upper", default=0.0)
+        if not lower <= upper:
+            raise InputError(str(path), f"{where}: limit", f"lower = {lower:g} is above upper = {upper:g}; allowed: "
+                             "lower <= upper")
+        if max(abs(lower), abs(upper)) > MAX_JOINT_RANGE:
+            raise InputError(str(path), f"{where}: limit", f"[{lower:g}, {upper:g}]; allowed: within "
+                             f"+-{MAX_JOINT_RANGE:g}")
+    limit = joint.find("limit")
+    if limit is not None:
+        for attribute in ("effort", "velocity"):
+            value = _number(limit.get(attribute), path, where, f"limit {attribute}", default=0.0)
+            if value < 0.0:
+                raise InputError(str(path), f"{where}: limit {attribute}", f"is {value:g}; allowed: >= 0 "
+                                 "(0: no limit)")
+    damping = friction = None
+    dynamics = joint.find("dynamics")
+    if dynamics is not None:
+        damping = _number(dynamics.get("damping"), path, where, "dynamics damping", default=0.0)
+        friction = _number(dynamics.get("friction"), path, where, "dynamics friction", default=0.0)
+        for attribute, value in (("damping", damping), ("friction", friction)):
+            if value < 0.0:
+                raise InputError(str(path), f"{where}: dynamics {attribute}", f"is {value:g}; allowed: >= 0")
+    mimic = None
+    mimic_el = joint.find("mimic")
+    if mimic_el is not None:
+        leader = mimic_el.get("joint")
+        if not leader:
+            raise InputError(str(path), f"{where}: mimic joint", "missing; allowed: the name of the leading joint")
+        mimic = (leader, _number(mimic_el.get("multiplier"), path, where, "mimic multiplier", default=1.0),
+                 _number(mimic_el.get("offset"), path, where, "mimic offset", default=0.0))
+    return UrdfJoint(name, kind, ends["parent"], ends["child"], damping, friction, mimic)
+
+
+def check_urdf(path: Path) -> UrdfInfo:
+    """Read a URDF as data and check every value the dynamics use; raise :class:`InputError` naming the
+    URDF, the link or joint and the attribute. Returns the joints' extra data (dynamics, mimic)."""
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise InputError(str(path), "", f"URDF file cannot be read ({exc.strerror or exc})") from None
+    if size > MAX_URDF_BYTES:
+        raise InputError(str(path), "", f"is {size} bytes; allowed: a URDF of at most {MAX_URDF_BYTES} bytes")
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise InputError(str(path), "", f"not a valid URDF (XML: {exc})") from None
+    except (OSError, RecursionError, ValueError) as exc:
+        raise InputError(str(path), "", f"not a valid URDF ({type(exc).__name__})") from None
+    if root.tag != "robot":
+        raise InputError(str(path), "", f"not a valid URDF (the root element is <{root.tag}>, not <robot>)")
+    links: set[str] = set()
+    for link in root.findall("link"):
+        name = link.get("name")
+        if not name:
+            raise InputError(str(path), "link", "a <link> without a name attribute")
+        if name in links:
+            raise InputError(str(path), _where(path, "link", name), "defined twice")
+        links.add(name)
+        _check_inertial(link, path)
+    joints: dict[str, UrdfJoint] = {}
+    children: set[str] = set()
+    for element in root.findall("joint"):
+        joint = _check_joint(element, path, links)
+        if joint.name in joints:
+            raise InputError(str(path), _where(path, "joint", joint.name), "defined twice")
+        if joint.child in children:
+            raise InputError(str(path), f"{_where(path, 'joint', joint.name)}: child link",
+                             f"{joint.child!r} is the child of two joints; a URDF is a tree")
+        children.add(joint.child)
+        joints[joint.name] = joint
+    for joint in joints.values():
+        if joint.mimic is not None and joint.mimic[0] not in joints:
+            raise InputError(str(path), f"{_where(path, 'joint', joint.name)}: mimic joint",
+                             f"{joint.mimic[0]!r} is not a joint of this URDF")
+    return UrdfInfo(path, joints)
+
+
+_WARNED: set[tuple[str, str]] = set()
+
+
+def warn_once(path: Path, what: str, message: str) -> None:
+    """A RuntimeWarning for a URDF part that is ignored by design, once per file and kind."""
+    key = (str(path), what)
+    if key not in _WARNED:
+        _WARNED.add(key)
+        warnings.warn(f"{path}: {message}", RuntimeWarning, stacklevel=3)

@@ -1,0 +1,293 @@
+"""Hostile input, one test per defect class of issue 15: each class is closed at its root.
+
+1. a URDF is checked as data before pinocchio sees it;
+2. sizes that follow from input are bounded before anything is allocated, the planner is linear in moves;
+3. extreme but type-valid values never reach a library unchecked;
+4. a measured-data file that is not one is a clear error;
+5. messages say the user's words (the file and field they wrote), outputs stay inside the output folder.
+
+Every case: exit status 2, one line on stderr naming file and field, no traceback, nothing written.
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import REFERENCE_STUDY, REPO, axis, write_study
+from energyopt import interpolator
+from energyopt.cli import main
+
+KR10 = REPO / "robots" / "kr10_r1100_2"
+
+
+def _pendulum_doc():
+    return {
+        "study": {"name": "pendulum_hostile"},
+        "robot": {"model": "pendulum"},
+        "axes": {"P": axis("hinge", 0.0, max_velocity_rad_s=2.0, max_acceleration_rad_s2=8.0, max_jerk_rad_s3=80.0)},
+        "simulation": {"start_delay_s": 0.02},
+        "moves": [{"targets_rad": {"P": 0.5}, "dwell_s": 0.1}, {"targets_rad": {"P": 0.0}, "dwell_s": 0.05}],
+    }
+
+
+def _rejects(args, capsys, out: Path, *phrases: str) -> str:
+    """Run the CLI; assert the promise for bad input and that the message holds every phrase."""
+    status = main([*args, "--out", str(out)])
+    captured = capsys.readouterr()
+    errors = [line for line in captured.err.splitlines() if line.startswith("energyopt: error:")]
+    assert status == 2, captured.err
+    assert len(errors) == 1 and errors[0] == captured.err.splitlines()[-1], captured.err
+    assert "Traceback" not in captured.err and captured.out == ""
+    for phrase in phrases:
+        assert phrase in errors[0], errors[0]
+    assert not out.exists()
+    return errors[0]
+
+
+# --------------------------------------------------------------------------- 1. URDF as data
+def _kr10_copy(tmp_path: Path, edit) -> Path:
+    folder = tmp_path / "robot"
+    shutil.copytree(KR10, folder)
+    urdf = folder / "robot.urdf"
+    text = urdf.read_text()
+    edited = edit(text)
+    assert edited != text, "the mutation must change the file"
+    urdf.write_text(edited)
+    return urdf
+
+
+def _joint_2(text: str) -> str:
+    return re.search(r'<joint name="joint_2".*?</joint>', text, re.S).group(0)
+
+
+def _reverse_limits(text: str) -> str:
+    j2 = _joint_2(text)
+    m = re.search(r'lower="([^"]+)" upper="([^"]+)"', j2)
+    return text.replace(j2, j2.replace(m.group(0), f'lower="{m.group(2)}" upper="{m.group(1)}"'))
+
+
+def _zero_axis(text: str) -> str:
+    j2 = _joint_2(text)
+    return text.replace(j2, re.sub(r'<axis xyz="[^"]+"', '<axis xyz="0 0 0"', j2))
+
+
+MASS = '<mass value="1.78369E1" />'
+IXX = 'ixx="0.8751595055066256"'
+URDF_CASES = {
+    "mass_nan": (lambda t: t.replace(MASS, '<mass value="nan" />'), "link 'link_2': mass value", "finite"),
+    "mass_text": (lambda t: t.replace(MASS, '<mass value="abc" />'), "link 'link_2': mass value", "finite"),
+    "mass_empty": (lambda t: t.replace(MASS, '<mass value="" />'), "link 'link_2': mass value", "finite"),
+    "mass_underscore": (lambda t: t.replace(MASS, '<mass value="1_7" />'), "link 'link_2': mass value", "decimal"),
+    "mass_negative": (lambda t: t.replace(MASS, '<mass value="-3" />'), "link 'link_2': mass value", "> 0"),
+    "inertia_inf": (lambda t: t.replace(IXX, 'ixx="inf"'), "link 'link_2': inertia ixx", "finite"),
+    "inertia_negative": (lambda t: t.replace(IXX, 'ixx="-1"'), "link 'link_2': inertia", "semi-definite"),
+    "inertia_indefinite": (lambda t: t.replace(IXX + ' ixy="0.0"', IXX + ' ixy="10"'), "link 'link_2': inertia",
+                           "semi-definite"),
+    "inertia_triangle": (lambda t: t.replace(IXX, 'ixx="5.0"'), "link 'link_2': inertia", "triangle"),
+    "limits_reversed": (_reverse_limits, "joint 'joint_2': limit", "lower <= upper"),
+    "zero_axis": (_zero_axis, "joint 'joint_2': axis xyz", "non-zero"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(URDF_CASES))
+def test_urdf_checked_as_data(tmp_path, capsys, case):
+    edit, field, phrase = URDF_CASES[case]
+    urdf = _kr10_copy(tmp_path, edit)
+    _rejects(["simulate", str(REFERENCE_STUDY), "--set", f"robot.model={urdf}"], capsys, tmp_path / "out",
+             str(urdf), field, phrase)
+
+
+def test_urdf_check_accepts_every_shipped_robot():
+    from energyopt.urdf import check_urdf
+    for urdf in sorted((REPO / "robots").glob("*/robot.urdf")):
+        info = check_urdf(urdf)
+        assert info.joints, urdf
+
+
+# --------------------------------------------------------------------------- 2. bounds before work
+@pytest.mark.parametrize("override, field", [
+    ("simulation.min_duration_s=3600", "simulation.min_duration_s"),
+    ("moves.0.dwell_s=3600", "moves[0].dwell_s"),
+])
+def test_long_runs_rejected_before_allocation(tmp_path, capsys, monkeypatch, override, field):
+    # the planner must not allocate: any np.arange of the run's length would be the allocation
+    allocated = []
+    real_arange = np.arange
+    monkeypatch.setattr(interpolator.np, "arange", lambda *a, **k: allocated.append(a) or real_arange(*a, **k))
+    _rejects(["simulate", str(REFERENCE_STUDY), "--no-plots", "--set", override], capsys, tmp_path / "out",
+             field, "allowed: at most")
+    assert allocated == []
+
+
+@pytest.mark.parametrize("args, phrase", [
+    (["--set", "simulation.step_s=1e-9", "--set", "simulation.substeps=1"], "simulation.step_s"),
+    (["--set", "simulation.step_s=5e-324"], "simulation.step_s"),
+    (["--set", "simulation.substeps=1"], "controller cycle"),          # 1 ms current loop: unstable
+])
+def test_time_grid_bounded(tmp_path, capsys, args, phrase):
+    _rejects(["simulate", str(REFERENCE_STUDY), "--no-plots", *args], capsys, tmp_path / "out", phrase)
+
+
+def test_planner_samples_each_instant_once(monkeypatch):
+    """Linear in moves: each move is sampled over its own span, so the profile evaluations add up to
+    exactly one per sample and moving axis (the quadratic planner sampled every move to the run's end)."""
+    evaluated = []
+    real = interpolator._sample_profile
+    monkeypatch.setattr(interpolator, "_sample_profile", lambda p, t: evaluated.append(len(t)) or real(p, t))
+    moves = [interpolator.Move(targets={"a": 0.1 * (k % 2)}, max_velocity={"a": 1.0}, max_acceleration={"a": 10.0},
+                               max_jerk={"a": 100.0}, dwell_s=0.01) for k in range(300)]
+    ref = interpolator.plan(["a", "b"], np.zeros(2), moves, start_delay_s=0.01, bus_cycle_s=0.002, sample_s=0.001)
+    first = int(np.searchsorted(ref.t, ref.move_starts_s[0] - 1e-12))
+    assert sum(evaluated) == len(ref.t) - first
+    # and the held axis 'b' stays at rest, axis 'a' ends where the last move sent it
+    assert np.all(ref.position[:, 1] == 0.0) and ref.position[-1, 0] == pytest.approx(0.1 * (299 % 2))
+
+
+def test_optimiser_sizes_bounded(tmp_path, capsys):
+    study = str(REFERENCE_STUDY)
+    _rejects(["optimise", study, "--max-cycle-time", "1e9"], capsys, tmp_path / "o1", "--max-cycle-time", "<= 3600")
+    _rejects(["optimise", study, "--population", "100000"], capsys, tmp_path / "o2", "--population")
+    _rejects(["optimise", study, "--generations", "0"], capsys, tmp_path / "o3", "--generations")
+
+
+# --------------------------------------------------------------------------- 3. extreme values behind validation
+HUGE = "1" * 401
+EXTREME_SETS = {
+    "huge_integer": ("simulation.start_delay_s=" + HUGE, "simulation.start_delay_s", "401 digits"),
+    "huge_integer_in_list": ("robot.gravity_m_s2=[0, 0, " + HUGE + "]", "robot.gravity_m_s2.2", "401 digits"),
+    "velocity_tiny": ("moves.0.max_velocity_rad_s.A2=1e-300", "max_velocity_rad_s.A2", ">= 0.001"),
+    "velocity_denormal": ("moves.0.max_velocity_rad_s.A2=5e-324", "max_velocity_rad_s.A2", ">= 0.001"),
+    "jerk_huge": ("moves.0.max_jerk_rad_s3.A2=1e300", "max_jerk_rad_s3.A2", "<= 1e+08"),
+    "jerk_tiny": ("moves.0.max_jerk_rad_s3.A2=1e-6", "max_jerk_rad_s3.A2", ">= 0.001"),
+    "deep_array": ("moves.0.dwell_s=" + "[" * 1000 + "]" * 1000, "moves.0.dwell_s", "nested too deeply"),
+    "long_key": (".".join(["a"] * 3000) + "=1", "--set", "at most 32"),
+    "superscript_index": ("moves.\u00b2.dwell_s=1", "moves.\u00b2", "index"),
+    "arabic_index": ("moves.\u0661.dwell_s=1", "moves.\u0661", "index"),
+    "pole_pairs_huge": ("axes.A2.motor_overrides.pole_pairs=" + HUGE, "pole_pairs", "<= 100"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(EXTREME_SETS))
+def test_extreme_values_are_clear_errors(tmp_path, capsys, case):
+    override, field, phrase = EXTREME_SETS[case]
+    _rejects(["simulate", str(REFERENCE_STUDY), "--no-plots", "--set", override], capsys, tmp_path / "out", field,
+             phrase)
+
+
+def test_slow_but_valid_limits_still_plan(tmp_path):
+    """A limit just inside the documented range is simulated, not rejected: the bounds are where ruckig
+    stops working or the move would take longer than allowed, not tighter."""
+    import energyopt
+    doc = _pendulum_doc()
+    doc["moves"] = [{"targets_rad": {"P": 0.002}, "max_velocity_rad_s": {"P": 0.001}, "max_acceleration_rad_s2": {"P": 0.01},
+                     "max_jerk_rad_s3": {"P": 0.1}}]
+    result = energyopt.simulate(energyopt.load_study(write_study(tmp_path, doc)))
+    assert result.summary()["faults"] == [] and result.position[-1, 0] == pytest.approx(0.002, abs=1e-5)
+
+
+def test_deep_toml_file_and_options(tmp_path, capsys):
+    deep = tmp_path / "deep.toml"
+    deep.write_text("x = " + "[" * 3000 + "]" * 3000 + "\n")
+    _rejects(["simulate", str(deep)], capsys, tmp_path / "o1", str(deep), "nested too deeply")
+    tables = tmp_path / "tables.toml"
+    tables.write_text("[" + ".".join(["t"] * 3000) + "]\n")
+    _rejects(["simulate", str(tables)], capsys, tmp_path / "o2", str(tables), "nested too deeply")
+    _rejects(["optimise", str(REFERENCE_STUDY), "--max-cycle-time", "inf"], capsys, tmp_path / "o3", "--max-cycle-time")
+    _rejects(["optimise", str(REFERENCE_STUDY), "--max-cycle-time", "nan"], capsys, tmp_path / "o4", "--max-cycle-time")
+    _rejects(["optimise", str(REFERENCE_STUDY), "--seed", "-1"], capsys, tmp_path / "o5", "--seed")
+    _rejects(["optimise", str(REFERENCE_STUDY), "--weight", "nan"], capsys, tmp_path / "o6", "--weight")
+
+
+# --------------------------------------------------------------------------- 4. measured data
+def test_measured_file_that_is_not_one(tmp_path, capsys):
+    pa = pytest.importorskip("pyarrow")
+    import pyarrow.parquet as pq
+    rand = tmp_path / "random.parquet"
+    rand.write_bytes(np.random.default_rng(0).bytes(4096))
+    empty = tmp_path / "empty.parquet"
+    empty.write_bytes(b"")
+    other = tmp_path / "other.parquet"
+    pq.write_table(pa.table({"a": [1.0, 2.0, 3.0]}), other)
+    for path, phrase in ((rand, "not a readable parquet file"), (empty, "not a readable parquet file"),
+                         (other, "column 'sample' is missing")):
+        _rejects(["validate", "--measured", str(path)], capsys, tmp_path / "out", "--measured", str(path), phrase)
+
+
+# --------------------------------------------------------------------------- 5. the user's words
+def test_messages_name_the_users_file_and_field(tmp_path, capsys):
+    # a file name too long for the file system: the field that names it, not "cannot write the output"
+    _rejects(["simulate", str(REFERENCE_STUDY), "--set", "axes.A2.motor=" + "m" * 300], capsys, tmp_path / "o1",
+             "axes.A2.motor", "cannot be a file name")
+    # a missing data file names the study field that points to it
+    doc = _pendulum_doc()
+    doc["axes"]["P"]["drive"] = "no_such_drive"
+    study = write_study(tmp_path, doc)
+    _rejects(["simulate", str(study)], capsys, tmp_path / "o2", str(study), "axes.P.drive", "does not exist")
+    # an error in the base of an extends chain names the base, where the user wrote it
+    (tmp_path / "base").mkdir()
+    base_doc = _pendulum_doc()
+    base_doc["moves"][1]["dwell_s"] = -1.0
+    base = write_study(tmp_path / "base", base_doc, "base.toml")
+    variant = tmp_path / "variant.toml"
+    variant.write_text('extends = "base/base.toml"\n[study]\nname = "variant"\n')
+    _rejects(["simulate", str(variant)], capsys, tmp_path / "o3", str(base), "moves[1].dwell_s")
+    # a --set value is reported as --set, with the key the user typed
+    study = write_study(tmp_path, _pendulum_doc(), "good.toml")
+    _rejects(["simulate", str(study), "--set", "moves.0.dwell_s=-2"], capsys, tmp_path / "o4", "--set",
+             "moves.0.dwell_s", ">= 0")
+    # a --set value with a newline is not cut short silently
+    _rejects(["simulate", str(REFERENCE_STUDY), "--set", "moves.0.dwell_s=0.5\nmoves.1.dwell_s=9"], capsys,
+             tmp_path / "o5", "one line")
+
+
+def test_extends_resolves_data_files_beside_the_file_that_names_them(tmp_path):
+    import energyopt
+    (tmp_path / "base").mkdir()
+    shutil.copy(REPO / "robots" / "drives" / "msk050b_0600.toml", tmp_path / "base" / "motor.toml")
+    doc = _pendulum_doc()
+    doc["axes"]["P"]["motor"] = "motor.toml"          # relative to base/, where it is written
+    write_study(tmp_path / "base", doc, "base.toml")
+    variant = tmp_path / "variant.toml"
+    variant.write_text('extends = "base/base.toml"\n[study]\nname = "variant"\n')
+    study = energyopt.load_study(variant)
+    assert study.name == "variant" and study.axes[0].drivetrain.motor.torque_constant_nm_per_a > 0
+
+
+def test_study_name_cannot_escape_the_output_folder(tmp_path, monkeypatch, capsys):
+    doc = _pendulum_doc()
+    doc["study"]["name"] = "../../escaped"
+    study = write_study(tmp_path, doc)
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    assert main(["simulate", str(study), "--no-plots"]) == 0
+    capsys.readouterr()
+    assert (work / "out" / "escaped" / "summary.json").is_file()
+    assert not (tmp_path / "escaped").exists() and not (work / "escaped").exists()
+
+
+def test_gearbox_entries_of_undriven_joints_are_checked(tmp_path, capsys):
+    folder = tmp_path / "robot"
+    shutil.copytree(KR10, folder)
+    gear = folder / "gearboxes.toml"
+    text = gear.read_text()
+    start = text.index("[joint_5]")
+    end = text.index("[joint_6]") if "[joint_6]" in text else len(text)
+    section = text[start:end]
+    bad = re.sub(r"efficiency_forward = \{ value = [^,]+", "efficiency_forward = { value = 7.0", section)
+    assert bad != section
+    gear.write_text(text[:start] + bad + text[end:])
+    _rejects(["simulate", str(REFERENCE_STUDY), "--set", f"robot.model={folder / 'robot.urdf'}"], capsys,
+             tmp_path / "out", str(gear), "[joint_5]", "efficiency_forward", "<= 1")
+
+
+def test_axis_and_bus_names_are_identifiers(tmp_path, capsys):
+    doc = _pendulum_doc()
+    doc["axes"] = {"../P": doc["axes"]["P"]}
+    doc["moves"] = [{"targets_rad": {"../P": 0.1}}]
+    _rejects(["simulate", str(write_study(tmp_path, doc))], capsys, tmp_path / "out", "axes.../P", "axis name")
