@@ -154,7 +154,22 @@ def _one_line(message: str, limit: int = 2000) -> str:
     return flat if len(flat) <= limit else flat[:limit] + " ..."
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings as one line each, in the same form as errors (what energyopt ignores or assumes)."""
+    print(f"energyopt: warning: {_one_line(str(message))}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+    previous = warnings.showwarning
+    warnings.showwarning = _show_warning
+    try:
+        return _main(argv)
+    finally:
+        warnings.showwarning = previous
+
+
+def _main(argv: list[str] | None) -> int:
     parser = _parser()
     try:
         args = parser.parse_args(argv)

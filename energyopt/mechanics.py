@@ -99,7 +99,12 @@ class Mechanics:
         self.q_full_reference = q_full
         actuated_ids = sorted(model.getJointId(j) for j in actuated_joints)
         locked_ids = [jid for jid in range(1, model.njoints) if jid not in actuated_ids]
-        self.model = pin.buildReducedModel(model, locked_ids, q_full) if locked_ids else model.copy()
+        try:
+            self.model = pin.buildReducedModel(model, locked_ids, q_full) if locked_ids else model.copy()
+        except (ValueError, RuntimeError) as exc:   # pinocchio's own checks, e.g. frames it cannot tell apart
+            message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise InputError(origin, "robot.locked_configuration", f"pinocchio cannot lock the other joints of "
+                             f"this robot ({message})") from None
         self.joint_names = [model.names[jid] for jid in actuated_ids]
         self.data = self.model.createData()
         for k, joint in enumerate(self.joint_names):

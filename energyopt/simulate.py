@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 
 import casadi as ca
 import numpy as np
@@ -153,8 +154,22 @@ def initial_bus_state(study: Study, params: dict[str, np.ndarray], x0: np.ndarra
 
 
 #: the most memory the time series of one run may take [bytes] (docs/study-format.md); the run's
-#: length is checked against it before anything is allocated
-MAX_RUN_BYTES = 2 * 1024 ** 3
+#: length is checked against it before anything is allocated. ENERGYOPT_MAX_RUN_MB changes it.
+DEFAULT_MAX_RUN_BYTES = 2 * 1024 ** 3
+
+
+def max_run_bytes() -> float:
+    """The memory limit of one run [bytes]: $ENERGYOPT_MAX_RUN_MB (megabytes) or 2 GiB."""
+    text = os.environ.get("ENERGYOPT_MAX_RUN_MB")
+    if not text:
+        return DEFAULT_MAX_RUN_BYTES
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 1.0 <= value <= 1e7:
+        raise InputError("ENERGYOPT_MAX_RUN_MB", "", f"is {text!r}; allowed: a number of megabytes from 1 to 1e7")
+    return value * 1024 ** 2
 
 
 def bytes_per_sample(study: Study, sample_s: float) -> float:
@@ -168,8 +183,8 @@ def bytes_per_sample(study: Study, sample_s: float) -> float:
 
 
 def max_samples(study: Study, sample_s: float, copies: int = 1) -> int:
-    """How many samples at ``sample_s`` one run (``copies`` runs at once) may have within :data:`MAX_RUN_BYTES`."""
-    return int(MAX_RUN_BYTES / (bytes_per_sample(study, sample_s) * max(copies, 1)))
+    """How many samples at ``sample_s`` one run (``copies`` runs at once) may have within :func:`max_run_bytes`."""
+    return int(max_run_bytes() / (bytes_per_sample(study, sample_s) * max(copies, 1)))
 
 
 def reference_for(study: Study) -> Reference:

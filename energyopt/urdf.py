@@ -227,15 +227,37 @@ def check_urdf(path: Path) -> UrdfInfo:
         joint = _check_joint(element, path, links)
         if joint.name in joints:
             raise InputError(str(path), _where(path, "joint", joint.name), "defined twice")
+        if joint.name in links:   # pinocchio names a frame after every link and joint: they must differ
+            raise InputError(str(path), _where(path, "joint", joint.name), "has the name of a link; allowed: a name no "
+                             "link or other joint has")
         if joint.child in children:
             raise InputError(str(path), f"{_where(path, 'joint', joint.name)}: child link",
                              f"{joint.child!r} is the child of two joints; a URDF is a tree")
         children.add(joint.child)
         joints[joint.name] = joint
+    roots = sorted(links - children)
+    if len(roots) != 1:
+        raise InputError(str(path), "link", f"the URDF has {len(roots)} root links ({', '.join(roots[:5]) or 'none'}); "
+                         "allowed: exactly one link that is no joint's child (a URDF is one tree)")
+    reached, frontier = {roots[0]}, [roots[0]]
+    below: dict[str, list[str]] = {}
+    for joint in joints.values():
+        below.setdefault(joint.parent, []).append(joint.child)
+    while frontier:
+        for child in below.get(frontier.pop(), []):
+            if child not in reached:
+                reached.add(child)
+                frontier.append(child)
+    if reached != links:
+        raise InputError(str(path), f"link {sorted(links - reached)[0]!r}", f"is not reachable from the root link "
+                         f"{roots[0]!r} (the joints form a loop); allowed: a tree")
     for joint in joints.values():
         if joint.mimic is not None and joint.mimic[0] not in joints:
             raise InputError(str(path), f"{_where(path, 'joint', joint.name)}: mimic joint",
                              f"{joint.mimic[0]!r} is not a joint of this URDF")
+    if root.find("transmission") is not None:
+        warn_once(path, "transmission", "<transmission> elements are ignored: gear ratios, efficiencies and joint "
+                  "friction come from the gearboxes file (docs/study-format.md)")
     return UrdfInfo(path, joints)
 
 
