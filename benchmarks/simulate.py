@@ -4,13 +4,17 @@
 
 Prints the wall time per simulated step of the study (default: the reference pick-and-place
 study), the time of one ``pinocchio.aba`` call on the study's full robot model (all joints,
-payload included), and their ratio. Both are the best of several repeats, after a warm-up
-that compiles the step. Target of issue 2: ratio <= 10; goal: <= 3.
+payload included), and their ratio. Both are the best of several repeats, after a first run
+that compiles the step into an empty cache (its time is the first-run time a user sees for a
+new robot). Targets: the reference study <= 3 (goal <= 2), studies/kr10_six_axis <= 10 (goal <= 6);
+first run of the six-axis study <= 15 s. ``--keep-cache`` uses $ENERGYOPT_CACHE_DIR instead.
 """
 
 from __future__ import annotations
 
+import os
 import sys
+import tempfile
 import time
 import timeit
 from pathlib import Path
@@ -24,10 +28,13 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 def main() -> None:
-    study_path = Path(sys.argv[1]) if len(sys.argv) > 1 else REPO / "studies" / "pick_and_place" / "study.toml"
-    study = energyopt.load_study(study_path)
+    args = [a for a in sys.argv[1:] if a != "--keep-cache"]
+    if "--keep-cache" not in sys.argv:
+        os.environ["ENERGYOPT_CACHE_DIR"] = tempfile.mkdtemp(prefix="energyopt-bench-cache-")
+    study_path = Path(args[0]) if args else REPO / "studies" / "pick_and_place" / "study.toml"
     t0 = time.perf_counter()
-    result = energyopt.simulate(study)           # warm-up: builds (or loads) the compiled step
+    study = energyopt.load_study(study_path)
+    result = energyopt.simulate(study)           # first run: load, build and compile the step, simulate
     warm = time.perf_counter() - t0
     steps = len(result.time_s) - 1
     repeats = 7
@@ -49,10 +56,11 @@ def main() -> None:
 
     print(f"study                      {study.name} ({len(study.axes)} axes, {steps} steps of {study.simulation.step_s * 1e3:g} ms, "
           f"{study.simulation.substeps} current-loop cycles per step)")
-    print(f"first run (incl. compile)  {warm:.3f} s")
+    print(f"first run (incl. compile)  {warm:.3f} s  ({'cache kept' if '--keep-cache' in sys.argv else 'empty cache'})")
     print(f"simulate, per step         {per_step * 1e6:.2f} us  (best of {repeats})")
     print(f"pinocchio.aba, per call    {aba * 1e6:.3f} us  (full model, nv = {model.nv})")
-    print(f"ratio step / aba           {per_step / aba:.2f}   (target <= 10, goal <= 3)")
+    six = len(study.axes) >= 6
+    print(f"ratio step / aba           {per_step / aba:.2f}   (target <= {10 if six else 3}, goal <= {6 if six else 2})")
     print(f"real-time factor           {study.simulation.step_s / per_step:.0f} x")
 
 

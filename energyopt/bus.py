@@ -34,7 +34,9 @@ RECTIFIER_FACTOR = 3.0 * math.sqrt(2.0) / math.pi   # 1.35: mean of the 6-pulse 
 
 BUS_PARAMS = ("supply_type", "nominal_voltage", "rectifier_emf", "source_resistance", "diode_drop",
               "efficiency", "current_limit", "power_limit", "voltage_gain", "capacitance", "standby_power",
-              "chopper_on", "chopper_off", "chopper_resistance", "undervoltage", "overvoltage")
+              "chopper_on", "chopper_off", "chopper_resistance", "undervoltage", "overvoltage",
+              # reciprocals, so that the compiled step multiplies where it would divide by a constant
+              "inverse_source_resistance", "inverse_efficiency", "inverse_capacitance", "inverse_chopper_resistance")
 BUS_STATE = ("voltage", "chopper_state", "min_voltage", "max_voltage",
              "e_import", "e_export", "e_chopper", "e_supply_loss", "e_standby", "e_capacitor", "e_reused",
              "e_supply_current2")
@@ -225,12 +227,12 @@ def supply_flow(xp, kind: str, voltage, load, b):
         current = load / voltage
         return current, voltage * current
     if kind == "diode":
-        current = xp.fmax(0.0, (b["rectifier_emf"] - b["diode_drop"] - voltage) / b["source_resistance"])
+        current = xp.fmax(0.0, (b["rectifier_emf"] - b["diode_drop"] - voltage) * b["inverse_source_resistance"])
         return current, b["rectifier_emf"] * current
     limit = xp.fmin(b["current_limit"], b["power_limit"] / voltage)
     current = xp.fmin(xp.fmax(b["voltage_gain"] * (b["nominal_voltage"] - voltage), -limit), limit)
     link = voltage * current
-    return current, xp.where(current >= 0, link / b["efficiency"], link * b["efficiency"])
+    return current, xp.where(current >= 0, link * b["inverse_efficiency"], link * b["efficiency"])
 
 
 def bus_parameter_matrix(buses) -> np.ndarray:
@@ -249,6 +251,8 @@ def bus_parameter_matrix(buses) -> np.ndarray:
             "chopper_resistance": c.resistance_ohm if c else 1.0,
             "undervoltage": s.undervoltage_v, "overvoltage": s.overvoltage_v,
         }
+        row.update(inverse_source_resistance=1.0 / row["source_resistance"], inverse_efficiency=1.0 / row["efficiency"],
+                   inverse_capacitance=1.0 / row["capacitance"], inverse_chopper_resistance=1.0 / row["chopper_resistance"])
         cols.append([float(row[name]) for name in BUS_PARAMS])
     return np.array(cols, dtype=float).T
 

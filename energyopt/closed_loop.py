@@ -28,7 +28,7 @@ import casadi as ca
 import numpy as np
 
 from ._version import __version__
-from .losses import (CASADI, drag_signs, gear_transmission, inverter_loss, motor_drag_torques,
+from .losses import (CASADI, DERIVED_PARAMETERS, drag_signs, gear_transmission, inverter_loss, motor_drag_torques,
                      switching_voltage_factor, voltage_limit)
 from .bus import BP, BS, BUS_PARAMS, BUS_STATE, supply_flow
 from .symbolic_dynamics import SymbolicDynamics
@@ -46,7 +46,7 @@ PARAMS = (
     "kp_current", "ki_current", "kp_velocity", "ki_velocity", "kv_position", "ff_velocity", "ff_inertia",
     "following_error_limit", "overspeed_limit", "overcurrent_limit", "fault_deceleration",
     "lower_limit", "upper_limit",
-)
+) + DERIVED_PARAMETERS
 # per-axis state, in this order (column index of the state matrix)
 STATE = (
     "q", "v", "i",                                   # joint position/velocity, rms q current
@@ -71,6 +71,20 @@ FAULT_CODES = {1: "following_error", 2: "overcurrent", 3: "overload_i2t", 4: "ov
                5: "position_limit", 6: "undervoltage", 7: "overvoltage", 8: "stopped_by_other_axis"}
 
 
+#: the plant integrator over one controller cycle: (stage coefficients a_ij, weights b_j, nodes c_j)
+RK4 = (((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)), (1 / 6, 1 / 3, 1 / 3, 1 / 6), (0.0, 0.5, 0.5, 1.0))
+INTEGRATOR = RK4
+
+
+def _weighted(weights, values, h):
+    """h * sum(w_k * values_k), stages of equal weight added first (RK4: (k1 + k4)/6 + (k2 + k3)/3)."""
+    groups: dict[float, list] = {}
+    for w_k, value in zip(weights, values):
+        if w_k:
+            groups.setdefault(w_k, []).append(value)
+    return sum((h * w_k) * sum(group[1:], group[0]) for w_k, group in groups.items())
+
+
 def _pdict(pm):
     return {name: pm[P[name], :].T for name in PARAMS}
 
@@ -89,25 +103,35 @@ class StepBuilder:
         self.supply_types = tuple(supply_types)
         self.n_buses = len(self.supply_types)
 
-    def _axes_rhs(self, z, u_q, dc_voltage, voltage_factor, p, braked=None):
-        """Drive trains: d/dt [q, v, i], the per-axis power terms, the DC-side power.
-
-        ``braked``: 1 where the holding brake holds the joint (disabled drive): no acceleration."""
-        n = self.n
-        q, v, i = z[0:n], z[n:2 * n], z[2 * n:3 * n]
-        N = p["gear_ratio"]
-        w = N * v
-        tau_em = p["torque_constant"] * i
+    @staticmethod
+    def _joint_torque(v, i, p):
+        """The drive train from winding current to joint: (joint torque, motor speed, motor friction,
+        iron drag, gear loss, joint friction), joint side unless named motor."""
+        w = p["gear_ratio"] * v
         sign_m, sign_j = drag_signs(CASADI, w, p)
         friction_m, iron = motor_drag_torques(CASADI, w, sign_m, p)
-        shaft = tau_em - friction_m - iron
+        shaft = p["torque_constant"] * i - friction_m - iron
         transmitted, gear_loss, friction_j = gear_transmission(CASADI, shaft, v, sign_j, p)
-        tau_joint = transmitted - gear_loss - friction_j
-        qdd = self.dyn.acceleration(q, v, tau_joint)
-        if braked is not None:
-            qdd = ca.if_else(braked > 0.5, 0.0, qdd)
-        di = (u_q - p["resistance"] * i - p["back_emf"] * w) / p["inductance"]
-        u_d = -p["pole_pairs"] * w * p["inductance"] * i
+        return transmitted - gear_loss - friction_j, w, friction_m, iron, gear_loss, friction_j
+
+    def _axes_rhs(self, z, u_q, dc_voltage, voltage_factor, p, braked, inertia, theta):
+        """Drive trains: d/dt [q, v, i], the per-axis power terms, the DC-side power.
+
+        ``braked``: 1 where the holding brake holds the joint (disabled drive): no acceleration.
+        ``inertia`` = (M0^-1, M1^-1, b0, b_mid, b1): the multibody terms at the step's start, predicted
+        middle and end, interpolated at ``theta`` (0..1 through the step), see :meth:`_mechanics`."""
+        n = self.n
+        q, v, i = z[0:n], z[n:2 * n], z[2 * n:3 * n]
+        tau_joint, w, friction_m, iron, gear_loss, friction_j = self._joint_torque(v, i, p)
+        m_inv0, m_inv1, b0, b_mid, b1 = inertia
+        # M^-1 linear in time, the bias quadratic through start, middle and end (Lagrange weights)
+        bias = ((1.0 - theta) * (1.0 - 2.0 * theta)) * b0 + (4.0 * theta * (1.0 - theta)) * b_mid \
+            + (theta * (2.0 * theta - 1.0)) * b1
+        qdd = ca.mtimes((1.0 - theta) * m_inv0 + theta * m_inv1, tau_joint - bias)
+        qdd = ca.if_else(braked > 0.5, 0.0, qdd)
+        # (divisions by parameters written as products with their reciprocals, which CSE computes once a step)
+        di = (u_q - p["resistance"] * i - p["back_emf"] * w) * p["inverse_inductance"]
+        u_d = -(p["pole_pairs"] * p["inductance"]) * (w * i)
         p_motor = 3.0 * u_q * i
         p_inv = inverter_loss(CASADI, i, u_q, u_d, dc_voltage, voltage_factor, p)
         p_dc = p_motor + p_inv
@@ -121,7 +145,7 @@ class StepBuilder:
         drawn = ca.mtimes(membership, p_dc)                      # net drive power per bus
         braking = ca.mtimes(membership, ca.fmax(-p_dc, 0))
         motoring = ca.mtimes(membership, ca.fmax(p_dc, 0))
-        p_chop = chopper_on * voltage * voltage / b["chopper_resistance"]
+        p_chop = chopper_on * voltage * voltage * b["inverse_chopper_resistance"]
         load = drawn + p_chop + b["standby_power"]
         flows = [supply_flow(CASADI, kind, voltage[j], load[j], {k: v[j] for k, v in b.items()})
                  for j, kind in enumerate(self.supply_types)]
@@ -130,20 +154,55 @@ class StepBuilder:
         p_link = voltage * i_s
         ideal = ca.DM([1.0 if kind == "ideal" else 0.0 for kind in self.supply_types])
         p_cap = (1.0 - ideal) * (p_link - load)                  # an ideal source holds its voltage
-        dv = p_cap / (b["capacitance"] * voltage)
+        dv = p_cap * b["inverse_capacitance"] / voltage
         power = ca.horzcat(ca.fmax(p_grid, 0), ca.fmax(-p_grid, 0), p_chop, p_grid - p_link, b["standby_power"], p_cap,
                            ca.fmin(braking, motoring), i_s * i_s)
         return dv, power
 
-    def build(self) -> ca.Function:
+    def _mechanics(self) -> ca.Function:
+        """The multibody terms of one step (time-scale separation): the mechanics change over
+        milliseconds, the winding current over the 125 us controller cycle. M(q)^-1 and the bias b(q, v)
+        are evaluated at the step's start and at its end predicted from the start's acceleration
+        (q1 = q0 + H v0 + H^2 a0 / 2), the bias also at the predicted middle; inside the step M^-1 is
+        interpolated linearly in time and the bias quadratically. The bias carries gravity, the largest
+        and fastest-changing term: its quadratic's error is odd about mid-step and cancels in the work
+        done over a step (docs/model.md)."""
+        n, ns = self.n, self.substeps
+        x = ca.SX.sym("x", n, len(STATE))
+        pm = ca.SX.sym("p", len(PARAMS), n)
+        h = ca.SX.sym("h")
+        p = _pdict(pm)
+        q0, v0, i0 = x[:, S["q"]], x[:, S["v"]], x[:, S["i"]]
+        step_length = ns * h
+        M0, b0 = self.dyn.terms(q0, v0)
+        m_inv0 = self.dyn.inverse(M0)
+        braked = x[:, S["drive_state"]] == DISABLED
+        a0 = ca.if_else(braked, 0.0, ca.mtimes(m_inv0, self._joint_torque(v0, i0, p)[0] - b0))
+        q1 = q0 + step_length * v0 + 0.5 * step_length * step_length * a0
+        M1, b1 = self.dyn.terms(q1, v0 + step_length * a0)
+        half = 0.5 * step_length
+        b_mid = self.dyn.bias(q0 + half * v0 + 0.5 * half * half * a0, v0 + half * a0)
+        outputs = ca.cse([m_inv0, self.dyn.inverse(M1), b0, b_mid, b1])
+        return ca.Function("energyopt_mechanics", [x, pm, h], outputs, ["x", "p", "h"],
+                           ["m_inv0", "m_inv1", "b0", "b_mid", "b1"])
+
+    def _cycle(self) -> ca.Function:
+        """One controller cycle of every drive and DC link: sensors, state machine, cascade, and the
+        plant integrated over the cycle with the held voltage. Compiled once and called ``substeps``
+        times per step: the unrolled step was ~400 kB of machine code for six axes, run straight
+        through once per step, and spent much of its time fetching instructions."""
         n, ns, nb = self.n, self.substeps, self.n_buses
         x = ca.SX.sym("x", n, len(STATE))
         xb = ca.SX.sym("xb", nb, len(BUS_STATE))
-        ref = ca.SX.sym("ref", n, REF_CHANNELS * ns)   # see REF_CHANNELS, substep-minor
+        ref = ca.SX.sym("ref", n, REF_CHANNELS)        # this cycle's reference channels
         pm = ca.SX.sym("p", len(PARAMS), n)
         pbm = ca.SX.sym("pb", len(BUS_PARAMS), nb)
         membership = ca.SX.sym("A", nb, n)  # A[b, k] = 1: axis k on bus b
         h = ca.SX.sym("h")                  # controller cycle [s]
+        m_inv0, m_inv1 = ca.SX.sym("m_inv0", n, n), ca.SX.sym("m_inv1", n, n)
+        b0, b_mid, b1 = ca.SX.sym("b0", n), ca.SX.sym("b_mid", n), ca.SX.sym("b1", n)
+        s = ca.SX.sym("s")                  # index of this cycle in the step, 0 .. substeps-1
+        inertia = (m_inv0, m_inv1, b0, b_mid, b1)
         p = _pdict(pm)
         b = {name: pbm[BP[name], :].T for name in BUS_PARAMS}
         col = {name: x[:, S[name]] for name in STATE}
@@ -155,95 +214,118 @@ class StepBuilder:
         mload, iload = col["motor_load"], col["inverter_load"]
         dstate, fcode, ramp, hold = col["drive_state"], col["fault_code"], col["ramp_velocity"], col["hold_position"]
         chopper, v_min, v_max = bcol["chopper_state"], bcol["min_voltage"], bcol["max_voltage"]
-        u_q = ca.SX.zeros(n)
+        # holding torque (used when a drive is enabled with torque pre-control; the joints are braked
+        # while disabled, so v = 0 and the bias b0 at the step's start is the gravity torque)
+        gravity_shaft = b0 / p["gear_ratio"]
 
-        # holding torque at the step's start (used when a drive is enabled with torque pre-control;
-        # the joints are braked while disabled, so q does not change before that)
-        gravity_shaft = self.dyn.terms(z[0:n], ca.SX.zeros(n))[1] / p["gear_ratio"]
-
-        def rhs(zz, u_q, u_axes, vf, chopper, braked):
-            dz, power, p_dc = self._axes_rhs(zz[:3 * n], u_q, u_axes, vf, p, braked)
+        def rhs(zz, u_q, u_axes, vf, chopper, braked, theta):
+            dz, power, p_dc = self._axes_rhs(zz[:3 * n], u_q, u_axes, vf, p, braked, inertia, theta)
             dv, bpower = self._bus_rhs(zz[3 * n:], p_dc, chopper, membership, b)
             return ca.vertcat(dz, dv), power, bpower
 
-        for s in range(ns):
-            q, v, i, u_bus = z[0:n], z[n:2 * n], z[2 * n:3 * n], z[3 * n:]
-            u_axes = ca.mtimes(membership.T, u_bus)      # each drive sees its own bus
-            q_ref, v_ref, a_ref, track, enable = (ref[:, k * ns + s] for k in range(REF_CHANNELS))
-            N = p["gear_ratio"]
-            w = N * v
-            # -- disabled -> ready on the enable command: power stage on, position held, velocity integrator
-            #    preset with the holding torque (torque pre-control), brake released
-            enabling = ca.logic_and(dstate == DISABLED, enable > 0.5)
-            hold = ca.if_else(enabling, q, hold)
-            vi = ca.if_else(enabling, gravity_shaft, vi)
-            dstate = ca.if_else(enabling, READY, dstate)
-            disabled = dstate == DISABLED
-            # -- brake chopper with hysteresis, sampled like the drives
-            chopper = ca.if_else(u_bus > b["chopper_on"], 1.0, ca.if_else(u_bus < b["chopper_off"], 0.0, chopper))
-            v_min, v_max = ca.fmin(v_min, u_bus), ca.fmax(v_max, u_bus)
-            # -- state machine: ready -> operational on the start trigger, any -> fault on an error
-            dstate = ca.if_else(ca.logic_and(dstate == READY, track > 0.5), OPERATIONAL, dstate)
-            operational = dstate == OPERATIONAL
-            target = ca.if_else(operational, q_ref, hold)
-            following_error = target - q
-            under = ca.mtimes(membership.T, ca.if_else(u_bus < b["undervoltage"], 1, 0))
-            over = ca.mtimes(membership.T, ca.if_else(u_bus > b["overvoltage"], 1, 0))
-            own = ca.if_else(disabled, 0, ca.if_else(ca.fabs(following_error) > p["following_error_limit"], 1,
-                  ca.if_else(ca.fabs(i) > p["overcurrent_limit"], 2,
-                  ca.if_else(ca.fmax(mload, iload) > 1.0, 3,
-                  ca.if_else(ca.fabs(w) > p["overspeed_limit"], 4,
-                  ca.if_else(ca.logic_or(q < p["lower_limit"], q > p["upper_limit"]), 5,
-                  ca.if_else(under > 0, 6, ca.if_else(over > 0, 7, 0))))))))
-            any_fault = ca.mmax(ca.fmax(own, ca.if_else(dstate == FAULT, 1, 0)))
-            entering = ca.logic_and(dstate != FAULT, any_fault > 0)
-            fcode = ca.if_else(entering, ca.if_else(own > 0, own, 8), fcode)
-            ramp = ca.if_else(entering, v, ramp)
-            dstate = ca.if_else(entering, FAULT, dstate)
-            faulted = dstate == FAULT
-            # -- error reaction: velocity ramp to standstill at the fault deceleration
-            ramp_next = ca.sign(ramp) * ca.fmax(ca.fabs(ramp) - p["fault_deceleration"] * h, 0.0)
-            # -- position loop (joint side) with velocity feed-forward
-            v_cmd = ca.if_else(faulted, ramp_next,
-                               ca.if_else(operational, p["ff_velocity"] * v_ref, 0.0) + p["kv_position"] * following_error)
-            a_ff = ca.if_else(faulted, (ramp_next - ramp) / h, ca.if_else(operational, a_ref, 0.0))
-            ramp = ramp_next
-            # -- velocity PI (motor side) with acceleration feed-forward, conditional integration
-            e_w = N * v_cmd - w
-            tau_raw = p["kp_velocity"] * e_w + vi + p["ff_inertia"] * N * a_ff
-            tau_cmd = _clamp(tau_raw, p["torque_limit"])
-            vel_free = ca.logic_or(ca.fabs(tau_raw) < p["torque_limit"], e_w * tau_raw < 0)
-            vi = ca.if_else(disabled, 0.0, ca.if_else(vel_free, vi + p["ki_velocity"] * h * e_w, vi))
-            i_cmd = _clamp(tau_cmd / p["torque_constant"], p["current_limit"])
-            # -- current PI (q axis) with back-EMF decoupling, limited by the DC-link voltage
-            e_i = i_cmd - i
-            u_raw = p["kp_current"] * e_i + ci + p["back_emf"] * w
-            u_d = -p["pole_pairs"] * w * p["inductance"] * i
-            u_max = voltage_limit(CASADI, u_axes, p)
-            u_q_max = ca.sqrt(ca.fmax(u_max * u_max - u_d * u_d, 0.0))
-            u_q = ca.if_else(disabled, 0.0, _clamp(u_raw, u_q_max))   # power stage off: no voltage
-            cur_free = ca.logic_or(ca.fabs(u_raw) < u_q_max, e_i * u_raw < 0)
-            ci = ca.if_else(disabled, 0.0, ca.if_else(cur_free, ci + p["ki_current"] * h * e_i, ci))
-            # -- I2t monitors (first-order thermal models, explicit update)
-            mload = mload + h * ((i / p["motor_continuous_current"]) ** 2 - mload) / p["motor_thermal_tau"]
-            iload = iload + h * ((i / p["inverter_continuous_current"]) ** 2 - iload) / p["inverter_overload_tau"]
-            # -- plant + DC links: RK4 over one controller cycle, energy counters as quadrature states
-            #    (the inverter-loss voltage terms use the sampled DC voltage of the cycle)
-            vf = switching_voltage_factor(CASADI, u_axes, p)
-            braked = ca.if_else(disabled, 1.0, 0.0)
-            k1, e1, f1 = rhs(z, u_q, u_axes, vf, chopper, braked)
-            k2, e2, f2 = rhs(z + 0.5 * h * k1, u_q, u_axes, vf, chopper, braked)
-            k3, e3, f3 = rhs(z + 0.5 * h * k2, u_q, u_axes, vf, chopper, braked)
-            k4, e4, f4 = rhs(z + h * k3, u_q, u_axes, vf, chopper, braked)
-            z = z + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-            energy = energy + h / 6.0 * (e1 + 2 * e2 + 2 * e3 + e4)
-            bus_energy = bus_energy + h / 6.0 * (f1 + 2 * f2 + 2 * f3 + f4)
+        q, v, i, u_bus = z[0:n], z[n:2 * n], z[2 * n:3 * n], z[3 * n:]
+        u_axes = ca.mtimes(membership.T, u_bus)      # each drive sees its own bus
+        q_ref, v_ref, a_ref, track, enable = (ref[:, k] for k in range(REF_CHANNELS))
+        N = p["gear_ratio"]
+        w = N * v
+        # -- disabled -> ready on the enable command: power stage on, position held, velocity integrator
+        #    preset with the holding torque (torque pre-control), brake released
+        enabling = ca.logic_and(dstate == DISABLED, enable > 0.5)
+        hold = ca.if_else(enabling, q, hold)
+        vi = ca.if_else(enabling, gravity_shaft, vi)
+        dstate = ca.if_else(enabling, READY, dstate)
+        disabled = dstate == DISABLED
+        # -- brake chopper with hysteresis, sampled like the drives
+        chopper = ca.if_else(u_bus > b["chopper_on"], 1.0, ca.if_else(u_bus < b["chopper_off"], 0.0, chopper))
+        v_min, v_max = ca.fmin(v_min, u_bus), ca.fmax(v_max, u_bus)
+        # -- state machine: ready -> operational on the start trigger, any -> fault on an error
+        dstate = ca.if_else(ca.logic_and(dstate == READY, track > 0.5), OPERATIONAL, dstate)
+        operational = dstate == OPERATIONAL
+        target = ca.if_else(operational, q_ref, hold)
+        following_error = target - q
+        under = ca.mtimes(membership.T, ca.if_else(u_bus < b["undervoltage"], 1, 0))
+        over = ca.mtimes(membership.T, ca.if_else(u_bus > b["overvoltage"], 1, 0))
+        own = ca.if_else(disabled, 0, ca.if_else(ca.fabs(following_error) > p["following_error_limit"], 1,
+              ca.if_else(ca.fabs(i) > p["overcurrent_limit"], 2,
+              ca.if_else(ca.fmax(mload, iload) > 1.0, 3,
+              ca.if_else(ca.fabs(w) > p["overspeed_limit"], 4,
+              ca.if_else(ca.logic_or(q < p["lower_limit"], q > p["upper_limit"]), 5,
+              ca.if_else(under > 0, 6, ca.if_else(over > 0, 7, 0))))))))
+        any_fault = ca.mmax(ca.fmax(own, ca.if_else(dstate == FAULT, 1, 0)))
+        entering = ca.logic_and(dstate != FAULT, any_fault > 0)
+        fcode = ca.if_else(entering, ca.if_else(own > 0, own, 8), fcode)
+        ramp = ca.if_else(entering, v, ramp)
+        dstate = ca.if_else(entering, FAULT, dstate)
+        faulted = dstate == FAULT
+        # -- error reaction: velocity ramp to standstill at the fault deceleration
+        ramp_next = ca.sign(ramp) * ca.fmax(ca.fabs(ramp) - p["fault_deceleration"] * h, 0.0)
+        # -- position loop (joint side) with velocity feed-forward
+        v_cmd = ca.if_else(faulted, ramp_next,
+                           ca.if_else(operational, p["ff_velocity"] * v_ref, 0.0) + p["kv_position"] * following_error)
+        a_ff = ca.if_else(faulted, (ramp_next - ramp) * (1.0 / h), ca.if_else(operational, a_ref, 0.0))
+        ramp = ramp_next
+        # -- velocity PI (motor side) with acceleration feed-forward, conditional integration
+        e_w = N * v_cmd - w
+        tau_raw = p["kp_velocity"] * e_w + vi + p["ff_inertia"] * N * a_ff
+        tau_cmd = _clamp(tau_raw, p["torque_limit"])
+        vel_free = ca.logic_or(ca.fabs(tau_raw) < p["torque_limit"], e_w * tau_raw < 0)
+        vi = ca.if_else(disabled, 0.0, ca.if_else(vel_free, vi + p["ki_velocity"] * h * e_w, vi))
+        i_cmd = _clamp(tau_cmd * p["inverse_torque_constant"], p["current_limit"])
+        # -- current PI (q axis) with back-EMF decoupling, limited by the DC-link voltage
+        e_i = i_cmd - i
+        u_raw = p["kp_current"] * e_i + ci + p["back_emf"] * w
+        u_d = -(p["pole_pairs"] * p["inductance"]) * (w * i)
+        u_max = voltage_limit(CASADI, u_axes, p)
+        u_q_max = ca.sqrt(ca.fmax(u_max * u_max - u_d * u_d, 0.0))
+        u_q = ca.if_else(disabled, 0.0, _clamp(u_raw, u_q_max))   # power stage off: no voltage
+        cur_free = ca.logic_or(ca.fabs(u_raw) < u_q_max, e_i * u_raw < 0)
+        ci = ca.if_else(disabled, 0.0, ca.if_else(cur_free, ci + p["ki_current"] * h * e_i, ci))
+        # -- I2t monitors (first-order thermal models, explicit update)
+        mload = mload + (h * p["inverse_motor_thermal_tau"]) * ((i * p["inverse_motor_continuous_current"]) ** 2 - mload)
+        iload = iload + (h * p["inverse_inverter_overload_tau"]) * (
+            (i * p["inverse_inverter_continuous_current"]) ** 2 - iload)
+        # -- plant + DC links: RK4 over one controller cycle, energy counters as quadrature states
+        #    (the inverter-loss voltage terms use the sampled DC voltage of the cycle)
+        vf = switching_voltage_factor(CASADI, u_axes, p)
+        braked = ca.if_else(disabled, 1.0, 0.0)
+        # explicit Runge-Kutta stages (Butcher tableau INTEGRATOR); the energy counters are
+        # integrated with the same weights from the same stage values, so the books close exactly
+        a_rows, weights, nodes = INTEGRATOR
+        slopes = []
+        for a_row, node in zip(a_rows, nodes):
+            zk = z
+            for a_kj, (kj, _, _) in zip(a_row, slopes):
+                if a_kj:
+                    zk = zk + (a_kj * h) * kj
+            slopes.append(rhs(zk, u_q, u_axes, vf, chopper, braked, (s + node) / ns))
+        z = z + _weighted(weights, [k for k, _, _ in slopes], h)
+        energy = energy + _weighted(weights, [e for _, e, _ in slopes], h)
+        bus_energy = bus_energy + _weighted(weights, [f for _, _, f in slopes], h)
         qn, vn, i_n, u_bus = z[0:n], z[n:2 * n], z[2 * n:3 * n], z[3 * n:]
         xn = ca.horzcat(qn, vn, i_n, vi, ci, mload, iload, dstate, fcode, ramp, hold, energy)
         xbn = ca.horzcat(u_bus, chopper, ca.fmin(v_min, u_bus), ca.fmax(v_max, u_bus), bus_energy)
         y = ca.vertcat(p["torque_constant"] * i_n, u_q)
-        xn, xbn, y = ca.cse([xn, xbn, y])   # common subexpressions of the RK4 stages: ~12 % fewer operations
-        return ca.Function("energyopt_step", [x, xb, ref, pm, pbm, membership, h], [xn, xbn, y],
+        xn, xbn, y = ca.cse([xn, xbn, y])   # common subexpressions of the RK stages
+        return ca.Function("energyopt_cycle", [x, xb, ref, pm, pbm, membership, h, m_inv0, m_inv1, b0, b_mid, b1, s],
+                           [xn, xbn, y])
+
+    def build(self) -> ca.Function:
+        """The step: the mechanics once, then ``substeps`` controller cycles (one function, called in turn)."""
+        n, ns, nb = self.n, self.substeps, self.n_buses
+        x = ca.MX.sym("x", n, len(STATE))
+        xb = ca.MX.sym("xb", nb, len(BUS_STATE))
+        ref = ca.MX.sym("ref", n, REF_CHANNELS * ns)   # see REF_CHANNELS, substep-minor
+        pm = ca.MX.sym("p", len(PARAMS), n)
+        pbm = ca.MX.sym("pb", len(BUS_PARAMS), nb)
+        membership = ca.MX.sym("A", nb, n)
+        h = ca.MX.sym("h")
+        mechanics, cycle = self._mechanics(), self._cycle()
+        inertia = mechanics(x, pm, h)
+        xk, xbk, y = x, xb, None
+        for k in range(ns):
+            columns = [c * ns + k for c in range(REF_CHANNELS)]
+            xk, xbk, y = cycle(xk, xbk, ref[:, columns], pm, pbm, membership, h, *inertia, float(k))
+        return ca.Function("energyopt_step", [x, xb, ref, pm, pbm, membership, h], [xk, xbk, y],
                            ["x", "xb", "ref", "p", "pb", "A", "h"], ["x_next", "xb_next", "y"])
 
 

@@ -30,7 +30,6 @@ from .interpolator import Move, Reference, plan
 from .losses import NUMPY, gear_input_torque, inverter_loss, motor_drag_torques, smooth_sign, switching_voltage_factor
 from .simulate import axis_parameters, initial_bus_state, initial_state, max_samples
 from .study import Study, bus_membership, initial_positions
-from .symbolic_dynamics import SymbolicDynamics
 
 #: samples per call of the compiled inverse dynamics
 _CHUNK = 4096
@@ -111,7 +110,7 @@ class FastEvaluator:
         x0 = initial_state(study, self.params)
         self.bus_voltage = initial_bus_state(study, self.params, x0)[:, BS["voltage"]]
         if backend == "compiled":
-            dyn = SymbolicDynamics(study.mechanics.model)
+            dyn = study.mechanics.symbolic()
             q, v, a = (ca.SX.sym(s, self.n) for s in ("q", "v", "a"))
             M, b = dyn.terms(q, v)
             single = ca.Function("energyopt_invdyn", [q, v, a], [ca.mtimes(M, a) + b])

@@ -27,7 +27,7 @@ FRICTION_SMOOTHING_RAD_S = 0.5
 
 def smooth_sign(xp, speed, scale=FRICTION_SMOOTHING_RAD_S):
     """tanh(speed / scale): a sign function without the stiction chatter of an explicit integrator."""
-    return xp.tanh(speed / scale)
+    return xp.tanh(speed * (1.0 / scale))
 
 
 def motor_drag_torques(xp, motor_speed, s, p):
@@ -54,7 +54,7 @@ def gear_transmission(xp, shaft_torque, joint_speed, sign, p):
     ratio = p["gear_ratio"]
     transmitted = ratio * shaft_torque
     motoring = shaft_torque * ratio * joint_speed >= 0
-    k = xp.where(motoring, 1.0 - p["efficiency_forward"], 1.0 / p["efficiency_backward"] - 1.0)
+    k = xp.where(motoring, p["gear_loss_forward"], p["gear_loss_backward"])
     gear_loss = k * xp.fabs(transmitted) * sign
     joint_friction = p["joint_coulomb_nm"] * sign + p["joint_viscous_nm_s"] * joint_speed
     return transmitted, gear_loss, joint_friction
@@ -62,13 +62,13 @@ def gear_transmission(xp, shaft_torque, joint_speed, sign, p):
 
 def switching_voltage_factor(xp, dc_voltage, p):
     """(U_dc / U_ref)^Kv, the DC-voltage scaling of the switching energies."""
-    return xp.power(dc_voltage / p["switching_reference_voltage_v"], p["switching_voltage_exponent"])
+    return xp.power(dc_voltage * p["inverse_reference_voltage"], p["switching_voltage_exponent"])
 
 
 def drag_signs(xp, motor_speed, p):
     """Smoothed signs of motor and joint speed (one tanh serves both)."""
     s_motor = smooth_sign(xp, motor_speed)
-    return s_motor, s_motor * xp.where(p["gear_ratio"] >= 0, 1.0, -1.0)
+    return s_motor, s_motor * p["gear_sign"]
 
 
 def gear_input_torque(xp, joint_torque, joint_speed, sign, p):
@@ -82,8 +82,8 @@ def gear_input_torque(xp, joint_torque, joint_speed, sign, p):
     """
     needed = joint_torque + p["joint_coulomb_nm"] * sign + p["joint_viscous_nm_s"] * joint_speed
     motoring = needed * joint_speed >= 0
-    return xp.where(motoring, needed / (1.0 - (1.0 - p["efficiency_forward"]) * xp.fabs(sign)),
-                    needed / (1.0 + (1.0 / p["efficiency_backward"] - 1.0) * xp.fabs(sign)))
+    return xp.where(motoring, needed / (1.0 - p["gear_loss_forward"] * xp.fabs(sign)),
+                    needed / (1.0 + p["gear_loss_backward"] * xp.fabs(sign)))
 
 
 def inverter_loss(xp, current, voltage_q, voltage_d, dc_voltage, voltage_factor, p):
@@ -100,18 +100,58 @@ def inverter_loss(xp, current, voltage_q, voltage_d, dc_voltage, voltage_factor,
     i_abs = xp.sqrt(current * current + CURRENT_SMOOTHING_A ** 2)
     i_hat = math.sqrt(2.0) * i_abs
     # modulation index m = u_hat / (U_dc / 2); m cos(phi) = 2 sqrt(2) (u . i/|i|) / U_dc
-    m_cos_phi = 2.0 * math.sqrt(2.0) * voltage_q * current / i_abs / dc_voltage
-    conduction = 6.0 * (
-        p["igbt_v0"] * i_hat * (1.0 / (2.0 * math.pi) + m_cos_phi / 8.0)
-        + p["igbt_r"] * i_hat ** 2 * (1.0 / 8.0 + m_cos_phi / (3.0 * math.pi))
-        + p["diode_v0"] * i_hat * (1.0 / (2.0 * math.pi) - m_cos_phi / 8.0)
-        + p["diode_r"] * i_hat ** 2 * (1.0 / 8.0 - m_cos_phi / (3.0 * math.pi)))
-    switching = (6.0 / math.pi) * p["switching_frequency_hz"] * p["switching_energy_j"] * (
-        i_hat / p["switching_reference_current_a"]) * voltage_factor
+    # (products with reciprocals: the compiled step computes 1/U_dc once per controller cycle, not per stage)
+    m_cos_phi = 2.0 * math.sqrt(2.0) * voltage_q * (current / i_abs) * (1.0 / dc_voltage)
+    # the four device terms collected by power of I_hat and m cos(phi), coefficients from derived_parameters
+    conduction = i_hat * (p["conduction_v0"] + p["conduction_v0_modulation"] * m_cos_phi) \
+        + (i_hat * i_hat) * (p["conduction_r"] + p["conduction_r_modulation"] * m_cos_phi)
+    switching = p["switching_per_amp"] * i_hat * voltage_factor
     return conduction + switching + p["standby_power_w"]
 
 
 def voltage_limit(xp, dc_voltage, p):
     """Largest rms phase voltage the inverter can apply: m_max * U_dc / sqrt(6) [V]
     (space-vector modulation: peak phase voltage U_dc / sqrt(3))."""
-    return p["max_modulation"] * dc_voltage / math.sqrt(6.0)
+    return p["voltage_limit_per_volt"] * dc_voltage
+
+
+#: per-axis values derived from the data once per run, so that no formula divides by a constant in
+#: the compiled step's inner loop (a division costs several multiplications there)
+DERIVED_PARAMETERS = ("gear_loss_forward", "gear_loss_backward", "gear_sign", "inverse_reference_voltage",
+                      "conduction_v0", "conduction_v0_modulation", "conduction_r", "conduction_r_modulation",
+                      "switching_per_amp", "voltage_limit_per_volt", "inverse_inductance", "inverse_torque_constant",
+                      "inverse_motor_thermal_tau", "inverse_motor_continuous_current", "inverse_inverter_overload_tau",
+                      "inverse_inverter_continuous_current")
+
+
+def derived_parameters(p: dict) -> dict:
+    """The :data:`DERIVED_PARAMETERS` of per-axis parameter arrays ``p`` (numpy), with their meaning:
+    gear loss factors (1 - eta_f) and (1/eta_b - 1), sgn(N), 1/U_ref, the inverter's conduction coefficients
+    6 (V0_T + V0_D) / (2 pi), 6 (V0_T - V0_D) / 8, 6 (r_T + r_D) / 8, 6 (r_T - r_D) / (3 pi) (of I_hat,
+    I_hat m cos phi, I_hat^2, I_hat^2 m cos phi), the switching loss per ampere 6 f_sw E_sw / (pi I_ref),
+    m_max / sqrt(6), and reciprocals. Only the keys a caller's ``p`` has the data for are returned."""
+    f = {k: np.asarray(v, dtype=float) for k, v in p.items() if not isinstance(v, str)}
+    out = {}
+    if "efficiency_forward" in f:
+        out["gear_loss_forward"] = 1.0 - f["efficiency_forward"]
+        out["gear_loss_backward"] = 1.0 / f["efficiency_backward"] - 1.0
+    if "gear_ratio" in f:
+        out["gear_sign"] = np.where(f["gear_ratio"] >= 0, 1.0, -1.0)
+    if "igbt_v0" in f:
+        out["conduction_v0"] = (6.0 / (2.0 * math.pi)) * (f["igbt_v0"] + f["diode_v0"])
+        out["conduction_v0_modulation"] = (6.0 / 8.0) * (f["igbt_v0"] - f["diode_v0"])
+        out["conduction_r"] = (6.0 / 8.0) * (f["igbt_r"] + f["diode_r"])
+        out["conduction_r_modulation"] = (6.0 / (3.0 * math.pi)) * (f["igbt_r"] - f["diode_r"])
+        out["switching_per_amp"] = (6.0 / math.pi) * f["switching_frequency_hz"] * f["switching_energy_j"] / \
+            f["switching_reference_current_a"]
+        out["inverse_reference_voltage"] = 1.0 / f["switching_reference_voltage_v"]
+    if "max_modulation" in f:
+        out["voltage_limit_per_volt"] = f["max_modulation"] / math.sqrt(6.0)
+    for name, source in (("inverse_inductance", "inductance"), ("inverse_torque_constant", "torque_constant"),
+                         ("inverse_motor_thermal_tau", "motor_thermal_tau"),
+                         ("inverse_motor_continuous_current", "motor_continuous_current"),
+                         ("inverse_inverter_overload_tau", "inverter_overload_tau"),
+                         ("inverse_inverter_continuous_current", "inverter_continuous_current")):
+        if source in f:
+            out[name] = 1.0 / f[source]
+    return out

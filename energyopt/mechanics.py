@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InputError
-from .urdf import check_urdf
+from .urdf import UrdfInfo, check_urdf
 
 SUPPORTED_JOINTS = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelPX", "JointModelPY",
                     "JointModelPZ", "JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned"}
@@ -32,19 +32,33 @@ class Payload:
 
 
 def load_urdf(path: Path) -> pin.Model:
-    """Parse a URDF into a pinocchio model; parse errors become :class:`InputError`.
+    """Parse a URDF into a pinocchio model; parse errors become :class:`InputError`."""
+    return load_robot(path)[0]
+
+
+def load_robot(path: Path) -> tuple[pin.Model, UrdfInfo]:
+    """The pinocchio model of a URDF and what the URDF says beyond it (friction, mimic joints).
 
     The file is first checked as data (:func:`energyopt.urdf.check_urdf`): pinocchio's parser
-    silently drops values it cannot read, so nothing reaches it unchecked."""
+    silently drops values it cannot read, so nothing reaches it unchecked. Continuous joints become
+    revolute joints without position limits (see :meth:`UrdfInfo.as_revolute_xml`)."""
     path = Path(path)
     if not path.is_file():
         raise InputError(str(path), "", "URDF file not found")
-    check_urdf(path)
+    info = check_urdf(path)
     try:
-        return pin.buildModelFromUrdf(str(path))
+        if info.continuous:
+            model = pin.buildModelFromXML(info.as_revolute_xml())
+        else:
+            model = pin.buildModelFromUrdf(str(path))
     except Exception as exc:  # pinocchio raises ValueError/RuntimeError with long messages
         message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise InputError(str(path), "", f"not a valid URDF ({message})") from None
+    for name in info.continuous:
+        idx = model.joints[model.getJointId(name)].idx_q
+        model.lowerPositionLimit[idx] = -np.inf
+        model.upperPositionLimit[idx] = np.inf
+    return model, info
 
 
 class Mechanics:
@@ -69,8 +83,20 @@ class Mechanics:
 
     def __init__(self, full_model: pin.Model, actuated_joints: list[str], locked_positions: dict[str, float],
                  armature_kg_m2: dict[str, float], payload: Payload | None, origin: str,
-                 gravity_m_s2: tuple[float, float, float] = (0.0, 0.0, -9.81)):
+                 gravity_m_s2: tuple[float, float, float] = (0.0, 0.0, -9.81),
+                 mimic: dict[str, tuple[str, float, float]] | None = None):
         model = full_model.copy()
+        mimic = dict(mimic or {})
+        for follower, (leader, _, _) in mimic.items():
+            if follower in actuated_joints:
+                raise InputError(origin, follower, f"this joint mimics {leader!r} in the URDF and cannot have a drive "
+                                 f"of its own; allowed: drive {leader!r}, which it follows")
+            if follower in locked_positions:
+                raise InputError(origin, f"robot.locked_configuration.{follower}", f"this joint mimics {leader!r}: its "
+                                 f"position follows {leader!r}'s; allowed: leave it out")
+            if leader in mimic:
+                raise InputError(origin, follower, f"mimics {leader!r}, which mimics {mimic[leader][0]!r} itself; "
+                                 "allowed: a leader that is not a mimic joint")
         names = list(model.names)
         for joint in list(actuated_joints) + list(locked_positions):
             if joint not in names or joint == "universe":
@@ -78,9 +104,9 @@ class Mechanics:
                 raise InputError(origin, joint, f"no such joint in the robot; its joints are: {', '.join(movable)}")
         for jid in range(1, model.njoints):
             kind = model.joints[jid].shortname()
-            if kind not in SUPPORTED_JOINTS:
-                raise InputError(origin, model.names[jid], f"joint type {kind} is not supported "
-                                 "(allowed: revolute with limits, prismatic; continuous joints are not)")
+            if kind not in SUPPORTED_JOINTS:   # check_urdf admits only revolute, continuous, prismatic, fixed
+                raise InputError(origin, model.names[jid], f"joint type {kind} is not supported; allowed: revolute, "
+                                 "continuous, prismatic")
         model.gravity = pin.Motion(np.array(gravity_m_s2, dtype=float), np.zeros(3))
         if payload is not None:
             if not model.existFrame(payload.frame):
@@ -96,9 +122,18 @@ class Mechanics:
             jid = model.getJointId(joint)
             self._check_limit(model, jid, value, origin, f"robot.locked_configuration.{joint}")
             q_full[model.joints[jid].idx_q] = value
+        # a mimic joint whose leader is locked is locked where the leader puts it
+        for follower, (leader, multiplier, offset) in mimic.items():
+            if leader not in actuated_joints:
+                value = multiplier * q_full[model.joints[model.getJointId(leader)].idx_q] + offset
+                self._check_limit(model, model.getJointId(follower), value, origin,
+                                  f"robot.locked_configuration.{leader} (joint {follower!r} mimics it)")
+                q_full[model.joints[model.getJointId(follower)].idx_q] = value
         self.q_full_reference = q_full
         actuated_ids = sorted(model.getJointId(j) for j in actuated_joints)
-        locked_ids = [jid for jid in range(1, model.njoints) if jid not in actuated_ids]
+        followers = {f: m for f, m in mimic.items() if m[0] in actuated_joints}
+        kept_ids = sorted(actuated_ids + [model.getJointId(f) for f in followers])
+        locked_ids = [jid for jid in range(1, model.njoints) if jid not in kept_ids]
         try:
             self.model = pin.buildReducedModel(model, locked_ids, q_full) if locked_ids else model.copy()
         except (ValueError, RuntimeError) as exc:   # pinocchio's own checks, e.g. frames it cannot tell apart
@@ -107,11 +142,23 @@ class Mechanics:
                              f"this robot ({message})") from None
         self.joint_names = [model.names[jid] for jid in actuated_ids]
         self.data = self.model.createData()
-        for k, joint in enumerate(self.joint_names):
-            self.model.armature[k] = float(armature_kg_m2.get(joint, 0.0))
-        self.lower_limits = np.array(self.model.lowerPositionLimit, dtype=float)
-        self.upper_limits = np.array(self.model.upperPositionLimit, dtype=float)
-        self.velocity_limits = np.array(self.model.velocityLimit, dtype=float)
+        # driven coordinates -> model coordinates: q_model = selection q + offset (identity without mimic joints)
+        kept = [model.names[jid] for jid in kept_ids]
+        self.selection = np.zeros((len(kept), len(self.joint_names)))
+        self.offset = np.zeros(len(kept))
+        for row, joint in enumerate(kept):
+            if joint in followers:
+                leader, multiplier, offset = followers[joint]
+                self.selection[row, self.joint_names.index(leader)] = multiplier
+                self.offset[row] = offset
+            else:
+                self.selection[row, self.joint_names.index(joint)] = 1.0
+            self.model.armature[row] = float(armature_kg_m2.get(joint, 0.0))
+        self.coupled = bool(followers)
+        driven = [kept.index(j) for j in self.joint_names]
+        self.lower_limits = np.array(self.model.lowerPositionLimit, dtype=float)[driven]
+        self.upper_limits = np.array(self.model.upperPositionLimit, dtype=float)[driven]
+        self.velocity_limits = np.array(self.model.velocityLimit, dtype=float)[driven]
 
     @staticmethod
     def _check_limit(model: pin.Model, jid: int, value: float, origin: str, field: str) -> None:
@@ -122,13 +169,24 @@ class Mechanics:
 
     @property
     def n(self) -> int:
-        return self.model.nv
+        """Number of driven coordinates (axes)."""
+        return len(self.joint_names)
 
-    # -- numeric helpers (reference implementations, vectorised over samples) -------------------
+    def symbolic(self):
+        """The casadi dynamics of these mechanics (driven coordinates, mimic joints following)."""
+        from .symbolic_dynamics import SymbolicDynamics
+        return SymbolicDynamics(self.model, self.selection if self.coupled else None, self.offset)
+
+    def model_coordinates(self, q: np.ndarray) -> np.ndarray:
+        """Positions of the model's joints (mimic joints included) for driven positions q."""
+        return self.selection @ np.asarray(q, dtype=float) + self.offset
+
+    # -- numeric helpers (reference implementations with pinocchio, driven coordinates) ---------
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """Joint-space inertia M(q) including armature [kg m^2 or kg]."""
-        M = pin.crba(self.model, self.data, np.asarray(q, dtype=float))
-        return np.triu(M) + np.triu(M, 1).T
+        M = pin.crba(self.model, self.data, self.model_coordinates(q))
+        M = np.triu(M) + np.triu(M, 1).T
+        return self.selection.T @ M @ self.selection
 
     def kinetic_energy(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Kinetic energy of links and rotors 0.5 v^T M(q) v for samples (N, n) [J]."""
@@ -139,20 +197,26 @@ class Mechanics:
     def potential_energy(self, q: np.ndarray) -> np.ndarray:
         """Gravitational potential energy for samples (N, n) [J] (pinocchio)."""
         q = np.atleast_2d(q)
-        return np.array([pin.computePotentialEnergy(self.model, self.data, qk) for qk in q])
+        return np.array([pin.computePotentialEnergy(self.model, self.data, self.model_coordinates(qk)) for qk in q])
 
     def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """Joint torques (N, n) from pinocchio RNEA (which includes armature * a) [N m or N]."""
         q, v, a = (np.atleast_2d(x) for x in (q, v, a))
+        S = self.selection
         out = np.empty_like(q)
         for k in range(q.shape[0]):
-            out[k] = pin.rnea(self.model, self.data, q[k], v[k], a[k])
+            out[k] = S.T @ pin.rnea(self.model, self.data, self.model_coordinates(q[k]), S @ v[k], S @ a[k])
         return out
 
     def gravity_torque(self, q: np.ndarray) -> np.ndarray:
         """Static joint torque that holds the machine at q [N m]."""
-        return pin.computeGeneralizedGravity(self.model, self.data, np.asarray(q, dtype=float)).copy()
+        return self.selection.T @ pin.computeGeneralizedGravity(self.model, self.data, self.model_coordinates(q))
 
     def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """Joint accelerations from pinocchio ABA (armature included by pinocchio)."""
-        return pin.aba(self.model, self.data, np.asarray(q, float), np.asarray(v, float), np.asarray(tau, float)).copy()
+        """Joint accelerations (pinocchio ABA; with mimic joints M(q)^-1 (tau - b) of the coupled system)."""
+        q, v, tau = (np.asarray(x, float) for x in (q, v, tau))
+        if not self.coupled:
+            return pin.aba(self.model, self.data, q, v, tau).copy()
+        bias = self.selection.T @ pin.rnea(self.model, self.data, self.model_coordinates(q), self.selection @ v,
+                                           np.zeros(self.model.nv))
+        return np.linalg.solve(self.mass_matrix(q), tau - bias)

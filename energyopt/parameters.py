@@ -210,8 +210,12 @@ class DriveTrain:
 
 
 # --------------------------------------------------------------------------- files
-def _read_sourced(table_data: Any, cls: type, file: str, section: str, overrides: Table | None) -> tuple[Any, dict]:
-    """Build a dataclass from a ``{value, source}`` table, applying plain-number overrides."""
+def _read_sourced(table_data: Any, cls: type, file: str, section: str, overrides: Table | None,
+                  defaults: dict[str, tuple[float, str]] | None = None) -> tuple[Any, dict]:
+    """Build a dataclass from a ``{value, source}`` table, applying plain-number overrides.
+
+    ``defaults``: name -> (value, source) for optional fields the table leaves out (gearbox friction
+    from the URDF's ``<dynamics>``)."""
     sourced = SourcedTable(table_data, file, section)
     names = [f.name for f in fields(cls) if f.name != "origin"]
     values: dict[str, Any] = {}
@@ -221,7 +225,10 @@ def _read_sourced(table_data: Any, cls: type, file: str, section: str, overrides
         elif name == "pole_pairs":
             values[name] = sourced.integer(name, ge=1, le=100)
         elif name in ("coulomb_friction_nm", "viscous_friction_nm_s_per_rad") and not sourced.has(name) and cls is Gearbox:
-            values[name] = 0.0
+            value, source = (defaults or {}).get(name, (0.0, ""))
+            values[name] = value
+            if source:
+                sourced.sources[name] = source
         else:
             values[name] = sourced.number(name)
     sourced.finish()
@@ -274,11 +281,22 @@ def check_gearbox_file(path: Path, joints: list[str]) -> None:
         _read_sourced(entry, Gearbox, str(path), joint, None)
 
 
-def load_gearbox(path: Path, joint: str, overrides: Table | None = None) -> tuple[Gearbox, dict]:
+def load_gearbox(path: Path, joint: str, overrides: Table | None = None,
+                 urdf_friction: tuple[float | None, float | None, str] | None = None) -> tuple[Gearbox, dict]:
+    """The gearbox entry of ``joint``. ``urdf_friction`` = (damping, friction, URDF file) from the joint's
+    ``<dynamics>``: used as joint viscous / Coulomb friction where the entry does not set them (the
+    gearboxes file wins; a study's gearbox_overrides win over both)."""
     doc = read_toml(path)
     if joint not in doc:
         raise InputError(str(path), joint, f"no gearbox for joint {joint!r}; this file has: {', '.join(doc) or '(none)'}")
-    gearbox, sources = _read_sourced(doc[joint], Gearbox, str(path), joint, overrides)
+    defaults = {}
+    if urdf_friction is not None:
+        damping, friction, urdf = urdf_friction
+        if damping is not None:
+            defaults["viscous_friction_nm_s_per_rad"] = (damping, f"URDF {urdf}: <dynamics damping> of {joint}")
+        if friction is not None:
+            defaults["coulomb_friction_nm"] = (friction, f"URDF {urdf}: <dynamics friction> of {joint}")
+    gearbox, sources = _read_sourced(doc[joint], Gearbox, str(path), joint, overrides, defaults)
     return gearbox, {k.replace(f"{joint}.", "gearbox.", 1): v for k, v in sources.items()}
 
 

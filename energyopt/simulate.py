@@ -19,18 +19,26 @@ from .closed_loop import (DISABLED, PARAMS, READY, REF_CHANNELS, STATE, S, call_
                           parameter_matrix)
 from .errors import InputError
 from .interpolator import Reference, plan
-from .losses import NUMPY, inverter_loss, switching_voltage_factor
+from .losses import DERIVED_PARAMETERS, NUMPY, derived_parameters, inverter_loss, switching_voltage_factor
 from .result import SimulationResult
 from .study import Study, bus_membership, initial_positions
-from .symbolic_dynamics import SymbolicDynamics
 
 _STEP_CACHE: dict[tuple, object] = {}
 
 
 def _model_fingerprint(study: Study) -> str:
+    cached = getattr(study.mechanics, "_fingerprint", None)   # the mechanics object does not change
+    if cached is None:
+        cached = _fingerprint_of(study)
+        study.mechanics._fingerprint = cached
+    return cached
+
+
+def _fingerprint_of(study: Study) -> str:
     model = study.mechanics.model
     parts = [repr(model.nq), repr(list(model.names)), repr(np.array(model.armature).tolist()),
-             repr(np.array(model.gravity.linear).tolist())]
+             repr(np.array(model.gravity.linear).tolist()), repr(study.mechanics.selection.tolist()),
+             repr(study.mechanics.offset.tolist())]
     for jid in range(1, model.njoints):
         parts.append(model.joints[jid].shortname())
         parts.append(repr(np.array(model.jointPlacements[jid].homogeneous).round(15).tolist()))
@@ -44,7 +52,7 @@ def step_function(study: Study):
     supply_types = tuple(bus.supply.type for bus in study.buses)
     key = (_model_fingerprint(study), study.simulation.substeps, supply_types)
     if key not in _STEP_CACHE:
-        _STEP_CACHE[key] = compiled_step(SymbolicDynamics(study.mechanics.model), study.simulation.substeps,
+        _STEP_CACHE[key] = compiled_step(study.mechanics.symbolic(), study.simulation.substeps,
                                          supply_types)
     return _STEP_CACHE[key]
 
@@ -96,8 +104,11 @@ def axis_parameters(study: Study) -> dict[str, np.ndarray]:
             "lower_limit": study.mechanics.lower_limits[k], "upper_limit": study.mechanics.upper_limits[k],
         }
         for name in PARAMS:
-            values[name].append(float(row[name]))
-    return {name: np.array(v) for name, v in values.items()}
+            if name not in DERIVED_PARAMETERS:
+                values[name].append(float(row[name]))
+    out = {name: np.array(v) for name, v in values.items() if name not in DERIVED_PARAMETERS}
+    out.update(derived_parameters(out))
+    return out
 
 
 def initial_state(study: Study, params: dict[str, np.ndarray]) -> np.ndarray:
@@ -258,21 +269,22 @@ def simulate(study: Study, reference: Reference | None = None) -> SimulationResu
     if n_steps > 10_000_000:
         raise InputError(str(study.path), "moves", f"the run lasts {ref.duration_s:g} s; allowed: up to 10^7 steps")
     needed = n_steps * ns
-    pad = needed - len(ref.t)
 
-    def padded(a):
-        a = np.asarray(a, dtype=float)
-        if pad > 0:
-            a = np.concatenate([a, np.repeat(a[-1:], pad, axis=0)], axis=0)
-        return a[:needed]
-
+    # layout per step: n x (REF_CHANNELS * ns), channel-major, substep-minor; steps stacked horizontally.
+    # Filled through a (n, steps, channels, ns) view, each channel written once (a reference shorter than
+    # the run holds its last sample)
+    ref_matrix = np.empty((n, n_steps * REF_CHANNELS * ns))
+    view = ref_matrix.reshape(n, n_steps, REF_CHANNELS, ns)
+    have = min(len(ref.t), needed)
     t_samples = np.arange(needed) * sim.substep_s
-    enabled = (t_samples >= sim.enable_time_s - 1e-12).astype(float)
-    channels = [padded(ref.position), padded(ref.velocity), padded(ref.acceleration),
-                np.repeat(padded(ref.tracking)[:, None], n, axis=1), np.repeat(enabled[:, None], n, axis=1)]
-    # layout per step: n x (REF_CHANNELS * ns), channel-major, substep-minor; steps stacked horizontally
-    stacked = np.stack([c.reshape(n_steps, ns, n) for c in channels], axis=1)   # (steps, channels, ns, n)
-    ref_matrix = stacked.transpose(3, 0, 1, 2).reshape(n, n_steps * REF_CHANNELS * ns)
+    sources = (ref.position, ref.velocity, ref.acceleration, np.broadcast_to(np.asarray(ref.tracking, float)[:, None],
+               (len(ref.t), n)), np.broadcast_to((t_samples >= sim.enable_time_s - 1e-12)[:, None], (needed, n)))
+    for c, source in enumerate(sources):
+        channel = np.empty((needed, n))
+        channel[:have] = source[:have]
+        if have < needed:
+            channel[have:] = source[have - 1] if c < 4 else source[have:needed]
+        view[:, :, c, :] = channel.reshape(n_steps, ns, n).transpose(2, 0, 1)
     params = axis_parameters(study)
     pm = parameter_matrix(params)
     x0 = initial_state(study, params)

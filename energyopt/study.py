@@ -19,7 +19,7 @@ import numpy as np
 from .errors import InputError
 from .bus import Bus, read_buses
 from .interpolator import MAX_ACCELERATION, MAX_JERK, MIN_ACCELERATION, MIN_JERK, MIN_VELOCITY, Move
-from .mechanics import Mechanics, Payload, load_urdf
+from .mechanics import Mechanics, Payload, load_robot
 from .parameters import DriveTrain, check_gearbox_file, load_drive, load_gearbox, load_motor
 from .paths import resolve
 from .schema import _MISSING, Table, _short, apply_override, check_depth, cut, read_toml
@@ -277,7 +277,7 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
                            "body can have (I1 + I2 >= I3)")
         pt.finish()
     robot_t.finish()
-    full_model = load_urdf(urdf)
+    full_model, urdf_info = load_robot(urdf)
 
     axes_t = top.table("axes")
     if not axes_t.keys():
@@ -303,7 +303,10 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
             at.table("controller_overrides") if at.has("controller_overrides") else None)
         if joint not in list(full_model.names)[1:]:
             raise at.error("joint", f"no such joint in {urdf.name}; its joints are: {', '.join(list(full_model.names)[1:])}")
-        gearbox, s_gear = load_gearbox(gear_path, joint, at.table("gearbox_overrides") if at.has("gearbox_overrides") else None)
+        urdf_joint = urdf_info.joints.get(joint)
+        friction = (urdf_joint.damping, urdf_joint.friction, urdf.name) if urdf_joint is not None else None
+        gearbox, s_gear = load_gearbox(gear_path, joint, at.table("gearbox_overrides") if at.has("gearbox_overrides") else None,
+                                       friction)
         drivetrain = DriveTrain(motor, inverter, controller, gearbox, {**s_motor, **s_drive, **s_gear})
         jid = full_model.getJointId(joint)
         idx = full_model.joints[jid].idx_q
@@ -333,7 +336,8 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
     _check_sampling(sim_t, axes, simulation)
 
     armature = {a.joint: a.drivetrain.motor.rotor_inertia_kg_m2 * a.drivetrain.gearbox.gear_ratio ** 2 for a in axes}
-    mechanics = Mechanics(full_model, [a.joint for a in axes], locked, armature, payload, file, gravity)
+    mechanics = Mechanics(full_model, [a.joint for a in axes], locked, armature, payload, top.file_of("robot"), gravity,
+                          urdf_info.mimic)
     # keep axes in the model's joint order: the simulator's vectors follow it
     order = {j: k for k, j in enumerate(mechanics.joint_names)}
     axes.sort(key=lambda a: order[a.joint])

@@ -45,11 +45,18 @@ def _rotation(axis: np.ndarray, angle: ca.SX) -> ca.SX:
 
 
 class SymbolicDynamics:
-    """Casadi expressions of M(q) (with armature), the bias b(q, v) and q'' = M^-1 (tau - b)."""
+    """Casadi expressions of M(q) (with armature), the bias b(q, v) and q'' = M^-1 (tau - b).
 
-    def __init__(self, model: pin.Model):
+    ``selection`` (nv x n) and ``offset`` (nv): the model's coordinates as functions of the n driven
+    ones, q_model = selection q + offset (mimic joints follow their leader). The dynamics are then
+    those of the constrained system, M = S^T M_model S and b = S^T b_model (S is constant, so no
+    velocity-product term appears)."""
+
+    def __init__(self, model: pin.Model, selection: np.ndarray | None = None, offset: np.ndarray | None = None):
         self.model = model
-        self.n = model.nv
+        self.selection = None if selection is None else np.asarray(selection, dtype=float)
+        self.offset = np.zeros(model.nv) if offset is None else np.asarray(offset, dtype=float)
+        self.n = model.nv if selection is None else self.selection.shape[1]
         self._joints = []
         for jid in range(1, model.njoints):
             axis, kind = _axis_and_kind(model.joints[jid])
@@ -121,7 +128,7 @@ class SymbolicDynamics:
             f_lin = f_lin + ca.cross(v_ang, h_lin)
             f_ang = f_ang + ca.cross(v_ang, h_ang) + ca.cross(v_lin, h_lin)
             forces[i] = [f_lin, f_ang]
-        tau = [None] * self.n
+        tau = [None] * self.model.nv
         for i in reversed(range(nb)):
             jd = self._joints[i]
             f_lin, f_ang = forces[i]
@@ -135,29 +142,46 @@ class SymbolicDynamics:
                 forces[jd["parent"]][1] = forces[jd["parent"]][1] + fa
         return ca.vertcat(*tau)
 
+    def bias(self, q, v):
+        """b(q, v) = C(q, v) v + g(q) alone (one recursive Newton-Euler pass), driven coordinates."""
+        if self.selection is not None:
+            S = ca.DM(self.selection)
+            return ca.mtimes(S.T, self._rnea(self._kinematics(ca.mtimes(S, q) + ca.DM(self.offset)), ca.mtimes(S, v),
+                                             ca.SX.zeros(self.model.nv), gravity=True))
+        return self._rnea(self._kinematics(q), v, ca.SX.zeros(self.n), gravity=True)
+
     def terms(self, q, v):
-        """M(q) with armature and bias b(q, v) = C(q, v) v + g(q)."""
+        """M(q) with armature and bias b(q, v) = C(q, v) v + g(q), in the driven coordinates."""
+        if self.selection is not None:
+            S = ca.DM(self.selection)
+            q, v = ca.mtimes(S, q) + ca.DM(self.offset), ca.mtimes(S, v)
+        nv = self.model.nv
         kin = self._kinematics(q)
-        zeros = ca.SX.zeros(self.n)
+        zeros = ca.SX.zeros(nv)
         bias = self._rnea(kin, v, zeros, gravity=True)
         columns = []
-        for k in range(self.n):
-            e = ca.SX.zeros(self.n)
+        for k in range(nv):
+            e = ca.SX.zeros(nv)
             e[k] = 1.0
             columns.append(self._rnea(kin, zeros, e, gravity=False))
         M = ca.horzcat(*columns) + ca.diag(ca.DM(self.armature))
+        if self.selection is not None:
+            M, bias = ca.mtimes([S.T, M, S]), ca.mtimes(S.T, bias)
         return M, bias
 
     def acceleration(self, q, v, tau):
         """q'' = M(q)^-1 (tau - b(q, v))."""
         M, bias = self.terms(q, v)
-        rhs = tau - bias
+        return ca.mtimes(self.inverse(M), tau - bias)
+
+    def inverse(self, M):
+        """M^-1 of the (symmetric positive definite) mass matrix, as an expression."""
         if self.n == 1:
-            return rhs / M
-        if self.n == 2:  # explicit inverse: shorter code than casadi's symbolic QR
+            return 1.0 / M
+        if self.n == 2:  # explicit inverse: shorter code than a symbolic factorisation
             det = M[0, 0] * M[1, 1] - M[0, 1] * M[1, 0]
-            return ca.vertcat(M[1, 1] * rhs[0] - M[0, 1] * rhs[1], M[0, 0] * rhs[1] - M[1, 0] * rhs[0]) / det
-        return ca.solve(M, rhs)
+            return ca.vertcat(ca.horzcat(M[1, 1], -M[0, 1]), ca.horzcat(-M[1, 0], M[0, 0])) / det
+        return _cholesky_inverse(M, self.n)
 
     def functions(self) -> tuple[ca.Function, ca.Function]:
         """Numeric casadi functions (for tests): aba(q, v, tau) and terms(q, v) -> (M, b)."""
@@ -165,3 +189,22 @@ class SymbolicDynamics:
         M, b = self.terms(q, v)
         return (ca.Function("aba", [q, v, tau], [self.acceleration(q, v, tau)]),
                 ca.Function("terms", [q, v], [M, b]))
+
+
+def _cholesky_inverse(M, n: int):
+    """Inverse of a symmetric positive definite matrix through its Cholesky factor M = L L^T, written
+    out element by element: n^3/2 operations where a general symbolic solve emits several times more."""
+    L = [[None] * n for _ in range(n)]
+    for j in range(n):
+        diagonal = M[j, j] - sum(L[j][k] * L[j][k] for k in range(j))
+        L[j][j] = ca.sqrt(diagonal)
+        for i in range(j + 1, n):
+            L[i][j] = (M[i, j] - sum(L[i][k] * L[j][k] for k in range(j))) / L[j][j]
+    # W = L^-1 (lower triangular), then M^-1 = W^T W
+    W = [[ca.SX(0)] * n for _ in range(n)]
+    for i in range(n):
+        W[i][i] = 1.0 / L[i][i]
+        for j in range(i):
+            W[i][j] = -sum(L[i][k] * W[k][j] for k in range(j, i)) / L[i][i]
+    rows = [[sum(W[k][i] * W[k][j] for k in range(max(i, j), n)) for j in range(n)] for i in range(n)]
+    return ca.vertcat(*[ca.horzcat(*row) for row in rows])

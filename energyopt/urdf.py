@@ -10,10 +10,11 @@ attribute. It also returns what the simulator needs from the file besides pinocc
 
 from __future__ import annotations
 
+import copy
 import re
 import warnings
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +34,9 @@ MAX_JOINT_RANGE = 1e3
 #: relative tolerance of the triangle inequality of principal moments (rounding in data files)
 TRIANGLE_TOLERANCE = 1e-6
 
-JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
+#: URDF joint types a fixed-base machine model cannot have: they name a free body, not a drive
+UNSUPPORTED_TYPES = ("floating", "planar")
 
 
 @dataclass(frozen=True)
@@ -51,10 +54,35 @@ class UrdfJoint:
 
 @dataclass(frozen=True)
 class UrdfInfo:
-    """The checked URDF: its joints by name, in file order."""
+    """The checked URDF: its joints by name, in file order, and the parsed document."""
 
     path: Path
     joints: dict[str, UrdfJoint]
+    root: ET.Element | None = field(default=None, compare=False, repr=False)
+
+    @property
+    def continuous(self) -> list[str]:
+        return [j.name for j in self.joints.values() if j.type == "continuous"]
+
+    @property
+    def mimic(self) -> dict[str, tuple[str, float, float]]:
+        """follower -> (leader, multiplier, offset): q_follower = multiplier * q_leader + offset."""
+        return {j.name: j.mimic for j in self.joints.values() if j.mimic is not None}
+
+    def as_revolute_xml(self) -> str:
+        """The URDF with every continuous joint written as a revolute joint (limits filled in; the caller
+        removes them): the same dynamics with the angle as one coordinate, as a multi-turn encoder counts
+        it. pinocchio's own continuous joint is (cos, sin), two position coordinates for one velocity."""
+        root = copy.deepcopy(self.root)
+        for element in root.findall("joint"):
+            if element.get("type") == "continuous":
+                element.set("type", "revolute")
+                limit = element.find("limit")
+                if limit is None:
+                    limit = ET.SubElement(element, "limit", {"effort": "0", "velocity": "0"})
+                limit.set("lower", "-1")
+                limit.set("upper", "1")
+        return ET.tostring(root, encoding="unicode")
 
 
 def _where(path: Path, element: str, name: str) -> str:
@@ -137,6 +165,9 @@ def _check_joint(joint: ET.Element, path: Path, links: set[str]) -> UrdfJoint:
         raise InputError(str(path), "joint", "a <joint> without a name attribute")
     where = _where(path, "joint", name)
     kind = joint.get("type")
+    if kind in UNSUPPORTED_TYPES:
+        raise InputError(str(path), f"{where}: type", f"is {kind!r}, which energyopt does not model (a free body "
+                         f"is no drive); allowed: {', '.join(JOINT_TYPES)}")
     if kind not in JOINT_TYPES:
         raise InputError(str(path), f"{where}: type", f"is {kind!r}; allowed: {', '.join(JOINT_TYPES)}")
     ends = {}
@@ -258,7 +289,7 @@ def check_urdf(path: Path) -> UrdfInfo:
     if root.find("transmission") is not None:
         warn_once(path, "transmission", "<transmission> elements are ignored: gear ratios, efficiencies and joint "
                   "friction come from the gearboxes file (docs/study-format.md)")
-    return UrdfInfo(path, joints)
+    return UrdfInfo(path, joints, root)
 
 
 _WARNED: set[tuple[str, str]] = set()

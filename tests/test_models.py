@@ -10,7 +10,7 @@ from ruckig import InputParameter, Ruckig, Trajectory
 import energyopt
 from conftest import REPO, single_axis_document, write_study
 from energyopt.interpolator import Move, _sample_profile, plan
-from energyopt.losses import NUMPY, gear_input_torque, gear_transmission, inverter_loss, smooth_sign
+from energyopt.losses import NUMPY, derived_parameters, gear_input_torque, gear_transmission, inverter_loss, smooth_sign
 from energyopt.mechanics import Mechanics, Payload, load_urdf
 from energyopt.symbolic_dynamics import SymbolicDynamics
 
@@ -91,6 +91,7 @@ def test_inverter_loss_matches_sinusoidal_average():
     p = {"igbt_v0": 0.9, "igbt_r": 0.06, "diode_v0": 0.8, "diode_r": 0.045, "switching_frequency_hz": 0.0,
          "switching_energy_j": 0.0, "switching_reference_current_a": 15.0, "switching_reference_voltage_v": 600.0,
          "switching_voltage_exponent": 1.3, "standby_power_w": 0.0}
+    p.update(derived_parameters(p))
     i_rms, u_q, u_dc = 6.0, 150.0, 540.0
     analytic = inverter_loss(NUMPY, np.array(i_rms), np.array(u_q), np.array(0.0), u_dc, 1.0, p)
     # instantaneous leg model: duty d = (1 + m sin) / 2 of the upper switch; the device in the
@@ -156,6 +157,7 @@ def test_fast_tier_gear_inversion_inverts_the_gear_model():
     rng = np.random.default_rng(4)
     p = {"gear_ratio": np.full(1000, -120.0), "efficiency_forward": 0.83, "efficiency_backward": 0.78,
          "joint_coulomb_nm": 1.5, "joint_viscous_nm_s": 0.7}
+    p.update(derived_parameters(p))
     shaft = rng.uniform(-9, 9, 1000)
     speed = rng.uniform(-2, 2, 1000) * (rng.random(1000) > 0.1)   # some exactly at standstill
     sign = smooth_sign(NUMPY, speed * 120.0)
