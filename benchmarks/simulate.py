@@ -7,7 +7,8 @@ study), the time of one ``pinocchio.aba`` call on the study's full robot model (
 payload included), and their ratio. Both are the best of several repeats, after a first run
 that compiles the step into an empty cache (its time is the first-run time a user sees for a
 new robot). Targets: the reference study <= 3 (goal <= 2), studies/kr10_six_axis <= 10 (goal <= 6);
-first run of the six-axis study <= 15 s. ``--keep-cache`` uses $ENERGYOPT_CACHE_DIR instead.
+first run of the six-axis study <= 15 s. ``--keep-cache`` uses $ENERGYOPT_CACHE_DIR instead;
+``--integrator=rk3`` measures the optional third-order plant integrator (default: the study's, RK4).
 """
 
 from __future__ import annotations
@@ -28,12 +29,13 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 def main() -> None:
-    args = [a for a in sys.argv[1:] if a != "--keep-cache"]
+    args = [a for a in sys.argv[1:] if a != "--keep-cache" and not a.startswith("--integrator=")]
+    overrides = [f'simulation.integrator="{a.split("=", 1)[1]}"' for a in sys.argv[1:] if a.startswith("--integrator=")]
     if "--keep-cache" not in sys.argv:
         os.environ["ENERGYOPT_CACHE_DIR"] = tempfile.mkdtemp(prefix="energyopt-bench-cache-")
     study_path = Path(args[0]) if args else REPO / "studies" / "pick_and_place" / "study.toml"
     t0 = time.perf_counter()
-    study = energyopt.load_study(study_path)
+    study = energyopt.load_study(study_path, overrides)
     result = energyopt.simulate(study)           # first run: load, build and compile the step, simulate
     warm = time.perf_counter() - t0
     steps = len(result.time_s) - 1
@@ -55,7 +57,7 @@ def main() -> None:
     aba = min(timeit.repeat(lambda: pin.aba(model, data, q, v, tau), number=calls, repeat=5)) / calls
 
     print(f"study                      {study.name} ({len(study.axes)} axes, {steps} steps of {study.simulation.step_s * 1e3:g} ms, "
-          f"{study.simulation.substeps} current-loop cycles per step)")
+          f"{study.simulation.substeps} current-loop cycles per step, {study.simulation.integrator})")
     print(f"first run (incl. compile)  {warm:.3f} s  ({'cache kept' if '--keep-cache' in sys.argv else 'empty cache'})")
     print(f"simulate, per step         {per_step * 1e6:.2f} us  (best of {repeats})")
     print(f"pinocchio.aba, per call    {aba * 1e6:.3f} us  (full model, nv = {model.nv})")

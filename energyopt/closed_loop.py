@@ -3,8 +3,9 @@
 One call advances all axes by one simulation step (default 1 ms) made of ``substeps``
 current-controller cycles. In each cycle the drive samples its sensors, runs the state
 machine and the position -> velocity -> current cascade, and holds its voltage (zero-order
-hold, as a PWM stage does) while the plant [q, q', i] is integrated with classical RK4.
-The energy counters are integrated as extra RK4 states from the same stage values, so every
+hold, as a PWM stage does) while the plant [q, q', i, U_dc] is integrated with an explicit
+Runge-Kutta scheme (``simulation.integrator``: classical RK4 by default, or Kutta's third order).
+The energy counters are integrated as extra states of the same scheme from the same stage values, so every
 power identity (DC = motor input + inverter loss = mechanical + copper + iron + friction +
 gear + magnetic + inverter) holds exactly and the books close to round-off; what remains,
 ∫P_mech - Δ(KE + PE), is the integrator's own error (O(h^4), tested to 1e-6).
@@ -73,7 +74,11 @@ FAULT_CODES = {1: "following_error", 2: "overcurrent", 3: "overload_i2t", 4: "ov
 
 #: the plant integrator over one controller cycle: (stage coefficients a_ij, weights b_j, nodes c_j)
 RK4 = (((), (0.5,), (0.0, 0.5), (0.0, 0.0, 1.0)), (1 / 6, 1 / 3, 1 / 3, 1 / 6), (0.0, 0.5, 0.5, 1.0))
-INTEGRATOR = RK4
+#: Kutta's third-order scheme, three stages: within 5e-8 of RK4 on every energy and 1.5e-5 on peak currents of
+#: the shipped studies at three quarters of the cost, but its quadrature of the magnetic energy 3 L i di is an
+#: order less exact (docs/model.md); an option for sweeps, not the default
+KUTTA3 = (((), (0.5,), (-1.0, 2.0)), (1 / 6, 2 / 3, 1 / 6), (0.0, 0.5, 1.0))
+INTEGRATORS = {"rk3": KUTTA3, "rk4": RK4}
 
 
 def _weighted(weights, values, h):
@@ -96,10 +101,12 @@ def _clamp(x, limit):
 class StepBuilder:
     """Builds the symbolic step for a reduced robot model with ``n`` axes on ``n_buses`` DC links."""
 
-    def __init__(self, dynamics: SymbolicDynamics, substeps: int, supply_types: tuple[str, ...] = ("ideal",)):
+    def __init__(self, dynamics: SymbolicDynamics, substeps: int, supply_types: tuple[str, ...] = ("ideal",),
+                 integrator: str = "rk4"):
         self.dyn = dynamics
         self.n = dynamics.n
         self.substeps = substeps
+        self.tableau = INTEGRATORS[integrator]
         self.supply_types = tuple(supply_types)
         self.n_buses = len(self.supply_types)
 
@@ -121,7 +128,7 @@ class StepBuilder:
         ``inertia`` = (M0^-1, M1^-1, b0, b_mid, b1): the multibody terms at the step's start, predicted
         middle and end, interpolated at ``theta`` (0..1 through the step), see :meth:`_mechanics`."""
         n = self.n
-        q, v, i = z[0:n], z[n:2 * n], z[2 * n:3 * n]
+        v, i = z[n:2 * n], z[2 * n:3 * n]     # (the position enters through the multibody terms)
         tau_joint, w, friction_m, iron, gear_loss, friction_j = self._joint_torque(v, i, p)
         m_inv0, m_inv1, b0, b_mid, b1 = inertia
         # M^-1 linear in time, the bias quadratic through start, middle and end (Lagrange weights)
@@ -284,13 +291,13 @@ class StepBuilder:
         mload = mload + (h * p["inverse_motor_thermal_tau"]) * ((i * p["inverse_motor_continuous_current"]) ** 2 - mload)
         iload = iload + (h * p["inverse_inverter_overload_tau"]) * (
             (i * p["inverse_inverter_continuous_current"]) ** 2 - iload)
-        # -- plant + DC links: RK4 over one controller cycle, energy counters as quadrature states
+        # -- plant + DC links: Runge-Kutta over one controller cycle, energy counters as quadrature states
         #    (the inverter-loss voltage terms use the sampled DC voltage of the cycle)
         vf = switching_voltage_factor(CASADI, u_axes, p)
         braked = ca.if_else(disabled, 1.0, 0.0)
-        # explicit Runge-Kutta stages (Butcher tableau INTEGRATOR); the energy counters are
-        # integrated with the same weights from the same stage values, so the books close exactly
-        a_rows, weights, nodes = INTEGRATOR
+        # explicit Runge-Kutta stages (Butcher tableau); the energy counters are integrated with the
+        # same weights from the same stage values, so the books close exactly
+        a_rows, weights, nodes = self.tableau
         slopes = []
         for a_row, node in zip(a_rows, nodes):
             zk = z
@@ -396,9 +403,10 @@ def call_in_place(fn: ca.Function, args: list[np.ndarray]) -> list[np.ndarray]:
     return outputs
 
 
-def compiled_step(dynamics: SymbolicDynamics, substeps: int, supply_types: tuple[str, ...] = ("ideal",)) -> ca.Function:
+def compiled_step(dynamics: SymbolicDynamics, substeps: int, supply_types: tuple[str, ...] = ("ideal",),
+                  integrator: str = "rk4") -> ca.Function:
     """The closed-loop step as compiled C (see :func:`compiled`)."""
-    return compiled(StepBuilder(dynamics, substeps, supply_types).build())
+    return compiled(StepBuilder(dynamics, substeps, supply_types, integrator).build())
 
 
 def parameter_matrix(values: dict[str, np.ndarray]) -> np.ndarray:

@@ -97,14 +97,15 @@ def inverter_loss(xp, current, voltage_q, voltage_d, dc_voltage, voltage_factor,
     voltage component along the current, so no division by |u| is needed.
     At standstill the real distribution depends on rotor angle; the rotation average is used.
     """
-    i_abs = xp.sqrt(current * current + CURRENT_SMOOTHING_A ** 2)
-    i_hat = math.sqrt(2.0) * i_abs
-    # modulation index m = u_hat / (U_dc / 2); m cos(phi) = 2 sqrt(2) (u . i/|i|) / U_dc
-    # (products with reciprocals: the compiled step computes 1/U_dc once per controller cycle, not per stage)
-    m_cos_phi = 2.0 * math.sqrt(2.0) * voltage_q * (current / i_abs) * (1.0 / dc_voltage)
-    # the four device terms collected by power of I_hat and m cos(phi), coefficients from derived_parameters
-    conduction = i_hat * (p["conduction_v0"] + p["conduction_v0_modulation"] * m_cos_phi) \
-        + (i_hat * i_hat) * (p["conduction_r"] + p["conduction_r_modulation"] * m_cos_phi)
+    i_square = current * current + CURRENT_SMOOTHING_A ** 2
+    i_hat = math.sqrt(2.0) * xp.sqrt(i_square)
+    # modulation index m = u_hat / (U_dc / 2); m cos(phi) = 2 sqrt(2) (u . i/|i|) / U_dc. The four device terms,
+    # collected by power of I_hat and m cos(phi) (coefficients from derived_parameters), need it only as
+    #   I_hat m cos(phi) = 4 u i / U_dc   and   I_hat^2 m cos(phi) = 4 sqrt(2) u i |i| / U_dc
+    # (|i| cancels: no division per integrator stage; the compiled step forms 1/U_dc once per controller cycle)
+    ui_per_volt = (4.0 * voltage_q * current) * (1.0 / dc_voltage)
+    conduction = i_hat * p["conduction_v0"] + ui_per_volt * p["conduction_v0_modulation"] \
+        + (2.0 * i_square) * p["conduction_r"] + (ui_per_volt * i_hat) * p["conduction_r_modulation"]
     switching = p["switching_per_amp"] * i_hat * voltage_factor
     return conduction + switching + p["standby_power_w"]
 

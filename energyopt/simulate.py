@@ -50,10 +50,10 @@ def _fingerprint_of(study: Study) -> str:
 def step_function(study: Study):
     """The compiled closed-loop step for this study's mechanics (built once per process)."""
     supply_types = tuple(bus.supply.type for bus in study.buses)
-    key = (_model_fingerprint(study), study.simulation.substeps, supply_types)
+    key = (_model_fingerprint(study), study.simulation.substeps, supply_types, study.simulation.integrator)
     if key not in _STEP_CACHE:
         _STEP_CACHE[key] = compiled_step(study.mechanics.symbolic(), study.simulation.substeps,
-                                         supply_types)
+                                         supply_types, study.simulation.integrator)
     return _STEP_CACHE[key]
 
 

@@ -51,6 +51,7 @@ class SimulationSettings:
     initial_thermal_load: float = 0.0
     min_duration_s: float = 0.0
     enable_time_s: float = 0.0
+    integrator: str = "rk4"          # plant integrator over one controller cycle: "rk4" or "rk3" (Kutta)
 
     @property
     def substep_s(self) -> float:
@@ -250,7 +251,8 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
         start_delay_s=sim_t.number("start_delay_s", 0.1, ge=0.0, le=60.0),
         initial_thermal_load=sim_t.number("initial_thermal_load", 0.0, ge=0.0, lt=1.0),
         min_duration_s=sim_t.number("min_duration_s", 0.0, ge=0.0, le=3600.0),
-        enable_time_s=sim_t.number("enable_time_s", 0.0, ge=0.0, le=60.0))
+        enable_time_s=sim_t.number("enable_time_s", 0.0, ge=0.0, le=60.0),
+        integrator=sim_t.string("integrator", "rk4", choices=("rk4", "rk3")))
     if timing["enable_time_s"] > timing["start_delay_s"]:
         raise sim_t.error("enable_time_s", f"is {timing['enable_time_s']:g} s; allowed: <= start_delay_s "
                           f"({timing['start_delay_s']:g} s): the drives must be enabled before the first command")
@@ -352,9 +354,9 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
 
 
 def _check_sampling(sim_t: Table, axes: list[Axis], simulation: SimulationSettings) -> None:
-    """The controller cycle must resolve the loops it samples, else the closed loop (and RK4 on it) is
-    unstable and the run diverges: w_c h <= 1 for the current and velocity loops, h R / L <= 1 for the
-    winding (RK4 is stable to about 2.8 on the real axis)."""
+    """The controller cycle must resolve the loops it samples, else the closed loop (and the integrator on it)
+    is unstable and the run diverges: w_c h <= 1 for the current and velocity loops, h R / L <= 1 for the
+    winding (RK4 is stable to about 2.8 on the real axis, RK3 to 2.5)."""
     h = simulation.substep_s
     where = "substeps" if sim_t.has("substeps") else "step_s"
     for a in axes:

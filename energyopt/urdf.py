@@ -159,6 +159,32 @@ def _check_inertial(link: ET.Element, path: Path) -> None:
                          "kg m^2 break the triangle inequality I1 + I2 >= I3; allowed: moments a rigid body can have")
 
 
+def _vector_n(text: str | None, path: Path, where: str, attribute: str, count: int) -> None:
+    if text is None:
+        return
+    parts = text.split()
+    if len(parts) != count:
+        raise InputError(str(path), f"{where}: {attribute}", f"is {text!r}; allowed: {count} numbers")
+    for part in parts:
+        _number(part, path, where, attribute)
+
+
+def _check_geometry(link: ET.Element, path: Path) -> None:
+    """The numbers urdfdom reads from <visual> and <collision> (it prints its own errors on bad ones, and
+    gives up on the URDF): energyopt does not use them, but they must not make the parser speak."""
+    where = _where(path, "link", link.get("name", "?"))
+    for kind in ("visual", "collision"):
+        for element in link.findall(kind):
+            _origin(element, path, f"{where} {kind}")
+            geometry = element.find("geometry")
+            for shape in (list(geometry) if geometry is not None else []):
+                for attribute, count in {"box": (("size", 3),), "cylinder": (("radius", 1), ("length", 1)),
+                                         "sphere": (("radius", 1),), "mesh": (("scale", 3),)}.get(shape.tag, ()):
+                    _vector_n(shape.get(attribute), path, f"{where} {kind} {shape.tag}", attribute, count)
+            for color in element.iter("color"):
+                _vector_n(color.get("rgba"), path, f"{where} {kind} color", "rgba", 4)
+
+
 def _check_joint(joint: ET.Element, path: Path, links: set[str]) -> UrdfJoint:
     name = joint.get("name")
     if not name:
@@ -180,12 +206,18 @@ def _check_joint(joint: ET.Element, path: Path, links: set[str]) -> UrdfJoint:
             raise InputError(str(path), f"{where}: {end} link", f"{link!r} is not a link of this URDF")
         ends[end] = link
     _origin(joint, path, where)
-    if kind in ("revolute", "continuous", "prismatic"):
-        axis_el = joint.find("axis")
-        axis = _vector(axis_el.get("xyz") if axis_el is not None else None, path, where, "axis xyz", (1.0, 0.0, 0.0),
-                       1e6)
-        if not np.linalg.norm(axis) > 1e-9:
-            raise InputError(str(path), f"{where}: axis xyz", "is the zero vector; allowed: a non-zero direction")
+    axis_el = joint.find("axis")
+    axis = _vector(axis_el.get("xyz") if axis_el is not None else None, path, where, "axis xyz", (1.0, 0.0, 0.0), 1e6)
+    if kind in ("revolute", "continuous", "prismatic") and not np.linalg.norm(axis) > 1e-9:
+        raise InputError(str(path), f"{where}: axis xyz", "is the zero vector; allowed: a non-zero direction")
+    for element, attributes in (("calibration", ("rising", "falling")),
+                                ("safety_controller", ("soft_lower_limit", "soft_upper_limit", "k_position",
+                                                       "k_velocity"))):
+        found = joint.find(element)
+        if found is not None:
+            for attribute in attributes:
+                if found.get(attribute) is not None:
+                    _number(found.get(attribute), path, where, f"{element} {attribute}")
     if kind in ("revolute", "prismatic"):
         limit = joint.find("limit")
         if limit is None:
@@ -200,7 +232,9 @@ def _check_joint(joint: ET.Element, path: Path, links: set[str]) -> UrdfJoint:
             raise InputError(str(path), f"{where}: limit", f"[{lower:g}, {upper:g}]; allowed: within "
                              f"+-{MAX_JOINT_RANGE:g}")
     limit = joint.find("limit")
-    if limit is not None:
+    if limit is not None:   # urdfdom parses a <limit> of any joint type, so every one is checked
+        for attribute in ("lower", "upper"):
+            _number(limit.get(attribute), path, where, f"limit {attribute}", default=0.0)
         for attribute in ("effort", "velocity"):
             value = _number(limit.get(attribute), path, where, f"limit {attribute}", default=0.0)
             if value < 0.0:
@@ -252,6 +286,7 @@ def check_urdf(path: Path) -> UrdfInfo:
             raise InputError(str(path), _where(path, "link", name), "defined twice")
         links.add(name)
         _check_inertial(link, path)
+        _check_geometry(link, path)
     joints: dict[str, UrdfJoint] = {}
     children: set[str] = set()
     for element in root.findall("joint"):

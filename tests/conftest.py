@@ -42,6 +42,17 @@ def single_axis_document(robot: str, joint: str, q0: float, moves: list[dict], *
     }
 
 
+def pendulum_document(name: str = "pendulum_cli", dwells: tuple[float, float] = (0.2, 0.1)) -> dict:
+    """A small two-move pendulum study (one axis P), for CLI and input tests."""
+    return {
+        "study": {"name": name},
+        "robot": {"model": "pendulum"},
+        "axes": {"P": axis("hinge", 0.0, max_velocity_rad_s=2.0, max_acceleration_rad_s2=8.0, max_jerk_rad_s3=80.0)},
+        "simulation": {"start_delay_s": 0.02},
+        "moves": [{"targets_rad": {"P": 0.5}, "dwell_s": dwells[0]}, {"targets_rad": {"P": 0.0}, "dwell_s": dwells[1]}],
+    }
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _cache_dir(tmp_path_factory):
     # compiled steps are cached per user; tests use a private cache unless one is set

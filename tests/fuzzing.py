@@ -66,6 +66,12 @@ def _seed_files(kind: str, folder: Path) -> Path:
     robots = REPO / "robots"
     if kind == "pendulum":
         shutil.copytree(robots / "pendulum", folder / "robot")
+        # geometry the dynamics ignore but urdfdom parses: mutations of it must be caught too
+        urdf = folder / "robot" / "robot.urdf"
+        urdf.write_text(urdf.read_text().replace('<link name="tip"/>', (
+            '<link name="tip"><visual><origin xyz="0 0 0.25" rpy="0 0 0"/><geometry><cylinder radius="0.01" '
+            'length="0.5"/></geometry><material name="steel"><color rgba="0.7 0.7 0.7 1"/></material></visual>'
+            '<collision><geometry><sphere radius="0.05"/></geometry></collision></link>')))
         document = copy.deepcopy(PENDULUM_STUDY)
     else:
         with (REPO / "studies" / "pick_and_place" / "study.toml").open("rb") as fh:
@@ -141,8 +147,11 @@ def _describe(value: Any) -> str:
 
 
 def _paths(node: Any, prefix: tuple = ()) -> list[tuple]:
-    """Every path (tuple of keys / indices) into a TOML document."""
+    """Every path (tuple of keys / indices) into a TOML document, at most 12 levels deep (a mutation may
+    already have nested a value a thousand levels)."""
     out = [prefix] if prefix else []
+    if len(prefix) >= 12:
+        return out
     if isinstance(node, dict):
         for key, child in node.items():
             out += _paths(child, prefix + (key,))
@@ -394,7 +403,11 @@ def run_case(seed: int, index: int, keep: Path | None = None) -> dict[str, Any]:
     folder = Path(tempfile.mkdtemp(prefix=f"fuzz{index}-")) if keep is None else keep
     folder.mkdir(parents=True, exist_ok=True)
     try:
-        args, description = make_case(seed, index, folder)
+        try:
+            args, description = make_case(seed, index, folder)
+        except Exception as exc:     # the fuzzer's own failure: reported as such, and the test fails on it
+            return {"index": index, "description": "(case could not be made)", "args": [], "outcome": "harness",
+                    "detail": "".join(traceback.format_exception(exc))[-800:], "seconds": 0.0}
         stdout, stderr = io.StringIO(), io.StringIO()
         crash, status = None, None
         started = time.perf_counter()
@@ -464,7 +477,7 @@ def campaign(seed: int, cases: int, progress=None) -> dict[str, Any]:
         counts[r["outcome"]] = counts.get(r["outcome"], 0) + 1
     peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return {"seed": seed, "cases": cases, "counts": counts, "peak_rss_mb": round(peak_kb / 1024, 1),
-            "defects": [r for r in results if r["outcome"] == "defect"], "results": results}
+            "defects": [r for r in results if r["outcome"] in ("defect", "harness")], "results": results}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -488,7 +501,7 @@ def main(argv: list[str] | None = None) -> int:
 
     def progress(r):
         if not args.quiet:
-            mark = {"ok": ".", "rejected": "r", "defect": "D"}[r["outcome"]]
+            mark = {"ok": ".", "rejected": "r", "defect": "D", "harness": "H"}[r["outcome"]]
             print(mark, end="\n" if (r["index"] + 1) % 80 == 0 else "", file=sys.stderr, flush=True)
 
     report = campaign(args.seed, args.cases, progress)

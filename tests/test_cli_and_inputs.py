@@ -12,18 +12,12 @@ import numpy as np
 import pytest
 import tomli_w
 
-from conftest import REFERENCE_STUDY, REPO, axis, write_study
+from conftest import REFERENCE_STUDY, REPO, pendulum_document, write_study
 from energyopt.cli import main
 
 
 def _pendulum_doc():
-    return {
-        "study": {"name": "pendulum_cli"},
-        "robot": {"model": "pendulum"},
-        "axes": {"P": axis("hinge", 0.0, max_velocity_rad_s=2.0, max_acceleration_rad_s2=8.0, max_jerk_rad_s3=80.0)},
-        "simulation": {"start_delay_s": 0.02},
-        "moves": [{"targets_rad": {"P": 0.5}, "dwell_s": 0.2}, {"targets_rad": {"P": 0.0}, "dwell_s": 0.1}],
-    }
+    return pendulum_document()
 
 
 def _run(args, capsys):

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import REFERENCE_STUDY, REPO, axis, write_study
+from conftest import REFERENCE_STUDY, REPO, pendulum_document, write_study
 from energyopt import interpolator
 from energyopt.cli import main
 
@@ -26,13 +26,7 @@ KR10 = REPO / "robots" / "kr10_r1100_2"
 
 
 def _pendulum_doc():
-    return {
-        "study": {"name": "pendulum_hostile"},
-        "robot": {"model": "pendulum"},
-        "axes": {"P": axis("hinge", 0.0, max_velocity_rad_s=2.0, max_acceleration_rad_s2=8.0, max_jerk_rad_s3=80.0)},
-        "simulation": {"start_delay_s": 0.02},
-        "moves": [{"targets_rad": {"P": 0.5}, "dwell_s": 0.1}, {"targets_rad": {"P": 0.0}, "dwell_s": 0.05}],
-    }
+    return pendulum_document("pendulum_hostile", dwells=(0.1, 0.05))
 
 
 def _rejects(args, capsys, out: Path, *phrases: str) -> str:
@@ -291,3 +285,21 @@ def test_axis_and_bus_names_are_identifiers(tmp_path, capsys):
     doc["axes"] = {"../P": doc["axes"]["P"]}
     doc["moves"] = [{"targets_rad": {"../P": 0.1}}]
     _rejects(["simulate", str(write_study(tmp_path, doc))], capsys, tmp_path / "out", "axes.../P", "axis name")
+
+
+GEOMETRY_CASES = {
+    "box_size": ('<visual><geometry><box size="1 abc 1"/></geometry></visual>', "visual box: size"),
+    "color": ('<visual><geometry><sphere radius="0.1"/></geometry><material name="m"><color rgba="1 0 0"/>'
+              '</material></visual>', "visual color: rgba"),
+    "collision_origin": ('<collision><origin xyz="0 nan 0"/><geometry><sphere radius="0.1"/></geometry></collision>',
+                         "collision: origin xyz"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(GEOMETRY_CASES))
+def test_urdf_parts_energyopt_ignores_are_checked_too(tmp_path, capsys, case):
+    """urdfdom parses visual/collision numbers and prints its own error on a bad one: checked before it."""
+    element, field = GEOMETRY_CASES[case]
+    urdf = _kr10_copy(tmp_path, lambda t: t.replace('<link name="tool0" />', f'<link name="tool0">{element}</link>', 1))
+    _rejects(["simulate", str(REFERENCE_STUDY), "--set", f"robot.model={urdf}"], capsys, tmp_path / "out", str(urdf),
+             "link 'tool0'", field)

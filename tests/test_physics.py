@@ -158,3 +158,22 @@ def test_deterministic(reference_result):
     study, first = reference_result
     second = energyopt.simulate(study)
     assert second.summary() == first.summary()
+
+
+def test_third_order_integrator_agrees_with_rk4(reference_result):
+    """The optional plant integrator (Kutta's RK3, simulation.integrator = "rk3") against the default classical
+    RK4 on the reference study: inside a controller cycle the voltage is held and the plant's fastest mode is
+    slow against the cycle, so the two agree far inside any modelling uncertainty (a wrong tableau would miss
+    by orders of magnitude), and the books of the RK3 run close as exactly as RK4's."""
+    study, rk4 = reference_result
+    assert study.simulation.integrator == "rk4"
+    rk3 = energyopt.simulate(energyopt.load_study(study.path, ["simulation.integrator=\"rk3\""]))
+    a, b = rk3.summary(), rk4.summary()
+    for name in a["axes"]:
+        for key in ("energy_j", "consumed_energy_j", "copper_loss_j", "inverter_loss_j", "friction_loss_j"):
+            assert a["axes"][name][key] == pytest.approx(b["axes"][name][key], rel=1e-6)
+        assert a["axes"][name]["peak_current_a"] == pytest.approx(b["axes"][name]["peak_current_a"], rel=1e-4)
+        assert a["axes"][name]["energy_j"] == pytest.approx(_balance_terms(a["axes"][name]), rel=1e-9)
+    assert a["bus"]["grid_import_energy_j"] == pytest.approx(b["bus"]["grid_import_energy_j"], rel=1e-6)
+    assert a["bus"]["peak_supply_current_a"] == pytest.approx(b["bus"]["peak_supply_current_a"], rel=1e-4)
+    np.testing.assert_allclose(rk3.position, rk4.position, atol=1e-7)
