@@ -385,22 +385,46 @@ def compiled(fn: ca.Function) -> ca.Function:
     return loaded
 
 
+class _BufferedCall:
+    """A compiled function with its casadi buffer and numpy input/output arrays registered once: through
+    SWIG, making a buffer and registering one array cost ~3-10 us each, many times a short chunk's work."""
+
+    def __init__(self, fn: ca.Function):
+        self.fn = fn
+        self.buffer, self.evaluate = fn.buffer()
+        self.inputs = [np.empty(fn.size_in(k), order="F") for k in range(fn.n_in())]
+        self.outputs = [np.empty(fn.size_out(k), order="F") for k in range(fn.n_out())]
+        for k, arg in enumerate(self.inputs):
+            self.buffer.set_arg(k, memoryview(arg.T))
+        for k, res in enumerate(self.outputs):
+            self.buffer.set_res(k, memoryview(res.T))
+
+    def __call__(self, args: list[np.ndarray]) -> list[np.ndarray]:
+        for target, value in zip(self.inputs, args):
+            value = np.asarray(value, dtype=float)
+            if value.shape != target.shape:
+                value = value.reshape(target.shape)       # (n,) for (n, 1) and the like; else an error
+            target[...] = value
+        self.evaluate()
+        return self.outputs
+
+
+_BUFFERED: dict[int, _BufferedCall] = {}
+
+
 def call_in_place(fn: ca.Function, args: list[np.ndarray]) -> list[np.ndarray]:
     """Evaluate ``fn`` on numpy arrays through casadi's function buffers, without casadi.DM copies.
 
     Converting to and from casadi.DM costs more than a compiled step itself. casadi reads and writes
     column-major memory; a Fortran-ordered array's transpose is the C-contiguous view of that memory,
-    which is what the buffer interface accepts.
+    which is what the buffer interface accepts. The arrays returned are the function's own output
+    buffers, valid until its next call: copy what you keep.
     """
-    buffer, evaluate = fn.buffer()
-    inputs = [np.asfortranarray(a, dtype=float) for a in args]
-    outputs = [np.empty(fn.size_out(k), order="F") for k in range(fn.n_out())]
-    for k, arg in enumerate(inputs):
-        buffer.set_arg(k, memoryview(arg.T))
-    for k, res in enumerate(outputs):
-        buffer.set_res(k, memoryview(res.T))
-    evaluate()
-    return outputs
+    call = _BUFFERED.get(id(fn))
+    if call is None or call.fn is not fn:
+        call = _BufferedCall(fn)
+        _BUFFERED[id(fn)] = call
+    return call(args)
 
 
 def compiled_step(dynamics: SymbolicDynamics, substeps: int, supply_types: tuple[str, ...] = ("ideal",),

@@ -84,10 +84,10 @@ def _sample_profile(profile, t_rel: np.ndarray):
     t_rel = np.clip(t_rel, 0.0, bounds[-1])
     k = np.clip(np.searchsorted(bounds, t_rel, side="right") - 1, 0, 6)
     dt = t_rel - bounds[k]
-    j = jerk[k]
-    pos = p0[k] + dt * (v0[k] + dt * (a0[k] / 2.0 + dt * j / 6.0))
-    vel = v0[k] + dt * (a0[k] + dt * j / 2.0)
-    acc = a0[k] + dt * j
+    j, a, v = jerk[k], a0[k], v0[k]        # each phase coefficient gathered once
+    pos = p0[k] + dt * (v + dt * (a / 2.0 + dt * j / 6.0))
+    vel = v + dt * (a + dt * j / 2.0)
+    acc = a + dt * j
     return pos, vel, acc
 
 

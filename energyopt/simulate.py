@@ -276,26 +276,34 @@ def simulate(study: Study, reference: Reference | None = None) -> SimulationResu
     ref_matrix = np.empty((n, n_steps * REF_CHANNELS * ns))
     view = ref_matrix.reshape(n, n_steps, REF_CHANNELS, ns)
     have = min(len(ref.t), needed)
-    t_samples = np.arange(needed) * sim.substep_s
-    sources = (ref.position, ref.velocity, ref.acceleration, np.broadcast_to(np.asarray(ref.tracking, float)[:, None],
-               (len(ref.t), n)), np.broadcast_to((t_samples >= sim.enable_time_s - 1e-12)[:, None], (needed, n)))
-    for c, source in enumerate(sources):
-        channel = np.empty((needed, n))
-        channel[:have] = source[:have]
-        if have < needed:
-            channel[have:] = source[have - 1] if c < 4 else source[have:needed]
-        view[:, :, c, :] = channel.reshape(n_steps, ns, n).transpose(2, 0, 1)
-    params = axis_parameters(study)
-    pm = parameter_matrix(params)
-    x0 = initial_state(study, params)
-    xb0 = initial_bus_state(study, params, x0)
+    enabled = (np.arange(needed) * sim.substep_s >= sim.enable_time_s - 1e-12).astype(float)
+    for c, source in enumerate((ref.position, ref.velocity, ref.acceleration, ref.tracking, enabled)):
+        source = np.asarray(source, dtype=float)
+        if source.ndim == 1:
+            source = source[:, None]
+        if len(source) < needed:                 # a reference shorter than the run holds its last sample
+            source = np.concatenate([source, np.repeat(source[-1:], needed - len(source), axis=0)])
+        view[:, :, c, :] = np.broadcast_to(source[:needed], (needed, n)).reshape(n_steps, ns, n).transpose(2, 0, 1)
+    params, pm, x0, xb0, pbm, membership = _setup(study)
     step = step_function(study)
-    x_all, xb_all, y_all = run_steps(step, x0, xb0, ref_matrix, pm, bus_parameter_matrix(study.buses),
-                                     bus_membership(study), sim.substep_s, n_steps)
+    x_all, xb_all, y_all = run_steps(step, x0, xb0, ref_matrix, pm, pbm, membership, sim.substep_s, n_steps)
     x_all = x_all.reshape(n, n_steps, len(STATE)).transpose(1, 0, 2)          # (steps, n, nstate)
     nb = len(study.buses)
     xb_all = xb_all.reshape(nb, n_steps, len(BUS_STATE)).transpose(1, 0, 2)  # (steps, nb, nbstate)
     if not (np.all(np.isfinite(x_all)) and np.all(np.isfinite(xb_all))):
         from .errors import SimulationError
         raise SimulationError("the simulation diverged (non-finite state); reduce simulation.step_s or check gains")
-    return SimulationResult.from_run(study, ref, x0, x_all, y_all, params, xb0, xb_all, bus_parameter_matrix(study.buses))
+    return SimulationResult.from_run(study, ref, x0, x_all, y_all, params, xb0, xb_all, pbm)
+
+
+def _setup(study: Study):
+    """Parameters and initial states of a study: pure functions of the (immutable) study, computed once
+    per study object and kept on it (a study simulated again, e.g. by the online twin, skips them)."""
+    cached = study.__dict__.get("_setup")
+    if cached is None:
+        params = axis_parameters(study)
+        x0 = initial_state(study, params)
+        cached = (params, parameter_matrix(params), x0, initial_bus_state(study, params, x0),
+                  bus_parameter_matrix(study.buses), bus_membership(study))
+        object.__setattr__(study, "_setup", cached)     # a private cache on a frozen value
+    return cached
