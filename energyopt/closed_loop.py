@@ -8,7 +8,8 @@ Runge-Kutta scheme (``simulation.integrator``: classical RK4 by default, or Kutt
 The energy counters are integrated as extra states of the same scheme from the same stage values, so every
 power identity (DC = motor input + inverter loss = mechanical + copper + iron + friction +
 gear + magnetic + inverter) holds exactly and the books close to round-off; what remains,
-∫P_mech - Δ(KE + PE), is the integrator's own error (O(h^4), tested to 1e-6).
+∫P_mech - Δ(KE + PE), is the error of the integrator and of the multibody terms' interpolation
+over the 1 ms step (see _mechanics; 2e-9 of the consumed energy on the reference study, tested to 1e-6).
 
 The state per axis is a row of the n-by-len(STATE) matrix (columns named in ``STATE``), the
 parameters per axis a column of the len(PARAMS)-by-n matrix (rows named in ``PARAMS``); the DC
@@ -136,7 +137,7 @@ class StepBuilder:
             + (theta * (2.0 * theta - 1.0)) * b1
         qdd = ca.mtimes((1.0 - theta) * m_inv0 + theta * m_inv1, tau_joint - bias)
         qdd = ca.if_else(braked > 0.5, 0.0, qdd)
-        # (divisions by parameters written as products with their reciprocals, which CSE computes once a step)
+        # (constant divisions are products with reciprocals computed once per run: losses.derived_parameters)
         di = (u_q - p["resistance"] * i - p["back_emf"] * w) * p["inverse_inductance"]
         u_d = -(p["pole_pairs"] * p["inductance"]) * (w * i)
         p_motor = 3.0 * u_q * i
