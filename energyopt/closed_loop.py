@@ -347,14 +347,9 @@ def cache_dir() -> Path:
 _LOADED: dict[str, ca.Function] = {}
 
 
-def compiled(fn: ca.Function) -> ca.Function:
-    """``fn`` as compiled C, cached on disk by a hash of its generated source.
-
-    Falls back to casadi's virtual machine (same numbers, several times slower) when no C
-    compiler is available or ENERGYOPT_NO_COMPILE is set.
-    """
-    if os.environ.get("ENERGYOPT_NO_COMPILE"):
-        return fn
+def _compile(fn: ca.Function) -> Path | None:
+    """The shared library of ``fn`` in the cache, compiled if it is not there yet (keyed by a hash of
+    its generated source); None when no compiler works."""
     name = fn.name()
     with tempfile.TemporaryDirectory() as tmp:
         gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
@@ -363,8 +358,6 @@ def compiled(fn: ca.Function) -> ca.Function:
         source = Path(tmp, f"{name}.c").read_text()
     flags = os.environ.get("ENERGYOPT_CFLAGS", "")
     digest = hashlib.sha256((source + __version__ + flags).encode()).hexdigest()[:20]
-    if digest in _LOADED:
-        return _LOADED[digest]
     target = cache_dir() / f"{name}_{digest}.so"
     if not target.exists():
         try:
@@ -380,10 +373,60 @@ def compiled(fn: ca.Function) -> ca.Function:
         except (OSError, subprocess.SubprocessError) as exc:
             warnings.warn(f"energyopt: cannot compile {name} ({exc}); using casadi's interpreter, which gives "
                           "the same numbers more slowly", RuntimeWarning, stacklevel=2)
-            return fn
-    loaded = ca.external(name, str(target))
-    _LOADED[digest] = loaded
-    return loaded
+            return None
+    return target
+
+
+def _load(name: str, path: Path) -> ca.Function:
+    key = str(path)
+    if key not in _LOADED:
+        _LOADED[key] = ca.external(name, key)
+    return _LOADED[key]
+
+
+def compiled(fn: ca.Function) -> ca.Function:
+    """``fn`` as compiled C, cached on disk by a hash of its generated source.
+
+    Falls back to casadi's virtual machine (same numbers, several times slower) when no C
+    compiler is available or ENERGYOPT_NO_COMPILE is set.
+    """
+    if os.environ.get("ENERGYOPT_NO_COMPILE"):
+        return fn
+    target = _compile(fn)
+    return fn if target is None else _load(fn.name(), target)
+
+
+#: the modules whose code generates the closed-loop step: part of the key of a compiled step
+_GENERATORS = ("closed_loop.py", "losses.py", "bus.py", "symbolic_dynamics.py")
+_GENERATOR_HASH: list[str] = []
+
+
+def compiled_by_key(name: str, key: str, build) -> ca.Function:
+    """Like ``compiled(build())``, but a library compiled before for the same ``key`` is loaded without
+    building the expression at all (for six axes that costs ~0.7 s a process). ``key`` is the caller's
+    description of what determines the function (the model's fingerprint, cycles per step, supply types,
+    integrator); the hash of the generating modules' source, casadi's and energyopt's versions and the
+    compiler flags are added here, so a change to any of them compiles anew."""
+    if os.environ.get("ENERGYOPT_NO_COMPILE"):
+        return build()
+    if not _GENERATOR_HASH:
+        here = Path(__file__).resolve().parent
+        _GENERATOR_HASH.append(hashlib.sha256(b"".join((here / f).read_bytes() for f in _GENERATORS)).hexdigest())
+    text = "|".join((key, _GENERATOR_HASH[0], ca.__version__, __version__, os.environ.get("ENERGYOPT_CFLAGS", "")))
+    alias = cache_dir() / f"{name}_key_{hashlib.sha256(text.encode()).hexdigest()[:20]}.so"
+    if alias.exists():
+        return _load(name, alias)
+    fn = build()
+    target = _compile(fn)
+    if target is None:
+        return fn
+    try:   # the key's name for the library just compiled (a hard link, placed atomically)
+        tmp = alias.with_name(alias.name + f".{os.getpid()}.tmp")
+        os.link(target, tmp)
+        os.replace(tmp, alias)
+    except OSError:
+        pass                                  # no alias: the next process builds the expression again
+    return _load(name, target)
 
 
 class _BufferedCall:
@@ -429,9 +472,13 @@ def call_in_place(fn: ca.Function, args: list[np.ndarray]) -> list[np.ndarray]:
 
 
 def compiled_step(dynamics: SymbolicDynamics, substeps: int, supply_types: tuple[str, ...] = ("ideal",),
-                  integrator: str = "rk4") -> ca.Function:
-    """The closed-loop step as compiled C (see :func:`compiled`)."""
-    return compiled(StepBuilder(dynamics, substeps, supply_types, integrator).build())
+                  integrator: str = "rk4", key: str | None = None) -> ca.Function:
+    """The closed-loop step as compiled C (see :func:`compiled`; with ``key``, :func:`compiled_by_key`)."""
+    def build():
+        return StepBuilder(dynamics, substeps, supply_types, integrator).build()
+    if key is None:
+        return compiled(build())
+    return compiled_by_key("energyopt_step", key, build)
 
 
 def parameter_matrix(values: dict[str, np.ndarray]) -> np.ndarray:

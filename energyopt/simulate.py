@@ -53,7 +53,7 @@ def step_function(study: Study):
     key = (_model_fingerprint(study), study.simulation.substeps, supply_types, study.simulation.integrator)
     if key not in _STEP_CACHE:
         _STEP_CACHE[key] = compiled_step(study.mechanics.symbolic(), study.simulation.substeps,
-                                         supply_types, study.simulation.integrator)
+                                         supply_types, study.simulation.integrator, key=repr(key))
     return _STEP_CACHE[key]
 
 

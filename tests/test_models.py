@@ -196,3 +196,25 @@ def test_enable_after_the_first_command_is_rejected(tmp_path, capsys):
     doc["simulation"].update(enable_time_s=0.2, start_delay_s=0.1)
     assert main(["simulate", str(write_study(tmp_path, doc))]) == 2
     assert "enable_time_s" in capsys.readouterr().err
+
+
+def test_compiled_by_key_skips_the_build_only_for_the_same_key(tmp_path, monkeypatch):
+    """A library compiled for a key is loaded without building the expression; another key builds anew."""
+    import casadi as ca
+    from energyopt import closed_loop
+    monkeypatch.setenv("ENERGYOPT_CACHE_DIR", str(tmp_path))
+    monkeypatch.delenv("ENERGYOPT_NO_COMPILE", raising=False)
+    builds = []
+
+    def build(scale):
+        def make():
+            builds.append(scale)
+            x = ca.SX.sym("x")
+            return ca.Function("energyopt_keytest", [x], [scale * x * x])
+        return make
+
+    first = closed_loop.compiled_by_key("energyopt_keytest", "k1", build(2.0))
+    again = closed_loop.compiled_by_key("energyopt_keytest", "k1", build(2.0))
+    other = closed_loop.compiled_by_key("energyopt_keytest", "k2", build(3.0))
+    assert builds == [2.0, 3.0]
+    assert float(first(1.5)) == float(again(1.5)) == 4.5 and float(other(1.5)) == 6.75
