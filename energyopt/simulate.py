@@ -22,6 +22,7 @@ from .interpolator import Reference, plan
 from .losses import DERIVED_PARAMETERS, NUMPY, derived_parameters, inverter_loss, switching_voltage_factor
 from .result import SimulationResult
 from .study import Study, bus_membership, initial_positions
+from .symbolic_dynamics import _axis_and_kind
 
 _STEP_CACHE: dict[tuple, object] = {}
 
@@ -39,8 +40,11 @@ def _fingerprint_of(study: Study) -> str:
     parts = [repr(model.nq), repr(list(model.names)), repr(np.array(model.armature).tolist()),
              repr(np.array(model.gravity.linear).tolist()), repr(study.mechanics.selection.tolist()),
              repr(study.mechanics.offset.tolist())]
+    parts.append(repr(list(model.parents)))
     for jid in range(1, model.njoints):
         parts.append(model.joints[jid].shortname())
+        axis, kind = _axis_and_kind(model.joints[jid])     # an unaligned joint's axis is not in its name
+        parts.append(repr((kind, np.asarray(axis, dtype=float).round(15).tolist())))
         parts.append(repr(np.array(model.jointPlacements[jid].homogeneous).round(15).tolist()))
         inertia = model.inertias[jid]
         parts.append(repr([inertia.mass, np.array(inertia.lever).tolist(), np.array(inertia.inertia).tolist()]))

@@ -218,3 +218,18 @@ def test_compiled_by_key_skips_the_build_only_for_the_same_key(tmp_path, monkeyp
     other = closed_loop.compiled_by_key("energyopt_keytest", "k2", build(3.0))
     assert builds == [2.0, 3.0]
     assert float(first(1.5)) == float(again(1.5)) == 4.5 and float(other(1.5)) == 6.75
+
+
+def test_model_fingerprint_sees_an_unaligned_axis(tmp_path):
+    """Two robots that differ only in the direction of an unaligned joint axis get different compiled steps."""
+    import shutil
+    from energyopt.simulate import _fingerprint_of
+    prints = []
+    for k, axis_xyz in enumerate(("0 0.6 0.8", "0 0.8 0.6")):
+        folder = tmp_path / f"r{k}"
+        shutil.copytree(REPO / "robots" / "pendulum", folder)
+        urdf = folder / "robot.urdf"
+        urdf.write_text(urdf.read_text().replace('<axis xyz="0 1 0"/>', f'<axis xyz="{axis_xyz}"/>'))
+        doc = single_axis_document(str(urdf), "hinge", 0.0, [])
+        prints.append(_fingerprint_of(energyopt.load_study(write_study(folder, doc))))
+    assert prints[0] != prints[1]
