@@ -28,28 +28,29 @@ MAX_INTEGER = 2 ** 53
 
 def read_toml(path: Path, field: str = "") -> dict[str, Any]:
     """Parse a TOML file; a missing, oversized, too deeply nested or unparsable file raises
-    :class:`InputError` (``field``: the study field that names this file, for the message)."""
+    :class:`InputError` naming the file (``field``: the field of another file that names this one,
+    added to the message)."""
     path = Path(path)
     where = f" (named by {field})" if field else ""
     try:
         size = path.stat().st_size if path.is_file() else None
     except (OSError, ValueError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else type(exc).__name__
-        raise InputError(str(path)[:300], field, f"cannot be read ({reason}){where}") from None
+        raise InputError(str(path)[:300], "", f"cannot be read ({reason}){where}") from None
     if size is None:
-        raise InputError(str(path), field, f"file not found{where}")
+        raise InputError(str(path), "", f"file not found{where}")
     if size > MAX_TOML_BYTES:
-        raise InputError(str(path), field, f"is {size} bytes; allowed: at most {MAX_TOML_BYTES}")
+        raise InputError(str(path), "", f"is {size} bytes; allowed: at most {MAX_TOML_BYTES}{where}")
     try:
         with path.open("rb") as fh:
             document = tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
-        raise InputError(str(path), field, f"not valid TOML ({exc})") from None
+        raise InputError(str(path), "", f"not valid TOML ({exc}){where}") from None
     except RecursionError:
-        raise InputError(str(path), field, f"nested too deeply; allowed: at most {MAX_DEPTH} levels") from None
+        raise InputError(str(path), "", f"nested too deeply; allowed: at most {MAX_DEPTH} levels{where}") from None
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else type(exc).__name__
-        raise InputError(str(path), field, f"cannot be read ({reason}){where}") from None
+        raise InputError(str(path), "", f"cannot be read ({reason}){where}") from None
     check_depth(document, str(path))
     return document
 
