@@ -20,6 +20,7 @@ import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
 
 from .errors import InputError
+from .setpoints import Stream
 
 #: documented bounds of the joint-side move limits (docs/study-format.md); ruckig itself fails on
 #: values far outside them (1e-300, 1e300) with errors of its own
@@ -45,6 +46,9 @@ class Move:
     dwell_s: float = 0.0
     synchronized: bool = True
     min_dwell_s: float = 0.0
+    #: cyclic synchronous position: the command side streams these setpoints instead of a target
+    #: (``targets`` are then the stream's last setpoints; the limits are not used)
+    stream: Stream | None = None
 
 
 @dataclass(frozen=True)
@@ -91,16 +95,48 @@ def _sample_profile(profile, t_rel: np.ndarray):
     return pos, vel, acc
 
 
-def interpolate(axes: list[str], initial: np.ndarray, moves: list[Move], origin: str = "study"):
-    """Each move's ruckig trajectory (the moving axes' indices and the trajectory).
+class _Positioning:
+    """A positioning move's ruckig trajectory, sampled like a setpoint stream (see :func:`plan`)."""
 
-    A move starts at rest from the previous targets, so its trajectory does not depend on when
-    it starts: timing (bus cycles, dwells) is applied afterwards by :func:`schedule`.
+    def __init__(self, trajectory: Trajectory):
+        self.trajectory = trajectory
+        self.duration = trajectory.duration
+
+    def sample(self, column: int, t_rel: np.ndarray):
+        return _sample_profile(self.trajectory.profiles[0][column], t_rel)
+
+    def final(self, column: int) -> float:
+        return float(self.trajectory.profiles[0][column].pf)
+
+
+def interpolate(axes: list[str], initial: np.ndarray, moves: list[Move], origin: str = "study"):
+    """Each move's motion as the drive runs it: (the moving axes' indices, an object with ``duration``,
+    ``sample(column, t_rel)`` and ``final(column)``) -- a ruckig trajectory for a positioning move, the
+    stream itself for a CSP move.
+
+    A positioning move starts at rest from the previous targets, so its trajectory does not depend on
+    when it starts: timing (bus cycles, dwells) is applied afterwards by :func:`schedule`. A stream must
+    start where its axes are.
     """
     index = {name: k for k, name in enumerate(axes)}
     state = np.array(initial, dtype=float)
     out = []
     for m_idx, move in enumerate(moves):
+        if move.stream is not None:
+            stream = move.stream
+            dofs = [index[a] for a in stream.axes]
+            for column, k in enumerate(dofs):
+                if abs(stream.values[0, column] - state[k]) > 1e-6:
+                    raise InputError(origin, f"moves[{m_idx}].setpoints", f"the stream starts axis {stream.axes[column]} "
+                                     f"at {stream.values[0, column]:.6g} rad, but the axis is at {state[k]:.6g} rad "
+                                     "there; allowed: a stream that starts where its axes are (the drive would jump)")
+            if not stream.duration <= MAX_MOVE_DURATION_S:
+                raise InputError(origin, f"moves[{m_idx}].setpoints", f"the stream lasts {stream.duration:.4g} s; "
+                                 f"allowed: at most {MAX_MOVE_DURATION_S:g} s")
+            out.append((dofs, stream))
+            for column, k in enumerate(dofs):
+                state[k] = stream.final(column)
+            continue
         dofs = [index[a] for a in move.targets]
         inp = InputParameter(len(dofs))
         inp.current_position = [state[k] for k in dofs]
@@ -129,7 +165,7 @@ def interpolate(axes: list[str], initial: np.ndarray, moves: list[Move], origin:
         for profile in traj.profiles[0]:
             if profile.brake.duration > 0.0:  # only happens for a start outside the limits
                 raise InputError(origin, f"moves[{m_idx}]", "start state violates the limits")
-        out.append((dofs, traj))
+        out.append((dofs, _Positioning(traj)))
         for k, a in zip(dofs, move.targets):
             state[k] = move.targets[a]
     return out
@@ -193,12 +229,12 @@ def plan(axes: list[str], initial: np.ndarray, moves: list[Move], *, start_delay
         first, last = firsts[m_idx], firsts[m_idx + 1]
         move_index[first:last] = m_idx
         for d, k in enumerate(dofs):
-            profile = traj.profiles[0][d]
+            end = traj.final(d)
             pos[held_from[k]:first, k] = target[held_from[k]:first, k] = held[k]
-            p, v, a = _sample_profile(profile, t[first:last] - t0)
+            p, v, a = traj.sample(d, t[first:last] - t0)
             pos[first:last, k], vel[first:last, k], acc[first:last, k] = p, v, a
-            target[first:last, k] = profile.pf
-            held_from[k], held[k] = last, profile.pf
+            target[first:last, k] = end
+            held_from[k], held[k] = last, end
     for k in range(n):
         pos[held_from[k]:, k] = target[held_from[k]:, k] = held[k]
     tracking = (t >= (starts[0] if starts else math.inf)).astype(float)

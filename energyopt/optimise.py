@@ -394,6 +394,11 @@ def optimise(study: Study, *, objective: str = "energy", max_cycle_time_s: float
                   weight=weight)
     if not study.moves:
         raise InputError(str(study.path), "moves", "the study has no moves to optimise")
+    streamed = [k for k, move in enumerate(study.moves) if move.stream is not None]
+    if streamed:
+        raise InputError(str(study.path), f"moves[{streamed[0]}].setpoints", "the limit optimiser chooses the limits of "
+                         "positioning moves; this move is a setpoint stream (CSP), whose timing it cannot change; "
+                         "allowed: a study whose moves all have targets_rad")
     t_start = time.perf_counter()
     baseline_limits = study_limits(study)
     baseline = simulate(study)

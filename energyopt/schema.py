@@ -19,6 +19,8 @@ from .errors import InputError
 _MISSING = object()
 
 
+#: a decimal number as data files write it: ASCII digits only, optional sign, fraction, exponent
+DECIMAL_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 #: documented limits of any TOML input (docs/study-format.md): file size, nesting depth, --set key parts
 MAX_TOML_BYTES = 10_000_000
 MAX_DEPTH = 32

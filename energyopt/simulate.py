@@ -279,7 +279,6 @@ def simulate(study: Study, reference: Reference | None = None) -> SimulationResu
     # the run holds its last sample)
     ref_matrix = np.empty((n, n_steps * REF_CHANNELS * ns))
     view = ref_matrix.reshape(n, n_steps, REF_CHANNELS, ns)
-    have = min(len(ref.t), needed)
     enabled = (np.arange(needed) * sim.substep_s >= sim.enable_time_s - 1e-12).astype(float)
     for c, source in enumerate((ref.position, ref.velocity, ref.acceleration, ref.tracking, enabled)):
         source = np.asarray(source, dtype=float)

@@ -22,6 +22,7 @@ from .interpolator import MAX_ACCELERATION, MAX_JERK, MIN_ACCELERATION, MIN_JERK
 from .mechanics import Mechanics, Payload, load_robot
 from .parameters import DriveTrain, check_gearbox_file, load_drive, load_gearbox, load_motor
 from .paths import resolve
+from .setpoints import INTERPOLATIONS, read_stream
 from .schema import _MISSING, Table, _short, apply_override, check_depth, cut, read_toml
 
 
@@ -214,11 +215,15 @@ def data_file(table: Table, name: str, kind: str, base: Path) -> Path:
     if not reference.strip() or len(reference) > 1000 or "\0" in reference:
         raise table.error(name, f"is {_short(reference)}; allowed: a shipped {kind} name or a path to a file")
     try:
-        path = (base / reference) if kind == "gearboxes" else resolve(reference, kind, base)
+        local = kind in ("gearboxes", "setpoint stream")      # always a path, never a shipped name
+        path = (base / reference) if local else resolve(reference, kind, base)
         exists = path.is_file()
     except (OSError, ValueError) as exc:
         raise table.error(name, f"{_short(reference)} cannot be a file name ({type(exc).__name__}); allowed: a shipped "
                           f"{kind} name or a path to a file") from None
+    if not exists and local:
+        raise table.error(name, f"{_short(reference)} resolves to {path}, which does not exist; allowed: the path of "
+                          f"a {kind} file, relative to the study")
     if not exists:
         shipped = "a folder of robots/" if kind == "robot" else ("a file of robots/supplies/" if kind in ("supply", "chopper")
                                                                   else "a file of robots/drives/")
@@ -344,7 +349,7 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
     order = {j: k for k, j in enumerate(mechanics.joint_names)}
     axes.sort(key=lambda a: order[a.joint])
 
-    moves = tuple(_read_moves(top, axes, mechanics))
+    moves = tuple(_read_moves(top, axes, mechanics, simulation.bus_cycle_s))
     buses = read_buses(top, [a.name for a in axes], {a.name: a.drivetrain.inverter.dc_link_capacitance_f for a in axes},
                        top.base_of("bus") if top.has("bus") else top.base_of("buses"), simulation.substep_s,
                        lambda table, name, kind, base: data_file(table, name, kind, base))
@@ -370,13 +375,41 @@ def _check_sampling(sim_t: Table, axes: list[Axis], simulation: SimulationSettin
                                   f"most {1e6 / rate:.4g} us (a smaller step_s or more substeps)")
 
 
-def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics) -> list[Move]:
+def _read_stream_move(mt: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle_s: float, base: Path) -> Move:
+    """A CSP move: ``setpoints`` names a CSV stream (setpoints.py), ``interpolation`` the drive's fine
+    interpolation; no targets or limits (the stream is the motion)."""
+    for name in ("targets_rad", "max_velocity_rad_s", "max_acceleration_rad_s2", "max_jerk_rad_s3", "synchronized"):
+        if mt.has(name):
+            raise mt.error(name, "a move with setpoints (CSP) is its stream; allowed: setpoints, interpolation, "
+                           "dwell_s, min_dwell_s")
+    path = data_file(mt, "setpoints", "setpoint stream", base)
+    interpolation = mt.string("interpolation", "cubic", choices=tuple(INTERPOLATIONS))
+    by_name = {a.name: a for a in axes}
+    limits = {}
+    for a in axes:
+        k = mechanics.joint_names.index(a.joint)
+        limits[a.name] = (mechanics.lower_limits[k], mechanics.upper_limits[k], a.velocity_limit)
+    stream = read_stream(path, mt.field("setpoints"), mt.file, list(by_name), bus_cycle_s, interpolation, limits)
+    targets = {name: stream.final(c) for c, name in enumerate(stream.axes)}
+    defaults = {attr: {name: getattr(by_name[name], attr) for name in targets}
+                for attr in ("max_velocity", "max_acceleration", "max_jerk")}
+    dwell = mt.number("dwell_s", 0.0, ge=0.0, le=3600.0)
+    move = Move(targets=targets, dwell_s=dwell, min_dwell_s=mt.number("min_dwell_s", dwell, ge=0.0, le=dwell),
+                stream=stream, **defaults)
+    mt.finish()
+    return move
+
+
+def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle_s: float) -> list[Move]:
     by_name = {a.name: a for a in axes}
     moves = []
     tables = top.list_of_tables("moves", [])
     if len(tables) > MAX_MOVES:
         raise InputError(top.file_of("moves"), "moves", f"has {len(tables)} moves; allowed: at most {MAX_MOVES}")
     for mt in tables:
+        if mt.has("setpoints"):
+            moves.append(_read_stream_move(mt, axes, mechanics, bus_cycle_s, top.base_of("moves")))
+            continue
         targets_t = mt.table("targets_rad")
         if not targets_t.keys():
             raise mt.error("targets_rad", "at least one axis target is required")

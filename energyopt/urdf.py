@@ -11,7 +11,6 @@ attribute. It also returns what the simulator needs from the file besides pinocc
 from __future__ import annotations
 
 import copy
-import re
 import warnings
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -20,9 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .schema import DECIMAL_NUMBER
 
-#: a decimal number as URDF parsers read it: ASCII digits only, optional sign, fraction, exponent
-_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 #: the largest URDF file read [bytes]; robot descriptions are a few hundred kB at most
 MAX_URDF_BYTES = 20_000_000
 #: documented bounds of physical values (docs/study-format.md)
@@ -95,7 +93,7 @@ def _number(text: str | None, path: Path, where: str, attribute: str, *, default
             raise InputError(str(path), f"{where}: {attribute}", "missing; allowed: a finite number")
         return default
     value = text.strip()
-    if not _NUMBER.fullmatch(value):
+    if not DECIMAL_NUMBER.fullmatch(value):
         raise InputError(str(path), f"{where}: {attribute}", f"is {text!r}; allowed: a finite decimal number")
     number = float(value)
     if not np.isfinite(number):
