@@ -22,8 +22,9 @@ from .interpolator import MAX_ACCELERATION, MAX_JERK, MIN_ACCELERATION, MIN_JERK
 from .mechanics import Mechanics, Payload, load_robot
 from .parameters import DriveTrain, check_gearbox_file, load_drive, load_gearbox, load_motor
 from .paths import resolve
+from .path_moves import MAX_WAYPOINTS, TIMINGS, path_stream
 from .setpoints import INTERPOLATIONS, read_stream
-from .schema import _MISSING, Table, _short, apply_override, check_depth, cut, read_toml
+from .schema import _MISSING, Table, _short, apply_override, check_depth, check_number, cut, read_toml
 
 
 @dataclass(frozen=True)
@@ -400,15 +401,71 @@ def _read_stream_move(mt: Table, axes: list[Axis], mechanics: Mechanics, bus_cyc
     return move
 
 
+def _read_path_move(mt: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle_s: float,
+                    start: np.ndarray) -> Move:
+    """A path move: ``path = {axes, waypoints_rad}``, timed by ``timing`` (path_moves.py) and streamed in CSP."""
+    for name in ("targets_rad", "max_velocity_rad_s", "max_acceleration_rad_s2", "max_jerk_rad_s3", "synchronized",
+                 "setpoints", "interpolation"):
+        if mt.has(name):
+            raise mt.error(name, "a path move is timed along its path; allowed: path, timing, duration_s, dwell_s, "
+                           "min_dwell_s")
+    names = [a.name for a in axes]
+    pt = mt.table("path")
+    moving = pt.raw("axes", names)
+    if not isinstance(moving, list) or not moving or any(a not in names for a in moving) or len(set(moving)) != len(moving):
+        raise pt.error("axes", f"is {_short(moving)}; allowed: a list of distinct axis names ({', '.join(names)})")
+    rows = pt.raw("waypoints_rad")
+    if not isinstance(rows, list) or not 2 <= len(rows) <= MAX_WAYPOINTS:
+        raise pt.error("waypoints_rad", f"allowed: a list of 2 to {MAX_WAYPOINTS} waypoints, each a list of "
+                       f"{len(moving)} positions [rad] ({', '.join(moving)})")
+    columns = [names.index(a) for a in moving]
+    waypoints = np.array([_waypoint(pt, k, row, moving, columns, mechanics) for k, row in enumerate(rows)])
+    pt.finish()
+    timing = mt.string("timing", "time-optimal", choices=TIMINGS)
+    duration = mt.number("duration_s", ge=1e-3, le=3600.0) if mt.has("duration_s") else None
+    if duration is not None and timing != "uniform":
+        raise mt.error("duration_s", f"only a uniform timing takes a duration; this move's timing is {timing!r}")
+    stream, _ = path_stream(mt.file, mt.field("path"), names, columns, start, waypoints, timing, duration, mechanics,
+                            axes, bus_cycle_s)
+    targets = {name: stream.final(c) for c, name in enumerate(stream.axes)}
+    defaults = {attr: {name: getattr(axes[names.index(name)], attr) for name in targets}
+                for attr in ("max_velocity", "max_acceleration", "max_jerk")}
+    dwell = mt.number("dwell_s", 0.0, ge=0.0, le=3600.0)
+    move = Move(targets=targets, dwell_s=dwell, min_dwell_s=mt.number("min_dwell_s", dwell, ge=0.0, le=dwell),
+                stream=stream, **defaults)
+    mt.finish()
+    return move
+
+
+def _waypoint(pt: Table, k: int, row, moving: list[str], columns: list[int], mechanics: Mechanics) -> list[float]:
+    field = f"{pt.field('waypoints_rad')}[{k}]"
+    if not isinstance(row, list) or len(row) != len(moving):
+        raise InputError(pt.file, field, f"is {_short(row)}; allowed: {len(moving)} positions [rad] ({', '.join(moving)})")
+    out = []
+    for c, value in enumerate(row):
+        value = check_number(value, pt.file, f"{field}[{c}]")
+        lo, hi = mechanics.lower_limits[columns[c]], mechanics.upper_limits[columns[c]]
+        if not lo <= value <= hi:
+            raise InputError(pt.file, f"{field}[{c}]", f"is {value:g} rad; allowed: within the joint limits of "
+                             f"{moving[c]} [{lo:g}, {hi:g}] rad")
+        out.append(value)
+    return out
+
+
 def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle_s: float) -> list[Move]:
     by_name = {a.name: a for a in axes}
     moves = []
     tables = top.list_of_tables("moves", [])
     if len(tables) > MAX_MOVES:
         raise InputError(top.file_of("moves"), "moves", f"has {len(tables)} moves; allowed: at most {MAX_MOVES}")
+    position = np.array([a.initial_position for a in axes], dtype=float)   # where each move starts
     for mt in tables:
-        if mt.has("setpoints"):
-            moves.append(_read_stream_move(mt, axes, mechanics, bus_cycle_s, top.base_of("moves")))
+        if mt.has("setpoints") or mt.has("path"):
+            move = (_read_stream_move(mt, axes, mechanics, bus_cycle_s, top.base_of("moves")) if mt.has("setpoints")
+                    else _read_path_move(mt, axes, mechanics, bus_cycle_s, position))
+            moves.append(move)
+            for name, value in move.targets.items():
+                position[[a.name for a in axes].index(name)] = value
             continue
         targets_t = mt.table("targets_rad")
         if not targets_t.keys():
@@ -447,6 +504,8 @@ def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle_s:
         moves.append(Move(targets=targets, dwell_s=dwell, synchronized=mt.boolean("synchronized", True),
                           min_dwell_s=mt.number("min_dwell_s", dwell, ge=0.0, le=dwell), **limits))
         mt.finish()
+        for name, value in targets.items():
+            position[[a.name for a in axes].index(name)] = value
     return moves
 
 

@@ -1,0 +1,97 @@
+"""Path moves: TOPP-RA time-optimal and uniform timing along waypoints, streamed in CSP, in closed loop."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import energyopt
+from conftest import REPO
+from energyopt.cli import main
+
+SWING = REPO / "studies" / "validation" / "kr10_swing.toml"
+WAYPOINTS = [[-0.6, -1.3963, 1.9], [-0.2, -1.5, 1.8], [0.2, -1.45, 1.6], [0.5, -1.1, 1.5], [0.8, -0.7, 1.4]]
+
+
+def _path_study(tmp_path: Path, timing: str = "time-optimal", extra: str = "", waypoints=None) -> Path:
+    rows = ", ".join(str(w) for w in (waypoints or WAYPOINTS))
+    text = (f'extends = "{SWING}"\n[study]\nname = "kr10_path"\n[[moves]]\n'
+            f'path = {{ axes = ["A1", "A2", "A3"], waypoints_rad = [{rows}] }}\ntiming = "{timing}"\n{extra}dwell_s = 0.3\n'
+            '[[moves]]\ntargets_rad = { A1 = -0.6, A2 = -1.3963, A3 = 1.9 }\ndwell_s = 0.2\n')
+    path = tmp_path / f"{timing}.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture(scope="module")
+def time_optimal(tmp_path_factory):
+    study = energyopt.load_study(_path_study(tmp_path_factory.mktemp("path")))
+    return study, energyopt.simulate(study)
+
+
+def test_time_optimal_path_respects_every_limit_in_closed_loop(time_optimal):
+    study, result = time_optimal
+    assert result.summary()["faults"] == []
+    move = result.time_s <= result.move_ends_s[0]
+    active = []
+    for k, axis in enumerate(study.axes):
+        v = result.velocity[move, k]
+        a = np.gradient(v, result.step_s)
+        assert np.max(np.abs(v)) <= axis.max_velocity
+        assert np.max(np.abs(a)) <= axis.max_acceleration
+        torque_limit = axis.drivetrain.torque_limit_nm
+        assert np.max(np.abs(result.torque_nm[move, k])) <= torque_limit
+        active.append(max(np.max(np.abs(v)) / axis.max_velocity, np.max(np.abs(a)) / axis.max_acceleration,
+                          np.max(np.abs(result.torque_nm[move, k])) / torque_limit))
+    # time-optimal: a limit is nearly reached (TOPP-RA plans at 90-97 % of them), else it could be faster
+    assert max(active) >= 0.85
+
+
+def test_the_path_passes_through_every_waypoint(time_optimal):
+    study, result = time_optimal
+    q = result.position
+    for w in WAYPOINTS:
+        assert np.min(np.linalg.norm(q - np.array(w), axis=1)) <= 2e-3
+    # and the energy books close on a streamed move too
+    s = result.summary()
+    for a in s["axes"].values():
+        assert a["energy_j"] == pytest.approx(sum(a[k] for k in ("mechanical_energy_j", "copper_loss_j", "iron_loss_j",
+                                                                  "friction_loss_j", "gear_loss_j", "inverter_loss_j",
+                                                                  "magnetic_energy_change_j")), rel=1e-9)
+
+
+def test_uniform_timing_takes_its_duration_and_costs_no_more_peak_current(tmp_path, time_optimal):
+    study, fast = time_optimal
+    optimal_move = fast.move_ends_s[0] - fast.move_starts_s[0]
+    slow_study = energyopt.load_study(_path_study(tmp_path, "uniform", "duration_s = 2.0\n"))
+    slow = energyopt.simulate(slow_study)
+    stream = slow_study.moves[0].stream
+    # the stream covers the stretched timing plus the jerk smoothing window; the drive adds its latency
+    assert slow.move_ends_s[0] - slow.move_starts_s[0] == pytest.approx(stream.duration)
+    assert 2.0 < stream.duration < 2.0 + 0.25 and stream.duration > optimal_move
+    assert slow.summary()["faults"] == []
+    # over the path move itself (the positioning move back is the same in both), slower needs less current
+    def peak(result):
+        during = (result.time_s >= result.move_starts_s[0]) & (result.time_s <= result.move_ends_s[0])
+        return np.max(np.abs(result.current_a[during]), axis=0)
+    assert np.all(peak(slow) < peak(fast))
+
+
+@pytest.mark.parametrize("change, phrase", [
+    (dict(waypoints=[[0.0, -1.3963, 1.9]] + WAYPOINTS[1:]), "starts where its axes are"),
+    (dict(waypoints=[WAYPOINTS[0], [0.1, 0.2]]), "3 positions"),
+    (dict(waypoints=[WAYPOINTS[0], [0.1, -1.0, 9.0]]), "joint limits"),
+    (dict(waypoints=[WAYPOINTS[0], WAYPOINTS[0], WAYPOINTS[1]]), "distinct consecutive waypoints"),
+    (dict(timing="uniform", extra="duration_s = 0.1\n"), "at least the time-optimal"),
+    (dict(timing="uniform"), "duration_s: missing"),
+    (dict(extra="duration_s = 3.0\n"), "only a uniform timing"),
+    (dict(timing="fastest"), "allowed: 'time-optimal', 'uniform'"),
+])
+def test_bad_path_moves_are_clear_errors(tmp_path, capsys, change, phrase):
+    study = _path_study(tmp_path, **change)
+    assert main(["simulate", str(study), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "moves[0]" in err and phrase in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
