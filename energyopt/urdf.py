@@ -180,7 +180,12 @@ def _check_geometry(link: ET.Element, path: Path) -> None:
                                          "sphere": (("radius", 1),), "mesh": (("scale", 3),)}.get(shape.tag, ()):
                     _vector_n(shape.get(attribute), path, f"{where} {kind} {shape.tag}", attribute, count)
             for color in element.iter("color"):
-                _vector_n(color.get("rgba"), path, f"{where} {kind} color", "rgba", 4)
+                rgba = color.get("rgba")
+                _vector_n(rgba, path, f"{where} {kind} color", "rgba", 4)
+                if rgba is not None and not all(0.0 <= float(c) <= 1.0 for c in rgba.split()):
+                    # (urdfdom's colour parser fails on some in-range doubles too, e.g. 2**63, and prints it)
+                    raise InputError(str(path), f"{where} {kind} color: rgba", f"is {rgba!r}; allowed: four numbers "
+                                     "from 0 to 1")
 
 
 def _check_joint(joint: ET.Element, path: Path, links: set[str]) -> UrdfJoint:

@@ -40,6 +40,8 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 REPO = Path(__file__).resolve().parent.parent
 #: address-space limit of the fuzzing process [bytes]: the interpreter with its libraries maps ~0.7 GB,
 #: one run may take RUN_LIMIT_MB of time series (energyopt's documented limit, lowered for the campaign
@@ -64,7 +66,7 @@ PENDULUM_STUDY = {
 def _seed_files(kind: str, folder: Path) -> Path:
     """Write one seed case (study + every data file it uses, all local) into ``folder``; returns the study."""
     robots = REPO / "robots"
-    if kind == "pendulum":
+    if kind in ("pendulum", "pendulum_csp"):
         shutil.copytree(robots / "pendulum", folder / "robot")
         # geometry the dynamics ignore but urdfdom parses: mutations of it must be caught too
         urdf = folder / "robot" / "robot.urdf"
@@ -73,6 +75,12 @@ def _seed_files(kind: str, folder: Path) -> Path:
             'length="0.5"/></geometry><material name="steel"><color rgba="0.7 0.7 0.7 1"/></material></visual>'
             '<collision><geometry><sphere radius="0.05"/></geometry></collision></link>')))
         document = copy.deepcopy(PENDULUM_STUDY)
+        if kind == "pendulum_csp":        # move 0 as a setpoint stream (CSP): a cosine ramp 0 -> 0.5 rad
+            t = np.arange(0, 0.6 + 1e-9, 0.002)
+            ramp = 0.25 * (1.0 - np.cos(np.pi * t / 0.6))
+            (folder / "stream.csv").write_text("time_s,P\n" + "".join(f"{float(a)!r},{float(b)!r}\n"
+                                                                     for a, b in zip(t, ramp)))
+            document["moves"][0] = {"setpoints": "stream.csv", "interpolation": "cubic", "dwell_s": 0.1}
     else:
         with (REPO / "studies" / "pick_and_place" / "study.toml").open("rb") as fh:
             document = tomllib.load(fh)
@@ -82,6 +90,9 @@ def _seed_files(kind: str, folder: Path) -> Path:
             axis["motor"], axis["drive"] = "motor.toml", "drive.toml"
         document["bus"]["supply"] = "supply.toml"
         document["bus"]["chopper"] = "chopper.toml"
+        if kind == "kr10_path":           # move 0 as a time-optimal path move through three waypoints
+            document["moves"][0] = {"path": {"axes": ["A2", "A3"], "waypoints_rad": [
+                [-0.8727, 1.7453], [-1.2, 1.85], [-1.3963, 1.8326]]}, "timing": "time-optimal", "dwell_s": 0.4}
     shutil.copy(robots / "drives" / "msk050b_0600.toml", folder / "motor.toml")
     shutil.copy(robots / "drives" / "compact_servo_400v.toml", folder / "drive.toml")
     shutil.copy(robots / "supplies" / "diode_rectifier_400v.toml", folder / "supply.toml")
@@ -250,6 +261,41 @@ def _mutate_urdf(path: Path, rng: random.Random) -> list[str]:
     return done
 
 
+def _mutate_csv(path: Path, rng: random.Random) -> list[str]:
+    """Mutate a setpoint CSV as text: a cell, a row, the header or the file's shape."""
+    lines = path.read_text().splitlines()
+    action = rng.randrange(7)
+    if action == 0:                                            # one cell
+        r = rng.randrange(1, len(lines))
+        cells = lines[r].split(",")
+        c = rng.randrange(len(cells))
+        cells[c] = rng.choice(["nan", "inf", "", "abc", "1e400", "\u0661", "-5", "10", repr(float(cells[c] or 0) * 1e3),
+                               cells[c] + "0"])
+        lines[r] = ",".join(cells)
+        done = f"cell ({r}, {c}) -> {cells[c]!r}"
+    elif action == 1:
+        del lines[rng.randrange(1, len(lines))]
+        done = "a row deleted"
+    elif action == 2:
+        r = rng.randrange(1, len(lines))
+        lines.insert(r, lines[r])
+        done = "a row repeated"
+    elif action == 3:
+        lines[0] = rng.choice(["time,P", "time_s,Q", "time_s,P,P", "P,time_s", "time_s", ""])
+        done = f"header -> {lines[0]!r}"
+    elif action == 4:
+        lines = lines[:rng.choice([0, 1, 2])]
+        done = "truncated"
+    elif action == 5:
+        lines = [line + ",0.0" for line in lines]
+        done = "a column added"
+    else:
+        lines = lines[:1] + lines[1:] * rng.choice([2, 300])
+        done = "rows repeated many times"
+    path.write_text("\n".join(lines) + "\n")
+    return [done]
+
+
 def _measured_file(folder: Path, rng: random.Random) -> Path:
     path = folder / "measured.parquet"
     choice = rng.randrange(4)
@@ -272,10 +318,13 @@ def _measured_file(folder: Path, rng: random.Random) -> Path:
 def make_case(seed: int, index: int, folder: Path) -> tuple[list[str], str]:
     """Write case ``index`` of campaign ``seed`` into ``folder``; returns (CLI arguments, description)."""
     rng = random.Random(f"{seed}:{index}")
-    kind = rng.choices(["pendulum", "kr10"], weights=[3, 2])[0]
+    kind = rng.choices(["pendulum", "kr10", "pendulum_csp", "kr10_path"], weights=[3, 2, 1, 1])[0]
     study = _seed_files(kind, folder)
     out = folder / "out"
-    target = rng.choices(["study", "data", "urdf", "set", "options", "measured"], weights=[30, 20, 20, 20, 6, 4])[0]
+    targets, weights = ["study", "data", "urdf", "set", "options", "measured"], [30, 20, 20, 20, 6, 4]
+    if kind == "pendulum_csp":
+        targets, weights = targets + ["stream"], weights + [40]
+    target = rng.choices(targets, weights=weights)[0]
     what: list[str] = [f"seed study {kind}", f"mutate {target}"]
     args = ["simulate", str(study), "--no-plots"]
     if target in ("study", "data"):
@@ -287,6 +336,8 @@ def make_case(seed: int, index: int, folder: Path) -> tuple[list[str], str]:
         path.write_text(_toml_text(document))
     elif target == "urdf":
         what += _mutate_urdf(folder / "robot" / "robot.urdf", rng)
+    elif target == "stream":
+        what += _mutate_csv(folder / "stream.csv", rng)
     elif target == "set":
         with study.open("rb") as fh:
             document = tomllib.load(fh)

@@ -293,6 +293,8 @@ GEOMETRY_CASES = {
               '</material></visual>', "visual color: rgba"),
     "collision_origin": ('<collision><origin xyz="0 nan 0"/><geometry><sphere radius="0.1"/></geometry></collision>',
                          "collision: origin xyz"),
+    "color_range": ('<visual><geometry><sphere radius="0.1"/></geometry><material name="m">'
+                    '<color rgba="0.7 9223372036854775808 0.7 1"/></material></visual>', "from 0 to 1"),
 }
 
 
