@@ -350,10 +350,10 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
     order = {j: k for k, j in enumerate(mechanics.joint_names)}
     axes.sort(key=lambda a: order[a.joint])
 
-    moves = tuple(_read_moves(top, axes, mechanics, simulation.bus_cycle_s))
     buses = read_buses(top, [a.name for a in axes], {a.name: a.drivetrain.inverter.dc_link_capacitance_f for a in axes},
                        top.base_of("bus") if top.has("bus") else top.base_of("buses"), simulation.substep_s,
                        lambda table, name, kind, base: data_file(table, name, kind, base))
+    moves = tuple(_read_moves(top, axes, mechanics, simulation.bus_cycle_s, buses))
     top.finish()
     return Study(path=path, name=name, description=description, mechanics=mechanics, axes=tuple(axes), moves=moves,
                  simulation=simulation, buses=buses, document=document)
@@ -401,8 +401,18 @@ def _read_stream_move(mt: Table, axes: list[Axis], mechanics: Mechanics, bus_cyc
     return move
 
 
+def regeneration_credit(buses, axis_name: str) -> float:
+    """Share of braking energy the DC link of ``axis_name`` returns, for the energy-optimal timing: an ideal
+    supply all of it, a regenerative one its efficiency, a diode supply none (what the capacitor can store
+    is not counted: the timing does not rely on it)."""
+    for bus in buses:
+        if axis_name in bus.axes:
+            return {"ideal": 1.0, "regenerative": bus.supply.efficiency}.get(bus.supply.type, 0.0)
+    return 0.0
+
+
 def _read_path_move(mt: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle_s: float,
-                    start: np.ndarray) -> Move:
+                    start: np.ndarray, buses) -> Move:
     """A path move: ``path = {axes, waypoints_rad}``, timed by ``timing`` (path_moves.py) and streamed in CSP."""
     for name in ("targets_rad", "max_velocity_rad_s", "max_acceleration_rad_s2", "max_jerk_rad_s3", "synchronized",
                  "setpoints", "interpolation"):
@@ -423,10 +433,11 @@ def _read_path_move(mt: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle
     pt.finish()
     timing = mt.string("timing", "time-optimal", choices=TIMINGS)
     duration = mt.number("duration_s", ge=1e-3, le=3600.0) if mt.has("duration_s") else None
-    if duration is not None and timing != "uniform":
-        raise mt.error("duration_s", f"only a uniform timing takes a duration; this move's timing is {timing!r}")
+    if duration is not None and timing == "time-optimal":
+        raise mt.error("duration_s", "only a uniform or energy-optimal timing takes a duration; this move's timing is "
+                       "'time-optimal'")
     stream, _ = path_stream(mt.file, mt.field("path"), names, columns, start, waypoints, timing, duration, mechanics,
-                            axes, bus_cycle_s)
+                            axes, bus_cycle_s, regeneration_credit(buses, moving[0]))
     targets = {name: stream.final(c) for c, name in enumerate(stream.axes)}
     defaults = {attr: {name: getattr(axes[names.index(name)], attr) for name in targets}
                 for attr in ("max_velocity", "max_acceleration", "max_jerk")}
@@ -452,7 +463,7 @@ def _waypoint(pt: Table, k: int, row, moving: list[str], columns: list[int], mec
     return out
 
 
-def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle_s: float) -> list[Move]:
+def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle_s: float, buses=()) -> list[Move]:
     by_name = {a.name: a for a in axes}
     moves = []
     tables = top.list_of_tables("moves", [])
@@ -462,7 +473,7 @@ def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle_s:
     for mt in tables:
         if mt.has("setpoints") or mt.has("path"):
             move = (_read_stream_move(mt, axes, mechanics, bus_cycle_s, top.base_of("moves")) if mt.has("setpoints")
-                    else _read_path_move(mt, axes, mechanics, bus_cycle_s, position))
+                    else _read_path_move(mt, axes, mechanics, bus_cycle_s, position, buses))
             moves.append(move)
             for name, value in move.targets.items():
                 position[[a.name for a in axes].index(name)] = value

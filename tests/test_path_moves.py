@@ -86,8 +86,10 @@ def test_uniform_timing_takes_its_duration_and_costs_no_more_peak_current(tmp_pa
     (dict(waypoints=[WAYPOINTS[0], WAYPOINTS[0], WAYPOINTS[1]]), "distinct consecutive waypoints"),
     (dict(timing="uniform", extra="duration_s = 0.1\n"), "at least the time-optimal"),
     (dict(timing="uniform"), "duration_s: missing"),
-    (dict(extra="duration_s = 3.0\n"), "only a uniform timing"),
-    (dict(timing="fastest"), "allowed: 'time-optimal', 'uniform'"),
+    (dict(extra="duration_s = 3.0\n"), "only a uniform or energy-optimal timing"),
+    (dict(timing="energy-optimal"), "duration_s: missing"),
+    (dict(timing="energy-optimal", extra="duration_s = 0.1\n"), "at least the time-optimal"),
+    (dict(timing="fastest"), "allowed: 'time-optimal', 'uniform', 'energy-optimal'"),
 ])
 def test_bad_path_moves_are_clear_errors(tmp_path, capsys, change, phrase):
     study = _path_study(tmp_path, **change)
@@ -95,3 +97,44 @@ def test_bad_path_moves_are_clear_errors(tmp_path, capsys, change, phrase):
     err = capsys.readouterr().err
     assert "moves[0]" in err and phrase in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+def test_energy_optimal_timing_matches_the_closed_form_minimum_copper_motion(tmp_path):
+    """Pure inertia, copper loss only, rest to rest in T: the optimum is the cubic position profile with
+    linear acceleration, whose copper energy is k J^2 12 D^2 / T^3 (k = 3R / (K_T N)^2)."""
+    import toppra as ta
+    from conftest import IDEAL_GEAR, LOSSLESS_MOTOR, single_axis_document, write_study
+    from energyopt.path_moves import GRID_POINTS, energy_optimal_sd
+    no_inverter = {"igbt_threshold_voltage_v": 0.0, "diode_threshold_voltage_v": 0.0, "igbt_slope_resistance_ohm": 0.0,
+                   "diode_slope_resistance_ohm": 0.0, "switching_energy_j": 0.0, "recovery_energy_j": 0.0}
+    doc = single_axis_document("flywheel", "shaft", 0.0, [], motor_overrides=LOSSLESS_MOTOR, gearbox_overrides=IDEAL_GEAR,
+                               inverter_overrides=no_inverter, max_velocity_rad_s=20.0, max_acceleration_rad_s2=100.0)
+    study = energyopt.load_study(write_study(tmp_path, doc))
+    axis, mech = study.axes[0], study.mechanics
+    distance, duration = 6.0, 1.0
+    path = ta.SplineInterpolator(np.array([0.0, 1.0]), np.array([[0.0], [distance]]))
+    grid = np.linspace(0.0, 1.0, GRID_POINTS + 1)
+    sd = energy_optimal_sd("test", "path", path, grid, duration, lambda q, v, a: mech.inverse_dynamics(q, v, a)[0],
+                           [axis], np.array([20.0]), np.array([100.0]), np.array([1e3]), 1.0)
+    dt = 2.0 * np.diff(grid) / (sd[:-1] + sd[1:])
+    acceleration = np.diff(distance * sd) / dt                     # joint acceleration per interval
+    J = mech.mass_matrix(np.zeros(1))[0, 0]
+    motor = axis.drivetrain.motor
+    k = 3.0 * motor.phase_resistance_ohm / (motor.torque_constant_nm_per_a * axis.drivetrain.gearbox.gear_ratio) ** 2
+    found = k * np.sum((J * acceleration) ** 2 * dt)
+    assert np.sum(dt) == pytest.approx(duration, rel=1e-3)
+    assert found == pytest.approx(k * J ** 2 * 12.0 * distance ** 2 / duration ** 3, rel=0.01)
+    # and the acceleration is linear in time: +6D/T^2 at the start, -6D/T^2 at the end
+    t_mid = np.cumsum(dt) - 0.5 * dt
+    slope, intercept = np.polyfit(t_mid, acceleration, 1)
+    assert intercept == pytest.approx(6 * distance / duration ** 2, rel=0.02)
+    assert slope == pytest.approx(-12 * distance / duration ** 3, rel=0.02)
+
+
+def test_energy_optimal_timing_costs_no_more_than_uniform_at_equal_duration_in_closed_loop(tmp_path):
+    uniform = energyopt.simulate(energyopt.load_study(_path_study(tmp_path, "uniform", "duration_s = 2.0\n")))
+    optimal = energyopt.simulate(energyopt.load_study(_path_study(tmp_path, "energy-optimal", "duration_s = 2.0\n")))
+    a, b = uniform.summary(), optimal.summary()
+    assert b["faults"] == [] and b["duration_s"] == pytest.approx(a["duration_s"], abs=0.005)
+    assert b["total_grid_energy_j"] <= a["total_grid_energy_j"]
+    assert b["total_energy_j"] <= a["total_energy_j"]
