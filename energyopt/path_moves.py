@@ -24,6 +24,7 @@ follow with their cubic fine interpolation like any CSP stream.
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -44,8 +45,9 @@ MAX_WAYPOINTS = 1000
 
 def path_stream(origin: str, field: str, axis_names: list[str], columns: list[int], start: np.ndarray,
                 waypoints: np.ndarray, timing: str, duration_s: float | None, mechanics, axes, bus_cycle_s: float,
-                credit: float = 0.0) -> tuple[Stream, float]:
-    """The setpoint stream of a path move and its time-optimal duration [s] (before smoothing).
+                credit: float = 0.0) -> tuple[Stream, dict]:
+    """The setpoint stream of a path move and facts about its timing: ``time_optimal_s`` (before smoothing),
+    ``toppra_solve_s`` and, for the energy-optimal timing, ``energy_solve_s`` [s of wall time].
 
     ``columns``: the moving axes' indices in the study's axis order; ``start``: every axis' position when
     the move starts (the others are held there); ``waypoints`` (W, len(columns)) [rad]."""
@@ -78,8 +80,11 @@ def path_stream(origin: str, field: str, axis_names: list[str], columns: list[in
     constraints = [constraint.JointVelocityConstraint(v_lim), constraint.JointAccelerationConstraint(a_lim),
                    constraint.JointTorqueConstraint(inverse_dynamics, np.column_stack([-tau, tau]), np.zeros(len(columns)))]
     grid = np.linspace(0.0, 1.0, GRID_POINTS + 1)
+    info = {}
+    clock = time.perf_counter()
     try:
         _, sd, _ = algo.TOPPRA(constraints, path, gridpoints=grid).compute_parameterization(0.0, 0.0)[:3]
+        info["toppra_solve_s"] = time.perf_counter() - clock
     except Exception as exc:    # toppra raises for solver failures
         raise InputError(origin, field, f"TOPP-RA cannot time this path ({type(exc).__name__}: {str(exc)[:120]})") from None
     if sd is None or not np.all(np.isfinite(sd)):
@@ -91,6 +96,7 @@ def path_stream(origin: str, field: str, axis_names: list[str], columns: list[in
     dt = 2.0 * ds / np.maximum(sd[:-1] + sd[1:], 1e-12)
     t_grid = np.concatenate(([0.0], np.cumsum(dt)))
     optimal = float(t_grid[-1])
+    info["time_optimal_s"] = optimal
     stretch = 1.0
     if timing in ("uniform", "energy-optimal"):
         if duration_s is None:
@@ -100,8 +106,10 @@ def path_stream(origin: str, field: str, axis_names: list[str], columns: list[in
                              f"{optimal:.4f} s of this path")
         stretch = duration_s / optimal
     if timing == "energy-optimal":
+        clock = time.perf_counter()
         sd = energy_optimal_sd(origin, field, path, grid, duration_s, inverse_dynamics, selected, v_lim[:, 1],
                                a_lim[:, 1], tau, credit, start_sd=sd / stretch)
+        info["energy_solve_s"] = time.perf_counter() - clock
         dt = 2.0 * ds / np.maximum(sd[:-1] + sd[1:], 1e-12)
         t_grid = np.concatenate(([0.0], np.cumsum(dt)))
         optimal, stretch = float(t_grid[-1]), 1.0
@@ -122,12 +130,12 @@ def path_stream(origin: str, field: str, axis_names: list[str], columns: list[in
         s_t = np.convolve(padded, np.ones(window) / window, mode="valid")
     values = path(np.clip(s_t, 0.0, 1.0))
     values[0], values[-1] = waypoints[0], waypoints[-1]
-    return Stream(tuple(names), values, bus_cycle_s, "cubic", origin), optimal
+    return Stream(tuple(names), values, bus_cycle_s, "cubic", origin), info
 
 
 def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_s: float, inverse_dynamics,
                       selected, v_max: np.ndarray, a_max: np.ndarray, tau_max: np.ndarray, credit: float,
-                      start_sd: np.ndarray | None = None, iterations: int = 6) -> np.ndarray:
+                      start_sd: np.ndarray | None = None, iterations: int = 2) -> np.ndarray:
     """The path velocity s' on the grid that minimises the DC-side energy of the path in ``duration_s``: a
     second-order cone program (Verscheure et al. 2009, extended with energyopt's loss model as far as it
     stays convex), solved with clarabel.
@@ -154,7 +162,9 @@ def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_
     convex), so it enters by the convex-concave procedure: linearised around the current timing (a lower
     bound of T, so the surrogate majorises the true cost) and solved again, ``iterations`` times from
     ``start_sd`` (the uniform timing), together with the |i| majoriser: no iteration increases the modelled
-    energy (majorise-minimise). The linearisation is in b
+    energy (majorise-minimise). Two by default: the first majorises at the uniform timing, the second at
+    the first's optimum. More change the modelled energy by less than the model's own approximations: on
+    the KR10 path of the tests, six iterations cost 0.15 % more in closed loop than two. The linearisation is in b
     itself, the true kinematics, so the solver cannot gain by slack in its time bounds.
     Returns s' on the grid (sqrt(b))."""
     import clarabel
@@ -276,6 +286,7 @@ def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_
     P = sparse.csc_matrix((size, size))
     settings = clarabel.DefaultSettings()
     settings.verbose = False
+    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-7   # (default 1e-8: digits no timing uses)
     hold_power = float(np.sum(copper * inverse_dynamics(path(np.array([1.0]))[0], np.zeros(m),
                                                                  np.zeros(m)) ** 2))
     b_ref = None if start_sd is None else np.asarray(start_sd, dtype=float) ** 2
@@ -312,7 +323,9 @@ def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_
         x = np.asarray(solution.x)
         b_new = np.maximum(x[offsets["b"]:offsets["b"] + n + 1], 0.0)
         tau_ref = x[offsets["tau"]:offsets["tau"] + n * m].reshape(n, m) * tau_max
-        converged = b is not None and np.max(np.abs(b_new - b)) <= 1e-6 * max(np.max(b_new), 1e-12)
+        # converged when the timing moves by less than 0.1 % of its largest s'^2 (far below what the stream,
+        # sampled at the bus cycle, resolves)
+        converged = b is not None and np.max(np.abs(b_new - b)) <= 1e-3 * max(np.max(b_new), 1e-12)
         b, b_ref = b_new, b_new
         if converged:
             break
