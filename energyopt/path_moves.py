@@ -113,6 +113,7 @@ def path_stream(origin: str, field: str, axis_names: list[str], columns: list[in
         dt = 2.0 * ds / np.maximum(sd[:-1] + sd[1:], 1e-12)
         t_grid = np.concatenate(([0.0], np.cumsum(dt)))
         optimal, stretch = float(t_grid[-1]), 1.0
+    info["s_grid"], info["sd"] = grid, sd / stretch      # the timing before smoothing: s' over s
     # an energy-optimal timing may finish before duration_s (under gravity, holding still costs copper by the
     # second): the stream then holds its last setpoint, so the move takes duration_s like the other timings
     span = max(duration_s, optimal) if timing == "energy-optimal" else optimal * stretch
