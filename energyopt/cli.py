@@ -26,8 +26,12 @@ def _parser() -> argparse.ArgumentParser:
                      help="override a study field by its dotted path, e.g. --set simulation.step_s=0.0005 (repeatable)")
     sim.add_argument("--no-plots", action="store_true", help="write summary.json and timeseries.csv only")
 
-    opt = sub.add_parser("optimise", help="choose per-move v/a/j limits that minimise energy / peak supply current")
+    opt = sub.add_parser("optimise", help="choose per-move v/a/j limits (or path timings) that minimise energy / "
+                         "peak supply current")
     opt.add_argument("study", help="study TOML file")
+    opt.add_argument("--vary", choices=("limits", "timing"), default="limits",
+                     help="limits: v/a/j limits and dwell split of positioning moves (default); timing: the "
+                          "energy-optimal timing of path moves")
     opt.add_argument("--objective", choices=("energy", "peak-current", "weighted"), default="energy",
                      help="cycle grid energy, peak supply current, or energy/E0 + W * current/I0 (default: energy)")
     opt.add_argument("--max-cycle-time", type=float, default=None, metavar="S",
@@ -98,10 +102,17 @@ def cmd_optimise(args) -> int:
                   max_cycle_time_s=args.max_cycle_time, weight=args.weight)
     study = load_study(args.study, args.overrides)
     out = Path(args.out) if args.out else Path("out") / f"{safe_file_name(study.name)}_optimised"
-    print(f"optimising {study.name} for {args.objective} ...", file=sys.stderr)
-    result = optimise(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time, weight=args.weight,
-                      pareto=args.pareto, seed=args.seed, generations=args.generations, population=args.population,
-                      progress=print_progress())
+    print(f"optimising {study.name} for {args.objective} ({args.vary}) ...", file=sys.stderr)
+    if args.vary == "timing":
+        from .optimise_timing import optimise_timing
+        if args.pareto:
+            raise InputError("--pareto", "", "goes with --vary limits only")
+        result = optimise_timing(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time,
+                                 progress=print_progress())
+    else:
+        result = optimise(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time, weight=args.weight,
+                          pareto=args.pareto, seed=args.seed, generations=args.generations, population=args.population,
+                          progress=print_progress())
     files = _write_atomically(out, result.write)
     d = result.to_dict()
     s = d["savings"]

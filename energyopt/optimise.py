@@ -87,6 +87,10 @@ class OptimisationResult:
     optimised_study: dict[str, Any]
     stats: dict[str, Any]
     pareto: list[dict[str, Any]] = field(default_factory=list)
+    #: what was varied: "limits" (this module) or "timing" (optimise_timing.py)
+    vary: str = "limits"
+    #: further files of the optimum, name -> text (the setpoint streams of a timing optimum)
+    extra_files: dict[str, str] = field(default_factory=dict)
 
     def savings(self) -> dict[str, float]:
         e0, e1 = cycle_energy(self.baseline.summary()), cycle_energy(self.optimised.summary())
@@ -107,7 +111,7 @@ class OptimisationResult:
         for s, r in ((base, self.baseline), (opt, self.optimised)):
             s["cycle_energy_j"] = cycle_energy(s)
             s["peak_supply_current_a"] = peak_supply_current(r)
-        return {"study": self.study.name, "objective": self.objective, "weight": self.weight,
+        return {"study": self.study.name, "vary": self.vary, "objective": self.objective, "weight": self.weight,
                 "cycle_time_s": self.cycle_time_s, "baseline": base, "optimised": opt,
                 "baseline_limits": limits_dict(self.baseline_limits), "limits": limits_dict(self.limits),
                 "savings": self.savings(), "solver": self.stats, "pareto": self.pareto,
@@ -130,6 +134,10 @@ class OptimisationResult:
         path.write_text("# Written by energyopt optimise: the optimum as a study; `energyopt simulate` runs it unchanged.\n"
                         + tomli_w.dumps(self.optimised_study))
         written.append(path)
+        for name, text in self.extra_files.items():
+            path = out_dir / name
+            path.write_text(text)
+            written.append(path)
         written.extend(write_report(self, out_dir))
         return written
 
@@ -228,8 +236,10 @@ def study_with(study: Study, limits: tuple[MoveLimits, ...], cycle_time_s: float
     return dataclasses.replace(study, moves=moves, simulation=sim)
 
 
-def study_document(study: Study, limits: tuple[MoveLimits, ...], cycle_time_s: float) -> dict[str, Any]:
-    """The study file of a limit set: the original document with these limits, paths made absolute."""
+def study_document(study: Study, limits: tuple[MoveLimits, ...], cycle_time_s: float,
+                   keep_moves: bool = False) -> dict[str, Any]:
+    """The study file of a limit set: the original document with these limits, paths made absolute
+    (``keep_moves``: the document's moves as they are, e.g. a timing optimum's path moves)."""
     doc = copy.deepcopy(study.document)
     base = Path(study.path).parent
     robot = doc.setdefault("robot", {})
@@ -246,7 +256,10 @@ def study_document(study: Study, limits: tuple[MoveLimits, ...], cycle_time_s: f
         for key in ("supply", "chopper"):
             if key in bus and ("/" in bus[key] or "." in bus[key]):
                 bus[key] = str(resolve(bus[key], key, base).resolve())
-    for move, l in zip(doc["moves"], limits):
+    for move in doc.get("moves", []) if keep_moves else []:
+        if "setpoints" in move and "/" not in move["setpoints"]:
+            move["setpoints"] = str((base / move["setpoints"]).resolve())
+    for move, l in zip([] if keep_moves else doc["moves"], limits):
         move["max_velocity_rad_s"] = dict(l.max_velocity)
         move["max_acceleration_rad_s2"] = dict(l.max_acceleration)
         move["max_jerk_rad_s3"] = dict(l.max_jerk)
@@ -396,9 +409,9 @@ def optimise(study: Study, *, objective: str = "energy", max_cycle_time_s: float
         raise InputError(str(study.path), "moves", "the study has no moves to optimise")
     streamed = [k for k, move in enumerate(study.moves) if move.stream is not None]
     if streamed:
-        raise InputError(str(study.path), f"moves[{streamed[0]}].setpoints", "the limit optimiser chooses the limits of "
-                         "positioning moves; this move is a setpoint stream (CSP), whose timing it cannot change; "
-                         "allowed: a study whose moves all have targets_rad")
+        raise InputError(str(study.path), f"moves[{streamed[0]}]", "the limit optimiser chooses the limits of "
+                         "positioning moves; this move is a setpoint stream (CSP) or a path; allowed: a study whose "
+                         "moves all have targets_rad (path moves are timed by --vary timing)")
     t_start = time.perf_counter()
     baseline_limits = study_limits(study)
     baseline = simulate(study)

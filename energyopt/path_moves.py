@@ -110,6 +110,10 @@ def path_stream(origin: str, field: str, axis_names: list[str], columns: list[in
         sd = energy_optimal_sd(origin, field, path, grid, duration_s, inverse_dynamics, selected, v_lim[:, 1],
                                a_lim[:, 1], tau, credit, start_sd=sd / stretch)
         info["energy_solve_s"] = time.perf_counter() - clock
+        # the solver meets the duration to its tolerance: a timing a hair longer is sped up onto it (s' scaled
+        # by the ratio), so that the stream does not grow by a bus cycle
+        overshoot = float(np.sum(2.0 * ds / np.maximum(sd[:-1] + sd[1:], 1e-12))) / duration_s
+        sd = sd * max(1.0, overshoot)
         dt = 2.0 * ds / np.maximum(sd[:-1] + sd[1:], 1e-12)
         t_grid = np.concatenate(([0.0], np.cumsum(dt)))
         optimal, stretch = float(t_grid[-1]), 1.0

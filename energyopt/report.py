@@ -74,7 +74,8 @@ def write_report(result, out_dir: Path) -> list[Path]:
         figures.append(pareto)
     d = result.to_dict()
     s = d["savings"]
-    lines = [f"# Limit optimisation: {result.study.name}", "",
+    title = {"limits": "Limit optimisation", "timing": "Path timing optimisation"}.get(result.vary, "Optimisation")
+    lines = [f"# {title}: {result.study.name}", "",
              f"Objective **{result.objective}**" + (f" (weight {result.weight:g})" if result.objective == "weighted" else "")
              + f", cycle time {result.cycle_time_s:.3f} s. All numbers are closed-loop simulations.", "",
              "| | baseline | optimised | saving |", "|---|---|---|---|",
@@ -82,10 +83,24 @@ def write_report(result, out_dir: Path) -> list[Path]:
              f"{s['energy_j']:.2f} J ({s['energy_percent']:.1f} %) |",
              f"| peak supply current [A] | {d['baseline']['peak_supply_current_a']:.3f} | "
              f"{d['optimised']['peak_supply_current_a']:.3f} | {s['peak_supply_current_percent']:.1f} % |",
-             f"| drives' net energy [J] | {d['baseline']['total_energy_j']:.2f} | {d['optimised']['total_energy_j']:.2f} | |",
-             "", "## Limits (deployable parameter set)", "",
-             "| move | axis | v [rad/s] (was) | a [rad/s²] (was) | j [rad/s³] (was) | dwell after [s] (was) |",
-             "|---|---|---|---|---|---|"]
+             f"| drives' net energy [J] | {d['baseline']['total_energy_j']:.2f} | {d['optimised']['total_energy_j']:.2f} | |"]
+    st = d["solver"]
+    if result.vary == "timing":
+        lines += ["", "## Path moves", "", f"Chosen in closed loop: **{st['chosen']}**.", "",
+                  "| move | present timing [s] | budget [s] | dwell after [s] |", "|---|---|---|---|"]
+        lines += [f"| {m['move']} | {m['present_duration_s']:.3f} | {m['duration_s']:.3f} | {m['dwell_s']:.3f} |"
+                  for m in st["path_moves"]]
+        lines += ["", "| candidate | cycle grid energy [J] | peak supply current [A] |", "|---|---|---|"]
+        lines += [f"| {name} | {c['cycle_energy_j']:.2f} | {c['peak_supply_current_a']:.3f} |"
+                  for name, c in st["candidates"].items()]
+        lines += ["", f"{st['method']}; wall time {st['wall_time_s']:.1f} s.", ""]
+        lines += [f"![{f.stem}]({f.name})" for f in figures]
+        path = out_dir / "report.md"
+        path.write_text("\n".join(lines) + "\n")
+        return figures + [path]
+    lines += ["", "## Limits (deployable parameter set)", "",
+              "| move | axis | v [rad/s] (was) | a [rad/s²] (was) | j [rad/s³] (was) | dwell after [s] (was) |",
+              "|---|---|---|---|---|---|"]
     for new, old in zip(d["limits"], d["baseline_limits"]):
         for axis, lim in new["axes"].items():
             o = old["axes"][axis]
@@ -93,7 +108,6 @@ def write_report(result, out_dir: Path) -> list[Path]:
                          f"{lim['max_acceleration_rad_s2']:.3f} ({o['max_acceleration_rad_s2']:.3f}) | "
                          f"{lim['max_jerk_rad_s3']:.2f} ({o['max_jerk_rad_s3']:.2f}) | "
                          f"{new['dwell_s']:.3f} ({old['dwell_s']:.3f}) |")
-    st = d["solver"]
     lines += ["", "## Solver", "",
               f"{st['method']}, seed {st['seed']}, population {st['population']}, {st['generations']} generations, "
               f"{st['candidates_evaluated']} candidates in the fast tier ({st['fast_tier_seconds']:.1f} s), "

@@ -1,0 +1,123 @@
+"""``optimise --vary timing``: the energy-optimal timing of every path move at the study's cycle time.
+
+Each path move's timing budget is its present duration plus its spare dwell (dwell_s - min_dwell_s) and its
+share of any extra cycle time (``--max-cycle-time`` beyond the study's own), the shares in proportion to the
+moves' present durations; the dwell after it becomes min_dwell_s, so the cycle keeps its length. Candidates,
+all simulated in closed loop, with the closed loop deciding:
+
+- the baseline (the study as it is, padded to the cycle time),
+- the uniform stretch of each path move into its budget (what a practitioner would do with spare time),
+- the energy-optimal timing of each path move in its budget (path_moves.energy_optimal_sd).
+
+The result is an :class:`energyopt.optimise.OptimisationResult` like the limit optimiser's; its study
+re-simulates exactly, and the streams of the optimum are written beside it as CSV files.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import time
+
+
+from .errors import InputError
+from .fast import study_limits
+from .optimise import MAX_CYCLE_TIME_S, OptimisationResult, cycle_energy, peak_supply_current, study_document
+from .simulate import simulate
+from .study import Study, study_from_document
+
+
+def _path_moves(study: Study) -> list[int]:
+    return [k for k, move in enumerate(study.document.get("moves", [])) if isinstance(move, dict) and "path" in move]
+
+
+def _timing_duration(study: Study, k: int) -> float:
+    """The present duration of path move k's timing [s] (before the jerk smoothing and the drive latency)."""
+    move = study.document["moves"][k]
+    if move.get("timing", "time-optimal") != "time-optimal":
+        return float(move["duration_s"])
+    stream = study.moves[k].stream
+    window = stream.duration - stream.latency_s                  # samples x bus cycle, smoothing included
+    smoothing = max(int(round(max(a.max_acceleration / a.max_jerk for a in study.axes if a.name in stream.axes)
+                              / study.simulation.bus_cycle_s)), 1) - 1
+    return window - smoothing * study.simulation.bus_cycle_s
+
+
+def optimise_timing(study: Study, *, objective: str = "energy", max_cycle_time_s: float | None = None,
+                    progress=None) -> OptimisationResult:
+    """Energy-optimal timing of the study's path moves at its cycle time (see the module docstring)."""
+    if objective != "energy":
+        raise InputError("--objective", "", f"is {objective!r}; --vary timing minimises the cycle energy; allowed: energy")
+    moves = _path_moves(study)
+    if not moves:
+        raise InputError(str(study.path), "moves", "--vary timing times path moves (moves with a path); this study "
+                         "has none")
+    t_start = time.perf_counter()
+    sim = study.simulation
+    baseline = simulate(study)
+    own_cycle = baseline.duration_s - sim.start_delay_s
+    cycle = own_cycle if max_cycle_time_s is None else float(max_cycle_time_s)
+    if not own_cycle - 1e-9 <= cycle <= MAX_CYCLE_TIME_S:
+        raise InputError("--max-cycle-time", "", f"is {cycle:.4g} s; allowed: from the study's own cycle time "
+                         f"{own_cycle:.3f} s to {MAX_CYCLE_TIME_S:g} s (--vary timing does not shorten a cycle)")
+    present = {k: _timing_duration(study, k) for k in moves}
+    spare = sum(study.moves[k].dwell_s - study.moves[k].min_dwell_s for k in moves) + (cycle - own_cycle)
+    total = sum(present.values())
+    bus = sim.bus_cycle_s
+    budget = {k: math.floor((present[k] + spare * present[k] / total) / bus + 1e-9) * bus for k in moves}
+
+    def variant(timing: str) -> tuple[dict, Study]:
+        document = copy.deepcopy(study.document)
+        for k in moves:
+            document["moves"][k].update(timing=timing, duration_s=budget[k], dwell_s=study.moves[k].min_dwell_s)
+        document.setdefault("simulation", {})["min_duration_s"] = sim.start_delay_s + cycle
+        return document, study_from_document(document, study.path, getattr(study, "origins", None))
+
+    candidates = {}
+    padded_doc = copy.deepcopy(study.document)
+    padded_doc.setdefault("simulation", {})["min_duration_s"] = sim.start_delay_s + cycle
+    candidates["baseline"] = (padded_doc, baseline if cycle <= own_cycle + 1e-9 else
+                              simulate(dataclasses.replace(study, simulation=dataclasses.replace(
+                                  sim, min_duration_s=sim.start_delay_s + cycle))))
+    solve = {}
+    for timing in ("uniform", "energy-optimal"):
+        clock = time.perf_counter()
+        document, candidate = variant(timing)
+        solve[timing] = time.perf_counter() - clock
+        candidates[timing] = (document, simulate(candidate))
+        if progress:
+            progress(f"{timing} timing", cycle_energy(candidates[timing][1].summary()), len(candidates), 0.0)
+    limit = sim.start_delay_s + cycle + sim.step_s + 1e-9
+    valid = {name: (doc, r) for name, (doc, r) in candidates.items()
+             if not r.summary()["faults"] and r.duration_s <= limit}
+    chosen = min(valid, key=lambda name: cycle_energy(valid[name][1].summary()))
+    document, optimised = valid[chosen]
+    figures = {name: {"cycle_energy_j": cycle_energy(r.summary()), "peak_supply_current_a": peak_supply_current(r),
+                      "faults": r.summary()["faults"]} for name, (_, r) in candidates.items()}
+    stats = {"method": "energy-optimal path timing (second-order cone program, clarabel) against the uniform stretch "
+                       "and the baseline, closed loop deciding", "chosen": chosen, "candidates": figures,
+             "path_moves": [{"move": k, "present_duration_s": present[k], "duration_s": budget[k],
+                             "dwell_s": study.moves[k].min_dwell_s} for k in moves],
+             "solve_seconds": solve, "wall_time_s": time.perf_counter() - t_start, "baseline_cycle_time_s": own_cycle}
+    written = _written_study(study, document, cycle)
+    streams = {}
+    optimised_study = study_from_document(document, study.path, getattr(study, "origins", None))
+    for k in moves:
+        stream = optimised_study.moves[k].stream
+        rows = ["time_s," + ",".join(stream.axes)]
+        rows += [f"{j * stream.bus_cycle_s!r}," + ",".join(repr(float(v)) for v in values)
+                 for j, values in enumerate(stream.values)]
+        streams[f"move_{k}_setpoints.csv"] = "\n".join(rows) + "\n"
+    limits = study_limits(study)
+    return OptimisationResult(study=study, objective=objective, weight=0.0, cycle_time_s=cycle, baseline=baseline,
+                              optimised=optimised, baseline_limits=limits, limits=limits, optimised_study=written,
+                              stats=stats, vary="timing", extra_files=streams)
+
+
+def _written_study(study: Study, document: dict, cycle: float) -> dict:
+    """The chosen document as a study file: data-file paths made absolute (optimise.study_document), the
+    path moves' timing and dwell as chosen."""
+    limits = study_limits(study)
+    written = study_document(dataclasses.replace(study, document=document), limits, cycle, keep_moves=True)
+    return written
