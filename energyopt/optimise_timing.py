@@ -20,7 +20,6 @@ import dataclasses
 import math
 import time
 
-
 from .errors import InputError
 from .fast import study_limits
 from .optimise import MAX_CYCLE_TIME_S, OptimisationResult, cycle_energy, peak_supply_current, study_document

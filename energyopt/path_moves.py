@@ -45,7 +45,7 @@ MAX_WAYPOINTS = 1000
 
 def path_stream(origin: str, field: str, axis_names: list[str], columns: list[int], start: np.ndarray,
                 waypoints: np.ndarray, timing: str, duration_s: float | None, mechanics, axes, bus_cycle_s: float,
-                credit: float = 0.0) -> tuple[Stream, dict]:
+                credit: float = 0.0, dc_voltage: float = 540.0) -> tuple[Stream, dict]:
     """The setpoint stream of a path move and facts about its timing: ``time_optimal_s`` (before smoothing),
     ``toppra_solve_s`` and, for the energy-optimal timing, ``energy_solve_s`` [s of wall time].
 
@@ -107,8 +107,10 @@ def path_stream(origin: str, field: str, axis_names: list[str], columns: list[in
         stretch = duration_s / optimal
     if timing == "energy-optimal":
         clock = time.perf_counter()
+        predicted = {}
         sd = energy_optimal_sd(origin, field, path, grid, duration_s, inverse_dynamics, selected, v_lim[:, 1],
-                               a_lim[:, 1], tau, credit, start_sd=sd / stretch)
+                               a_lim[:, 1], tau, credit, start_sd=sd / stretch, dc_voltage=dc_voltage, report=predicted)
+        info["predicted"] = predicted
         info["energy_solve_s"] = time.perf_counter() - clock
         # the solver meets the duration to its tolerance: a timing a hair longer is sped up onto it (s' scaled
         # by the ratio), so that the stream does not grow by a bus cycle
@@ -140,7 +142,8 @@ def path_stream(origin: str, field: str, axis_names: list[str], columns: list[in
 
 def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_s: float, inverse_dynamics,
                       selected, v_max: np.ndarray, a_max: np.ndarray, tau_max: np.ndarray, credit: float,
-                      start_sd: np.ndarray | None = None, iterations: int = 2) -> np.ndarray:
+                      start_sd: np.ndarray | None = None, iterations: int = 2, dc_voltage: float = 540.0,
+                      report: dict | None = None) -> np.ndarray:
     """The path velocity s' on the grid that minimises the DC-side energy of the path in ``duration_s``: a
     second-order cone program (Verscheure et al. 2009, extended with energyopt's loss model as far as it
     stays convex), solved with clarabel.
@@ -199,7 +202,8 @@ def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_
         # the inverter's losses proportional to |i| (conduction V0, switching at the reference DC voltage):
         # sqrt(2) (6 (V0_T + V0_D) / (2 pi) + 6 f_sw E_sw / (pi I_ref)) |i|, per N m of joint torque
         switching = (6.0 / math.pi) * inv.switching_frequency_hz * (inv.switching_energy_j + inv.recovery_energy_j) \
-            / inv.switching_reference_current_a
+            / inv.switching_reference_current_a * (dc_voltage / inv.switching_reference_voltage_v) \
+            ** inv.switching_voltage_exponent
         conduction_v0 = (6.0 / (2.0 * math.pi)) * (inv.igbt_threshold_voltage_v + inv.diode_threshold_voltage_v)
         linear[j] = math.sqrt(2.0) * (conduction_v0 + switching) / (mo.torque_constant_nm_per_a * ratio
                                                                      * g.efficiency_forward)
@@ -334,4 +338,26 @@ def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_
         b, b_ref = b_new, b_new
         if converged:
             break
+    if report is not None:     # the model's energy of the solution, every term exact as modelled [J]
+        tau = x[offsets["tau"]:offsets["tau"] + n * m].reshape(n, m) * tau_max
+        root = np.sqrt(b)
+        dt = 2.0 * ds / np.maximum(root[:-1] + root[1:], 1e-12)
+        work = tau * dq_int
+        motor_work = np.maximum(work / eta_f, work * eta_b).sum(axis=1)
+        constant = 0.0
+        for j, axis in enumerate(selected):
+            dt_ = axis.drivetrain
+            travel = float(np.sum(np.abs(dq_int[:, j])))
+            constant += (dt_.gearbox.coulomb_friction_nm + abs(dt_.gearbox.gear_ratio) * (
+                dt_.motor.coulomb_friction_nm + dt_.motor.iron_hysteresis_coefficient_nm)) * travel
+            constant += dt_.inverter.standby_power_w * duration_s
+        report.update(
+            copper_j=float(np.sum(copper * tau ** 2 * dt[:, None])),
+            inverter_linear_j=float(np.sum(linear * np.abs(tau) * dt[:, None])),
+            viscous_j=float(np.sum(viscous * dq_int ** 2 / dt[:, None])),
+            work_j=float(np.sum(np.maximum(motor_work, credit * motor_work))),
+            hold_j=max(duration_s - float(np.sum(dt)), 0.0) * hold_power,
+            constant_j=constant)
+        report["energy_j"] = sum(report[k] for k in ("copper_j", "inverter_linear_j", "viscous_j", "work_j", "hold_j",
+                                                     "constant_j"))
     return np.sqrt(b)

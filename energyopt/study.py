@@ -390,7 +390,13 @@ def _read_stream_move(mt: Table, axes: list[Axis], mechanics: Mechanics, bus_cyc
     for a in axes:
         k = mechanics.joint_names.index(a.joint)
         limits[a.name] = (mechanics.lower_limits[k], mechanics.upper_limits[k], a.velocity_limit)
-    stream = read_stream(path, mt.field("setpoints"), mt.file, list(by_name), bus_cycle_s, interpolation, limits)
+    return _stream_move(mt, read_stream(path, mt.field("setpoints"), mt.file, list(by_name), bus_cycle_s,
+                                        interpolation, limits), axes)
+
+
+def _stream_move(mt: Table, stream, axes: list[Axis]) -> Move:
+    """The move that streams ``stream``: its targets are the last setpoints, its limits (unused) the axes'."""
+    by_name = {a.name: a for a in axes}
     targets = {name: stream.final(c) for c, name in enumerate(stream.axes)}
     defaults = {attr: {name: getattr(by_name[name], attr) for name in targets}
                 for attr in ("max_velocity", "max_acceleration", "max_jerk")}
@@ -438,14 +444,7 @@ def _read_path_move(mt: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle
                        "'time-optimal'")
     stream, _ = path_stream(mt.file, mt.field("path"), names, columns, start, waypoints, timing, duration, mechanics,
                             axes, bus_cycle_s, regeneration_credit(buses, moving[0]))
-    targets = {name: stream.final(c) for c, name in enumerate(stream.axes)}
-    defaults = {attr: {name: getattr(axes[names.index(name)], attr) for name in targets}
-                for attr in ("max_velocity", "max_acceleration", "max_jerk")}
-    dwell = mt.number("dwell_s", 0.0, ge=0.0, le=3600.0)
-    move = Move(targets=targets, dwell_s=dwell, min_dwell_s=mt.number("min_dwell_s", dwell, ge=0.0, le=dwell),
-                stream=stream, **defaults)
-    mt.finish()
-    return move
+    return _stream_move(mt, stream, axes)
 
 
 def _waypoint(pt: Table, k: int, row, moving: list[str], columns: list[int], mechanics: Mechanics) -> list[float]:
