@@ -47,7 +47,9 @@ def path_stream(origin: str, field: str, axis_names: list[str], columns: list[in
                 waypoints: np.ndarray, timing: str, duration_s: float | None, mechanics, axes, bus_cycle_s: float,
                 credit: float = 0.0, dc_voltage: float = 540.0) -> tuple[Stream, dict]:
     """The setpoint stream of a path move and facts about its timing: ``time_optimal_s`` (before smoothing),
-    ``toppra_solve_s`` and, for the energy-optimal timing, ``energy_solve_s`` [s of wall time].
+    ``toppra_solve_s``, ``s_grid`` and ``sd`` (the timing s' over s, before smoothing) and, for the
+    energy-optimal timing, ``energy_solve_s`` [s of wall time] and ``predicted`` (the program's own energy
+    model of its solution, by term [J]; it does not see the jerk smoothing, docs/model.md).
 
     ``columns``: the moving axes' indices in the study's axis order; ``start``: every axis' position when
     the move starts (the others are held there); ``waypoints`` (W, len(columns)) [rad]."""
