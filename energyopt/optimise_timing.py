@@ -22,6 +22,7 @@ import time
 
 from .errors import InputError
 from .fast import study_limits
+from .path_moves import smoothing_samples
 from .optimise import MAX_CYCLE_TIME_S, OptimisationResult, cycle_energy, peak_supply_current, study_document
 from .simulate import simulate
 from .study import Study, study_from_document
@@ -37,10 +38,8 @@ def _timing_duration(study: Study, k: int) -> float:
     if move.get("timing", "time-optimal") != "time-optimal":
         return float(move["duration_s"])
     stream = study.moves[k].stream
-    window = stream.duration - stream.latency_s                  # samples x bus cycle, smoothing included
-    smoothing = max(int(round(max(a.max_acceleration / a.max_jerk for a in study.axes if a.name in stream.axes)
-                              / study.simulation.bus_cycle_s)), 1) - 1
-    return window - smoothing * study.simulation.bus_cycle_s
+    smoothing = smoothing_samples([a for a in study.axes if a.name in stream.axes], study.simulation.bus_cycle_s) - 1
+    return stream.duration - stream.latency_s - smoothing * study.simulation.bus_cycle_s
 
 
 def optimise_timing(study: Study, *, objective: str = "energy", max_cycle_time_s: float | None = None,
@@ -99,24 +98,11 @@ def optimise_timing(study: Study, *, objective: str = "energy", max_cycle_time_s
              "path_moves": [{"move": k, "present_duration_s": present[k], "duration_s": budget[k],
                              "dwell_s": study.moves[k].min_dwell_s} for k in moves],
              "solve_seconds": solve, "wall_time_s": time.perf_counter() - t_start, "baseline_cycle_time_s": own_cycle}
-    written = _written_study(study, document, cycle)
-    streams = {}
-    optimised_study = study_from_document(document, study.path, getattr(study, "origins", None))
-    for k in moves:
-        stream = optimised_study.moves[k].stream
-        rows = ["time_s," + ",".join(stream.axes)]
-        rows += [f"{j * stream.bus_cycle_s!r}," + ",".join(repr(float(v)) for v in values)
-                 for j, values in enumerate(stream.values)]
-        streams[f"move_{k}_setpoints.csv"] = "\n".join(rows) + "\n"
     limits = study_limits(study)
+    # the chosen document as a study file: data-file paths made absolute, the path moves as chosen
+    written = study_document(dataclasses.replace(study, document=document), limits, cycle, keep_moves=True)
+    optimised_study = study_from_document(document, study.path, getattr(study, "origins", None))
+    streams = {f"move_{k}_setpoints.csv": optimised_study.moves[k].stream.to_csv() for k in moves}
     return OptimisationResult(study=study, objective=objective, weight=0.0, cycle_time_s=cycle, baseline=baseline,
                               optimised=optimised, baseline_limits=limits, limits=limits, optimised_study=written,
                               stats=stats, vary="timing", extra_files=streams)
-
-
-def _written_study(study: Study, document: dict, cycle: float) -> dict:
-    """The chosen document as a study file: data-file paths made absolute (optimise.study_document), the
-    path moves' timing and dwell as chosen."""
-    limits = study_limits(study)
-    written = study_document(dataclasses.replace(study, document=document), limits, cycle, keep_moves=True)
-    return written

@@ -43,6 +43,12 @@ GRID_POINTS = 200
 MAX_WAYPOINTS = 1000
 
 
+def smoothing_samples(axes, bus_cycle_s: float) -> int:
+    """Bus cycles of the jerk smoothing window: max(a_max / j_max) of the axes, at least one (no smoothing).
+    The smoothed stream is ``smoothing_samples - 1`` bus cycles longer than its timing."""
+    return max(int(round(max(a.max_acceleration / a.max_jerk for a in axes) / bus_cycle_s)), 1)
+
+
 def path_stream(origin: str, field: str, axis_names: list[str], columns: list[int], start: np.ndarray,
                 waypoints: np.ndarray, timing: str, duration_s: float | None, mechanics, axes, bus_cycle_s: float,
                 credit: float = 0.0, dc_voltage: float = 540.0) -> tuple[Stream, dict]:
@@ -133,7 +139,7 @@ def path_stream(origin: str, field: str, axis_names: list[str], columns: list[in
     s_t = np.minimum(grid[i] + sd[i] * tau_in + 0.5 * sdd * tau_in * tau_in, 1.0)
     s_t[-1] = 1.0
     # jerk smoothing: a moving average of s over the acceleration build-up time of the axes' jerk limits
-    window = max(int(round(max(a.max_acceleration / a.max_jerk for a in selected) / bus_cycle_s)), 1)
+    window = smoothing_samples(selected, bus_cycle_s)
     if window > 1:
         padded = np.concatenate((np.zeros(window - 1), s_t, np.ones(window - 1)))
         s_t = np.convolve(padded, np.ones(window) / window, mode="valid")

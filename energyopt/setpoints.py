@@ -55,6 +55,13 @@ class Stream:
         """From the first setpoint until the drive has reached the last one [s]."""
         return (len(self.values) - 1) * self.bus_cycle_s + self.latency_s
 
+    def to_csv(self) -> str:
+        """The stream in its file format (read_stream reads it back to the last bit)."""
+        rows = ["time_s," + ",".join(self.axes)]
+        rows += [f"{k * self.bus_cycle_s!r}," + ",".join(repr(float(v)) for v in values)
+                 for k, values in enumerate(self.values)]
+        return "\n".join(rows) + "\n"
+
     def final(self, column: int) -> float:
         return float(self.values[-1, column])
 
