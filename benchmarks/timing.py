@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 import energyopt
-from energyopt.path_moves import GRID_POINTS, path_stream
-from energyopt.study import regeneration_credit
+from energyopt.path_moves import GRID_POINTS, path_stream, smoothing_samples
+from energyopt.study import regeneration_credit_and_voltage
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -29,9 +29,11 @@ def main() -> None:
     waypoints = start + offsets
     columns = list(range(len(study.axes)))
     args = (str(study.path), "path", study.axis_names, columns, start, waypoints)
-    rest = (study.mechanics, list(study.axes), study.simulation.bus_cycle_s, regeneration_credit(study.buses, "A1"))
+    rest = (study.mechanics, list(study.axes), study.simulation.bus_cycle_s,
+            *regeneration_credit_and_voltage(study.buses, "A1"))
     first = path_stream(*args, "time-optimal", None, *rest)[1]
-    duration = 1.3 * first["time_optimal_s"]
+    smoothing = (smoothing_samples(study.axes, study.simulation.bus_cycle_s) - 1) * study.simulation.bus_cycle_s
+    duration = 1.3 * (first["time_optimal_s"] + smoothing)     # 1.3 x the time-optimal move as streamed
     toppra, energy = [], []
     for _ in range(5):
         toppra.append(path_stream(*args, "time-optimal", None, *rest)[1]["toppra_solve_s"])

@@ -22,7 +22,6 @@ import time
 
 from .errors import InputError
 from .fast import study_limits
-from .path_moves import smoothing_samples
 from .optimise import MAX_CYCLE_TIME_S, OptimisationResult, cycle_energy, peak_supply_current, study_document
 from .simulate import simulate
 from .study import Study, study_from_document
@@ -33,13 +32,12 @@ def _path_moves(study: Study) -> list[int]:
 
 
 def _timing_duration(study: Study, k: int) -> float:
-    """The present duration of path move k's timing [s] (before the jerk smoothing and the drive latency)."""
+    """The present duration of path move k's stream [s] (its ``duration_s``; without the drive latency)."""
     move = study.document["moves"][k]
     if move.get("timing", "time-optimal") != "time-optimal":
         return float(move["duration_s"])
     stream = study.moves[k].stream
-    smoothing = smoothing_samples([a for a in study.axes if a.name in stream.axes], study.simulation.bus_cycle_s) - 1
-    return stream.duration - stream.latency_s - smoothing * study.simulation.bus_cycle_s
+    return stream.duration - stream.latency_s
 
 
 def optimise_timing(study: Study, *, objective: str = "energy", max_cycle_time_s: float | None = None,

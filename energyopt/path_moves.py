@@ -12,10 +12,14 @@ Timing (``timing``):
   smoothed for the drive: s(t), sampled at the bus cycle, is averaged over a window of a_max / j_max (the
   time the axes' jerk limits need to build their acceleration), which bounds the jerk at about a / window,
   keeps the geometry exactly and adds the window to the duration.
-- ``uniform``: the time-optimal s(t) stretched in time to ``duration_s`` (a practitioner's override).
+- ``uniform``: the time-optimal s(t) stretched in time so that, smoothed, it takes ``duration_s`` (a
+  practitioner's override). ``duration_s`` is the streamed length of the move for both timings that take
+  one, at least the time-optimal move's (TOPP-RA's time plus the smoothing window).
 - ``energy-optimal``: the timing of least DC-side energy in ``duration_s``, a second-order cone program
   solved with clarabel (:func:`energy_optimal_sd`); where it finishes early it holds the end until
-  ``duration_s``. The same jerk smoothing follows.
+  ``duration_s``. Its torque-rate limits (each axis' torque limit in the same build-up time a_max / j_max)
+  keep it smooth enough for the drive, so it is streamed as planned, without the jerk smoothing: the stream
+  takes ``duration_s`` and the program's predicted energy is that of the motion the drives are given.
 
 The result is a :class:`energyopt.setpoints.Stream` of joint setpoints per bus cycle, which the drives
 follow with their cubic fine interpolation like any CSP stream.
@@ -55,7 +59,7 @@ def path_stream(origin: str, field: str, axis_names: list[str], columns: list[in
     """The setpoint stream of a path move and facts about its timing: ``time_optimal_s`` (before smoothing),
     ``toppra_solve_s``, ``s_grid`` and ``sd`` (the timing s' over s, before smoothing) and, for the
     energy-optimal timing, ``energy_solve_s`` [s of wall time] and ``predicted`` (the program's own energy
-    model of its solution, by term [J]; it does not see the jerk smoothing, docs/model.md).
+    model of its solution, by term [J]; the stream is that solution, unsmoothed, docs/model.md).
 
     ``columns``: the moving axes' indices in the study's axis order; ``start``: every axis' position when
     the move starts (the others are held there); ``waypoints`` (W, len(columns)) [rad]."""
@@ -105,19 +109,25 @@ def path_stream(origin: str, field: str, axis_names: list[str], columns: list[in
     t_grid = np.concatenate(([0.0], np.cumsum(dt)))
     optimal = float(t_grid[-1])
     info["time_optimal_s"] = optimal
+    # the jerk smoothing lengthens a stream by its window: duration_s is the streamed length of every timing
+    window = 1 if timing == "energy-optimal" else smoothing_samples(selected, bus_cycle_s)
+    smoothing_s = (smoothing_samples(selected, bus_cycle_s) - 1) * bus_cycle_s
     stretch = 1.0
     if timing in ("uniform", "energy-optimal"):
         if duration_s is None:
             raise InputError(origin, f"{field}.duration_s", f"missing; a {timing} timing needs the duration [s]")
-        if duration_s < optimal:
-            raise InputError(origin, f"{field}.duration_s", f"is {duration_s:g} s; allowed: at least the time-optimal "
-                             f"{optimal:.4f} s of this path")
-        stretch = duration_s / optimal
+        if duration_s < optimal + smoothing_s - 1e-9:
+            raise InputError(origin, f"{field}.duration_s", f"is {duration_s:g} s; allowed: at least the "
+                             f"time-optimal move's {optimal + smoothing_s:.4f} s (TOPP-RA's {optimal:.4f} s and the "
+                             f"jerk smoothing's {smoothing_s:.3f} s)")
+        stretch = (duration_s - (window - 1) * bus_cycle_s) / optimal
     if timing == "energy-optimal":
         clock = time.perf_counter()
         predicted = {}
+        build_up_s = smoothing_samples(selected, bus_cycle_s) * bus_cycle_s
         sd = energy_optimal_sd(origin, field, path, grid, duration_s, inverse_dynamics, selected, v_lim[:, 1],
-                               a_lim[:, 1], tau, credit, start_sd=sd / stretch, dc_voltage=dc_voltage, report=predicted)
+                               a_lim[:, 1], tau, credit, start_sd=sd / stretch, dc_voltage=dc_voltage, report=predicted,
+                               torque_rate_max=tau / build_up_s)
         info["predicted"] = predicted
         info["energy_solve_s"] = time.perf_counter() - clock
         # the solver meets the duration to its tolerance: a timing a hair longer is sped up onto it (s' scaled
@@ -138,8 +148,8 @@ def path_stream(origin: str, field: str, axis_names: list[str], columns: list[in
     sdd = (sd[i + 1] - sd[i]) / dt[i]
     s_t = np.minimum(grid[i] + sd[i] * tau_in + 0.5 * sdd * tau_in * tau_in, 1.0)
     s_t[-1] = 1.0
-    # jerk smoothing: a moving average of s over the acceleration build-up time of the axes' jerk limits
-    window = smoothing_samples(selected, bus_cycle_s)
+    # jerk smoothing: a moving average of s over the acceleration build-up time of the axes' jerk limits (the
+    # energy-optimal timing is smooth by its torque-rate limits)
     if window > 1:
         padded = np.concatenate((np.zeros(window - 1), s_t, np.ones(window - 1)))
         s_t = np.convolve(padded, np.ones(window) / window, mode="valid")
@@ -151,38 +161,47 @@ def path_stream(origin: str, field: str, axis_names: list[str], columns: list[in
 def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_s: float, inverse_dynamics,
                       selected, v_max: np.ndarray, a_max: np.ndarray, tau_max: np.ndarray, credit: float,
                       start_sd: np.ndarray | None = None, iterations: int = 2, dc_voltage: float = 540.0,
-                      report: dict | None = None) -> np.ndarray:
+                      report: dict | None = None, torque_rate_max: np.ndarray | None = None) -> np.ndarray:
     """The path velocity s' on the grid that minimises the DC-side energy of the path in ``duration_s``: a
     second-order cone program (Verscheure et al. 2009, extended with energyopt's loss model as far as it
     stays convex), solved with clarabel.
 
     Variables: b = s'^2 and d <= sqrt(b) at the grid points, a = s'' per interval, joint torques tau at the
-    interval midpoints; w = (d_i + d_i+1) / 2 stands for the interval's s', so ds / w is its exact time. Exact: b' = 2a; tau = m(s) a + cc(s) b + g(s) from the inverse dynamics
-    (the same the time-optimal timing uses); the limits of velocity (b q'^2 <= v^2), acceleration
-    (|q' a + q'' b| <= a_max) and torque; time = sum ds / c <= duration. Loss model per axis:
+    interval midpoints; w = (d_i + d_i+1) / 2 stands for the interval's s', so ds / w is its exact time.
+    Exact: b' = 2a; tau = m(s) a + cc(s) b + g(s) from the inverse dynamics (the same the time-optimal
+    timing uses); the limits of velocity (b q'^2 <= v^2), acceleration (|q' a + q'' b| <= a_max) and
+    torque; time = sum ds / w <= duration. Loss model per axis and interval, with the power direction
+    known from the sign of q' along the path:
 
-    - copper and the inverter's i^2 conduction: (3R + 2 r_cond) i^2 with i = tau / (K_T N eta_f) (exact
-      while the axis drives the load, an over-estimate while it brakes), as tau^2 / c cones;
-    - viscous friction and eddy-current loss, (f_joint + (f_motor + k_eddy) N^2) dq^2 / dt, linear in w;
-    - mechanical work through the gear in both power directions, max(w / eta_f, w eta_b) (convex);
-    - regeneration: the drives' net work per interval is credited at ``credit`` when it is negative
-      (1: the link returns it, 0: it is lost), max(W, credit W), convex and nondecreasing in W.
+    - the motor torque (in joint units, N tau_m) the gear model of docs/model.md asks for, exactly: with
+      sigma = sgn q', the gear passes x = sigma tau + c_joint + f_joint |q'| forward at eta_f or back at
+      eta_b, and the motor adds its own drag D = N (c_motor + k_hyst) + N^2 (f_motor + k_eddy) |q'|, so
+      |N tau_m| = u = max(x / eta_f + D, |x eta_b + D|), three affine pieces (|tau| where the axis stands);
+    - copper and the inverter's i^2 conduction, (3R + 2 r_cond) i^2 with i = u / (K_T N), as u^2 / w cones;
+    - the inverter's |i| losses (conduction V0, switching at ``dc_voltage``), h u / w, not convex:
+      majorised by (h / 2)(u^2 / (r w) + r / w) with r = u of the current iterate (equal there);
+    - the motor's shaft work, the gear's work max(x / eta_f, x eta_b) |dq| (convex) plus the drag's D |dq|,
+      which holds mechanical work, friction and iron losses, |q'| = |dq/ds| w linear in w;
+    - regeneration: the interval's net DC energy of all the axes, work plus losses, is credited at
+      ``credit`` when it is negative (1: the link returns it, 0: it is lost), max(E, credit E), convex
+      and nondecreasing in every term.
 
-    - the inverter's |i| losses (conduction V0, switching), h |tau| / w, which is not convex: majorised by
-      (h / 2)(tau^2 / (r w) + r / w) with r = |tau| of the current iterate (equal there), see below.
+    Torque-rate limits (``torque_rate_max`` [N m/s] per axis, none when None): |tau_i+1 - tau_i| <= rate *
+    dt between the two interval midpoints, and from the standing torque before the move and to the one
+    after it; linear, with dt taken from the current iterate's timing (an approximation: the new timing's
+    dt differs by what one iteration changes).
 
-    Left out (they do not depend on the timing): Coulomb friction and hysteresis loss (constant for a given
-    path) and standby (constant for a given duration).
+    - the drives' standby power, P_sb ds / w (it takes braking energy before the link does).
+
     Finishing early: the motion may take less than ``duration_s``; the rest is spent holding the end, at
-    the copper power P_end of the end's gravity torque. Its energy P_end (T - T(b)) is concave in b (T(b) is
-    convex), so it enters by the convex-concave procedure: linearised around the current timing (a lower
-    bound of T, so the surrogate majorises the true cost) and solved again, ``iterations`` times from
-    ``start_sd`` (the uniform timing), together with the |i| majoriser: no iteration increases the modelled
-    energy (majorise-minimise). Two by default: the first majorises at the uniform timing, the second at
-    the first's optimum. More change the modelled energy by less than the model's own approximations: on
-    the KR10 path of the tests, six iterations cost 0.15 % more in closed loop than two. The linearisation is in b
-    itself, the true kinematics, so the solver cannot gain by slack in its time bounds.
-    Returns s' on the grid (sqrt(b))."""
+    the power P_end of the end's gravity torque (copper and |i| terms) and standby. Its energy P_end (T - T(b)) is
+    concave in b (T(b) is convex), so it enters by the convex-concave procedure: linearised around the
+    current timing (a lower bound of T, so the surrogate majorises the true cost) and solved again,
+    ``iterations`` times from ``start_sd`` (the uniform timing), together with the |i| majoriser. Two by
+    default: the first majorises at the uniform timing, the second at the first's optimum. The
+    linearisation is in b itself, the true kinematics, so the solver cannot gain by slack in its time bounds.
+    ``report``, when given, receives the model's energy of the solution by term [J], every term evaluated
+    exactly as modelled. Returns s' on the grid (sqrt(b))."""
     import clarabel
     import scipy.sparse as sparse
 
@@ -196,30 +215,36 @@ def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_
     m_coef = np.array([inverse_dynamics(q, np.zeros(m), d) for q, d in zip(q_mid, dq_mid)]) - gravity
     c_coef = np.array([inverse_dynamics(q, d, dd) for q, d, dd in zip(q_mid, dq_mid, ddq_mid)]) - gravity
     dq_int = np.diff(q_grid, axis=0)                                          # joint travel per interval
-    copper, viscous, eta_f, eta_b, linear = (np.empty(m) for _ in range(5))
+    # direction of each axis' motion per interval (0: it stands, its torque is transmitted without loss)
+    direction = np.where(np.abs(dq_int) > 1e-9 * np.max(np.abs(dq_int), initial=1e-12), np.sign(dq_int), 0.0)
+    copper, eta_f, eta_b, linear, joint_c, joint_f, drag_c, drag_f = (np.empty(m) for _ in range(8))
+    standby = 0.0
     for j, axis in enumerate(selected):
         dt_ = axis.drivetrain
         mo, g, inv = dt_.motor, dt_.gearbox, dt_.inverter
         ratio = abs(g.gear_ratio)
         conduction_r = (6.0 / 8.0) * (inv.igbt_slope_resistance_ohm + inv.diode_slope_resistance_ohm)
-        copper[j] = (3.0 * mo.phase_resistance_ohm + 2.0 * conduction_r) / (mo.torque_constant_nm_per_a * ratio
-                                                                            * g.efficiency_forward) ** 2
-        viscous[j] = g.viscous_friction_nm_s_per_rad + (mo.viscous_friction_nm_s_per_rad
-                                                        + mo.iron_eddy_coefficient_nm_s_per_rad) * ratio ** 2
+        # per (N m of motor torque in joint units, u)^2 and per u: i = u / (K_T N)
+        copper[j] = (3.0 * mo.phase_resistance_ohm + 2.0 * conduction_r) / (mo.torque_constant_nm_per_a * ratio) ** 2
+        joint_c[j], joint_f[j] = g.coulomb_friction_nm, g.viscous_friction_nm_s_per_rad
+        drag_c[j] = ratio * (mo.coulomb_friction_nm + mo.iron_hysteresis_coefficient_nm)
+        drag_f[j] = ratio ** 2 * (mo.viscous_friction_nm_s_per_rad + mo.iron_eddy_coefficient_nm_s_per_rad)
         eta_f[j], eta_b[j] = g.efficiency_forward, g.efficiency_backward
         # the inverter's losses proportional to |i| (conduction V0, switching at the reference DC voltage):
-        # sqrt(2) (6 (V0_T + V0_D) / (2 pi) + 6 f_sw E_sw / (pi I_ref)) |i|, per N m of joint torque
+        # sqrt(2) (6 (V0_T + V0_D) / (2 pi) + 6 f_sw E_sw / (pi I_ref)) |i|
         switching = (6.0 / math.pi) * inv.switching_frequency_hz * (inv.switching_energy_j + inv.recovery_energy_j) \
             / inv.switching_reference_current_a * (dc_voltage / inv.switching_reference_voltage_v) \
             ** inv.switching_voltage_exponent
         conduction_v0 = (6.0 / (2.0 * math.pi)) * (inv.igbt_threshold_voltage_v + inv.diode_threshold_voltage_v)
-        linear[j] = math.sqrt(2.0) * (conduction_v0 + switching) / (mo.torque_constant_nm_per_a * ratio
-                                                                     * g.efficiency_forward)
+        linear[j] = math.sqrt(2.0) * (conduction_v0 + switching) / (mo.torque_constant_nm_per_a * ratio)
+        standby += inv.standby_power_w
+    speed = np.abs(dq_mid) / 2.0     # |q'| per unit of d_i and of d_i+1 (|q'| = |dq/ds| w, w = (d_i + d_i+1) / 2)
+    travel = np.abs(dq_int)
     # variable layout
     offsets = {}
     size = 0
-    for name, count in (("b", n + 1), ("a", n), ("d", n + 1), ("t", n), ("tau", n * m), ("e", n * m), ("W", n * m),
-                        ("z", n)):
+    for name, count in (("b", n + 1), ("a", n), ("d", n + 1), ("t", n), ("tau", n * m), ("u", n * m), ("e", n * m),
+                        ("W", n * m), ("z", n)):
         offsets[name], size = size, size + count
 
     def var(name, i, j=None):
@@ -228,13 +253,14 @@ def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_
     rows, cols, vals, rhs, cones = [], [], [], [], []
     row = [0]
 
-    def add(terms: dict, constant: float = 0.0):
+    def add(terms: dict, constant: float = 0.0, into=None):
         """One row of s = b - A x, with the row's value sum(coef * x) + constant."""
+        r_, c_, v_, b_ = into or (rows, cols, vals, rhs)
         for col, coef in terms.items():
-            rows.append(row[0])
-            cols.append(col)
-            vals.append(-coef)
-        rhs.append(constant)
+            r_.append(row[0])
+            c_.append(col)
+            v_.append(-coef)
+        b_.append(constant)
         row[0] += 1
 
     # equalities: rest to rest, b' = 2a, the dynamics
@@ -263,17 +289,48 @@ def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_
             terms = {k: v[j] for k, v in acc.items()}
             add({k: -v for k, v in terms.items()}, a_max[j])
             add(terms, a_max[j])
-            add({var("tau", i, j): -1.0}, 1.0)
-            add({var("tau", i, j): 1.0}, 1.0)
-            work = dq_int[i, j] * tau_max[j]
-            add({var("W", i, j): 1.0, var("tau", i, j): -work / eta_f[j]})
-            add({var("W", i, j): 1.0, var("tau", i, j): -work * eta_b[j]})
-        add({var("z", i): 1.0, **{var("W", i, j): -1.0 for j in range(m)}})
-        add({var("z", i): 1.0, **{var("W", i, j): -credit for j in range(m)}})
+            # the drive's torque limit is on the motor: u <= tau_max / eta_f (tau_max: the joint torque it gives
+            # forward through the gear)
+            add({var("u", i, j): -1.0}, 1.0 / eta_f[j])
+            sigma, scale = direction[i, j], tau_max[j]
+            if not sigma:                      # standing: u >= |tau|, no work
+                add({var("u", i, j): 1.0, var("tau", i, j): -1.0})
+                add({var("u", i, j): 1.0, var("tau", i, j): 1.0})
+                add({var("W", i, j): 1.0})
+                continue
+            # x and D in units of the torque limit, affine: (terms, constant)
+            x = ({var("tau", i, j): sigma, var("d", i): joint_f[j] * speed[i, j] / scale,
+                  var("d", i + 1): joint_f[j] * speed[i, j] / scale}, joint_c[j] / scale)
+            drag = ({var("d", i): drag_f[j] * speed[i, j] / scale, var("d", i + 1): drag_f[j] * speed[i, j] / scale},
+                    drag_c[j] / scale)
+            for gain, sign in ((1.0 / eta_f[j], 1.0), (eta_b[j], 1.0), (eta_b[j], -1.0)):   # u >= +-(gain x + D)
+                terms = {var("u", i, j): 1.0}
+                for k, v in x[0].items():
+                    terms[k] = terms.get(k, 0.0) - sign * gain * v
+                for k, v in drag[0].items():
+                    terms[k] = terms.get(k, 0.0) - sign * v
+                add(terms, -sign * (gain * x[1] + drag[1]))
+            for gain in (1.0 / eta_f[j], eta_b[j]):                                # W >= gain x |dq| [J]
+                add({var("W", i, j): 1.0, **{k: -gain * v * travel[i, j] * scale for k, v in x[0].items()}},
+                    -gain * x[1] * travel[i, j] * scale)
+    # torque-rate limits: rows value = rate * dt_ref + base -/+ (torque step) >= 0, their right-hand side set
+    # per iteration from the timing of the iterate (rate_rows: row, axis, midpoint pair or boundary, base)
+    rate_rows = []
+    if torque_rate_max is not None:
+        standing = [inverse_dynamics(q, np.zeros(m), np.zeros(m)) / tau_max for q in path(np.array([0.0, 1.0]))]
+        for j in range(m):
+            for i in range(n - 1):
+                for sign in (1.0, -1.0):
+                    rate_rows.append((row[0], j, i, 0.0))
+                    add({var("tau", i + 1, j): -sign, var("tau", i, j): sign})
+            for i, at in ((0, 0), (n - 1, 1)):       # from standing at the start, to standing at the end
+                for sign in (1.0, -1.0):
+                    rate_rows.append((row[0], j, -1 - at, sign * standing[at][j]))
+                    add({var("tau", i, j): -sign})
     cones.append(clarabel.NonnegativeConeT(row[0] - start_nn))
     # cones, with w_i = (d_i + d_i+1) / 2 and d^2 <= b at the grid points (d = sqrt(b) at the optimum, so that
     # ds / w is the exact time 2 ds / (sqrt(b_i) + sqrt(b_i+1)) of an interval with constant s''):
-    # d^2 <= b, t w >= ds, e w >= tau^2
+    # d^2 <= b, t w >= ds, e w >= u^2
     for i in range(n + 1):
         add({var("b", i): 1.0}, 1.0)
         add({var("d", i): 2.0})
@@ -288,40 +345,76 @@ def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_
         cones.append(clarabel.SecondOrderConeT(3))
         for j in range(m):
             add({var("e", i, j): 1.0, **w_plus})
-            add({var("tau", i, j): 2.0})
+            add({var("u", i, j): 2.0})
             add({var("e", i, j): 1.0, **w_minus})
             cones.append(clarabel.SecondOrderConeT(3))
+    static_rows = row[0]
+    cones.append(clarabel.NonnegativeConeT(2 * n))      # the interval energies z, rebuilt each iteration
     objective = np.zeros(size)
-    for i in range(n):
-        objective[var("z", i)] = 1.0
-        viscous_i = float(np.sum(viscous * dq_int[i] ** 2)) / ds[i]      # times w: f dq^2 / dt
-        objective[var("d", i)] += 0.5 * viscous_i
-        objective[var("d", i + 1)] += 0.5 * viscous_i
-        for j in range(m):
-            objective[var("e", i, j)] = copper[j] * tau_max[j] ** 2 * ds[i]
-    A = sparse.csc_matrix((vals, (rows, cols)), shape=(row[0], size))
-    P = sparse.csc_matrix((size, size))
+    objective[offsets["z"]:offsets["z"] + n] = 1.0
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-7   # (default 1e-8: digits no timing uses)
-    hold_power = float(np.sum(copper * inverse_dynamics(path(np.array([1.0]))[0], np.zeros(m),
-                                                                 np.zeros(m)) ** 2))
+    # the program is scaled by hand (torques in units of their limits, energies in J of order one per
+    # interval): clarabel's equilibration and iterative refinement only cost time here (measured: 55 ->
+    # about 35 interior-point iterations without them, same solution to the tolerance)
+    settings.equilibrate_enable = False
+    settings.iterative_refinement_enable = False
+    end_torque = inverse_dynamics(path(np.array([1.0]))[0], np.zeros(m), np.zeros(m))
+    hold_power = float(np.sum(copper * end_torque ** 2 + linear * np.abs(end_torque))) + standby
+
+    def motor_torque(tau, dt):
+        """u [N m, joint units] of joint torques tau (n, m) over intervals of duration dt (n,) [s]."""
+        q_speed = travel / dt[:, None]
+        x = tau * direction + joint_c + joint_f * q_speed
+        drag = drag_c + drag_f * q_speed
+        return np.where(direction != 0, np.maximum(x / eta_f + drag, np.abs(x * eta_b + drag)), np.abs(tau))
+
+    def modelled_energy(tau, b) -> dict:
+        """The program's model evaluated exactly at a timing, by term [J]."""
+        root = np.sqrt(b)
+        dt = 2.0 * ds / np.maximum(root[:-1] + root[1:], 1e-12)
+        q_speed = travel / dt[:, None]
+        u = motor_torque(tau, dt)
+        x = tau * direction + joint_c + joint_f * q_speed
+        terms = {"copper_j": copper * u ** 2 * dt[:, None], "inverter_linear_j": linear * u * dt[:, None],
+                 "shaft_work_j": (np.maximum(x / eta_f, x * eta_b) + drag_c + drag_f * q_speed) * travel,
+                 "standby_j": np.outer(dt, np.full(m, standby / m))}
+        per_interval = {k: v.sum(axis=1) for k, v in terms.items()}
+        net = sum(per_interval.values())
+        out = {k: float(np.sum(v)) for k, v in per_interval.items()}
+        out["regeneration_lost_j"] = float(np.sum(np.maximum(net, credit * net) - net))
+        out["hold_j"] = max(duration_s - float(np.sum(dt)), 0.0) * hold_power
+        out["energy_j"] = float(np.sum(np.maximum(net, credit * net))) + out["hold_j"]
+        return out
+    P = sparse.csc_matrix((size, size))
     b_ref = None if start_sd is None else np.asarray(start_sd, dtype=float) ** 2
     if b_ref is not None:   # the torques of the starting timing, for the |i| terms' first majoriser
         a_ref = np.diff(b_ref) / (2.0 * ds)
         tau_ref = m_coef * a_ref[:, None] + c_coef * (0.5 * (b_ref[:-1] + b_ref[1:]))[:, None] + gravity
+        root = np.sqrt(np.maximum(b_ref, 0.0))
+        u_ref = motor_torque(tau_ref, 2.0 * ds / np.maximum(root[:-1] + root[1:], 1e-12))
     else:
         tau_ref = gravity.copy()
+        u_ref = motor_torque(tau_ref, np.full(n, duration_s / n))
     b = None
     for _ in range(max(iterations, 1)):
         q = objective.copy()
-        # |tau| / w <= (tau^2 / (r w) + r / w) / 2 with r = |tau| of the current timing (tight there):
-        # the |i| losses as a majoriser, refreshed each iteration (e = (tau / tau_max)^2 / w, t = ds / w)
-        r = np.maximum(np.abs(tau_ref), 1e-3 * tau_max)
+        # the interval energies: z_i >= E_i and z_i >= credit E_i, E_i = work + losses, with the |i| losses
+        # h u / w <= (h / 2)(u^2 / (r w) + r / w) majorised at r = u of the current timing (tight there)
+        r = np.maximum(u_ref, 1e-3 * tau_max)
+        z_rows = ([], [], [], [])
+        row[0] = static_rows
         for i in range(n):
+            drag_work = float(np.sum(drag_f * speed[i] * travel[i]))     # D |dq|: its speed part, per d
+            energy = {var("d", i): drag_work, var("d", i + 1): drag_work,
+                      var("t", i): 0.5 * float(np.sum(linear * r[i])) + standby}
             for j in range(m):
-                q[var("e", i, j)] += 0.5 * linear[j] * ds[i] * tau_max[j] ** 2 / r[i, j]
-                q[var("t", i)] += 0.5 * linear[j] * r[i, j]
+                energy[var("W", i, j)] = 1.0
+                energy[var("e", i, j)] = (copper[j] + 0.5 * linear[j] / r[i, j]) * tau_max[j] ** 2 * ds[i]
+            constant = float(np.sum(drag_c * travel[i]))
+            for share in (1.0, credit):
+                add({var("z", i): 1.0, **{k: -share * v for k, v in energy.items()}}, -share * constant, into=z_rows)
         if b_ref is not None and hold_power > 0:
             # + P_end * (-dT/db) . b: the end-hold energy, linearised (interior grid points; b = 0 at the ends)
             root = np.sqrt(np.maximum(b_ref, 1e-12))
@@ -331,7 +424,15 @@ def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_
             slope[1:] += ds / pair / root[1:]
             slope[[0, n]] = 0.0
             q[offsets["b"]:offsets["b"] + n + 1] += hold_power * slope
-        solution = clarabel.DefaultSolver(P, q, A, np.array(rhs), cones, settings).solve()
+        if rate_rows:
+            root = np.sqrt(np.maximum(b_ref if b_ref is not None else np.full(n + 1, (1.0 / duration_s) ** 2), 0.0))
+            dt_ref = 2.0 * ds / np.maximum(root[:-1] + root[1:], 1e-12)
+            for at, j, pair, base in rate_rows:
+                dt_pair = 0.5 * dt_ref[0] if pair == -1 else 0.5 * dt_ref[-1] if pair == -2 else \
+                    0.5 * (dt_ref[pair] + dt_ref[pair + 1])
+                rhs[at] = base + torque_rate_max[j] / tau_max[j] * dt_pair
+        A = sparse.csc_matrix((vals + z_rows[2], (rows + z_rows[0], cols + z_rows[1])), shape=(static_rows + 2 * n, size))
+        solution = clarabel.DefaultSolver(P, q, A, np.array(rhs + z_rows[3]), cones, settings).solve()
         if str(solution.status) not in ("Solved", "AlmostSolved"):
             if b is not None:
                 break                     # keep the last solved iterate
@@ -340,32 +441,14 @@ def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_
         x = np.asarray(solution.x)
         b_new = np.maximum(x[offsets["b"]:offsets["b"] + n + 1], 0.0)
         tau_ref = x[offsets["tau"]:offsets["tau"] + n * m].reshape(n, m) * tau_max
+        u_ref = x[offsets["u"]:offsets["u"] + n * m].reshape(n, m) * tau_max
         # converged when the timing moves by less than 0.1 % of its largest s'^2 (far below what the stream,
         # sampled at the bus cycle, resolves)
         converged = b is not None and np.max(np.abs(b_new - b)) <= 1e-3 * max(np.max(b_new), 1e-12)
         b, b_ref = b_new, b_new
         if converged:
             break
-    if report is not None:     # the model's energy of the solution, every term exact as modelled [J]
-        tau = x[offsets["tau"]:offsets["tau"] + n * m].reshape(n, m) * tau_max
-        root = np.sqrt(b)
-        dt = 2.0 * ds / np.maximum(root[:-1] + root[1:], 1e-12)
-        work = tau * dq_int
-        motor_work = np.maximum(work / eta_f, work * eta_b).sum(axis=1)
-        constant = 0.0
-        for j, axis in enumerate(selected):
-            dt_ = axis.drivetrain
-            travel = float(np.sum(np.abs(dq_int[:, j])))
-            constant += (dt_.gearbox.coulomb_friction_nm + abs(dt_.gearbox.gear_ratio) * (
-                dt_.motor.coulomb_friction_nm + dt_.motor.iron_hysteresis_coefficient_nm)) * travel
-            constant += dt_.inverter.standby_power_w * duration_s
-        report.update(
-            copper_j=float(np.sum(copper * tau ** 2 * dt[:, None])),
-            inverter_linear_j=float(np.sum(linear * np.abs(tau) * dt[:, None])),
-            viscous_j=float(np.sum(viscous * dq_int ** 2 / dt[:, None])),
-            work_j=float(np.sum(np.maximum(motor_work, credit * motor_work))),
-            hold_j=max(duration_s - float(np.sum(dt)), 0.0) * hold_power,
-            constant_j=constant)
-        report["energy_j"] = sum(report[k] for k in ("copper_j", "inverter_linear_j", "viscous_j", "work_j", "hold_j",
-                                                     "constant_j"))
+    if report is not None:
+        report.update(modelled_energy(tau_ref, b))
     return np.sqrt(b)
+

@@ -407,14 +407,15 @@ def _stream_move(mt: Table, stream, axes: list[Axis]) -> Move:
     return move
 
 
-def regeneration_credit(buses, axis_name: str) -> float:
+def regeneration_credit_and_voltage(buses, axis_name: str) -> tuple[float, float]:
     """Share of braking energy the DC link of ``axis_name`` returns, for the energy-optimal timing: an ideal
     supply all of it, a regenerative one its efficiency, a diode supply none (what the capacitor can store
-    is not counted: the timing does not rely on it)."""
+    is not counted: the timing does not rely on it); and the link's nominal voltage [V] (540 V without one)."""
     for bus in buses:
         if axis_name in bus.axes:
-            return {"ideal": 1.0, "regenerative": bus.supply.efficiency}.get(bus.supply.type, 0.0)
-    return 0.0
+            return ({"ideal": 1.0, "regenerative": bus.supply.efficiency}.get(bus.supply.type, 0.0),
+                    bus.supply.nominal_voltage_v)
+    return 0.0, 540.0
 
 
 def _read_path_move(mt: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle_s: float,
@@ -443,7 +444,7 @@ def _read_path_move(mt: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle
         raise mt.error("duration_s", "only a uniform or energy-optimal timing takes a duration; this move's timing is "
                        "'time-optimal'")
     stream, _ = path_stream(mt.file, mt.field("path"), names, columns, start, waypoints, timing, duration, mechanics,
-                            axes, bus_cycle_s, regeneration_credit(buses, moving[0]))
+                            axes, bus_cycle_s, *regeneration_credit_and_voltage(buses, moving[0]))
     return _stream_move(mt, stream, axes)
 
 

@@ -68,9 +68,10 @@ def test_uniform_timing_takes_its_duration_and_costs_no_more_peak_current(tmp_pa
     slow_study = energyopt.load_study(_path_study(tmp_path, "uniform", "duration_s = 2.0\n"))
     slow = energyopt.simulate(slow_study)
     stream = slow_study.moves[0].stream
-    # the stream covers the stretched timing plus the jerk smoothing window; the drive adds its latency
+    # duration_s is the streamed length (stretched timing plus the jerk smoothing); the drive adds its latency
     assert slow.move_ends_s[0] - slow.move_starts_s[0] == pytest.approx(stream.duration)
-    assert 2.0 < stream.duration < 2.0 + 0.25 and stream.duration > optimal_move
+    assert stream.duration - stream.latency_s == pytest.approx(2.0, abs=slow_study.simulation.bus_cycle_s)
+    assert stream.duration > optimal_move
     assert slow.summary()["faults"] == []
     # over the path move itself (the positioning move back is the same in both), slower needs less current
     def peak(result):
@@ -138,3 +139,27 @@ def test_energy_optimal_timing_costs_no_more_than_uniform_at_equal_duration_in_c
     assert b["faults"] == [] and b["duration_s"] == pytest.approx(a["duration_s"], abs=0.005)
     assert b["total_grid_energy_j"] <= a["total_grid_energy_j"]
     assert b["total_energy_j"] <= a["total_energy_j"]
+
+
+def _clipped_grid_energy(result, move: int = 0) -> float:
+    """DC-side energy of a move when the link returns no braking energy: the axes' net DC power, summed,
+    clipped at zero, integrated over the move [J] (what the diode-supplied link draws, without storage)."""
+    i0, i1 = (int(round(t / result.step_s)) for t in (result.move_starts_s[move], result.move_ends_s[move]))
+    return float(np.sum(np.maximum(result.power_w[i0 + 1:i1 + 1].sum(axis=1), 0.0)) * result.step_s)
+
+
+@pytest.mark.parametrize("duration", [1.8, 2.6])
+def test_the_convex_programs_predicted_energy_is_within_3_percent_of_the_closed_loop(tmp_path, duration):
+    """The KR10 path on its diode-supplied link (no regeneration credited), three axes under gravity: the
+    program's own energy model of its solution against the closed-loop re-simulation of the stream it gives,
+    both for the same motion, so every approximation of the program (and of its timing grid) shows."""
+    from energyopt.path_moves import path_stream
+    from energyopt.study import regeneration_credit_and_voltage
+    study = energyopt.load_study(_path_study(tmp_path, "energy-optimal", f"duration_s = {duration}\n"))
+    result = energyopt.simulate(study)
+    assert result.summary()["faults"] == []
+    _, info = path_stream("test", "path", study.axis_names, [0, 1, 2], result.position[0], np.array(WAYPOINTS),
+                          "energy-optimal", duration, study.mechanics, list(study.axes), study.simulation.bus_cycle_s,
+                          *regeneration_credit_and_voltage(study.buses, "A1"))
+    assert regeneration_credit_and_voltage(study.buses, "A1")[0] == 0.0 and info["predicted"]["regeneration_lost_j"] > 5.0
+    assert info["predicted"]["energy_j"] == pytest.approx(_clipped_grid_energy(result), rel=0.03)

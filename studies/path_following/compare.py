@@ -19,7 +19,7 @@ import numpy as np  # noqa: E402
 import energyopt  # noqa: E402
 from energyopt.optimise import cycle_energy, peak_supply_current  # noqa: E402
 from energyopt.path_moves import path_stream  # noqa: E402
-from energyopt.study import regeneration_credit  # noqa: E402
+from energyopt.study import regeneration_credit_and_voltage  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 STRETCH = 1.3
@@ -32,13 +32,14 @@ def timing_info(study, timing, duration):
     start = np.array([a.initial_position for a in study.axes])
     return path_stream(str(study.path), "moves[0].path", names, columns, start, np.array(move["waypoints_rad"]),
                        timing, duration, study.mechanics, list(study.axes), study.simulation.bus_cycle_s,
-                       regeneration_credit(study.buses, move["axes"][0]))[1]
+                       *regeneration_credit_and_voltage(study.buses, move["axes"][0]))[1]
 
 
 def main() -> None:
     out = Path(sys.argv[1]) if len(sys.argv) > 1 else HERE
     base = energyopt.load_study(HERE / "study.toml")
-    optimal = timing_info(base, "time-optimal", None)["time_optimal_s"]
+    stream = base.moves[0].stream       # the time-optimal move as streamed: TOPP-RA's timing, jerk-smoothed
+    optimal = stream.duration - stream.latency_s
     duration = round(STRETCH * optimal, 3)
     runs = {}
     for timing in ("time-optimal", "uniform", "energy-optimal"):
@@ -46,7 +47,7 @@ def main() -> None:
         study = energyopt.load_study(HERE / "study.toml", overrides)
         info = timing_info(study, timing, None if timing == "time-optimal" else duration)
         runs[timing] = (study, energyopt.simulate(study), info)
-    print(f"time-optimal duration of the path {optimal:.3f} s; the others at {STRETCH} x = {duration:.3f} s")
+    print(f"time-optimal path move {optimal:.3f} s (streamed); the others at {STRETCH} x = {duration:.3f} s")
     print(f"{'timing':<16}{'path move [s]':>14}{'cycle grid energy [J]':>23}{'net axes [J]':>14}"
           f"{'chopper [J]':>13}{'peak supply I [A]':>19}{'path peak P [W]':>17}{'solve [ms]':>12}")
     for timing, (study, result, info) in runs.items():
