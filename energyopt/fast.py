@@ -27,7 +27,7 @@ import numpy as np
 from .bus import BS, RECTIFIER_FACTOR
 from .closed_loop import call_in_place, compiled
 from .interpolator import Move, Reference, plan
-from .losses import NUMPY, gear_input_torque, inverter_loss, motor_drag_torques, smooth_sign, switching_voltage_factor
+from .losses import NUMPY, drive_dc_power, motor_current
 from .simulate import axis_parameters, initial_bus_state, initial_state, max_samples
 from .study import Study, bus_membership, initial_positions
 
@@ -162,20 +162,11 @@ class FastEvaluator:
         valid = (np.arange(length)[None, :] < np.array([len(r.t) for r in references])[:, None]).astype(float)
         tau = self.inverse_dynamics(q.reshape(-1, n), v.reshape(-1, n), a.reshape(-1, n)).reshape(C, length, n)
         p = self.params
-        N = p["gear_ratio"]
-        w = N * v
-        s_motor = smooth_sign(NUMPY, w)
-        s_joint = s_motor * np.where(N >= 0, 1.0, -1.0)
-        shaft = gear_input_torque(NUMPY, tau, v, s_joint, p) / N
-        friction_m, iron = motor_drag_torques(NUMPY, w, s_motor, p)
-        tau_em = shaft + friction_m + iron
-        current = tau_em / p["torque_constant"]
+        current, tau_em, w = motor_current(NUMPY, tau, v, p)
         di = np.gradient(current, self.sample_s, axis=1)
-        u_q = p["resistance"] * current + p["inductance"] * di + p["back_emf"] * w
-        u_d = -p["pole_pairs"] * w * p["inductance"] * current
         dc = self.membership.T @ self.bus_voltage                      # (n,) each axis' link voltage
-        p_inv = inverter_loss(NUMPY, current, u_q, u_d, dc, switching_voltage_factor(NUMPY, dc, p), p)
-        p_dc = (3.0 * u_q * current + p_inv) * valid[:, :, None]
+        p_dc, u_q, u_d, p_inv = drive_dc_power(NUMPY, current, w, di, dc, p)
+        p_dc = p_dc * valid[:, :, None]
         current = current * valid[:, :, None]
         p_inv = p_inv * valid[:, :, None]
         dt = self.sample_s

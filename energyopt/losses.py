@@ -71,7 +71,7 @@ def drag_signs(xp, motor_speed, p):
     return s_motor, s_motor * p["gear_sign"]
 
 
-def gear_input_torque(xp, joint_torque, joint_speed, sign, p):
+def gear_input_torque(xp, joint_torque, joint_speed, sign, p, power_smoothing_w: float | None = None):
     """Inverse of :func:`gear_transmission`: the gear input N * tau_shaft [N m, joint side] that
     delivers ``joint_torque`` to the joint at ``joint_speed`` (used by the fast tier).
 
@@ -79,11 +79,16 @@ def gear_input_torque(xp, joint_torque, joint_speed, sign, p):
     needed = T - k |T| s; the power direction (sign of T * speed) equals the sign of
     needed * speed, so T = needed / (1 - (1 - eta_f) |s|) when motoring and
     needed / (1 + (1/eta_b - 1) |s|) when the load drives the motor.
+    ``power_smoothing_w``: blend the two branches over this joint power [W] (tanh) instead of switching,
+    for a gradient-based optimiser; the torque differs from the switch only within a few times it.
     """
     needed = joint_torque + p["joint_coulomb_nm"] * sign + p["joint_viscous_nm_s"] * joint_speed
-    motoring = needed * joint_speed >= 0
-    return xp.where(motoring, needed / (1.0 - p["gear_loss_forward"] * xp.fabs(sign)),
-                    needed / (1.0 + p["gear_loss_backward"] * xp.fabs(sign)))
+    forward = needed / (1.0 - p["gear_loss_forward"] * xp.fabs(sign))
+    backward = needed / (1.0 + p["gear_loss_backward"] * xp.fabs(sign))
+    if power_smoothing_w:
+        motoring = 0.5 + 0.5 * xp.tanh(needed * joint_speed * (1.0 / power_smoothing_w))
+        return motoring * forward + (1.0 - motoring) * backward
+    return xp.where(needed * joint_speed >= 0, forward, backward)
 
 
 def inverter_loss(xp, current, voltage_q, voltage_d, dc_voltage, voltage_factor, p):
@@ -108,6 +113,31 @@ def inverter_loss(xp, current, voltage_q, voltage_d, dc_voltage, voltage_factor,
         + (2.0 * i_square) * p["conduction_r"] + (ui_per_volt * i_hat) * p["conduction_r_modulation"]
     switching = p["switching_per_amp"] * i_hat * voltage_factor
     return conduction + switching + p["standby_power_w"]
+
+
+def motor_current(xp, joint_torque, joint_speed, p, power_smoothing_w: float | None = None):
+    """The drive train backwards, from motion to current: (current [A rms, torque-producing],
+    electromagnetic torque [N m], motor speed [rad/s]) that give ``joint_torque`` (the rigid-body torque
+    M qdd + b, rotor inertia included) at ``joint_speed``, through :func:`gear_input_torque` (its
+    ``power_smoothing_w``) and the motor's drag. Used by the fast tier and the trajectory optimiser: the
+    closed loop's equations, inverted."""
+    w = p["gear_ratio"] * joint_speed
+    s_motor = smooth_sign(xp, w)
+    shaft = gear_input_torque(xp, joint_torque, joint_speed, s_motor * p["gear_sign"], p,
+                              power_smoothing_w) * (1.0 / p["gear_ratio"])
+    friction_m, iron = motor_drag_torques(xp, w, s_motor, p)
+    tau_em = shaft + friction_m + iron
+    return tau_em * p["inverse_torque_constant"], tau_em, w
+
+
+def drive_dc_power(xp, current, motor_speed, current_rate, dc_voltage, p):
+    """DC-side power of a drive [W] and its parts: (p_dc, u_q [V rms], u_d [V rms], inverter loss [W]) for
+    a current, its rate [A/s] and the motor speed, steady-state d/q voltages (as the closed loop's current
+    loop settles to them): u_q = R i + L di/dt + K_e w, u_d = -p L w i; p_dc = 3 u_q i + inverter loss."""
+    u_q = p["resistance"] * current + p["inductance"] * current_rate + p["back_emf"] * motor_speed
+    u_d = -(p["pole_pairs"] * p["inductance"]) * (motor_speed * current)
+    p_inv = inverter_loss(xp, current, u_q, u_d, dc_voltage, switching_voltage_factor(xp, dc_voltage, p), p)
+    return 3.0 * u_q * current + p_inv, u_q, u_d, p_inv
 
 
 def voltage_limit(xp, dc_voltage, p):
