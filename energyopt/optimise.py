@@ -72,6 +72,27 @@ def peak_supply_current(result: SimulationResult) -> float:
     return float(np.max(np.abs(np.sum([b.supply_current_a for b in result.buses], axis=0))))
 
 
+def chosen_cycle_time(own_cycle_s: float, max_cycle_time_s: float | None, vary: str) -> float:
+    """The cycle time a move-shaping optimiser (--vary timing, trajectory) works at [s]: the study's own,
+    or ``--max-cycle-time``, which may lengthen the cycle but not shorten it."""
+    cycle = own_cycle_s if max_cycle_time_s is None else float(max_cycle_time_s)
+    if not own_cycle_s - 1e-9 <= cycle <= MAX_CYCLE_TIME_S:
+        raise InputError("--max-cycle-time", "", f"is {cycle:.4g} s; allowed: from the study's own cycle time "
+                         f"{own_cycle_s:.3f} s to {MAX_CYCLE_TIME_S:g} s (--vary {vary} does not shorten a cycle)")
+    return cycle
+
+
+def move_budgets(study: Study, present: dict[int, float], extra_s: float) -> dict[int, float]:
+    """Each chosen move's time budget [s]: its ``present`` duration plus its share of the spare time, the
+    spare dwell of the chosen moves (dwell_s - min_dwell_s) and ``extra_s`` of added cycle time, shared in
+    proportion to the present durations, floored to the bus cycle. The dwells become min_dwell_s, so the
+    cycle keeps its length."""
+    spare = sum(study.moves[k].dwell_s - study.moves[k].min_dwell_s for k in present) + extra_s
+    total = sum(present.values())
+    bus = study.simulation.bus_cycle_s
+    return {k: math.floor((t + spare * t / total) / bus + 1e-9) * bus for k, t in present.items()}
+
+
 @dataclass
 class OptimisationResult:
     """Baseline and optimum (both closed loop), the chosen limits and the solver's statistics."""
@@ -87,7 +108,7 @@ class OptimisationResult:
     optimised_study: dict[str, Any]
     stats: dict[str, Any]
     pareto: list[dict[str, Any]] = field(default_factory=list)
-    #: what was varied: "limits" (this module) or "timing" (optimise_timing.py)
+    #: what was varied: "limits" (this module), "timing" (optimise_timing.py), "trajectory" (optimise_trajectory.py)
     vary: str = "limits"
     #: further files of the optimum, name -> text (the setpoint streams of a timing optimum)
     extra_files: dict[str, str] = field(default_factory=dict)

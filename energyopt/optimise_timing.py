@@ -17,12 +17,12 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 import time
 
 from .errors import InputError
 from .fast import study_limits
-from .optimise import MAX_CYCLE_TIME_S, OptimisationResult, cycle_energy, peak_supply_current, study_document
+from .optimise import (OptimisationResult, chosen_cycle_time, cycle_energy, move_budgets, peak_supply_current,
+                       study_document)
 from .simulate import simulate
 from .study import Study, study_from_document
 
@@ -53,15 +53,9 @@ def optimise_timing(study: Study, *, objective: str = "energy", max_cycle_time_s
     sim = study.simulation
     baseline = simulate(study)
     own_cycle = baseline.duration_s - sim.start_delay_s
-    cycle = own_cycle if max_cycle_time_s is None else float(max_cycle_time_s)
-    if not own_cycle - 1e-9 <= cycle <= MAX_CYCLE_TIME_S:
-        raise InputError("--max-cycle-time", "", f"is {cycle:.4g} s; allowed: from the study's own cycle time "
-                         f"{own_cycle:.3f} s to {MAX_CYCLE_TIME_S:g} s (--vary timing does not shorten a cycle)")
+    cycle = chosen_cycle_time(own_cycle, max_cycle_time_s, "timing")
     present = {k: _timing_duration(study, k) for k in moves}
-    spare = sum(study.moves[k].dwell_s - study.moves[k].min_dwell_s for k in moves) + (cycle - own_cycle)
-    total = sum(present.values())
-    bus = sim.bus_cycle_s
-    budget = {k: math.floor((present[k] + spare * present[k] / total) / bus + 1e-9) * bus for k in moves}
+    budget = move_budgets(study, present, cycle - own_cycle)
 
     def variant(timing: str) -> tuple[dict, Study]:
         document = copy.deepcopy(study.document)
