@@ -26,12 +26,15 @@ def _parser() -> argparse.ArgumentParser:
                      help="override a study field by its dotted path, e.g. --set simulation.step_s=0.0005 (repeatable)")
     sim.add_argument("--no-plots", action="store_true", help="write summary.json and timeseries.csv only")
 
-    opt = sub.add_parser("optimise", help="choose per-move v/a/j limits (or path timings) that minimise energy / "
-                         "peak supply current")
+    opt = sub.add_parser("optimise", help="choose per-move v/a/j limits (or path timings, or trajectories) that "
+                         "minimise energy / peak supply current")
     opt.add_argument("study", help="study TOML file")
-    opt.add_argument("--vary", choices=("limits", "timing"), default="limits",
+    opt.add_argument("--vary", choices=("limits", "timing", "trajectory"), default="limits",
                      help="limits: v/a/j limits and dwell split of positioning moves (default); timing: the "
-                          "energy-optimal timing of path moves")
+                          "energy-optimal timing of path moves; trajectory: minimum-energy trajectories of "
+                          "positioning moves, streamed in CSP mode")
+    opt.add_argument("--moves", default=None, metavar="K,K,...",
+                     help="--vary trajectory: the moves to shape, by index from 0 (default: every positioning move)")
     opt.add_argument("--objective", choices=("energy", "peak-current", "weighted"), default="energy",
                      help="cycle grid energy, peak supply current, or energy/E0 + W * current/I0 (default: energy)")
     opt.add_argument("--max-cycle-time", type=float, default=None, metavar="S",
@@ -51,6 +54,16 @@ def _parser() -> argparse.ArgumentParser:
     val.add_argument("--measured", default=None, metavar="PATH",
                      help="voraus-AD parquet file (default: ../shared/validation/voraus-ad/test.parquet)")
     return parser
+
+
+def _move_indices(text: str | None) -> list[int] | None:
+    """``--moves 0,2`` -> [0, 2]."""
+    if text is None:
+        return None
+    parts = [p.strip() for p in text.split(",")]
+    if not parts or not all(p.isdigit() and len(p) <= 6 for p in parts):
+        raise InputError("--moves", "", f"is {text[:40]!r}; allowed: move indices from 0, separated by commas, e.g. 0,1")
+    return [int(p) for p in parts]
 
 
 def _print_table(summary: dict) -> None:
@@ -103,12 +116,18 @@ def cmd_optimise(args) -> int:
     study = load_study(args.study, args.overrides)
     out = Path(args.out) if args.out else Path("out") / f"{safe_file_name(study.name)}_optimised"
     print(f"optimising {study.name} for {args.objective} ({args.vary}) ...", file=sys.stderr)
+    if args.pareto and args.vary != "limits":
+        raise InputError("--pareto", "", "goes with --vary limits only")
+    if args.moves is not None and args.vary != "trajectory":
+        raise InputError("--moves", "", "goes with --vary trajectory only")
     if args.vary == "timing":
         from .optimise_timing import optimise_timing
-        if args.pareto:
-            raise InputError("--pareto", "", "goes with --vary limits only")
         result = optimise_timing(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time,
                                  progress=print_progress())
+    elif args.vary == "trajectory":
+        from .optimise_trajectory import optimise_trajectory
+        result = optimise_trajectory(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time,
+                                     moves=_move_indices(args.moves), progress=print_progress())
     else:
         result = optimise(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time, weight=args.weight,
                           pareto=args.pareto, seed=args.seed, generations=args.generations, population=args.population,

@@ -66,15 +66,49 @@ def _pareto(result, out_dir: Path) -> Path | None:
     return path
 
 
+def _trajectories(result, out_dir: Path) -> Path:
+    """Joint paths (position over time and, with two or more moving axes, in joint space) and motor
+    torques of the baseline (dashed) and the optimum."""
+    plt = _pyplot()
+    base, opt = result.baseline, result.optimised
+    names = base.axis_names
+    moving = [k for k in range(len(names)) if np.ptp(base.position[:, k]) > 1e-6 or np.ptp(opt.position[:, k]) > 1e-6]
+    fig, (ax_q, ax_path, ax_tau) = plt.subplots(3, 1, figsize=(9.5, 11))
+    for k in moving:
+        for r, ls, label in ((base, "--", "baseline"), (opt, "-", "optimised")):
+            ax_q.plot(r.time_s, np.rad2deg(r.position[:, k]), color=f"C{k}", ls=ls, lw=1, label=f"{names[k]} {label}")
+            ax_tau.plot(r.time_s, r.torque_nm[:, k], color=f"C{k}", ls=ls, lw=1, label=f"{names[k]} {label}")
+    if len(moving) >= 2:
+        a, b = moving[:2]
+        for r, ls, label in ((base, "--", "baseline"), (opt, "-", "optimised")):
+            ax_path.plot(np.rad2deg(r.position[:, a]), np.rad2deg(r.position[:, b]), color="k", ls=ls, lw=1, label=label)
+        ax_path.set(xlabel=f"{names[a]} [deg]", ylabel=f"{names[b]} [deg]", title="path in joint space")
+    else:
+        ax_path.set_visible(False)
+    ax_q.set(ylabel="position [deg]", xlabel="time [s]", title="joint positions")
+    ax_tau.set(ylabel="motor torque [N m]", xlabel="time [s]", title="motor torques")
+    for ax in (ax_q, ax_path, ax_tau):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    path = out_dir / "trajectories.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def write_report(result, out_dir: Path) -> list[Path]:
     out_dir = Path(out_dir)
     figures = [_before_after(result, out_dir)]
+    if result.vary == "trajectory":
+        figures.append(_trajectories(result, out_dir))
     pareto = _pareto(result, out_dir)
     if pareto:
         figures.append(pareto)
     d = result.to_dict()
     s = d["savings"]
-    title = {"limits": "Limit optimisation", "timing": "Path timing optimisation"}.get(result.vary, "Optimisation")
+    title = {"limits": "Limit optimisation", "timing": "Path timing optimisation",
+             "trajectory": "Trajectory optimisation"}.get(result.vary, "Optimisation")
     lines = [f"# {title}: {result.study.name}", "",
              f"Objective **{result.objective}**" + (f" (weight {result.weight:g})" if result.objective == "weighted" else "")
              + f", cycle time {result.cycle_time_s:.3f} s. All numbers are closed-loop simulations.", "",
@@ -85,11 +119,19 @@ def write_report(result, out_dir: Path) -> list[Path]:
              f"{d['optimised']['peak_supply_current_a']:.3f} | {s['peak_supply_current_percent']:.1f} % |",
              f"| drives' net energy [J] | {d['baseline']['total_energy_j']:.2f} | {d['optimised']['total_energy_j']:.2f} | |"]
     st = d["solver"]
-    if result.vary == "timing":
-        lines += ["", "## Path moves", "", f"Chosen in closed loop: **{st['chosen']}**.", "",
-                  "| move | present timing [s] | budget [s] | dwell after [s] |", "|---|---|---|---|"]
-        lines += [f"| {m['move']} | {m['present_duration_s']:.3f} | {m['duration_s']:.3f} | {m['dwell_s']:.3f} |"
-                  for m in st["path_moves"]]
+    if result.vary == "trajectory":
+        lines += ["", "## Moves", "", f"Chosen in closed loop: **{st['chosen']}**.", "",
+                  "| move | present [s] | budget [s] | motion [s] | ipopt | iterations | solve [s] | predicted [J] | "
+                  "closed loop [J] |", "|---|---|---|---|---|---|---|---|---|"]
+        lines += [f"| {m['move']} | {m['present_duration_s']:.3f} | {m['budget_s']:.3f} | {m['motion_s']:.3f} | "
+                  f"{m['status']} | {m['iterations']} | {m['solve_s']:.2f} | {m['predicted_energy_j']:.2f} | "
+                  f"{m['closed_loop_energy_j']:.2f} |" for m in st["trajectory"]]
+    if result.vary in ("timing", "trajectory"):
+        if result.vary == "timing":
+            lines += ["", "## Path moves", "", f"Chosen in closed loop: **{st['chosen']}**.", "",
+                      "| move | present timing [s] | budget [s] | dwell after [s] |", "|---|---|---|---|"]
+            lines += [f"| {m['move']} | {m['present_duration_s']:.3f} | {m['duration_s']:.3f} | {m['dwell_s']:.3f} |"
+                      for m in st["path_moves"]]
         lines += ["", "| candidate | cycle grid energy [J] | peak supply current [A] |", "|---|---|---|"]
         lines += [f"| {name} | {c['cycle_energy_j']:.2f} | {c['peak_supply_current_a']:.3f} |"
                   for name, c in st["candidates"].items()]

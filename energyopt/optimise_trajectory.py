@@ -1,0 +1,175 @@
+"""``optimise --vary trajectory``: minimum-energy point-to-point trajectories, streamed in CSP mode.
+
+Each chosen positioning move (all of them, or ``moves``) gets a time budget like a path move under
+``--vary timing``: its present duration plus its share of the spare dwell and of any extra cycle time
+(optimise.move_budgets). In that budget the optimal-control problem of trajectory.py finds the motion of
+least DC-side energy (the route and its timing free within the limits), and the move becomes the CSP
+stream of that motion. Candidates, all simulated in closed loop, with the closed loop deciding:
+
+- the baseline (the study as it is, padded to the cycle time),
+- the uniform stretch of each chosen move into its budget: its v, a, j limits scaled by k, k^2, k^3, which
+  slows the drive's own jerk-limited profile by exactly 1/k (what a practitioner does with spare time),
+- the minimum-energy trajectories.
+
+The result is an :class:`energyopt.optimise.OptimisationResult` like the other optimisers'; its study
+re-simulates exactly, and the optimum's setpoint streams are written beside it.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import time
+
+import numpy as np
+
+from .errors import InputError
+from .fast import study_limits
+from .optimise import (OptimisationResult, chosen_cycle_time, cycle_energy, move_budgets, peak_supply_current,
+                       study_document)
+from .simulate import axis_parameters, simulate
+from .study import Study, initial_positions, regeneration_credit_and_voltage
+from .trajectory import _ruckig, minimum_energy_trajectory
+
+
+def positioning_moves(study: Study, chosen: list[int] | None) -> list[int]:
+    """The moves to optimise: ``chosen`` (checked) or every positioning move."""
+    positioning = [k for k, move in enumerate(study.moves) if move.stream is None]
+    if chosen is None:
+        if not positioning:
+            raise InputError(str(study.path), "moves", "--vary trajectory shapes positioning moves (moves with "
+                             "targets_rad); this study has none")
+        return positioning
+    for k in chosen:
+        if k not in positioning:
+            raise InputError("--moves", "", f"names move {k}; allowed: the study's positioning moves "
+                             f"({', '.join(map(str, positioning)) or 'none'})")
+    return sorted(set(chosen))
+
+
+def move_starts(study: Study) -> list[np.ndarray]:
+    """Every axis' position when each move starts [rad] (a move leaves its axes at its targets)."""
+    q = initial_positions(study).copy()
+    names = study.axis_names
+    out = []
+    for move in study.moves:
+        out.append(q.copy())
+        for name, target in move.targets.items():
+            q[names.index(name)] = target
+    return out
+
+
+def link_energy(result, study: Study, t0: float, t1: float) -> float:
+    """The closed loop's counterpart of the trajectory problem's energy over [t0, t1] [s]: per DC link the
+    drives' net DC power plus standby, braking at face value on a diode link (its capacitor) and credited
+    at the supply's share otherwise [J]."""
+    i0, i1 = (int(round(t / result.step_s)) for t in (t0, t1))
+    total = 0.0
+    for bus in study.buses:
+        members = [k for k, name in enumerate(result.axis_names) if name in bus.axes]
+        P = result.power_w[i0 + 1:i1 + 1, members].sum(axis=1) + bus.supply.standby_power_w
+        credit = 1.0 if bus.supply.type == "diode" else regeneration_credit_and_voltage(study.buses, bus.axes[0])[0]
+        total += float(np.sum(credit * P + (1.0 - credit) * np.maximum(P, 0.0)) * result.step_s)
+    return total
+
+
+def _uniform_stretch(study: Study, k: int, budget: float, present: float):
+    """Move k with its limits scaled so that the drive's profile takes ``budget`` instead of ``present``."""
+    move = study.moves[k]
+    factor = present / budget
+    return dataclasses.replace(move, max_velocity={a: v * factor for a, v in move.max_velocity.items()},
+                               max_acceleration={a: v * factor ** 2 for a, v in move.max_acceleration.items()},
+                               max_jerk={a: v * factor ** 3 for a, v in move.max_jerk.items()}, dwell_s=move.min_dwell_s)
+
+
+def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_time_s: float | None = None,
+                        moves: list[int] | None = None, progress=None) -> OptimisationResult:
+    """Minimum-energy trajectories of the study's positioning moves at its cycle time (module docstring)."""
+    if objective != "energy":
+        raise InputError("--objective", "", f"is {objective!r}; --vary trajectory minimises the cycle energy; "
+                         "allowed: energy")
+    chosen = positioning_moves(study, moves)
+    t_start = time.perf_counter()
+    sim = study.simulation
+    baseline = simulate(study)
+    own_cycle = baseline.duration_s - sim.start_delay_s
+    cycle = chosen_cycle_time(own_cycle, max_cycle_time_s, "trajectory")
+    present = {k: baseline.move_ends_s[k] - baseline.move_starts_s[k] for k in chosen}
+    budget = move_budgets(study, present, cycle - own_cycle)
+    padded = dataclasses.replace(sim, min_duration_s=sim.start_delay_s + cycle)
+    starts = move_starts(study)
+    params = axis_parameters(study)
+    names = study.axis_names
+
+    # the drive's own profile of each move, for the uniform stretch and as the problem's warm start
+    profiles = {}
+    for k in chosen:
+        move, columns = study.moves[k], [names.index(a) for a in study.moves[k].targets]
+        profiles[k] = _ruckig(starts[k][columns], np.array([move.targets[names[c]] for c in columns]),
+                              *(np.array([getattr(move, attr)[names[c]] for c in columns])
+                                for attr in ("max_velocity", "max_acceleration", "max_jerk")))
+    solutions, streams = {}, {}
+    for k in chosen:
+        latency = 2 * sim.bus_cycle_s              # the stream's cubic fine interpolation (setpoints.py)
+        solutions[k] = minimum_energy_trajectory(study, k, starts[k], budget[k] - latency, params, profiles[k])
+        streams[k] = solutions[k].stream(sim.bus_cycle_s)
+        if progress:
+            progress(f"move {k} trajectory", solutions[k].predicted_energy_j, len(solutions), 0.0)
+
+    def variant(replace) -> Study:
+        new_moves = tuple(replace(k) if k in chosen else move for k, move in enumerate(study.moves))
+        return dataclasses.replace(study, moves=new_moves, simulation=padded)
+
+    def stream_move(k):
+        move = study.moves[k]
+        return dataclasses.replace(move, targets={a: streams[k].final(c) for c, a in enumerate(streams[k].axes)},
+                                   stream=streams[k], dwell_s=move.min_dwell_s)
+
+    candidates = {
+        "baseline": baseline if cycle <= own_cycle + 1e-9 else simulate(dataclasses.replace(study, simulation=padded)),
+        "uniform": simulate(variant(lambda k: _uniform_stretch(
+            study, k, profiles[k].duration + budget[k] - present[k], profiles[k].duration))),
+        "trajectory": simulate(variant(stream_move)),
+    }
+    limit = sim.start_delay_s + cycle + sim.step_s + 1e-9
+    valid = {name: r for name, r in candidates.items() if not r.summary()["faults"] and r.duration_s <= limit}
+    chosen_name = min(valid, key=lambda name: cycle_energy(valid[name].summary()))
+    optimised = valid[chosen_name]
+    figures = {name: {"cycle_energy_j": cycle_energy(r.summary()), "peak_supply_current_a": peak_supply_current(r),
+                      "faults": r.summary()["faults"], "duration_s": r.duration_s} for name, r in candidates.items()}
+    per_move = []
+    trajectory = candidates["trajectory"]
+    for k in chosen:
+        sol = solutions[k]
+        t0 = trajectory.move_starts_s[k] + streams[k].latency_s
+        closed = link_energy(trajectory, study, t0, t0 + sol.duration_s)
+        per_move.append({"move": k, "present_duration_s": present[k], "budget_s": budget[k],
+                         "motion_s": float(sol.t[-1]), "intervals": len(sol.jerk), "status": sol.status,
+                         "iterations": sol.iterations, "solve_s": sol.solve_s,
+                         "warm_start_energy_j": sol.warm_start_energy_j, "predicted_energy_j": sol.predicted_energy_j,
+                         "closed_loop_energy_j": closed,
+                         "predicted_error_percent": 100.0 * (sol.predicted_energy_j - closed) / abs(closed)
+                         if closed else 0.0})
+    stats = {"method": "minimum-energy trajectories (optimal control, casadi Opti + ipopt) against the uniform "
+                       "stretch and the baseline, closed loop deciding", "chosen": chosen_name,
+             "candidates": figures, "trajectory": per_move, "wall_time_s": time.perf_counter() - t_start,
+             "baseline_cycle_time_s": own_cycle}
+    limits = study_limits(study)
+    written = study_document(study, limits, cycle, keep_moves=True)
+    extra = {}
+    if chosen_name == "trajectory":
+        for k in chosen:
+            name = f"move_{k}_setpoints.csv"
+            written["moves"][k] = {"setpoints": name, "dwell_s": study.moves[k].min_dwell_s,
+                                   "min_dwell_s": study.moves[k].min_dwell_s}
+            extra[name] = streams[k].to_csv()
+    elif chosen_name == "uniform":
+        for k in chosen:
+            move = _uniform_stretch(study, k, profiles[k].duration + budget[k] - present[k], profiles[k].duration)
+            written["moves"][k].update(max_velocity_rad_s=dict(move.max_velocity),
+                                       max_acceleration_rad_s2=dict(move.max_acceleration),
+                                       max_jerk_rad_s3=dict(move.max_jerk), dwell_s=move.dwell_s)
+    return OptimisationResult(study=study, objective=objective, weight=0.0, cycle_time_s=cycle, baseline=baseline,
+                              optimised=optimised, baseline_limits=limits, limits=limits,
+                              optimised_study=copy.deepcopy(written), stats=stats, vary="trajectory",
+                              extra_files=extra)
