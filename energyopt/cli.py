@@ -127,7 +127,7 @@ def cmd_optimise(args) -> int:
     elif args.vary == "trajectory":
         from .optimise_trajectory import optimise_trajectory
         result = optimise_trajectory(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time,
-                                     moves=_move_indices(args.moves), progress=print_progress())
+                                     moves=_move_indices(args.moves), weight=args.weight, progress=print_progress())
     else:
         result = optimise(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time, weight=args.weight,
                           pareto=args.pareto, seed=args.seed, generations=args.generations, population=args.population,

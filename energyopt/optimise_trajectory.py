@@ -83,11 +83,12 @@ def _uniform_stretch(study: Study, k: int, budget: float, present: float):
 
 
 def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_time_s: float | None = None,
-                        moves: list[int] | None = None, progress=None) -> OptimisationResult:
-    """Minimum-energy trajectories of the study's positioning moves at its cycle time (module docstring)."""
-    if objective != "energy":
-        raise InputError("--objective", "", f"is {objective!r}; --vary trajectory minimises the cycle energy; "
-                         "allowed: energy")
+                        moves: list[int] | None = None, weight: float = 1.0, progress=None) -> OptimisationResult:
+    """Minimum-energy (or least peak supply current, or weighted) trajectories of the study's positioning
+    moves at its cycle time (module docstring); candidates are scored like the limit optimiser's, by the
+    cycle energy, the peak supply current or E / E0 + weight * I / I0 with the baseline's E0, I0."""
+    if objective not in ("energy", "peak-current", "weighted"):
+        raise InputError("--objective", "", f"is {objective!r}; allowed: energy, peak-current, weighted")
     chosen = positioning_moves(study, moves)
     t_start = time.perf_counter()
     sim = study.simulation
@@ -111,7 +112,8 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
     solutions, streams = {}, {}
     for k in chosen:
         latency = 2 * sim.bus_cycle_s              # the stream's cubic fine interpolation (setpoints.py)
-        solutions[k] = minimum_energy_trajectory(study, k, starts[k], budget[k] - latency, params, profiles[k])
+        solutions[k] = minimum_energy_trajectory(study, k, starts[k], budget[k] - latency, params, profiles[k],
+                                                 objective=objective, weight=weight)
         streams[k] = solutions[k].stream(sim.bus_cycle_s)
         if progress:
             progress(f"move {k} trajectory", solutions[k].predicted_energy_j, len(solutions), 0.0)
@@ -133,7 +135,13 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
     }
     limit = sim.start_delay_s + cycle + sim.step_s + 1e-9
     valid = {name: r for name, r in candidates.items() if not r.summary()["faults"] and r.duration_s <= limit}
-    chosen_name = min(valid, key=lambda name: cycle_energy(valid[name].summary()))
+    e0, i0 = cycle_energy(baseline.summary()), peak_supply_current(baseline)
+
+    def score(r):
+        e, i = cycle_energy(r.summary()) / e0, peak_supply_current(r) / i0
+        return {"energy": e, "peak-current": i, "weighted": e + weight * i}[objective]
+
+    chosen_name = min(valid, key=lambda name: score(valid[name]))
     optimised = valid[chosen_name]
     figures = {name: {"cycle_energy_j": cycle_energy(r.summary()), "peak_supply_current_a": peak_supply_current(r),
                       "faults": r.summary()["faults"], "duration_s": r.duration_s} for name, r in candidates.items()}
@@ -149,7 +157,7 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
                          "warm_start_energy_j": sol.warm_start_energy_j, "predicted_energy_j": sol.predicted_energy_j,
                          "closed_loop_energy_j": closed,
                          "predicted_error_percent": 100.0 * (sol.predicted_energy_j - closed) / abs(closed)
-                         if closed else 0.0})
+                         if closed else 0.0, "predicted_peak_supply_current_a": sol.predicted_peak_current_a})
     stats = {"method": "minimum-energy trajectories (optimal control, casadi Opti + ipopt) against the uniform "
                        "stretch and the baseline, closed loop deciding", "chosen": chosen_name,
              "candidates": figures, "trajectory": per_move, "wall_time_s": time.perf_counter() - t_start,
@@ -169,7 +177,7 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
             written["moves"][k].update(max_velocity_rad_s=dict(move.max_velocity),
                                        max_acceleration_rad_s2=dict(move.max_acceleration),
                                        max_jerk_rad_s3=dict(move.max_jerk), dwell_s=move.dwell_s)
-    return OptimisationResult(study=study, objective=objective, weight=0.0, cycle_time_s=cycle, baseline=baseline,
+    return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=cycle, baseline=baseline,
                               optimised=optimised, baseline_limits=limits, limits=limits,
                               optimised_study=copy.deepcopy(written), stats=stats, vary="trajectory",
                               extra_files=extra)

@@ -62,7 +62,8 @@ class TrajectorySolution:
     """One move's optimum: node times ``t`` (N+1,) [s] of the motion, ``position``, ``velocity``,
     ``acceleration`` (N+1, m) [rad, rad/s, rad/s^2] and ``jerk`` (N, m) [rad/s^3] of the moving ``axes``;
     ``duration_s`` the move's time including the hold after the motion [s]; ``predicted_energy_j`` the
-    problem's energy of motion and hold [J] (``warm_start_energy_j`` of its warm start); the solver's account."""
+    problem's energy of motion and hold [J] (``warm_start_energy_j`` of its warm start) and
+    ``predicted_peak_current_a`` its peak supply current [A]; the solver's account."""
 
     axes: tuple[str, ...]
     t: np.ndarray
@@ -73,6 +74,7 @@ class TrajectorySolution:
     duration_s: float
     predicted_energy_j: float
     warm_start_energy_j: float
+    predicted_peak_current_a: float
     status: str
     iterations: int
     solve_s: float
@@ -152,11 +154,15 @@ def _bus_of(study, axis_name: str) -> int:
 
 
 def minimum_energy_trajectory(study, move_index: int, start: np.ndarray, duration_s: float, params: dict,
-                              warm_start: Trajectory | None = None, interval_s: float = INTERVAL_S) -> TrajectorySolution:
+                              warm_start: Trajectory | None = None, interval_s: float = INTERVAL_S,
+                              objective: str = "energy", weight: float = 1.0) -> TrajectorySolution:
     """The minimum-energy motion of ``study.moves[move_index]`` from ``start`` (every axis' position
     [rad]) to its targets within ``duration_s`` [s]: the motion takes T <= duration_s (free) and the axes
     then hold the target until duration_s, both counted. ``params``: simulate.axis_parameters(study);
     ``interval_s``: the problem's interval [s] (the motion's intervals are T / ceil(duration_s / interval_s)).
+    ``objective``: "energy", "peak-current" (the peak of the links' summed supply current, estimated as
+    P / U_nominal at every node and midpoint, with a thousandth of the energy against ties) or "weighted"
+    (E / E0 + weight * I / I0, both normalised by the warm start's values).
     Raises InputError for a duration no trajectory can meet, naming the shortest feasible one."""
     from .study import regeneration_credit_and_voltage
 
@@ -249,7 +255,7 @@ def minimum_energy_trajectory(study, move_index: int, start: np.ndarray, duratio
         opti.subject_to(opti.bounded(-TORQUE_SHARE * dt_.current_limit_a, current[k, :], TORQUE_SHARE * dt_.current_limit_a))
         u_max = float(params["voltage_limit_per_volt"][k]) * link[_bus_of(study, axis.name)][1]
         opti.subject_to(voltage2[k, :] <= (VOLTAGE_SHARE * u_max) ** 2)
-    opti.minimize(energy)
+    supply_current = sum(load[b, :] * (1.0 / link[b][1]) for b in range(len(study.buses)))   # [A] per point
     # warm start: the drive's own profile of the move, time-scaled into [shortest, duration_s]
     if warm_start is None:
         warm_start = _ruckig(q0, q1, np.array([move.max_velocity[names[k]] for k in columns]),
@@ -264,7 +270,19 @@ def minimum_energy_trajectory(study, move_index: int, start: np.ndarray, duratio
     guess[h] = np.full((1, intervals), T0 / intervals)
     for var, value in guess.items():
         opti.set_initial(var, value)
-    warm_energy = float(ca.Function("e", list(guess), [energy], {"allow_free": True})(*guess.values()))
+    warm = ca.Function("warm", list(guess), [energy, ca.mmax(supply_current)], {"allow_free": True})(*guess.values())
+    warm_energy, warm_peak = float(warm[0]), float(warm[1])
+    e0, i0 = max(abs(warm_energy), 1.0), max(abs(warm_peak), 1e-3)
+    if objective == "energy":
+        opti.minimize(energy / e0)
+    elif objective in ("peak-current", "weighted"):
+        peak = opti.variable()                          # the peak as the bound of every point's current
+        opti.subject_to(peak >= supply_current)
+        opti.set_initial(peak, warm_peak)
+        opti.minimize(peak / i0 + 1e-3 * energy / e0 if objective == "peak-current"
+                      else energy / e0 + weight * peak / i0)
+    else:
+        raise InputError("--objective", "", f"is {objective!r}; allowed: energy, peak-current, weighted")
     opti.solver("ipopt", {"print_time": False, "ipopt.print_level": int(os.environ.get("ENERGYOPT_IPOPT_PRINT", "0")),
                           "ipopt.sb": "yes", "ipopt.max_iter": MAX_ITERATIONS, "ipopt.tol": 1e-8})
     clock = time.perf_counter()
@@ -287,4 +305,5 @@ def minimum_energy_trajectory(study, move_index: int, start: np.ndarray, duratio
     jerk = np.atleast_2d(values(J)).reshape(m, -1).T
     return TrajectorySolution(tuple(names[k] for k in columns), np.linspace(0.0, float(values(T)), intervals + 1),
                               position, velocity, acceleration, jerk, duration_s, float(values(energy)), warm_energy,
+                              float(np.max(values(supply_current))),
                               str(stats["return_status"]), int(stats["iter_count"]), solve_s)

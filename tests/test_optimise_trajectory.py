@@ -127,7 +127,6 @@ def test_a_duration_below_the_shortest_motion_is_a_clear_error_naming_it(tmp_pat
 @pytest.mark.parametrize("args, phrase", [
     (["--moves", "x"], "--moves"),
     (["--moves", "7"], "names move 7"),
-    (["--objective", "peak-current"], "allowed: energy"),
     (["--vary", "limits", "--moves", "0"], "goes with --vary trajectory"),
 ])
 def test_trajectory_optimiser_input_errors(tmp_path, capsys, args, phrase):
