@@ -60,6 +60,8 @@ class SimulationResult:
     phase_resistance_ohm: np.ndarray
     buses: list["BusResult"] = field(default_factory=list)
     axis_bus: dict[str, str] = field(default_factory=dict)
+    #: periodic operation: the cycles run until the DC links repeated (this result is the last, steady one)
+    periodic_cycles: int | None = None
 
     @classmethod
     def from_run(cls, study, ref, x0, x_all, y_all, params, xb0, xb_all, bus_params) -> "SimulationResult":
@@ -143,6 +145,8 @@ class SimulationResult:
             summary["buses"] = bus_summaries
         summary["total_grid_energy_j"] = float(sum(b["grid_import_energy_j"] - b["grid_export_energy_j"]
                                                    for b in bus_summaries.values()))
+        if self.periodic_cycles is not None:
+            summary["periodic"] = {"cycles_to_settle": self.periodic_cycles, "cycle_time_s": self.duration_s}
         summary["units"].update(BUS_FIELDS)
         summary["units"]["total_grid_energy_j"] = "J"
         return summary

@@ -16,7 +16,7 @@ import numpy as np
 
 from .bus import BS, BUS_STATE, bus_parameter_matrix, steady_voltage
 from .closed_loop import (DISABLED, PARAMS, READY, REF_CHANNELS, STATE, S, call_in_place, compiled_step,
-                          parameter_matrix)
+                          parameter_matrix, ENERGY_STATES, BUS_ENERGY_STATES, FAULT)
 from .errors import InputError
 from .interpolator import Reference, plan
 from .losses import DERIVED_PARAMETERS, NUMPY, derived_parameters, inverter_loss, switching_voltage_factor
@@ -115,10 +115,12 @@ def axis_parameters(study: Study) -> dict[str, np.ndarray]:
     return out
 
 
-def initial_state(study: Study, params: dict[str, np.ndarray]) -> np.ndarray:
+def initial_state(study: Study, params: dict[str, np.ndarray], q0: np.ndarray | None = None,
+                  v0: np.ndarray | None = None) -> np.ndarray:
     """Drives enabled and holding the start configuration in steady state (ready), or, with
-    ``simulation.enable_time_s`` > 0, disabled with the brakes holding (no current)."""
-    q0 = initial_positions(study)
+    ``simulation.enable_time_s`` > 0, disabled with the brakes holding (no current). ``q0``, ``v0``: another
+    start (the reference at a periodic cycle's start, where axes may be moving) [rad, rad/s]."""
+    q0 = initial_positions(study) if q0 is None else np.asarray(q0, dtype=float)
     n = len(q0)
     if study.simulation.enable_time_s > 0:
         x = np.zeros((n, len(STATE)))
@@ -145,6 +147,8 @@ def initial_state(study: Study, params: dict[str, np.ndarray]) -> np.ndarray:
     x[:, S["inverter_load"]] = study.simulation.initial_thermal_load
     x[:, S["drive_state"]] = READY
     x[:, S["hold_position"]] = q0
+    if v0 is not None:
+        x[:, S["v"]] = v0
     return x
 
 
@@ -167,6 +171,9 @@ def initial_bus_state(study: Study, params: dict[str, np.ndarray], x0: np.ndarra
         xb[b, BS["max_voltage"]] = voltage
     return xb
 
+
+#: a periodic cycle has settled when every DC link ends it within this of the voltage it started with [V]
+SETTLED_V = 0.1
 
 #: the most memory the time series of one run may take [bytes] (docs/study-format.md); the run's
 #: length is checked against it before anything is allocated. ENERGYOPT_MAX_RUN_MB changes it.
@@ -267,13 +274,75 @@ def simulate(study: Study, reference: Reference | None = None) -> SimulationResu
         optimiser has built it already.
     """
     sim = study.simulation
+    if sim.cycle_time_s is not None:
+        return _simulate_periodic(study, reference)
     ref = reference if reference is not None else reference_for(study)
-    n, ns = len(study.axes), sim.substeps
     n_steps = int(math.ceil(ref.duration_s / sim.step_s - 1e-9))
     if n_steps > 10_000_000:
         raise InputError(str(study.path), "moves", f"the run lasts {ref.duration_s:g} s; allowed: up to 10^7 steps")
-    needed = n_steps * ns
+    ref_matrix = _reference_matrix(study, ref, n_steps)
+    params, pm, x0, xb0, pbm, membership = _setup(study)
+    step = step_function(study)
+    x_all, xb_all, y_all = run_steps(step, x0, xb0, ref_matrix, pm, pbm, membership, sim.substep_s, n_steps)
+    return _result(study, ref, params, x0, xb0, pbm, x_all, xb_all, y_all, n_steps)
 
+
+def _result(study, ref, params, x0, xb0, pbm, x_all, xb_all, y_all, n_steps, cycles: int | None = None):
+    n, nb = len(study.axes), len(study.buses)
+    x_all = x_all.reshape(n, n_steps, len(STATE)).transpose(1, 0, 2)          # (steps, n, nstate)
+    xb_all = xb_all.reshape(nb, n_steps, len(BUS_STATE)).transpose(1, 0, 2)  # (steps, nb, nbstate)
+    if not (np.all(np.isfinite(x_all)) and np.all(np.isfinite(xb_all))):
+        from .errors import SimulationError
+        raise SimulationError("the simulation diverged (non-finite state); reduce simulation.step_s or check gains")
+    result = SimulationResult.from_run(study, ref, x0, x_all, y_all, params, xb0, xb_all, pbm)
+    result.periodic_cycles = cycles
+    return result
+
+
+def _simulate_periodic(study: Study, reference: Reference | None) -> SimulationResult:
+    """Periodic operation: the cycle's reference (sequences.plan_cycle) run cycle after cycle, each from the
+    state the last one ended in, until the DC links repeat: every link's voltage at the end of a cycle within
+    SETTLED_V of its value at the cycle's start and its chopper in the same state. Returns that steady cycle
+    (its energies counted from its start); more than simulation.max_cycles is an input error."""
+    from .sequences import plan_cycle
+    sim = study.simulation
+    ref = reference if reference is not None else plan_cycle(study)
+    n_steps = int(round(sim.cycle_time_s / sim.step_s))
+    if n_steps * len(study.axes) > 10_000_000:
+        raise InputError(str(study.path), "simulation.cycle_time_s", f"is {sim.cycle_time_s:g} s; allowed: up to 10^7 "
+                         "axis steps per cycle")
+    ref_matrix = _reference_matrix(study, ref, n_steps)
+    params, pm, x0, xb0, pbm, membership = _setup(study)
+    step = step_function(study)
+    # the first cycle starts where the reference starts (a sequence may be moving there); the cycles that
+    # follow settle what this start does not match (controller integrators, link voltage)
+    x = initial_state(study, params, ref.position[0], ref.velocity[0]) if study.simulation.enable_time_s == 0 else x0.copy()
+    xb = xb0.copy()
+    drift = math.inf
+    for cycle in range(1, sim.max_cycles + 1):
+        x[:, [S[k] for k in ENERGY_STATES]] = 0.0                # each cycle's energies from its start
+        xb[:, [BS[k] for k in BUS_ENERGY_STATES]] = 0.0
+        xb[:, BS["min_voltage"]] = xb[:, BS["max_voltage"]] = xb[:, BS["voltage"]]
+        x_all, xb_all, y_all = run_steps(step, x, xb, ref_matrix, pm, pbm, membership, sim.substep_s, n_steps)
+        x_end = x_all[:, -len(STATE):]
+        xb_end = xb_all[:, -len(BUS_STATE):]
+        drift = float(np.max(np.abs(xb_end[:, BS["voltage"]] - xb[:, BS["voltage"]])))
+        faulted = np.any(x_end[:, S["drive_state"]] == FAULT)
+        if faulted or (drift <= SETTLED_V and np.all(xb_end[:, BS["chopper_state"]] == xb[:, BS["chopper_state"]])):
+            return _result(study, ref, params, x, xb, pbm, x_all, xb_all, y_all, n_steps, cycle)
+        if not np.all(np.isfinite(x_end)):
+            break
+        x, xb = np.array(x_end), np.array(xb_end)
+    raise InputError(str(study.path), "simulation.max_cycles", f"the DC links did not settle in {sim.max_cycles} cycles "
+                     f"(the voltage at a cycle's start still moved by {drift:.3g} V in the last); allowed: more cycles, "
+                     f"or a cycle the links can repeat")
+
+
+def _reference_matrix(study: Study, ref: Reference, n_steps: int) -> np.ndarray:
+    """The step's reference input for n_steps steps from the reference at the controller cycle."""
+    sim = study.simulation
+    n, ns = len(study.axes), sim.substeps
+    needed = n_steps * ns
     # layout per step: n x (REF_CHANNELS * ns), channel-major, substep-minor; steps stacked horizontally.
     # Filled through a (n, steps, channels, ns) view, each channel written once (a reference shorter than
     # the run holds its last sample)
@@ -287,16 +356,7 @@ def simulate(study: Study, reference: Reference | None = None) -> SimulationResu
         if len(source) < needed:                 # a reference shorter than the run holds its last sample
             source = np.concatenate([source, np.repeat(source[-1:], needed - len(source), axis=0)])
         view[:, :, c, :] = np.broadcast_to(source[:needed], (needed, n)).reshape(n_steps, ns, n).transpose(2, 0, 1)
-    params, pm, x0, xb0, pbm, membership = _setup(study)
-    step = step_function(study)
-    x_all, xb_all, y_all = run_steps(step, x0, xb0, ref_matrix, pm, pbm, membership, sim.substep_s, n_steps)
-    x_all = x_all.reshape(n, n_steps, len(STATE)).transpose(1, 0, 2)          # (steps, n, nstate)
-    nb = len(study.buses)
-    xb_all = xb_all.reshape(nb, n_steps, len(BUS_STATE)).transpose(1, 0, 2)  # (steps, nb, nbstate)
-    if not (np.all(np.isfinite(x_all)) and np.all(np.isfinite(xb_all))):
-        from .errors import SimulationError
-        raise SimulationError("the simulation diverged (non-finite state); reduce simulation.step_s or check gains")
-    return SimulationResult.from_run(study, ref, x0, x_all, y_all, params, xb0, xb_all, pbm)
+    return ref_matrix
 
 
 def _setup(study: Study):

@@ -23,6 +23,7 @@ from .mechanics import Mechanics, Payload, load_robot
 from .parameters import DriveTrain, check_gearbox_file, load_drive, load_gearbox, load_motor
 from .paths import resolve
 from .path_moves import MAX_WAYPOINTS, TIMINGS, path_stream
+from .sequences import Sequence, schedule_cell
 from .setpoints import INTERPOLATIONS, read_stream
 from .schema import _MISSING, Table, _short, apply_override, check_depth, check_number, cut, read_toml
 
@@ -54,6 +55,9 @@ class SimulationSettings:
     min_duration_s: float = 0.0
     enable_time_s: float = 0.0
     integrator: str = "rk4"          # plant integrator over one controller cycle: "rk4" or "rk3" (Kutta)
+    #: periodic operation: the cell cycle [s] (None: one run from rest), and the most cycles run to settle
+    cycle_time_s: float | None = None
+    max_cycles: int = 30
 
     @property
     def substep_s(self) -> float:
@@ -73,6 +77,8 @@ class Study:
     simulation: SimulationSettings
     buses: tuple[Bus, ...]
     document: dict[str, Any]
+    #: the cell's parallel sequences (sequences.py); empty: the moves run one after the other, once
+    sequences: tuple = ()
 
     @property
     def axis_names(self) -> list[str]:
@@ -258,7 +264,14 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
         initial_thermal_load=sim_t.number("initial_thermal_load", 0.0, ge=0.0, lt=1.0),
         min_duration_s=sim_t.number("min_duration_s", 0.0, ge=0.0, le=3600.0),
         enable_time_s=sim_t.number("enable_time_s", 0.0, ge=0.0, le=60.0),
-        integrator=sim_t.string("integrator", "rk4", choices=("rk4", "rk3")))
+        integrator=sim_t.string("integrator", "rk4", choices=("rk4", "rk3")),
+        cycle_time_s=sim_t.number("cycle_time_s", ge=10 * bus_cycle_s, le=3600.0) if sim_t.has("cycle_time_s") else None,
+        max_cycles=sim_t.integer("max_cycles", 30, ge=2, le=10_000))
+    if timing["cycle_time_s"] is not None:
+        cycles = timing["cycle_time_s"] / bus_cycle_s
+        if abs(cycles - round(cycles)) > 1e-6:
+            raise sim_t.error("cycle_time_s", f"is {timing['cycle_time_s']:g} s; allowed: a whole multiple of bus_cycle_s "
+                              f"({bus_cycle_s:g} s)")
     if timing["enable_time_s"] > timing["start_delay_s"]:
         raise sim_t.error("enable_time_s", f"is {timing['enable_time_s']:g} s; allowed: <= start_delay_s "
                           f"({timing['start_delay_s']:g} s): the drives must be enabled before the first command")
@@ -353,10 +366,118 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
     buses = read_buses(top, [a.name for a in axes], {a.name: a.drivetrain.inverter.dc_link_capacitance_f for a in axes},
                        top.base_of("bus") if top.has("bus") else top.base_of("buses"), simulation.substep_s,
                        lambda table, name, kind, base: data_file(table, name, kind, base))
-    moves = tuple(_read_moves(top, axes, mechanics, simulation.bus_cycle_s, buses))
+    if top.has("sequences"):
+        if top.has("moves"):
+            raise top.error("moves", "a study has either one move list (moves) or parallel sequences (sequences); "
+                            "allowed: one of them")
+        if simulation.cycle_time_s is None:
+            raise sim_t.error("cycle_time_s", "missing; a study with sequences runs periodically and needs the cell "
+                              "cycle time [s]")
+        moves, sequences = _read_sequences(top, axes, mechanics, simulation, buses)
+    else:
+        moves = tuple(_read_moves(top, axes, mechanics, simulation.bus_cycle_s, buses))
+        sequences = ()
+        if simulation.cycle_time_s is not None:      # periodic operation of a plain move list: one sequence
+            sequences = (Sequence("moves", tuple(a.name for a in axes), simulation.start_delay_s,
+                                  tuple(range(len(moves))), tuple(str(k) for k in range(len(moves))),
+                                  (None,) * len(moves)),)
+            _check_periodic(top.file_of("moves") if top.has("moves") else file, "moves", sequences[0], moves, axes)
     top.finish()
     return Study(path=path, name=name, description=description, mechanics=mechanics, axes=tuple(axes), moves=moves,
-                 simulation=simulation, buses=buses, document=document)
+                 simulation=simulation, buses=buses, document=document, sequences=sequences)
+
+
+class _SequenceTable(Table):
+    """A sequence's table, read by _read_moves like the study's top level."""
+
+    def __init__(self, data, file: str, path: str, base: Path):
+        super().__init__(data, file, path)
+        self._base = base
+
+    def file_of(self, name: str) -> str:
+        return self.file
+
+    def base_of(self, name: str) -> Path:
+        return self._base
+
+
+def _read_sequences(top, axes: list[Axis], mechanics: Mechanics, simulation: SimulationSettings, buses):
+    """``[sequences.<name>]``: axes, offset_s and ``[[sequences.<name>.moves]]`` (moves as in the move list, plus
+    ``name``, ``after = "<sequence>.<move index or name>"`` and ``after_delay_s``). Returns the flat move list
+    and the sequences (sequences.py)."""
+    all_t = top.table("sequences")
+    if not all_t.keys():
+        raise all_t.error("", "at least one sequence is required")
+    names = [a.name for a in axes]
+    owner: dict[str, str] = {}
+    moves: list[Move] = []
+    raw = []
+    for seq_name in all_t.keys():
+        check_name(all_t, seq_name, "sequence")
+        data = all_t.raw(seq_name)
+        if not isinstance(data, dict):
+            raise all_t.error(seq_name, "must be a table with axes, offset_s and moves")
+        st = _SequenceTable(data, top.file_of("sequences"), all_t.field(seq_name), top.base_of("sequences"))
+        seq_axes = st.raw("axes")
+        if not isinstance(seq_axes, list) or not seq_axes or any(a not in names for a in seq_axes) \
+                or len(set(seq_axes)) != len(seq_axes):
+            raise st.error("axes", f"is {_short(seq_axes)}; allowed: a list of distinct axis names ({', '.join(names)})")
+        for a in seq_axes:
+            if a in owner:
+                raise st.error("axes", f"axis {a} is already in sequence {owner[a]}; allowed: each axis in one sequence")
+            owner[a] = seq_name
+        offset = st.number("offset_s", 0.0, ge=0.0, lt=simulation.cycle_time_s)
+        links: list[tuple[str, str | None, float]] = []
+        seq_moves = _read_moves(st, axes, mechanics, simulation.bus_cycle_s, buses, sequence_fields=links)
+        for k, move in enumerate(seq_moves):
+            strangers = [a for a in move.targets if a not in seq_axes]
+            if strangers:
+                raise InputError(st.file, f"{st.field('moves')}[{k}]", f"moves axis {strangers[0]}, which is not in "
+                                 f"this sequence ({', '.join(seq_axes)}); allowed: the sequence's own axes")
+        st.finish()
+        first = len(moves)
+        moves.extend(seq_moves)
+        raw.append((st, seq_name, tuple(seq_axes), offset, tuple(range(first, len(moves))), links))
+    # resolve "after" to flat indices
+    index = {}
+    for st, seq_name, _, _, flat, links in raw:
+        for i, (k, (move_name, _, _)) in enumerate(zip(flat, links)):
+            index[(seq_name, str(i))] = k
+            index[(seq_name, move_name)] = k
+    sequences = []
+    for st, seq_name, seq_axes, offset, flat, links in raw:
+        after = []
+        for i, (_, text, delay) in enumerate(links):
+            if text is None:
+                after.append(None)
+                continue
+            field = f"{st.field('moves')}[{i}].after"
+            seq_part, _, move_part = text.partition(".")
+            if seq_part not in all_t.keys():
+                raise InputError(st.file, field, f"is {_short(text)}: no sequence {seq_part!r}; allowed: "
+                                 f"\"<sequence>.<move index or name>\" of the sequences {', '.join(all_t.keys())}")
+            if (seq_part, move_part) not in index:
+                raise InputError(st.file, field, f"is {_short(text)}: sequence {seq_part} has no move {move_part!r}")
+            after.append((index[(seq_part, move_part)], delay))
+        sequence = Sequence(seq_name, seq_axes, offset, flat, tuple(l[0] for l in links), tuple(after))
+        _check_periodic(st.file, st.path, sequence, moves, axes)
+        sequences.append(sequence)
+    all_t.finish()
+    # precedence without cycles, checked now (the schedule itself needs the moves' durations: at planning)
+    schedule_cell(sequences, [0.0] * len(moves), [0.0] * len(moves), simulation.bus_cycle_s, top.file_of("sequences"))
+    return tuple(moves), tuple(sequences)
+
+
+def _check_periodic(file: str, field: str, sequence: Sequence, moves, axes: list[Axis]) -> None:
+    """A cycle that repeats: the sequence ends each of its axes where it starts."""
+    position = {a.name: a.initial_position for a in axes}
+    for k in sequence.moves:
+        position.update(moves[k].targets)
+    for a in axes:
+        if a.name in sequence.axes and abs(position[a.name] - a.initial_position) > 1e-6:
+            raise InputError(file, field, f"ends axis {a.name} at {position[a.name]:.6g} rad but starts it at "
+                             f"{a.initial_position:.6g} rad; allowed: moves that return every axis to its start (the "
+                             "cycle repeats)")
 
 
 def _check_sampling(sim_t: Table, axes: list[Axis], simulation: SimulationSettings) -> None:
@@ -463,14 +584,26 @@ def _waypoint(pt: Table, k: int, row, moving: list[str], columns: list[int], mec
     return out
 
 
-def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle_s: float, buses=()) -> list[Move]:
+def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle_s: float, buses=(),
+                sequence_fields: list | None = None) -> list[Move]:
+    """The move list of ``top``; ``sequence_fields``, when given, receives per move (name, after, after_delay_s),
+    the fields a sequence's moves may have besides a move's."""
     by_name = {a.name: a for a in axes}
     moves = []
     tables = top.list_of_tables("moves", [])
     if len(tables) > MAX_MOVES:
         raise InputError(top.file_of("moves"), "moves", f"has {len(tables)} moves; allowed: at most {MAX_MOVES}")
     position = np.array([a.initial_position for a in axes], dtype=float)   # where each move starts
-    for mt in tables:
+    for k, mt in enumerate(tables):
+        if sequence_fields is not None:
+            after = mt.string("after") if mt.has("after") else None
+            delay = mt.number("after_delay_s", 0.0, ge=0.0, le=3600.0)
+            if delay and after is None:
+                raise mt.error("after_delay_s", "goes with after = \"<sequence>.<move>\"")
+            move_name = mt.string("name", str(k))
+            if not move_name or len(move_name) > 100 or not move_name.isprintable() or "." in move_name:
+                raise mt.error("name", f"is {_short(move_name)}; allowed: up to 100 printable characters without '.'")
+            sequence_fields.append((move_name, after, delay))
         if mt.has("setpoints") or mt.has("path"):
             move = (_read_stream_move(mt, axes, mechanics, bus_cycle_s, top.base_of("moves")) if mt.has("setpoints")
                     else _read_path_move(mt, axes, mechanics, bus_cycle_s, position, buses))
