@@ -61,15 +61,26 @@ FAST_MARGIN = 0.95
 
 
 def cycle_energy(summary: dict) -> float:
-    """Grid import - export - energy left in the DC links [J] (periodic-operation cost of the cycle)."""
+    """The cost of one cycle [J]: of a periodic steady cycle its grid import - export; of a single run
+    grid import - export - the energy left in the DC links (which the next cycle would use)."""
     buses = summary["buses"] if "buses" in summary else {"bus": summary["bus"]}
-    return float(sum(b["grid_import_energy_j"] - b["grid_export_energy_j"] - b["capacitor_energy_change_j"]
+    credit = 0.0 if "periodic" in summary else 1.0
+    return float(sum(b["grid_import_energy_j"] - b["grid_export_energy_j"] - credit * b["capacitor_energy_change_j"]
                      for b in buses.values()))
 
 
 def peak_supply_current(result: SimulationResult) -> float:
     """Peak of the summed DC-side supply currents of all links [A]."""
     return float(np.max(np.abs(np.sum([b.supply_current_a for b in result.buses], axis=0))))
+
+
+def reject_periodic(study: Study, vary: str) -> None:
+    """The limit, timing and trajectory optimisers work on one run of a move list, not (yet) on a periodic
+    cell: a clear error instead of figures on the wrong horizon."""
+    if study.simulation.cycle_time_s is not None:
+        raise InputError(str(study.path), "simulation.cycle_time_s", f"--vary {vary} optimises one run of a move list; "
+                         "this study runs periodically (cycle_time_s, sequences); allowed: --vary sequence, or the "
+                         "study without cycle_time_s")
 
 
 def chosen_cycle_time(own_cycle_s: float, max_cycle_time_s: float | None, vary: str) -> float:
@@ -433,6 +444,7 @@ def optimise(study: Study, *, objective: str = "energy", max_cycle_time_s: float
         raise InputError(str(study.path), f"moves[{streamed[0]}]", "the limit optimiser chooses the limits of "
                          "positioning moves; this move is a setpoint stream (CSP) or a path; allowed: a study whose "
                          "moves all have targets_rad (path moves are timed by --vary timing)")
+    reject_periodic(study, "limits")
     t_start = time.perf_counter()
     baseline_limits = study_limits(study)
     baseline = simulate(study)

@@ -22,7 +22,7 @@ import time
 from .errors import InputError
 from .fast import study_limits
 from .optimise import (OptimisationResult, chosen_cycle_time, cycle_energy, move_budgets, peak_supply_current,
-                       study_document)
+                       reject_periodic, study_document)
 from .simulate import simulate
 from .study import Study, study_from_document
 
@@ -49,6 +49,7 @@ def optimise_timing(study: Study, *, objective: str = "energy", max_cycle_time_s
     if not moves:
         raise InputError(str(study.path), "moves", "--vary timing times path moves (moves with a path); this study "
                          "has none")
+    reject_periodic(study, "timing")
     t_start = time.perf_counter()
     sim = study.simulation
     baseline = simulate(study)

@@ -26,7 +26,7 @@ import numpy as np
 from .errors import InputError
 from .fast import study_limits
 from .optimise import (OptimisationResult, chosen_cycle_time, cycle_energy, move_budgets, peak_supply_current,
-                       study_document)
+                       reject_periodic, study_document)
 from .simulate import axis_parameters, simulate
 from .study import Study, initial_positions, regeneration_credit_and_voltage
 from .trajectory import _ruckig, minimum_energy_trajectory
@@ -90,6 +90,7 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
     if objective not in ("energy", "peak-current", "weighted"):
         raise InputError("--objective", "", f"is {objective!r}; allowed: energy, peak-current, weighted")
     chosen = positioning_moves(study, moves)
+    reject_periodic(study, "trajectory")
     t_start = time.perf_counter()
     sim = study.simulation
     baseline = simulate(study)
