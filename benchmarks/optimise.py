@@ -8,6 +8,10 @@
    (target of issue 5: 10 000 in <= 60 s on this 2-core machine), and the same figure relative
    to one closed-loop simulation of the baseline in the same process.
 2. The wall time of a full ``optimise`` run on its defaults (40 generations).
+3. Sequencing (``--vary sequence``) on studies/cell_sequencing: offset candidates per second of its fast tier
+   (shifted DC power profiles and the periodic link model), in the optimiser's chunks, and relative to one
+   closed-loop periodic simulation of the cell in the same process; the wall time of ``--vary sequence
+   --objective peak-current``.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import numpy as np
 import energyopt
 from energyopt.fast import FastEvaluator, study_limits
 from energyopt.optimise import SearchSpace, _Problem, cycle_energy, optimise, peak_supply_current
+from energyopt.optimise_sequence import OffsetEvaluator, optimise_sequence
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -68,6 +73,33 @@ def main() -> None:
     print(f"optimise (defaults: population {result.stats['population']}, {result.stats['generations']} generations, "
           f"{result.stats['candidates_evaluated']} candidates): {wall:.1f} s wall time; "
           f"saving {s['energy_percent']:.1f} % energy, {s['peak_supply_current_percent']:.1f} % peak supply current")
+    sequencing()
+
+
+def sequencing() -> None:
+    study = energyopt.load_study(REPO / "studies" / "cell_sequencing" / "study.toml")
+    baseline = energyopt.simulate(study)
+    t0 = time.perf_counter()
+    energyopt.simulate(study)
+    closed_loop_s = time.perf_counter() - t0
+    fast = OffsetEvaluator(study, baseline, "peak-current")
+    rng = np.random.default_rng(0)
+    count = 20_000
+    starts = np.column_stack([np.full(count, fast.base_starts[0]),
+                              rng.integers(0, fast.grid_points, (count, len(study.sequences) - 1)) * fast.bus])
+    fast.evaluate(starts[:64])                       # warm-up
+    t0 = time.perf_counter()
+    fast.evaluate(starts)
+    fast_s = time.perf_counter() - t0
+    print(f"sequencing fast tier ({study.name}, {len(study.sequences)} sequences, {fast.grid_points} offsets each on "
+          f"the bus grid): {count / fast_s:.0f} offset candidates/s; one candidate = "
+          f"{fast_s / count / closed_loop_s:.2e} closed-loop cycles ({closed_loop_s * 1e3:.0f} ms each)")
+    t0 = time.perf_counter()
+    result = optimise_sequence(study, objective="peak-current")
+    s = result.savings()
+    print(f"optimise --vary sequence --objective peak-current: {time.perf_counter() - t0:.1f} s wall time, "
+          f"{result.stats['fast_tier_candidates']} fast-tier candidates; peak supply current "
+          f"{s['peak_supply_current_percent']:.1f} % lower, energy {s['energy_percent']:.1f} % less")
 
 
 if __name__ == "__main__":

@@ -29,10 +29,11 @@ def _parser() -> argparse.ArgumentParser:
     opt = sub.add_parser("optimise", help="choose per-move v/a/j limits (or path timings, or trajectories) that "
                          "minimise energy / peak supply current")
     opt.add_argument("study", help="study TOML file")
-    opt.add_argument("--vary", choices=("limits", "timing", "trajectory"), default="limits",
+    opt.add_argument("--vary", choices=("limits", "timing", "trajectory", "sequence"), default="limits",
                      help="limits: v/a/j limits and dwell split of positioning moves (default); timing: the "
                           "energy-optimal timing of path moves; trajectory: minimum-energy trajectories of "
-                          "positioning moves, streamed in CSP mode")
+                          "positioning moves, streamed in CSP mode; sequence: when each sequence of a cell starts "
+                          "in the cycle")
     opt.add_argument("--moves", default=None, metavar="K,K,...",
                      help="--vary trajectory: the moves to shape, by index from 0 (default: every positioning move)")
     opt.add_argument("--objective", choices=("energy", "peak-current", "weighted"), default="energy",
@@ -124,6 +125,10 @@ def cmd_optimise(args) -> int:
         from .optimise_timing import optimise_timing
         result = optimise_timing(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time,
                                  progress=print_progress())
+    elif args.vary == "sequence":
+        from .optimise_sequence import optimise_sequence
+        result = optimise_sequence(study, objective=args.objective, weight=args.weight, seed=args.seed,
+                                   progress=print_progress())
     elif args.vary == "trajectory":
         from .optimise_trajectory import optimise_trajectory
         result = optimise_trajectory(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time,

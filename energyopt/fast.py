@@ -202,18 +202,11 @@ class FastEvaluator:
             capacity = 0.5 * bus.capacitance_f * (top ** 2 - v0 ** 2)
             stored = np.zeros(C)
             if s.type == "diode":
-                emf = RECTIFIER_FACTOR * s.mains_voltage_v
-                for k in range(S):
-                    demand = load[:, k] * dt
-                    used = np.minimum(stored, np.clip(demand, 0, None))
-                    stored = stored - used + np.clip(-demand, 0, None)
-                    burnt = np.clip(stored - capacity, 0, None)
-                    stored -= burnt
-                    totals["chopper_j"] += burnt
-                    i_s = (np.clip(demand, 0, None) - used) / dt / v0
-                    supply_current[:, k] += i_s
-                    # rectified mains emf behind the diode drops and R_s: grid = emf * i_s
-                    totals["grid_import_j"] += emf * i_s * dt
+                grid_j, chopper_j, i_s, stored = _diode_link(load, capacity, v0, RECTIFIER_FACTOR * s.mains_voltage_v,
+                                                             dt, laps=1)
+                totals["chopper_j"] += chopper_j
+                supply_current += i_s
+                totals["grid_import_j"] += grid_j
             else:  # regenerative: holds the voltage; feeds back up to its power limit
                 limit = s.max_power_w
                 drawn = np.clip(load, 0, None)
@@ -225,3 +218,71 @@ class FastEvaluator:
             totals["capacitor_change_j"] += stored
         totals["peak_supply_current_a"] = np.abs(supply_current).max(axis=1)
         return totals
+
+
+def periodic_link_totals(study: Study, load: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Steady periodic cycle of the DC links, quasi-static and vectorised over candidates: ``load`` (C, n_bus,
+    S) the drives' net DC power per link over one cycle [W], sampled every ``dt`` [s]. Returns per candidate
+    the cycle's grid import - export [J], its peak summed supply current [A] and its chopper energy [J].
+
+    Per link: an ideal supply takes and returns everything; a diode supply draws only what the capacitor, charged
+    by braking up to the chopper threshold, does not cover (the rest of the braking burns in the chopper); a
+    regenerative supply returns braking at its efficiency up to its power limit. The cycle is run twice from an
+    empty capacitor and the second counted, so energy stored at the cycle's end is carried, not credited."""
+    C, n_bus, S = load.shape
+    energy, chopper = np.zeros(C), np.zeros(C)
+    current = np.zeros((C, S))
+    for b, bus in enumerate(study.buses):
+        demand = load[:, b, :] + bus.supply.standby_power_w
+        s = bus.supply
+        v0 = s.nominal_voltage_v
+        if s.type == "ideal":
+            energy += demand.sum(axis=1) * dt
+            current += demand / v0
+            continue
+        if s.type == "regenerative":
+            drawn, fed = np.clip(demand, 0, None), np.clip(-demand, 0, None)
+            energy += (np.minimum(drawn, s.max_power_w) / s.efficiency
+                       - np.minimum(fed, s.max_power_w) * s.efficiency).sum(axis=1) * dt
+            chopper += np.clip(fed - s.max_power_w, 0, None).sum(axis=1) * dt
+            current += (np.minimum(drawn, s.max_power_w) - np.minimum(fed, s.max_power_w)) / v0
+            continue
+        top = bus.chopper.on_voltage_v if bus.chopper else s.overvoltage_v
+        capacity = 0.5 * bus.capacitance_f * max(top ** 2 - v0 ** 2, 0.0)
+        grid_j, chopper_j, i_s, _ = _diode_link(demand, capacity, v0, RECTIFIER_FACTOR * s.mains_voltage_v, dt, laps=2)
+        energy += grid_j
+        chopper += chopper_j
+        current += i_s
+    return energy, np.abs(current).max(axis=1), chopper
+
+
+def _diode_link(demand: np.ndarray, capacity_j: float, v0: float, emf: float, dt: float, laps: int):
+    """A diode-supplied link, quasi-static, over ``laps`` repetitions of the load ``demand`` (C, S) [W] from an
+    empty capacitor: braking charges the capacitor up to ``capacity_j`` (beyond it the chopper burns it),
+    motoring draws on the capacitor first, then on the rectifier. Returns the last lap's grid energy
+    (the rectified mains emf behind the diode drops: emf * i_s) [J], chopper energy [J], supply current
+    (C, S) [A], and the energy stored at its end [J].
+
+    The stored energy follows x_k+1 = min(max(x_k - e_k, 0), capacity) with e_k the step's demand [J]. Without
+    the ceiling this is Lindley's recursion, x_k = S_k - min(0, min_j<=k S_j) with S_k = -sum_i<k e_i, which
+    numpy evaluates in two cumulative passes; candidates whose store never reaches the ceiling take that, the
+    others the step-by-step recursion."""
+    C, S = demand.shape
+    e = np.tile(demand, (1, laps)) * dt                                     # (C, laps * S)
+    S_k = np.concatenate([np.zeros((C, 1)), -np.cumsum(e, axis=1)], axis=1)
+    stored = S_k - np.minimum(np.minimum.accumulate(S_k, axis=1), 0.0)      # (C, laps * S + 1)
+    chopper = np.zeros(C)
+    full = np.nonzero(stored.max(axis=1) > capacity_j)[0]
+    for c in full:                                                          # the ceiling binds: step by step
+        x = 0.0
+        for k in range(laps * S):
+            x = max(x - e[c, k], 0.0)
+            if x > capacity_j:
+                if k >= (laps - 1) * S:
+                    chopper[c] += x - capacity_j
+                x = capacity_j
+            stored[c, k + 1] = x
+    last = slice((laps - 1) * S, laps * S)
+    drawn = np.clip(e[:, last] - stored[:, last], 0.0, None)              # what the capacitor does not cover [J]
+    current = drawn / dt / v0
+    return emf * current.sum(axis=1) * dt, chopper, current, stored[:, -1]

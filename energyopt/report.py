@@ -97,9 +97,52 @@ def _trajectories(result, out_dir: Path) -> Path:
     return path
 
 
+def _gantt(result, out_dir: Path) -> Path:
+    """The moves of every sequence over the cycle (bars) above the link's power: motoring and braking of
+    the drives, what braking the others reused, and the chopper; baseline and optimum side by side."""
+    plt = _pyplot()
+    study = result.study
+    fig, axes = plt.subplots(2, 2, figsize=(12, 7), sharex=True, gridspec_kw={"height_ratios": [1, 1.4]})
+    for col, (r, label) in enumerate(((result.baseline, "baseline"), (result.optimised, "optimised"))):
+        ax_g, ax_p = axes[0, col], axes[1, col]
+        T = r.duration_s
+        for row, seq in enumerate(study.sequences):
+            for k, name in zip(seq.moves, seq.names):
+                t0, t1 = r.move_starts_s[k], r.move_ends_s[k]
+                spans = [(t0, min(t1, T) - t0)] + ([(0.0, t1 - T)] if t1 > T else [])   # wraps into the next cycle
+                ax_g.broken_barh(spans, (row - 0.4, 0.8), color=f"C{row}", alpha=0.8)
+                ax_g.text(t0 + 0.01, row, name, va="center", fontsize=7, color="white")
+        ax_g.set_yticks(range(len(study.sequences)), [seq.name for seq in study.sequences])
+        ax_g.set_title(f"{label}: {cycle_energy_of(r):.1f} J a cycle, peak supply current "
+                       f"{max(float(np.max(np.abs(b.supply_current_a))) for b in r.buses):.2f} A")
+        p = r.power_w.sum(axis=1)
+        motoring = np.clip(r.power_w, 0, None).sum(axis=1)
+        braking = np.clip(-r.power_w, 0, None).sum(axis=1)
+        ax_p.fill_between(r.time_s, motoring, color="tab:red", alpha=0.35, lw=0, label="drives motoring")
+        ax_p.fill_between(r.time_s, -braking, color="tab:blue", alpha=0.35, lw=0, label="drives braking")
+        ax_p.plot(r.time_s, np.minimum(motoring, braking), color="tab:green", lw=1, label="braking reused")
+        ax_p.plot(r.time_s, np.sum([b.chopper_power_w for b in r.buses], axis=0), color="k", lw=1, label="chopper")
+        ax_p.plot(r.time_s, p, color="tab:purple", lw=0.8, label="net")
+        ax_p.set(xlabel="time in the cycle [s]", ylabel="power [W]")
+        ax_p.grid(alpha=0.3)
+        ax_p.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    path = out_dir / "sequence.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def cycle_energy_of(result) -> float:
+    from .optimise import cycle_energy
+    return cycle_energy(result.summary())
+
+
 def write_report(result, out_dir: Path) -> list[Path]:
     out_dir = Path(out_dir)
     figures = [_before_after(result, out_dir)]
+    if result.vary == "sequence":
+        figures.append(_gantt(result, out_dir))
     if result.vary == "trajectory":
         figures.append(_trajectories(result, out_dir))
     pareto = _pareto(result, out_dir)
@@ -108,7 +151,7 @@ def write_report(result, out_dir: Path) -> list[Path]:
     d = result.to_dict()
     s = d["savings"]
     title = {"limits": "Limit optimisation", "timing": "Path timing optimisation",
-             "trajectory": "Trajectory optimisation"}.get(result.vary, "Optimisation")
+             "trajectory": "Trajectory optimisation", "sequence": "Sequencing"}.get(result.vary, "Optimisation")
     lines = [f"# {title}: {result.study.name}", "",
              f"Objective **{result.objective}**" + (f" (weight {result.weight:g})" if result.objective == "weighted" else "")
              + f", cycle time {result.cycle_time_s:.3f} s. All numbers are closed-loop simulations.", "",
@@ -126,6 +169,22 @@ def write_report(result, out_dir: Path) -> list[Path]:
         lines += [f"| {m['move']} | {m['present_duration_s']:.3f} | {m['budget_s']:.3f} | {m['motion_s']:.3f} | "
                   f"{m['status']} | {m['iterations']} | {m['solve_s']:.2f} | {m['predicted_energy_j']:.2f} | "
                   f"{m['closed_loop_energy_j']:.2f} |" for m in st["trajectory"]]
+    if result.vary == "sequence":
+        seq = st["sequence"]
+        lines += ["", "## Sequences", "", f"Chosen in closed loop: **{st['chosen']}**.", "",
+                  "| sequence | first move at [s] (was) | moves in order |", "|---|---|---|"]
+        lines += [f"| {name} | {t:.3f} ({seq['baseline_offsets_s'][name]:.3f}) | {', '.join(seq['order'][name])} |"
+                  for name, t in seq["offsets_s"].items()]
+        lines += ["", "| candidate | cycle grid energy [J] | peak supply current [A] | chopper [J] |", "|---|---|---|---|"]
+        lines += [f"| {name} | {c['cycle_energy_j']:.2f} | {c['peak_supply_current_a']:.3f} | {c['chopper_energy_j']:.2f} |"
+                  for name, c in st["candidates"].items()]
+        lines += ["", f"{st['method']}; {st['fast_tier_candidates']} fast-tier candidates in "
+                  f"{st['fast_tier_seconds']:.2f} s ({st['candidates_per_second']:.0f} per second); wall time "
+                  f"{st['wall_time_s']:.1f} s.", ""]
+        lines += [f"![{f.stem}]({f.name})" for f in figures]
+        path = out_dir / "report.md"
+        path.write_text("\n".join(lines) + "\n")
+        return figures + [path]
     if result.vary in ("timing", "trajectory"):
         if result.vary == "timing":
             lines += ["", "## Path moves", "", f"Chosen in closed loop: **{st['chosen']}**.", "",
