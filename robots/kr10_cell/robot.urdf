@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!-- A robot cell: the KUKA KR10 R1100-2 of robots/kr10_r1100_2/robot.urdf (KUKA's description, values
-     verbatim, Apache-2.0: see LICENSE and NOTICE) plus a rotary indexing table added by energyopt.
-     Used by studies/dc_bus_sharing to put three drives of different kinds on one DC link. -->
+     verbatim, Apache-2.0: see LICENSE and NOTICE) plus a rotary indexing table and a turnover unit added by energyopt.
+     Used by studies/dc_bus_sharing and studies/cell_sequencing to put drives of different kinds on one DC link. -->
 <robot name="kr10_cell">
   <link name="world" />
   <link name="base" />
@@ -134,5 +134,23 @@
     <origin xyz="1.0 0 0.4" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
     <limit lower="-100" upper="100" effort="500" velocity="15"/>
+  </joint>
+
+  <!-- Turnover unit beside the table (energyopt addition, not KUKA data): a fork that flips a part
+       holder about a horizontal axis, 12 kg with its centre of mass 0.25 m from the axis, 0.8 m behind the
+       robot base. Thin-rod inertia about the centre of mass, m l^2 / 12 with l = 0.5 m, plus a 0.05 kg m^2 hub. -->
+  <link name="turnover_fork">
+    <inertial>
+      <origin xyz="0.25 0 0" rpy="0 0 0"/>
+      <mass value="12.0"/>
+      <inertia ixx="0.05" ixy="0" ixz="0" iyy="0.3" iyz="0" izz="0.3"/>
+    </inertial>
+  </link>
+  <joint name="turnover" type="revolute">
+    <parent link="world"/>
+    <child link="turnover_fork"/>
+    <origin xyz="-0.8 0 0.6" rpy="0 0 0"/>
+    <axis xyz="0 1 0"/>
+    <limit lower="-3.2" upper="3.2" effort="400" velocity="6"/>
   </joint>
 </robot>

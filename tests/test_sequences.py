@@ -1,0 +1,163 @@
+"""Parallel sequences of a cell: the study format, the periodic steady state, and the sequencing optimiser
+(its fast tier against exhaustive search, precedence in closed loop, exact re-simulation, determinism)."""
+
+from __future__ import annotations
+
+import copy
+import itertools
+
+import numpy as np
+import pytest
+
+import energyopt
+from conftest import REPO, write_study
+from energyopt.cli import main
+from energyopt.optimise import cycle_energy, peak_supply_current
+from energyopt.optimise_sequence import OffsetEvaluator, _starts, _with_starts, optimise_sequence
+from energyopt.simulate import SETTLED_V
+
+CELL = REPO / "studies" / "cell_sequencing" / "study.toml"
+
+
+def small_cell() -> dict:
+    """Three mechanisms in a 1.6 s cycle (800 offsets per sequence on the 2 ms grid, 640 000 combinations:
+    the optimiser searches, an exhaustive pass in the test is still affordable)."""
+    doc = energyopt.load_study(CELL).document
+    doc = copy.deepcopy(doc)
+    doc["study"]["name"] = "small_cell"
+    doc["simulation"]["cycle_time_s"] = 1.6
+    robot, table, turnover = (doc["sequences"][k]["moves"] for k in ("robot", "table", "turnover"))
+    robot[0]["dwell_s"] = robot[1]["dwell_s"] = 0.1
+    table[0]["dwell_s"] = table[1]["dwell_s"] = 0.1
+    turnover[0]["targets_rad"] = {"F": 0.0}              # a quarter turn up to horizontal and back
+    turnover[0]["dwell_s"] = turnover[1]["dwell_s"] = 0.1
+    return doc
+
+
+@pytest.fixture(scope="module")
+def cell():
+    study = energyopt.load_study(CELL)
+    return study, energyopt.simulate(study)
+
+
+@pytest.fixture(scope="module")
+def small(tmp_path_factory):
+    path = write_study(tmp_path_factory.mktemp("small_cell"), small_cell())
+    study = energyopt.load_study(path)
+    return study, optimise_sequence(study, objective="peak-current", seed=0)
+
+
+def test_the_periodic_steady_cycle_repeats_and_its_books_close(cell):
+    study, result = cell
+    s = result.summary()
+    assert s["faults"] == [] and s["periodic"]["cycles_to_settle"] >= 1
+    assert s["duration_s"] == pytest.approx(study.simulation.cycle_time_s)
+    bus = result.buses[0]
+    assert abs(bus.voltage_v[-1] - bus.voltage_v[0]) <= SETTLED_V
+    assert abs(s["bus"]["books_residual_j"]) <= 1e-6
+    # steady: the cycle's grid energy is import - export, the capacitor's change is next to nothing
+    assert abs(s["bus"]["capacitor_energy_change_j"]) < 0.5
+    assert cycle_energy(s) == pytest.approx(s["bus"]["grid_import_energy_j"] - s["bus"]["grid_export_energy_j"])
+    # every axis ends the cycle where it began it (the cycle repeats)
+    assert np.allclose(result.position[-1], result.position[0], atol=1e-3)
+    # each drive's energy is the sum of its terms
+    for a in s["axes"].values():
+        assert a["energy_j"] == pytest.approx(sum(a[k] for k in ("mechanical_energy_j", "copper_loss_j", "iron_loss_j",
+                                                                  "friction_loss_j", "gear_loss_j", "inverter_loss_j",
+                                                                  "magnetic_energy_change_j")), rel=1e-9, abs=1e-9)
+
+
+def test_the_fast_tier_agrees_with_the_closed_loop_on_the_baseline(cell):
+    study, result = cell
+    fast = OffsetEvaluator(study, result, "peak-current")
+    _, energy, peak, violation = fast.evaluate(fast.base_starts[None])
+    assert violation[0] == 0.0
+    assert energy[0] == pytest.approx(cycle_energy(result.summary()), rel=0.01)
+    assert peak[0] == pytest.approx(peak_supply_current(result), rel=0.05)
+
+
+def test_precedence_holds_in_the_closed_loop_optimum(small):
+    """The table swivels only after the robot has lifted the part: between the lift's start and the swivel's
+    start the closed-loop A2 reaches the lift's target and stands, in the baseline and in the optimum."""
+    study, result = small
+    robot, table = study.sequences[0], study.sequences[1]
+    lift, swivel = robot.moves[0], table.moves[0]
+    a2 = study.axis_names.index("A2")
+    target = study.moves[lift].targets["A2"]
+    for r in (result.baseline, result.optimised):
+        assert r.summary()["faults"] == []
+        steps = len(r.time_s) - 1
+        i0 = int(round(r.move_starts_s[lift] / r.step_s))
+        i1 = int(round(r.move_starts_s[swivel] / r.step_s))
+        window = np.arange(i0, i1 if i1 >= i0 else i1 + steps) % steps      # the same cycle, unwrapped
+        reached = np.abs(r.position[window, a2] - target) < 2e-3
+        assert reached.any() and np.min(np.abs(r.velocity[window[reached], a2])) < 0.02
+    assert result.stats["sequence"]["offsets_s"] != result.stats["sequence"]["baseline_offsets_s"]
+
+
+def test_the_optimiser_is_within_1_percent_of_an_exhaustive_search_on_the_bus_grid(small):
+    """Every combination of the two free offsets on the 2 ms grid through the fast tier, the best ten
+    re-simulated in closed loop: the optimiser's closed-loop optimum is within 1 % of the best of them."""
+    study, result = small
+    baseline = result.baseline
+    fast = OffsetEvaluator(study, baseline, "peak-current")
+    G = fast.grid_points
+    grid = np.array(list(itertools.product(range(G), repeat=2)), dtype=float) * fast.bus
+    scores = fast.evaluate(_starts(fast.base_starts, grid, study.simulation.cycle_time_s))[0]
+    best = [_starts(fast.base_starts, grid[r:r + 1], study.simulation.cycle_time_s)[0]
+            for r in np.argsort(scores)[:10]]
+    exhaustive = min(peak_supply_current(energyopt.simulate(_with_starts(study, list(b)))) for b in best)
+    found = peak_supply_current(result.optimised)
+    assert found <= 1.01 * exhaustive
+    assert found < 0.8 * peak_supply_current(baseline)
+
+
+def test_the_written_optimum_re_simulates_exactly(small, tmp_path):
+    study, result = small
+    result.write(tmp_path)
+    again = energyopt.simulate(energyopt.load_study(tmp_path / "optimised_study.toml"))
+    assert peak_supply_current(again) == pytest.approx(peak_supply_current(result.optimised), rel=1e-12)
+    assert cycle_energy(again.summary()) == pytest.approx(cycle_energy(result.optimised.summary()), rel=1e-12)
+    assert (tmp_path / "sequence.png").stat().st_size > 10_000
+
+
+def test_the_search_is_deterministic_for_a_seed(small):
+    study, result = small
+    again = optimise_sequence(study, objective="peak-current", seed=0)
+    assert again.stats["sequence"]["offsets_s"] == result.stats["sequence"]["offsets_s"]
+
+
+def _bad(doc_change):
+    doc = small_cell()
+    doc_change(doc)
+    return doc
+
+
+@pytest.mark.parametrize("change, phrase", [
+    (lambda d: d["sequences"]["table"]["moves"][0].update(after="conveyor.0"), "no sequence 'conveyor'"),
+    (lambda d: d["sequences"]["table"]["moves"][0].update(after="robot.place"), "has no move 'place'"),
+    (lambda d: d["sequences"]["robot"]["moves"][0].update(after="table.back"), "wait for each other in a cycle"),
+    (lambda d: d["sequences"]["table"].update(axes=["T", "A2"]), "already in sequence robot"),
+    (lambda d: d["sequences"]["table"].update(offset_s=1.6), "offset_s"),
+    (lambda d: d["sequences"]["table"]["moves"][1].update(targets_rad={"T": 0.5}), "return every axis to its start"),
+    (lambda d: d.update(moves=[{"targets_rad": {"A2": -1.0}}]), "either one move list"),
+    (lambda d: d["simulation"].pop("cycle_time_s"), "cycle_time_s: missing"),
+    (lambda d: d["sequences"]["table"]["moves"][0].update(targets_rad={"F": 0.0}), "not in this sequence"),
+    (lambda d: d["simulation"].update(cycle_time_s=1.0), "at most simulation.cycle_time_s"),
+    (lambda d: d["sequences"]["table"]["moves"][0].update(after_delay_s=-1.0), "after_delay_s"),
+])
+def test_bad_sequences_are_clear_errors(tmp_path, capsys, change, phrase):
+    path = write_study(tmp_path, _bad(change))
+    assert main(["simulate", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert phrase in err and "Traceback" not in err and err.strip().splitlines()[-1].startswith("energyopt: error:")
+    assert not (tmp_path / "out").exists()
+
+
+def test_vary_sequence_needs_sequences_and_the_other_optimisers_refuse_a_periodic_study(tmp_path, capsys):
+    reference = REPO / "studies" / "pick_and_place" / "study.toml"
+    assert main(["optimise", str(reference), "--vary", "sequence", "--out", str(tmp_path / "a")]) == 2
+    assert "two or more [sequences" in capsys.readouterr().err
+    assert main(["optimise", str(CELL), "--vary", "limits", "--out", str(tmp_path / "b")]) == 2
+    assert "--vary sequence" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
