@@ -2,9 +2,9 @@
 
     python studies/dc_bus_sharing/compare.py [--out DIR]
 
-Runs study.toml (one shared link, diode supply + chopper), separate.toml (one compact converter per
-axis) and regenerative.toml (shared link, regenerative supply), prints a Markdown table and writes
-comparison.png (bus voltages, grid power) to DIR (default: this folder).
+Runs the layouts of VARIANTS, each changing one thing against the one before (sharing, capacitance, supply
+type), and study.toml's own, prints a Markdown table and writes comparison.png (bus voltages, grid power) to
+DIR (default: this folder).
 """
 
 from __future__ import annotations
@@ -17,9 +17,12 @@ import numpy as np
 import energyopt
 
 HERE = Path(__file__).resolve().parent
-VARIANTS = (("separate", "separate buses (one converter per axis)"),
-            ("study", "one shared bus, diode supply + chopper"),
-            ("regenerative", "one shared bus, regenerative supply"))
+#: each row changes one thing against the row before it; the last is the study's own layout
+VARIANTS = (("separate", "separate links (one compact converter per axis): 780 µF, 15 W standby"),
+            ("shared_equal", "+ sharing: one link, the same 780 µF and 15 W"),
+            ("shared_capacitance", "+ capacitance: 1.33 mF"),
+            ("regenerative", "+ supply type: regenerative 750 V (same 1.33 mF, 15 W)"),
+            ("study", "study.toml: shared diode supply module, 1.33 mF, 10 W, 33 Ω chopper"))
 
 
 def run():
@@ -57,7 +60,7 @@ def figure(results, out: Path) -> Path:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-    styles = ("-", "--", ":")
+    styles = ("-", "--", ":", "-.")
     for index, (label, result) in enumerate(results.values()):
         t = result.time_s
         color = f"C{index}"
@@ -74,7 +77,7 @@ def figure(results, out: Path) -> Path:
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best")
-    fig.suptitle("dc_bus_sharing: same motion, three DC-link layouts")
+    fig.suptitle("dc_bus_sharing: same motion, DC-link layouts changed one thing at a time")
     fig.tight_layout()
     path = out / "comparison.png"
     fig.savefig(path, dpi=110)
