@@ -75,9 +75,13 @@ def peak_supply_current(result: SimulationResult) -> float:
 
 
 def reject_periodic(study: Study, vary: str) -> None:
-    """The limit, timing and trajectory optimisers work on one run of a move list, not (yet) on a periodic
-    cell: a clear error instead of figures on the wrong horizon."""
-    if study.simulation.cycle_time_s is not None:
+    """The timing and trajectory optimisers work on one run of a move list, the limit optimiser also on a
+    periodic one, none (yet) on a cell of several sequences: a clear error instead of figures on the wrong
+    horizon."""
+    if vary == "limits" and len(study.sequences) > 1:
+        raise InputError(str(study.path), "sequences", "--vary limits optimises one move list; this study is a cell "
+                         "of several sequences; allowed: --vary sequence, or a study with one [[moves]] list")
+    if vary != "limits" and study.simulation.cycle_time_s is not None:
         raise InputError(str(study.path), "simulation.cycle_time_s", f"--vary {vary} optimises one run of a move list; "
                          "this study runs periodically (cycle_time_s, sequences); allowed: --vary sequence, or the "
                          "study without cycle_time_s")
@@ -261,9 +265,12 @@ class SearchSpace:
 
 
 def study_with(study: Study, limits: tuple[MoveLimits, ...], cycle_time_s: float) -> Study:
-    """The study with these limits and dwells, padded to the cycle time."""
+    """The study with these limits and dwells, padded to the cycle time (a periodic study: that cycle time)."""
     moves = tuple(dataclasses.replace(move, max_velocity=l.max_velocity, max_acceleration=l.max_acceleration,
                                       max_jerk=l.max_jerk, dwell_s=l.dwell_s) for move, l in zip(study.moves, limits))
+    if study.simulation.cycle_time_s is not None:
+        return dataclasses.replace(study, moves=moves, simulation=dataclasses.replace(study.simulation,
+                                                                                      cycle_time_s=cycle_time_s))
     sim = dataclasses.replace(study.simulation, min_duration_s=study.simulation.start_delay_s + cycle_time_s)
     return dataclasses.replace(study, moves=moves, simulation=sim)
 
@@ -296,7 +303,10 @@ def study_document(study: Study, limits: tuple[MoveLimits, ...], cycle_time_s: f
         move["max_acceleration_rad_s2"] = dict(l.max_acceleration)
         move["max_jerk_rad_s3"] = dict(l.max_jerk)
         move["dwell_s"] = l.dwell_s
-    doc.setdefault("simulation", {})["min_duration_s"] = study.simulation.start_delay_s + cycle_time_s
+    if study.simulation.cycle_time_s is not None:
+        doc.setdefault("simulation", {})["cycle_time_s"] = cycle_time_s
+    else:
+        doc.setdefault("simulation", {})["min_duration_s"] = study.simulation.start_delay_s + cycle_time_s
     doc.setdefault("study", {})["name"] = f"{study.name}_optimised"
     return doc
 
@@ -448,7 +458,10 @@ def optimise(study: Study, *, objective: str = "energy", max_cycle_time_s: float
     t_start = time.perf_counter()
     baseline_limits = study_limits(study)
     baseline = simulate(study)
-    own_cycle = baseline.duration_s - study.simulation.start_delay_s
+    # the cycle: of a periodic study its cycle_time_s (the moves and dwells may take all of it), else the run
+    # from the first command to the end of the last dwell
+    periodic = study.simulation.cycle_time_s is not None
+    own_cycle = study.simulation.cycle_time_s if periodic else baseline.duration_s - study.simulation.start_delay_s
     cycle_time_s = own_cycle if max_cycle_time_s is None else float(max_cycle_time_s)
     space = SearchSpace(study)
     _check_search_size(study, space, population, max(cycle_time_s, own_cycle))

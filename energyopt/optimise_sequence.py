@@ -183,7 +183,6 @@ def optimise_sequence(study: Study, *, objective: str = "energy", weight: float 
              "wall_time_s": time.perf_counter() - t_start}
     limits = study_limits(study)
     written = study_document(study, limits, T, keep_moves=True)
-    written.get("simulation", {}).pop("min_duration_s", None)
     for seq, t in zip(study.sequences, starts):
         written["sequences"][seq.name]["offset_s"] = float(round(t / bus) * bus % T)
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=T, baseline=baseline,

@@ -154,10 +154,27 @@ def test_bad_sequences_are_clear_errors(tmp_path, capsys, change, phrase):
     assert not (tmp_path / "out").exists()
 
 
-def test_vary_sequence_needs_sequences_and_the_other_optimisers_refuse_a_periodic_study(tmp_path, capsys):
+def test_the_limit_optimiser_works_on_a_periodic_steady_cycle(tmp_path):
+    """The reference study run periodically at its own cycle (1.944 s): the optimum costs less steady-cycle
+    energy than the baseline, keeps the cycle and re-simulates exactly from its file."""
+    from energyopt.optimise import optimise
+    study = energyopt.load_study(REPO / "studies" / "pick_and_place" / "study.toml", ["simulation.cycle_time_s=1.944"])
+    result = optimise(study, generations=10)
+    base, opt = result.baseline.summary(), result.optimised.summary()
+    assert "periodic" in base and "periodic" in opt and opt["faults"] == []
+    assert opt["duration_s"] == pytest.approx(1.944)
+    assert cycle_energy(opt) < cycle_energy(base)
+    result.write(tmp_path)
+    again = energyopt.simulate(energyopt.load_study(tmp_path / "optimised_study.toml"))
+    assert cycle_energy(again.summary()) == pytest.approx(cycle_energy(opt), rel=1e-12)
+
+
+def test_vary_sequence_needs_sequences_and_the_other_optimisers_refuse_a_cell(tmp_path, capsys):
     reference = REPO / "studies" / "pick_and_place" / "study.toml"
     assert main(["optimise", str(reference), "--vary", "sequence", "--out", str(tmp_path / "a")]) == 2
     assert "two or more [sequences" in capsys.readouterr().err
     assert main(["optimise", str(CELL), "--vary", "limits", "--out", str(tmp_path / "b")]) == 2
     assert "--vary sequence" in capsys.readouterr().err
+    assert main(["optimise", str(CELL), "--vary", "trajectory", "--out", str(tmp_path / "b")]) == 2
+    assert "runs periodically" in capsys.readouterr().err
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
