@@ -27,7 +27,7 @@ import numpy as np
 from .errors import InputError
 from .fast import periodic_link_totals, study_limits
 from .optimise import OptimisationResult, cycle_energy, peak_supply_current, study_document
-from .sequences import move_durations, schedule_cell
+from .sequences import move_durations, returns_to_start, schedule_cell
 from .simulate import simulate
 from .study import Study
 
@@ -37,6 +37,8 @@ EXHAUSTIVE_LIMIT = 20_000
 CLOSED_LOOP_CANDIDATES = 4
 #: candidates per fast-tier evaluation
 FAST_CHUNK = 64
+#: the most combinations of free move orders searched
+MAX_ORDER_VARIANTS = 120
 #: the most memory the table of shifted profiles may take [bytes] (beyond it, profiles are shifted per candidate)
 ROW_TABLE_BYTES = 256 * 1024 ** 2
 #: the larger search: random offset combinations, then coordinate sweeps from the best few
@@ -63,8 +65,9 @@ def _actual_starts(study: Study) -> list[float]:
     sim = study.simulation
     initial = np.array([a.initial_position for a in study.axes])
     planned = move_durations(study.axis_names, initial, list(study.moves), study.sequences, str(study.path))
-    starts, _ = schedule_cell(study.sequences, [p[1].duration for p in planned], [m.dwell_s for m in study.moves],
-                              sim.bus_cycle_s, str(study.path))
+    dwells = [m.dwell_s for m in study.moves]
+    starts, _ = schedule_cell(study.sequences, [p[1].duration for p in planned], dwells, sim.bus_cycle_s,
+                              str(study.path))
     return [starts[seq.moves[0]] if seq.moves else seq.offset_s for seq in study.sequences]
 
 
@@ -93,10 +96,63 @@ def _precedence_violation(study: Study, rel_starts, rel_ends, first_starts: np.n
     return violation
 
 
+def _search(fast: "OffsetEvaluator", seed: int) -> tuple[np.ndarray, np.ndarray, str]:
+    """The fast tier's search over one order's offsets: (candidate first-move starts (C, n_seq), scores, method)."""
+    T, bus, G = fast.study.simulation.cycle_time_s, fast.bus, fast.grid_points
+    base = fast.base_starts
+    n_free = len(fast.study.sequences) - 1
+    if G ** n_free <= EXHAUSTIVE_LIMIT:
+        grid = np.array(list(itertools.product(range(G), repeat=n_free)), dtype=float) * bus
+        candidates = _starts(base, grid, T)
+        return candidates, fast.evaluate(candidates)[0], \
+            f"exhaustive over {len(grid)} offset combinations on the {bus * 1e3:g} ms bus grid"
+    # seeded random starts in one batch, then coordinate sweeps (each free offset over the whole grid, the
+    # others held) from the best few: every evaluation a large batch, where the fast tier is fastest
+    rng = np.random.default_rng(seed)
+    pool = [rng.integers(0, G, size=(RANDOM_CANDIDATES, n_free)).astype(float) * bus]
+    scores = [fast.evaluate(_starts(base, pool[0], T))[0]]
+    for best in pool[0][np.argsort(scores[0])[:SWEEP_STARTS]]:
+        point = best.copy()
+        for _ in range(SWEEP_ROUNDS):
+            for d in range(n_free):
+                trial = np.repeat(point[None], G, axis=0)
+                trial[:, d] = np.arange(G) * bus
+                sc = fast.evaluate(_starts(base, trial, T))[0]
+                pool.append(trial)
+                scores.append(sc)
+                point = trial[int(np.argmin(sc))].copy()
+    return _starts(base, np.vstack(pool), T), np.concatenate(scores), \
+        (f"{RANDOM_CANDIDATES} random offset combinations (seed {seed}) and coordinate sweeps from the best "
+         f"{SWEEP_STARTS} on the {bus * 1e3:g} ms bus grid")
+
+
+def order_variants(study: Study) -> list[tuple[dict[str, tuple[str, ...]], Study]]:
+    """The study in every allowed order of its sequences' free moves (free_order), the declared order first:
+    (move names in order per sequence, study). Orders after which a sequence would not return to its start,
+    or would not fit in the cycle, are left out."""
+    choices = [[None] + [o for o in seq.orders() if o != seq.free] if seq.free else [None] for seq in study.sequences]
+    out = []
+    for combination in itertools.product(*choices):
+        sequences = tuple(seq if o is None else seq.reordered(o) for seq, o in zip(study.sequences, combination))
+        if not all(returns_to_start(seq, study.moves, study.axes) for seq in sequences):
+            continue
+        variant = dataclasses.replace(study, sequences=sequences)
+        starts, ends = _rigid(variant)              # its own timing, without waits: the offsets decide those
+        dwells = [m.dwell_s for m in study.moves]
+        if any(ends[seq.moves[-1]] + dwells[seq.moves[-1]] - starts[seq.moves[0]] > study.simulation.cycle_time_s + 1e-9
+               for seq in sequences if seq.moves):
+            continue
+        out.append(({seq.name: seq.names for seq in sequences}, variant))
+    if len(out) > MAX_ORDER_VARIANTS:
+        raise InputError(str(study.path), "sequences", f"the free orders give {len(out)} combinations; allowed: at "
+                         f"most {MAX_ORDER_VARIANTS} (fewer moves in free_order)")
+    return out
+
+
 def optimise_sequence(study: Study, *, objective: str = "energy", weight: float = 1.0, seed: int = 0,
                       progress=None) -> OptimisationResult:
-    """The sequences' offsets that minimise the steady cycle's grid energy, its peak supply current or
-    E / E0 + weight * I / I0 (module docstring)."""
+    """The sequences' offsets (and, where free_order allows, the order of their moves) that minimise the
+    steady cycle's grid energy, its peak supply current or E / E0 + weight * I / I0 (module docstring)."""
     if objective not in ("energy", "peak-current", "weighted"):
         raise InputError("--objective", "", f"is {objective!r}; allowed: energy, peak-current, weighted")
     if len(study.sequences) < 2 or study.simulation.cycle_time_s is None:
@@ -106,85 +162,71 @@ def optimise_sequence(study: Study, *, objective: str = "energy", weight: float 
     sim = study.simulation
     T, bus = sim.cycle_time_s, sim.bus_cycle_s
     baseline = simulate(study)
-    fast = OffsetEvaluator(study, baseline, objective, weight)
-    base_starts, grid_points = fast.base_starts, fast.grid_points
-    evaluate = fast.evaluate
-    n_free = len(study.sequences) - 1
-    clock = time.perf_counter()
-    if grid_points ** n_free <= EXHAUSTIVE_LIMIT:
-        grid = np.array(list(itertools.product(range(grid_points), repeat=n_free)), dtype=float) * bus
-        candidates = _starts(base_starts, grid, T)
-        scores = np.concatenate([evaluate(chunk)[0] for chunk in np.array_split(candidates, max(len(grid) // 4000, 1))])
-        method = f"exhaustive over {len(grid)} offset combinations on the {bus * 1e3:g} ms bus grid"
-    else:
-        # seeded random starts in one batch, then coordinate sweeps (each free offset over the whole grid,
-        # the others held) from the best few: every evaluation a large batch, where the fast tier is fastest
-        rng = np.random.default_rng(seed)
-        pool = [rng.integers(0, grid_points, size=(RANDOM_CANDIDATES, n_free)).astype(float) * bus]
-        scores_pool = [evaluate(_starts(base_starts, pool[0], T))[0]]
-        for best in pool[0][np.argsort(scores_pool[0])[:SWEEP_STARTS]]:
-            point = best.copy()
-            for _ in range(SWEEP_ROUNDS):
-                for d in range(n_free):
-                    trial = np.repeat(point[None], grid_points, axis=0)
-                    trial[:, d] = np.arange(grid_points) * bus
-                    sc = evaluate(_starts(base_starts, trial, T))[0]
-                    pool.append(trial)
-                    scores_pool.append(sc)
-                    point = trial[int(np.argmin(sc))].copy()
-        grid = np.vstack(pool)
-        candidates = _starts(base_starts, grid, T)
-        scores = np.concatenate(scores_pool)
-        method = (f"{RANDOM_CANDIDATES} random offset combinations (seed {seed}) and coordinate sweeps from the best "
-                  f"{SWEEP_STARTS} on the {bus * 1e3:g} ms bus grid")
-    fast_s = time.perf_counter() - clock
-    rate = fast.evaluated / max(fast_s, 1e-9)
+    norm = (cycle_energy(baseline.summary()), peak_supply_current(baseline))
+    variants = order_variants(study)
+    pool = []                                       # (score, variant index, first-move starts)
+    evaluators, method, evaluated, fast_s = [], "", 0, 0.0
+    for v, (_, variant) in enumerate(variants):
+        fast = OffsetEvaluator(variant, baseline, objective, weight, norm)
+        clock = time.perf_counter()
+        candidates, scores, method = _search(fast, seed)
+        fast_s += time.perf_counter() - clock
+        evaluated += fast.evaluated
+        evaluators.append(fast)
+        pool += [(float(sc), v, tuple(c)) for sc, c in zip(scores, candidates) if sc < 10.0]
     if progress:
-        progress("fast tier", float(np.min(scores)), fast.evaluated, fast_s)
-    # closed loop: the best distinct feasible candidates, and the baseline
-    order = np.argsort(scores)
-    chosen_rows, seen = [], set()
-    for r in order:
-        key = tuple(np.round(candidates[r] / bus).astype(int))
-        if scores[r] >= 10.0 or key in seen:
+        progress("fast tier", min(p[0] for p in pool) if pool else math.inf, evaluated, fast_s)
+    # closed loop: the best distinct feasible candidates (and the best of each other order), and the study
+    pool.sort(key=lambda p: p[0])
+    chosen, seen = [], set()
+    for sc, v, st in pool:
+        key = (v, tuple(np.round(np.array(st) / bus).astype(int)))
+        if key in seen:
             continue
-        seen.add(key)
-        chosen_rows.append(r)
-        if len(chosen_rows) == CLOSED_LOOP_CANDIDATES:
+        if len(chosen) < CLOSED_LOOP_CANDIDATES or all(c[1] != v for c in chosen):
+            seen.add(key)
+            chosen.append((sc, v, st))
+        if len(chosen) >= CLOSED_LOOP_CANDIDATES + len(variants) - 1:
             break
-    runs = {"baseline": (list(base_starts), baseline)}
-    for n_cand, r in enumerate(chosen_rows):
-        starts = list(candidates[r])
-        runs[f"candidate {n_cand + 1}"] = (starts, simulate(_with_starts(study, starts)))
-    e_fast = {}
-    e0, i0 = fast.norm
+    base_starts = evaluators[0].base_starts
+    runs = {"baseline": (0, list(base_starts), baseline)}
+    for n_cand, (_, v, st) in enumerate(chosen):
+        runs[f"candidate {n_cand + 1}"] = (v, list(st), simulate(_with_starts(variants[v][1], list(st))))
+    e0, i0 = norm
 
     def score(result):
         e, i = cycle_energy(result.summary()) / e0, peak_supply_current(result) / i0
         return {"energy": e, "peak-current": i, "weighted": e + weight * i}[objective]
 
-    valid = {name: v for name, v in runs.items() if not v[1].summary()["faults"]}
-    best = min(valid, key=lambda name: score(valid[name][1]))
-    starts, optimised = valid[best]
-    for name, (st, _) in runs.items():
-        e_fast[name] = {k: float(v[0]) for k, v in zip(("score", "energy_j", "peak_supply_current_a"),
-                                                          evaluate(np.array([st]))[:3])}
-    figures = {name: {"first_move_starts_s": {seq.name: float(t) for seq, t in zip(study.sequences, st)},
-                      "cycle_energy_j": cycle_energy(r.summary()), "peak_supply_current_a": peak_supply_current(r),
-                      "chopper_energy_j": _chopper(r), "faults": r.summary()["faults"], "fast_tier": e_fast[name]}
-               for name, (st, r) in runs.items()}
-    offsets = {seq.name: float(t) for seq, t in zip(study.sequences, starts)}
+    valid = {name: run for name, run in runs.items() if not run[2].summary()["faults"]}
+    best = min(valid, key=lambda name: score(valid[name][2]))
+    v_best, starts, optimised = valid[best]
+    figures = {}
+    for name, (v, st, r) in runs.items():
+        fast_figures = evaluators[v].evaluate(np.array([st]))
+        figures[name] = {"first_move_starts_s": {seq.name: float(t) for seq, t in zip(study.sequences, st)},
+                         "order": {k: list(names) for k, names in variants[v][0].items()},
+                         "cycle_energy_j": cycle_energy(r.summary()), "peak_supply_current_a": peak_supply_current(r),
+                         "chopper_energy_j": _chopper(r), "faults": r.summary()["faults"],
+                         "fast_tier": {k: float(x[0]) for k, x in zip(("score", "energy_j", "peak_supply_current_a"),
+                                                                       fast_figures[:3])}}
+    order = variants[v_best][0]
     stats = {"method": method + "; the best distinct candidates re-simulated in closed loop, the closed loop deciding",
-             "seed": seed, "chosen": best, "candidates": figures,
-             "sequence": {"offsets_s": offsets, "baseline_offsets_s": {seq.name: float(t) for seq, t in
-                                                                      zip(study.sequences, base_starts)},
-                          "order": {seq.name: list(seq.names) for seq in study.sequences}},
-             "fast_tier_candidates": fast.evaluated, "fast_tier_seconds": fast_s, "candidates_per_second": rate,
-             "wall_time_s": time.perf_counter() - t_start}
+             "seed": seed, "chosen": best, "candidates": figures, "orders_evaluated": len(variants),
+             "sequence": {"offsets_s": {seq.name: float(t) for seq, t in zip(study.sequences, starts)},
+                          "baseline_offsets_s": {seq.name: float(t) for seq, t in zip(study.sequences, base_starts)},
+                          "order": {k: list(names) for k, names in order.items()},
+                          "baseline_order": {seq.name: list(seq.names) for seq in study.sequences}},
+             "fast_tier_candidates": evaluated, "fast_tier_seconds": fast_s,
+             "candidates_per_second": evaluated / max(fast_s, 1e-9), "wall_time_s": time.perf_counter() - t_start}
     limits = study_limits(study)
     written = study_document(study, limits, T, keep_moves=True)
-    for seq, t in zip(study.sequences, starts):
-        written["sequences"][seq.name]["offset_s"] = float(round(t / bus) * bus % T)
+    for seq, chosen_seq, t in zip(study.sequences, variants[v_best][1].sequences, starts):
+        table = written["sequences"][seq.name]
+        table["offset_s"] = float(round(t / bus) * bus % T)
+        if chosen_seq.moves != seq.moves:          # the chosen order of the free moves, by their names
+            first = min(seq.moves)
+            table["moves"] = [table["moves"][k - first] for k in chosen_seq.moves]
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=T, baseline=baseline,
                               optimised=optimised, baseline_limits=limits, limits=limits, optimised_study=written,
                               stats=stats, vary="sequence")
@@ -194,7 +236,10 @@ class OffsetEvaluator:
     """The fast tier of --vary sequence (module docstring): built from the study and its closed-loop baseline,
     :meth:`evaluate` scores candidate first-move starts (C, n_seq) [s] on the bus grid."""
 
-    def __init__(self, study: Study, baseline, objective: str = "energy", weight: float = 1.0):
+    def __init__(self, study: Study, baseline, objective: str = "energy", weight: float = 1.0,
+                 norm: tuple[float, float] | None = None):
+        """``baseline``: the study's closed-loop result, for the objective's normalisation unless ``norm``
+        (E0 [J], I0 [A]) is given."""
         sim = study.simulation
         self.study, self.objective, self.weight = study, objective, weight
         T, self.bus = sim.cycle_time_s, sim.bus_cycle_s
@@ -227,7 +272,7 @@ class OffsetEvaluator:
         if n_seq * n_bus * G * G * 8 <= ROW_TABLE_BYTES:
             lag = (np.arange(G)[None, :] - np.arange(G)[:, None]) % G       # [k, i] = i - k
             self.rows = self.loads[:, :, lag]                               # (n_seq, n_bus, G, G)
-        self.norm = (cycle_energy(baseline.summary()), peak_supply_current(baseline))
+        self.norm = norm or (cycle_energy(baseline.summary()), peak_supply_current(baseline))
         self.evaluated = 0
 
     def evaluate(self, first_starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -14,8 +14,10 @@ the DC links repeat (simulate.py).
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
+from dataclasses import replace as dataclass_replace
 
 import numpy as np
 
@@ -34,6 +36,29 @@ class Sequence:
     moves: tuple[int, ...]
     names: tuple[str, ...]
     after: tuple[tuple[int, float] | None, ...]
+    #: positions (in ``moves``) whose moves may run in any order among themselves (``free_order``)
+    free: tuple[int, ...] = ()
+
+    def reordered(self, order: tuple[int, ...]) -> "Sequence":
+        """This sequence with the moves at the free positions in ``order`` (a permutation of ``free``)."""
+        position = list(range(len(self.moves)))
+        for slot, source in zip(self.free, order):
+            position[slot] = source
+        return dataclass_replace(self, moves=tuple(self.moves[p] for p in position),
+                                 names=tuple(self.names[p] for p in position),
+                                 after=tuple(self.after[p] for p in position))
+
+    def orders(self) -> list[tuple[int, ...]]:
+        """Every order of the free moves (the declared one first)."""
+        return list(itertools.permutations(self.free))
+
+
+def returns_to_start(sequence: Sequence, moves, axes) -> bool:
+    """Whether the sequence ends each of its axes where it starts (a cycle that repeats)."""
+    position = {a.name: a.initial_position for a in axes}
+    for k in sequence.moves:
+        position.update(moves[k].targets)
+    return all(abs(position[a.name] - a.initial_position) <= 1e-6 for a in axes if a.name in sequence.axes)
 
 
 def _ceil_to(t: float, grid: float) -> float:

@@ -206,6 +206,8 @@ NAME_PATTERN = re.compile(r"[A-Za-z_][A-Za-z0-9_-]{0,63}")
 #: documented limits of a study (docs/study-format.md)
 MAX_AXES = 32
 MAX_MOVES = 10_000
+#: moves of one sequence whose order may be free (5! = 120 orders)
+MAX_FREE_ORDER = 5
 
 
 def check_name(table: Table, name: str, what: str) -> str:
@@ -427,6 +429,7 @@ def _read_sequences(top, axes: list[Axis], mechanics: Mechanics, simulation: Sim
                 raise st.error("axes", f"axis {a} is already in sequence {owner[a]}; allowed: each axis in one sequence")
             owner[a] = seq_name
         offset = st.number("offset_s", 0.0, ge=0.0, lt=simulation.cycle_time_s)
+        free_names = st.raw("free_order", [])
         links: list[tuple[str, str | None, float]] = []
         seq_moves = _read_moves(st, axes, mechanics, simulation.bus_cycle_s, buses, sequence_fields=links)
         for k, move in enumerate(seq_moves):
@@ -434,18 +437,31 @@ def _read_sequences(top, axes: list[Axis], mechanics: Mechanics, simulation: Sim
             if strangers:
                 raise InputError(st.file, f"{st.field('moves')}[{k}]", f"moves axis {strangers[0]}, which is not in "
                                  f"this sequence ({', '.join(seq_axes)}); allowed: the sequence's own axes")
+        names_here = [l[0] for l in links]
+        if not isinstance(free_names, list) or len(free_names) == 1 or len(set(map(str, free_names))) != len(free_names) \
+                or any(not isinstance(f, str) or f not in names_here for f in free_names):
+            raise st.error("free_order", f"is {_short(free_names)}; allowed: two or more distinct names of this "
+                           f"sequence's moves ({', '.join(names_here)})")
+        if any(f.isdigit() for f in free_names):
+            raise st.error("free_order", "names a move by its index; allowed: moves with a name (name = \"...\", not "
+                           "digits only), which stays the same when the order changes")
+        if len(free_names) > MAX_FREE_ORDER:
+            raise st.error("free_order", f"has {len(free_names)} moves; allowed: at most {MAX_FREE_ORDER} "
+                           f"({math.factorial(MAX_FREE_ORDER)} orders)")
+        free = tuple(sorted(names_here.index(f) for f in free_names))
         st.finish()
         first = len(moves)
         moves.extend(seq_moves)
-        raw.append((st, seq_name, tuple(seq_axes), offset, tuple(range(first, len(moves))), links))
+        raw.append((st, seq_name, tuple(seq_axes), offset, tuple(range(first, len(moves))), links, free))
     # resolve "after" to flat indices
     index = {}
-    for st, seq_name, _, _, flat, links in raw:
+    free_sequences = {seq_name for st, seq_name, _, _, flat, links, free in raw if free}
+    for st, seq_name, _, _, flat, links, free in raw:
         for i, (k, (move_name, _, _)) in enumerate(zip(flat, links)):
             index[(seq_name, str(i))] = k
             index[(seq_name, move_name)] = k
     sequences = []
-    for st, seq_name, seq_axes, offset, flat, links in raw:
+    for st, seq_name, seq_axes, offset, flat, links, free in raw:
         after = []
         for i, (_, text, delay) in enumerate(links):
             if text is None:
@@ -458,8 +474,11 @@ def _read_sequences(top, axes: list[Axis], mechanics: Mechanics, simulation: Sim
                                  f"\"<sequence>.<move index or name>\" of the sequences {', '.join(all_t.keys())}")
             if (seq_part, move_part) not in index:
                 raise InputError(st.file, field, f"is {_short(text)}: sequence {seq_part} has no move {move_part!r}")
+            if seq_part in free_sequences and move_part.isdigit():
+                raise InputError(st.file, field, f"is {_short(text)}: sequence {seq_part} has a free order, so its moves "
+                                 "are named by name, not by index; allowed: \"<sequence>.<move name>\"")
             after.append((index[(seq_part, move_part)], delay))
-        sequence = Sequence(seq_name, seq_axes, offset, flat, tuple(l[0] for l in links), tuple(after))
+        sequence = Sequence(seq_name, seq_axes, offset, flat, tuple(l[0] for l in links), tuple(after), free)
         _check_periodic(st.file, st.path, sequence, moves, axes)
         sequences.append(sequence)
     all_t.finish()

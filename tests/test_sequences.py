@@ -127,6 +127,33 @@ def test_the_search_is_deterministic_for_a_seed(small):
     assert again.stats["sequence"]["offsets_s"] == result.stats["sequence"]["offsets_s"]
 
 
+def test_a_free_order_is_searched_within_its_moves_only(tmp_path):
+    """The table gets a third move and may run its first two in either order: the optimum's order permutes
+    only those two, keeps the precedence with its move, and the written study reproduces it exactly."""
+    doc = small_cell()
+    table = doc["sequences"]["table"]
+    swivel, back = table["moves"]
+    half = {"name": "half", "targets_rad": {"T": 0.7854}, "dwell_s": 0.05}
+    swivel["dwell_s"] = back["dwell_s"] = 0.05
+    table["moves"] = [swivel, half, back]
+    table["free_order"] = ["swivel", "half"]
+    doc["simulation"]["cycle_time_s"] = 1.8
+    study = energyopt.load_study(write_study(tmp_path, doc))
+    result = optimise_sequence(study, objective="peak-current", seed=0)
+    assert result.stats["orders_evaluated"] == 2
+    order = result.stats["sequence"]["order"]["table"]
+    assert sorted(order[:2]) == ["half", "swivel"] and order[2] == "back"
+    assert all(c["order"]["robot"] == ["lift", "lower"] for c in result.stats["candidates"].values())
+    assert {tuple(c["order"]["table"]) for c in result.stats["candidates"].values()} == {
+        ("swivel", "half", "back"), ("half", "swivel", "back")}                # both orders reached the closed loop
+    result.write(tmp_path / "out")
+    again = energyopt.simulate(energyopt.load_study(tmp_path / "out" / "optimised_study.toml"))
+    assert peak_supply_current(again) == pytest.approx(peak_supply_current(result.optimised), rel=1e-12)
+    import tomllib
+    written = tomllib.loads((tmp_path / "out" / "optimised_study.toml").read_text())
+    assert [m["name"] for m in written["sequences"]["table"]["moves"]] == order
+
+
 def _bad(doc_change):
     doc = small_cell()
     doc_change(doc)
@@ -145,6 +172,13 @@ def _bad(doc_change):
     (lambda d: d["sequences"]["table"]["moves"][0].update(targets_rad={"F": 0.0}), "not in this sequence"),
     (lambda d: d["simulation"].update(cycle_time_s=1.0), "at most simulation.cycle_time_s"),
     (lambda d: d["sequences"]["table"]["moves"][0].update(after_delay_s=-1.0), "after_delay_s"),
+    (lambda d: d["sequences"]["table"].update(free_order=["swivel", "spin"]), "free_order"),
+    (lambda d: d["sequences"]["robot"].update(free_order=["lift"]), "two or more distinct names"),
+    (lambda d: (d["sequences"]["robot"]["moves"][0].pop("name"), d["sequences"]["robot"]["moves"][1].pop("name"),
+                d["sequences"]["robot"].update(free_order=["0", "1"]),
+                d["sequences"]["table"]["moves"][0].update(after="robot.0")), "not digits only"),
+    (lambda d: (d["sequences"]["robot"].update(free_order=["lift", "lower"]),
+                d["sequences"]["table"]["moves"][0].update(after="robot.0")), "by name, not by index"),
 ])
 def test_bad_sequences_are_clear_errors(tmp_path, capsys, change, phrase):
     path = write_study(tmp_path, _bad(change))
