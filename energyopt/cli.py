@@ -25,6 +25,8 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a study field by its dotted path, e.g. --set simulation.step_s=0.0005 (repeatable)")
     sim.add_argument("--no-plots", action="store_true", help="write summary.json and timeseries.csv only")
+    sim.add_argument("--report", action=argparse.BooleanOptionalAction, default=True,
+                     help="write DIR/report.html, one self-contained interactive report (default: on)")
 
     opt = sub.add_parser("optimise", help="choose per-move v/a/j limits (or path timings, or trajectories) that "
                          "minimise energy / peak supply current")
@@ -48,10 +50,16 @@ def _parser() -> argparse.ArgumentParser:
     opt.add_argument("--seed", type=int, default=0, help="seed of the search (default 0)")
     opt.add_argument("--generations", type=int, default=40, help="differential evolution generations (default 40)")
     opt.add_argument("--population", type=int, default=8, help="population per decision variable (default 8)")
+    opt.add_argument("--report", action=argparse.BooleanOptionalAction, default=True,
+                     help="write DIR/report.html, one self-contained interactive report (default: on)")
+    opt.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
     val = sub.add_parser("validate", help="run the validation cases against independent references")
     val.add_argument("--out", default=None, help="folder for validation.json and validation.md")
     val.add_argument("--json", default=None, metavar="FILE", help="write the cases as a JSON list to FILE")
+    val.add_argument("--report", action=argparse.BooleanOptionalAction, default=True,
+                     help="write DIR/report.html, one self-contained interactive report (default: on)")
+    val.add_argument("--quiet", action="store_true", help="no progress on stderr")
     val.add_argument("--measured", default=None, metavar="PATH",
                      help="voraus-AD parquet file (default: ../shared/validation/voraus-ad/test.parquet)")
     return parser
@@ -76,6 +84,15 @@ def _print_table(summary: dict) -> None:
               f"{a['user_model_energy_j']:>16.3f}{a['peak_current_a']:>12.3f}{a['rms_current_a']:>11.3f}"
               f"{a['max_following_error']:>14.2e}")
     print(f"total energy {summary['total_energy_j']:.3f} J over {summary['duration_s']:.3f} s")
+    buses = summary["buses"] if "buses" in summary else {"bus": summary["bus"]}
+    for name, b in buses.items():
+        print(f"DC link {name} ({b['supply']}): grid import {b['grid_import_energy_j']:.2f} J, export "
+              f"{b['grid_export_energy_j']:.2f} J, chopper {b['chopper_energy_j']:.2f} J, capacitor change "
+              f"{b['capacitor_energy_change_j']:+.2f} J, peak supply current {b['peak_supply_current_a']:.3f} A, "
+              f"voltage {b['min_voltage_v']:.1f}..{b['max_voltage_v']:.1f} V")
+    if "periodic" in summary:
+        print(f"periodic steady cycle after {summary['periodic']['cycles_to_settle']} cycles: grid energy "
+              f"{summary['total_grid_energy_j']:.2f} J a cycle")
     for fault in summary["faults"]:
         print(f"FAULT {fault['axis']} at {fault['time_s']:.3f} s: {fault['cause']}")
 
@@ -102,14 +119,21 @@ def cmd_simulate(args) -> int:
     out = Path(args.out) if args.out else Path("out") / safe_file_name(study.name)
     print(f"simulating {study.name}: {len(study.axes)} axes, {len(study.moves)} moves ...", file=sys.stderr)
     result = simulate(study)
-    files = _write_atomically(out, lambda d: result.write(d, plots=not args.no_plots))
+
+    def write(folder):
+        files = result.write(folder, plots=not args.no_plots)
+        if args.report:
+            from .html_report import simulation_page, write_report
+            files.append(write_report(simulation_page(study, result), folder))
+        return files
+    files = _write_atomically(out, write)
     _print_table(result.summary())
     print(f"wrote {', '.join(str(f) for f in files)}")
     return 0
 
 
 def cmd_optimise(args) -> int:
-    from .optimise import check_options, optimise, print_progress
+    from .optimise import check_options, optimise
     from .study import load_study
 
     check_options(seed=args.seed, population=args.population, generations=args.generations,
@@ -121,23 +145,26 @@ def cmd_optimise(args) -> int:
         raise InputError("--pareto", "", "goes with --vary limits only")
     if args.moves is not None and args.vary != "trajectory":
         raise InputError("--moves", "", "goes with --vary trajectory only")
+    from .progress import optimiser_progress
+    progress = optimiser_progress(args.generations if args.vary == "limits" and not args.pareto else None, args.quiet)
     if args.vary == "timing":
         from .optimise_timing import optimise_timing
         result = optimise_timing(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time,
-                                 progress=print_progress())
+                                 progress=progress)
     elif args.vary == "sequence":
         from .optimise_sequence import optimise_sequence
         result = optimise_sequence(study, objective=args.objective, weight=args.weight, seed=args.seed,
-                                   progress=print_progress())
+                                   progress=progress)
     elif args.vary == "trajectory":
         from .optimise_trajectory import optimise_trajectory
         result = optimise_trajectory(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time,
-                                     moves=_move_indices(args.moves), weight=args.weight, progress=print_progress())
+                                     moves=_move_indices(args.moves), weight=args.weight, progress=progress)
     else:
         result = optimise(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time, weight=args.weight,
                           pareto=args.pareto, seed=args.seed, generations=args.generations, population=args.population,
-                          progress=print_progress())
-    files = _write_atomically(out, result.write)
+                          progress=progress)
+    progress.close()
+    files = _write_atomically(out, lambda folder: result.write(folder, html=args.report))
     d = result.to_dict()
     s = d["savings"]
     print(f"cycle time {d['cycle_time_s']:.3f} s (closed loop)")
@@ -160,20 +187,28 @@ def cmd_validate(args) -> int:
             raise InputError("--measured", "", f"{args.measured} does not exist; allowed: the path of a voraus-AD "
                              "parquet file")
         check_measured(Path(args.measured))
+    from .progress import Progress
+    progress = Progress(4, "group", args.quiet)
     cases = run_validation(Path(args.measured) if args.measured else None,
-                           progress=lambda label: print(f"validating: {label} ...", file=sys.stderr, flush=True))
+                           progress=lambda label: progress.step(f"validating: {label}"))
+    progress.close()
     table = format_table(cases)
     print(table)
     payload = json.dumps([c.to_dict() for c in cases], indent=2) + "\n"
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(payload)
-    if args.out:
+    if args.out or args.report:
         def write(folder):
             (folder / "validation.json").write_text(payload)
             (folder / "validation.md").write_text("```\n" + table + "\n```\n")
-            return [folder / "validation.json", folder / "validation.md"]
-        _write_atomically(Path(args.out), write)
+            files = [folder / "validation.json", folder / "validation.md"]
+            if args.report:
+                from .html_report import validation_page, write_report
+                files.append(write_report(validation_page(cases), folder))
+            return files
+        files = _write_atomically(Path(args.out) if args.out else Path("out") / "validation", write)
+        print(f"wrote {', '.join(str(f) for f in files)}")
     failed = [c.name for c in cases if c.passed is False]
     skipped = [c.name for c in cases if c.skipped]
     passed = [c.name for c in cases if c.passed]

@@ -108,6 +108,13 @@ def move_budgets(study: Study, present: dict[int, float], extra_s: float) -> dic
     return {k: math.floor((t + spare * t / total) / bus + 1e-9) * bus for k, t in present.items()}
 
 
+#: units of motion_blocks.csv / .json (docs/optimise.md)
+MOTION_BLOCK_UNITS = {"position_rad": "rad", "velocity_rad_s": "rad/s", "acceleration_rad_s2": "rad/s^2",
+                      "deceleration_rad_s2": "rad/s^2", "jerk_rad_s3": "rad/s^3", "position_motor_rev": "rev",
+                      "velocity_rpm": "1/min", "acceleration_rpm_s": "1/min/s", "deceleration_rpm_s": "1/min/s",
+                      "jerk_rpm_s2": "1/min/s^2", "gear_ratio": "-", "dwell_s": "s"}
+
+
 @dataclass
 class OptimisationResult:
     """Baseline and optimum (both closed loop), the chosen limits and the solver's statistics."""
@@ -155,7 +162,40 @@ class OptimisationResult:
                           "max_velocity_rad_s": "rad/s", "max_acceleration_rad_s2": "rad/s^2",
                           "max_jerk_rad_s3": "rad/s^3", "dwell_s": "s"}}
 
-    def write(self, out_dir: Path) -> list[Path]:
+    def motion_blocks(self) -> list[dict[str, Any]]:
+        """The optimum's positioning moves as the parameters of a PLCopen MC_MoveAbsolute call or a drive's
+        positioning block, per move and axis: target position, velocity, acceleration, deceleration (the
+        drive's profile is symmetric: = acceleration) and jerk, joint side [rad, rad/s, rad/s^2, rad/s^3] and
+        motor side [rev, rpm, rpm/s, rpm/s^2] through the gear, with the dwell after the move [s]. Streamed
+        (CSP) and path moves have no block: their setpoints are the files beside the study."""
+        doc = self.optimised_study
+        by_name = {a.name: a for a in self.study.axes}
+        groups = [("", doc.get("moves", []))] + [(f"{name}.", table.get("moves", []))
+                                                 for name, table in doc.get("sequences", {}).items()]
+        rows = []
+        for prefix, moves in groups:
+            for k, move in enumerate(moves):
+                if "targets_rad" not in move:
+                    continue
+                for axis, target in move["targets_rad"].items():
+                    a = by_name[axis]
+                    ratio = a.drivetrain.gearbox.gear_ratio
+                    def limit(key, default):
+                        value = move.get(key, {})
+                        return float(value.get(axis, default)) if isinstance(value, dict) else float(value)
+                    v = limit("max_velocity_rad_s", a.max_velocity)
+                    acc = limit("max_acceleration_rad_s2", a.max_acceleration)
+                    jerk = limit("max_jerk_rad_s3", a.max_jerk)
+                    per_rpm = 60.0 / (2.0 * math.pi) * abs(ratio)
+                    rows.append({"move": f"{prefix}{move.get('name', k)}", "axis": axis, "position_rad": float(target),
+                                 "velocity_rad_s": v, "acceleration_rad_s2": acc, "deceleration_rad_s2": acc,
+                                 "jerk_rad_s3": jerk, "position_motor_rev": float(target) * ratio / (2.0 * math.pi),
+                                 "velocity_rpm": v * per_rpm, "acceleration_rpm_s": acc * per_rpm,
+                                 "deceleration_rpm_s": acc * per_rpm, "jerk_rpm_s2": jerk * per_rpm,
+                                 "gear_ratio": ratio, "dwell_s": float(move.get("dwell_s", 0.0))})
+        return rows
+
+    def write(self, out_dir: Path, html: bool = True) -> list[Path]:
         import tomli_w
 
         from .report import write_report
@@ -174,7 +214,20 @@ class OptimisationResult:
             path = out_dir / name
             path.write_text(text)
             written.append(path)
+        blocks = self.motion_blocks()
+        if blocks:
+            path = out_dir / "motion_blocks.csv"
+            columns = list(blocks[0])
+            path.write_text(",".join(columns) + "\n" + "".join(
+                ",".join(repr(b[c]) if isinstance(b[c], float) else str(b[c]) for c in columns) + "\n" for b in blocks))
+            written.append(path)
+            path = out_dir / "motion_blocks.json"
+            path.write_text(json.dumps({"units": MOTION_BLOCK_UNITS, "blocks": blocks}, indent=2) + "\n")
+            written.append(path)
         written.extend(write_report(self, out_dir))
+        if html:
+            from .html_report import optimisation_page, write_report as write_html
+            written.append(write_html(optimisation_page(self, blocks), out_dir))
         return written
 
 

@@ -326,7 +326,7 @@ def make_case(seed: int, index: int, folder: Path) -> tuple[list[str], str]:
         targets, weights = targets + ["stream"], weights + [40]
     target = rng.choices(targets, weights=weights)[0]
     what: list[str] = [f"seed study {kind}", f"mutate {target}"]
-    args = ["simulate", str(study), "--no-plots"]
+    args = ["simulate", str(study), "--no-plots", "--no-report"]
     if target in ("study", "data"):
         path = study if target == "study" else folder / rng.choice(["motor.toml", "drive.toml", "supply.toml",
                                                                       "chopper.toml", "robot/gearboxes.toml"])
@@ -365,9 +365,9 @@ def make_case(seed: int, index: int, folder: Path) -> tuple[list[str], str]:
             what.append(f"optimise {option} {value}")
         else:
             args += rng.choice([["--set"], ["--set", "novalue"], ["--bogus"], ["--out"], ["--no-plots", "--no-plots"]])
-            what.append(f"options {args[3:]}")
+            what.append(f"options {args[4:]}")
     else:
-        args = ["validate", "--measured", str(_measured_file(folder, rng))]
+        args = ["validate", "--no-report", "--measured", str(_measured_file(folder, rng))]
         what.append("a measured file that is not a voraus-AD file")
     return args + ["--out", str(out)], "; ".join(what)
 

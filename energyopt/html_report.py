@@ -1,0 +1,307 @@
+"""One self-contained HTML report for every command (``report.html``).
+
+One template (:data:`TEMPLATE`) and one page model: a title, tables (units in the column names), interactive
+time-series plots, energy-flow diagrams (Sankey) and the study's inputs with their sources. Each command builds
+the page model from its own result (:func:`simulation_page`, :func:`optimisation_page`, :func:`validation_page`)
+and :func:`write_report` renders it. The page needs no network: plotly's JavaScript bundle (the offline bundle
+of the ``plotly`` package: zoom, pan and hover without writing any of that by hand) and the data are inline.
+When every plot has drawn, the page sets ``data-plots-ready`` on its body with the number of traces that hold
+data, which the browser test reads.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._version import __version__
+
+#: most points per trace (longer series are decimated evenly; the report stays a few MB)
+MAX_POINTS = 4000
+#: trace colours per axis or link (matplotlib's default cycle, as in the PNG figures)
+PALETTE = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
+
+
+def _series(t: np.ndarray, y: np.ndarray) -> tuple[list[float], list[float]]:
+    step = max(1, int(math.ceil(len(t) / MAX_POINTS)))
+    return [round(float(v), 6) for v in t[::step]], [float(f"{v:.6g}") for v in np.asarray(y)[::step]]
+
+
+def trace(t, y, name: str, dash: str = "solid", color: str | None = None) -> dict:
+    x, yy = _series(np.asarray(t), np.asarray(y))
+    line = {"dash": dash}
+    if color:
+        line["color"] = color
+    return {"x": x, "y": yy, "name": name, "mode": "lines", "line": line, "type": "scatter"}
+
+
+def _plain(value):
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    raise TypeError(type(value).__name__)
+
+
+# ------------------------------------------------------------------------------------------ pages
+def _energy_flow(summary: dict, bus_name: str, bus: dict, axes: dict[str, dict]) -> dict:
+    """Sankey of one DC link's cycle: grid -> link -> drives -> losses and mechanics, braking back to the link.
+    Flows are the summary's energies [J]; a drive's inflow is what it drew plus the mechanics' net work on it
+    (when the load drove it), its outflows its losses, its net mechanical work and what it returned."""
+    nodes: list[str] = []
+    links = {"source": [], "target": [], "value": [], "label": []}
+
+    def node(name: str) -> int:
+        if name not in nodes:
+            nodes.append(name)
+        return nodes.index(name)
+
+    def flow(a: str, b: str, value: float) -> None:
+        if value > 1e-6:
+            links["source"].append(node(a))
+            links["target"].append(node(b))
+            links["value"].append(round(value, 4))
+            links["label"].append(f"{value:.2f} J")
+
+    link = f"DC link {bus_name}"
+    flow("grid", link, bus["grid_import_energy_j"] - bus["supply_loss_j"])
+    flow("grid", "supply loss", bus["supply_loss_j"])
+    flow(link, "grid (returned)", bus["grid_export_energy_j"])
+    flow(link, "brake chopper", bus["chopper_energy_j"])
+    flow(link, "link standby", bus["standby_energy_j"])
+    cap = bus["capacitor_energy_change_j"]
+    flow(link, "left in the capacitor", cap)
+    flow("taken from the capacitor", link, -cap)
+    for name in bus["axes"]:
+        a = axes[name]
+        drive = f"drive {name}"
+        mechanics = a["mechanical_energy_j"] + a["magnetic_energy_change_j"]
+        flow(link, drive, a["consumed_energy_j"])
+        flow(f"load on {name} (gravity, inertia)", drive, -mechanics)
+        flow(drive, f"{link} (braking returned)", a["recovered_energy_j"])
+        for key, label in (("inverter_loss_j", "inverter"), ("copper_loss_j", "copper"), ("iron_loss_j", "iron"),
+                           ("friction_loss_j", "friction"), ("gear_loss_j", "gear")):
+            flow(drive, f"{label} loss", a[key])
+        flow(drive, f"mechanics {name} (net work)", mechanics)
+    flow(f"{link} (braking returned)", link, sum(axes[n]["recovered_energy_j"] for n in bus["axes"]))
+    return {"title": f"Energy flow of DC link {bus_name} over the run [J]", "nodes": nodes, **links}
+
+
+def _buses(summary: dict) -> dict[str, dict]:
+    return summary["buses"] if "buses" in summary else {"bus": summary["bus"]}
+
+
+def _axis_table(summary: dict) -> dict:
+    keys = ("energy_j", "consumed_energy_j", "recovered_energy_j", "mechanical_energy_j", "copper_loss_j",
+            "iron_loss_j", "friction_loss_j", "gear_loss_j", "inverter_loss_j", "peak_current_a", "rms_current_a")
+    heads = ("axis", "net DC energy [J]", "drawn [J]", "returned [J]", "mechanical [J]", "copper [J]", "iron [J]",
+             "friction [J]", "gear [J]", "inverter [J]", "peak current [A]", "rms current [A]")
+    rows = [[name] + [f"{a[k]:.3f}" for k in keys] for name, a in summary["axes"].items()]
+    return {"title": "Drives", "columns": list(heads), "rows": rows}
+
+
+def _bus_table(summary: dict) -> dict:
+    rows = []
+    for name, b in _buses(summary).items():
+        rows.append([name, b["supply"], f"{b['grid_import_energy_j']:.2f}", f"{b['grid_export_energy_j']:.2f}",
+                     f"{b['chopper_energy_j']:.2f}", f"{b['capacitor_energy_change_j']:.2f}",
+                     f"{b['reused_recuperation_j']:.2f}", f"{b['peak_supply_current_a']:.3f}",
+                     f"{b['min_voltage_v']:.1f}", f"{b['max_voltage_v']:.1f}"])
+    return {"title": "DC links", "columns": ["link", "supply", "grid import [J]", "grid export [J]", "chopper [J]",
+                                             "capacitor change [J]", "braking reused [J]", "peak supply current [A]",
+                                             "min voltage [V]", "max voltage [V]"], "rows": rows}
+
+
+def _inputs(study) -> dict:
+    sources = []
+    for axis in study.axes:
+        for key, source in sorted(axis.drivetrain.sources.items()):
+            sources.append([axis.name, key, source])
+    return {"document": json.dumps(study.document, indent=2, default=str), "path": str(study.path),
+            "sources": sources}
+
+
+def _time_plots(runs: list[tuple[str, Any, str]]) -> list[dict]:
+    """Positions, currents, the drives' DC power and the links' voltage and supply power of one or more runs
+    (label, result, dash), overlaid."""
+    first = runs[0][1]
+    plots = []
+    spec = (("Joint positions", "position [deg]", lambda r, k: np.rad2deg(r.position[:, k])),
+            ("Torque-producing currents", "current [A rms]", lambda r, k: r.current_a[:, k]),
+            ("Drives' DC power", "power [W] (> 0 drawn)", lambda r, k: r.power_w[:, k]))
+    for title, unit, get in spec:
+        traces = []
+        for label, r, dash in runs:
+            for k, name in enumerate(first.axis_names):
+                traces.append(trace(r.time_s, get(r, k), f"{name} {label}".strip(), dash, PALETTE[k % len(PALETTE)]))
+        plots.append({"title": title, "y": unit, "traces": traces})
+    for title, unit, get in (("DC-link voltage", "voltage [V]", lambda b: b.voltage_v),
+                             ("Supply power (grid side)", "power [W] (> 0 drawn)", lambda b: b.supply_power_w),
+                             ("Supply current", "current [A]", lambda b: b.supply_current_a)):
+        traces = []
+        for label, r, dash in runs:
+            for b, bus in enumerate(r.buses):
+                traces.append(trace(r.time_s, get(bus), f"{bus.name} {label}".strip(), dash, PALETTE[b % len(PALETTE)]))
+        plots.append({"title": title, "y": unit, "traces": traces})
+    return plots
+
+
+def simulation_page(study, result) -> dict:
+    s = result.summary()
+    headline = [["study", study.name], ["duration [s]", f"{s['duration_s']:.3f}"],
+                ["drives' net energy [J]", f"{s['total_energy_j']:.2f}"],
+                ["grid energy, import - export [J]", f"{s['total_grid_energy_j']:.2f}"],
+                ["faults", ", ".join(f"{f['axis']} {f['cause']} at {f['time_s']:.3f} s" for f in s["faults"]) or "none"]]
+    if "periodic" in s:
+        headline.append(["periodic steady cycle", f"after {s['periodic']['cycles_to_settle']} cycles"])
+    return {"kind": "simulate", "title": f"Simulation: {study.name}", "subtitle": study.description,
+            "tables": [{"title": "Summary", "columns": ["", "value"], "rows": headline}, _axis_table(s), _bus_table(s)],
+            "plots": _time_plots([("", result, "solid")]),
+            "sankeys": [_energy_flow(s, name, b, s["axes"]) for name, b in _buses(s).items()],
+            "inputs": _inputs(study)}
+
+
+def optimisation_page(result, motion_blocks: list[dict] | None = None) -> dict:
+    d = result.to_dict()
+    sv = d["savings"]
+    summary = {"title": "Baseline and optimum (closed loop)", "columns": ["", "baseline", "optimised", "saving"],
+               "rows": [["cycle grid energy [J]", f"{d['baseline']['cycle_energy_j']:.2f}",
+                         f"{d['optimised']['cycle_energy_j']:.2f}", f"{sv['energy_j']:.2f} J ({sv['energy_percent']:.1f} %)"],
+                        ["peak supply current [A]", f"{d['baseline']['peak_supply_current_a']:.3f}",
+                         f"{d['optimised']['peak_supply_current_a']:.3f}", f"{sv['peak_supply_current_percent']:.1f} %"],
+                        ["drives' net energy [J]", f"{d['baseline']['total_energy_j']:.2f}",
+                         f"{d['optimised']['total_energy_j']:.2f}", ""]]}
+    tables = [{"title": "Optimisation", "columns": ["", "value"],
+               "rows": [["study", result.study.name], ["varied", result.vary], ["objective", result.objective],
+                        ["cycle time [s]", f"{result.cycle_time_s:.3f}"],
+                        ["method", str(d["solver"].get("method", ""))],
+                        ["chosen", str(d["solver"].get("chosen", "best closed-loop candidate"))],
+                        ["wall time [s]", f"{d['solver'].get('wall_time_s', float('nan')):.1f}"]]}, summary]
+    if motion_blocks:
+        cols = list(motion_blocks[0])
+        tables.append({"title": "Motion blocks (MC_MoveAbsolute parameters, motion_blocks.csv)", "columns": cols,
+                       "rows": [[_cell(b[c]) for c in cols] for b in motion_blocks]})
+    s = result.optimised.summary()
+    tables += [_axis_table(s), _bus_table(s)]
+    return {"kind": "optimise", "title": f"Optimisation ({result.vary}): {result.study.name}",
+            "subtitle": "baseline dashed, optimum solid; every number a closed-loop simulation",
+            "tables": tables,
+            "plots": _time_plots([("baseline", result.baseline, "dash"), ("optimised", result.optimised, "solid")]),
+            "sankeys": [_energy_flow(s, name, b, s["axes"]) | {"title": f"Energy flow of DC link {name}, optimum [J]"}
+                        for name, b in _buses(s).items()],
+            "inputs": _inputs(result.study)}
+
+
+def _cell(value) -> str:
+    return f"{value:.6g}" if isinstance(value, float) else str(value)
+
+
+def validation_page(cases) -> dict:
+    rows, names, errors, tolerances = [], [], [], []
+    for c in cases:
+        verdict = "skipped" if c.skipped else {True: "passed", False: "FAILED", None: "reported"}[c.passed]
+        err = c.relative_error
+        rows.append([c.name, _cell(c.reference) if c.reference is not None else "", _cell(c.simulated)
+                     if c.simulated is not None else "", f"{100 * err:.3g}" if err is not None else "",
+                     f"{100 * c.tolerance:.2f}" if c.tolerance else "", c.comparison, verdict, c.unit, c.source])
+        if err is not None:
+            names.append(c.name)
+            errors.append(100 * err)
+            tolerances.append(100 * c.tolerance if c.tolerance else None)
+    counts = {v: sum(1 for r in rows if r[6] == v) for v in ("passed", "FAILED", "reported", "skipped")}
+    plot = {"title": "Relative error of each case against its reference (bars) and its tolerance (markers)",
+            "y": "relative error [%]", "log": True, "xlabel": "case",
+            "traces": [{"x": names, "y": errors, "type": "bar", "name": "relative error [%]"},
+                       {"x": names, "y": tolerances, "mode": "markers", "type": "scatter", "name": "tolerance [%]",
+                        "marker": {"symbol": "line-ew-open", "size": 18}}]}
+    return {"kind": "validate", "title": "Validation", "subtitle": ", ".join(f"{n} {k}" for k, n in counts.items()),
+            "tables": [{"title": "Cases", "columns": ["case", "reference", "simulated", "error [%]", "tolerance [%]",
+                                                       "comparison", "verdict", "unit", "source"], "rows": rows}],
+            "plots": [plot], "sankeys": [], "inputs": None}
+
+
+# ------------------------------------------------------------------------------------------ rendering
+def render(page: dict) -> str:
+    import plotly.offline
+
+    data = json.dumps(page, default=_plain).replace("</", "<\\/")
+    tables = "".join(_table_html(t) for t in page["tables"])
+    inputs = ""
+    if page.get("inputs"):
+        rows = "".join(f"<tr><td>{html.escape(a)}</td><td>{html.escape(k)}</td><td>{html.escape(s)}</td></tr>"
+                       for a, k, s in page["inputs"]["sources"])
+        inputs = (f"<h2>Inputs</h2><p>Study file: <code>{html.escape(page['inputs']['path'])}</code></p>"
+                  f"<details><summary>the study as read (all files merged)</summary><pre>"
+                  f"{html.escape(page['inputs']['document'])}</pre></details>"
+                  f"<details><summary>sources of the drive data</summary><table><tr><th>axis</th><th>parameter</th>"
+                  f"<th>source</th></tr>{rows}</table></details>")
+    return TEMPLATE.format(title=html.escape(page["title"]), subtitle=html.escape(page.get("subtitle") or ""),
+                           version=__version__, kind=page["kind"], tables=tables, inputs=inputs,
+                           plotly=plotly.offline.get_plotlyjs(), data=data)
+
+
+def _table_html(table: dict) -> str:
+    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in table["columns"])
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(v))}</td>" for v in row) + "</tr>" for row in table["rows"])
+    return f"<h2>{html.escape(table['title'])}</h2><table><tr>{head}</tr>{body}</table>"
+
+
+def write_report(page: dict, out_dir: Path) -> Path:
+    path = Path(out_dir) / "report.html"
+    path.write_text(render(page), encoding="utf-8")
+    return path
+
+
+TEMPLATE = """<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{title}</title>
+<style>
+body {{ font-family: system-ui, sans-serif; margin: 1.5em auto; max-width: 1200px; color: #222; }}
+h1 {{ margin-bottom: 0.1em; }} .sub {{ color: #666; margin-top: 0; }}
+table {{ border-collapse: collapse; margin: 0.5em 0 1.2em; font-size: 0.9em; }}
+th, td {{ border: 1px solid #ccc; padding: 3px 7px; text-align: right; }}
+th {{ background: #f3f3f3; }} td:first-child, th:first-child {{ text-align: left; }}
+.plot {{ width: 100%; height: 380px; }} .sankey {{ width: 100%; height: 520px; }}
+pre {{ background: #f7f7f7; padding: 0.6em; overflow: auto; max-height: 30em; }}
+footer {{ color: #888; font-size: 0.8em; margin-top: 2em; }}
+</style>
+<script>{plotly}</script>
+</head>
+<body data-kind="{kind}">
+<h1>{title}</h1><p class="sub">{subtitle}</p>
+{tables}
+<h2>Plots</h2><div id="plots"></div>
+<div id="flows"></div>
+{inputs}
+<footer>energyopt {version}; self-contained: scripts and data inline, no network access needed.</footer>
+<script>
+const REPORT = {data};
+(async function () {{
+  let traces = 0;
+  const plots = document.getElementById("plots");
+  for (const [i, p] of REPORT.plots.entries()) {{
+    const div = document.createElement("div");
+    div.className = "plot"; div.id = "plot" + i; plots.appendChild(div);
+    const layout = {{title: {{text: p.title}}, margin: {{t: 40, r: 10}}, xaxis: {{title: {{text: p.xlabel || "time [s]"}}}},
+                    yaxis: {{title: {{text: p.y}}, type: p.log ? "log" : "linear"}}, legend: {{orientation: "h"}}}};
+    await Plotly.newPlot(div, p.traces, layout, {{responsive: true}});
+    traces += p.traces.filter(t => t.y && t.y.length > 0).length;
+  }}
+  const flows = document.getElementById("flows");
+  if (REPORT.sankeys.length) {{ flows.insertAdjacentHTML("beforebegin", "<h2>Where the energy went</h2>"); }}
+  for (const [i, s] of REPORT.sankeys.entries()) {{
+    const div = document.createElement("div");
+    div.className = "sankey"; div.id = "sankey" + i; flows.appendChild(div);
+    await Plotly.newPlot(div, [{{type: "sankey", arrangement: "snap",
+      node: {{label: s.nodes, pad: 14, thickness: 16}},
+      link: {{source: s.source, target: s.target, value: s.value, label: s.label}}}}],
+      {{title: {{text: s.title}}, margin: {{t: 40}}}}, {{responsive: true}});
+    traces += s.value.length > 0 ? 1 : 0;
+  }}
+  document.body.setAttribute("data-plots-ready", String(traces));
+}})();
+</script>
+</body></html>
+"""
