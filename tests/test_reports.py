@@ -1,0 +1,84 @@
+"""Reports people open: report.html of simulate, optimise and validate, rendered in headless Chromium; the
+console's DC-link lines and progress; motion_blocks.csv."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+from pathlib import Path
+
+import pytest
+
+import energyopt
+from browser import render
+from conftest import REPO, pendulum_document, write_study
+from energyopt.cli import main
+from energyopt.html_report import validation_page, write_report
+from energyopt.progress import Progress, optimiser_progress
+from energyopt.validation import closed_form_cases
+
+def _check(page, name: str, min_traces: int, height: int = 3800):
+    """Render in headless Chromium; the screenshot goes beside the page, or to $ENERGYOPT_SCREENSHOTS (how
+    docs/reports/ was made: ENERGYOPT_SCREENSHOTS=docs/reports pytest tests/test_reports.py)."""
+    folder = Path(os.environ.get("ENERGYOPT_SCREENSHOTS") or page.parent)
+    folder.mkdir(parents=True, exist_ok=True)
+    shot = folder / f"{name}.png"
+    traces, console = render(page, shot, height)
+    assert console == [], console[:3]               # no errors, no failed loads (no network), nothing logged
+    assert traces >= min_traces                     # every plot drew, with data
+    assert shot.stat().st_size > 20_000
+
+
+def test_the_simulate_report_renders_with_its_plots_and_energy_flow(tmp_path, capsys):
+    assert main(["simulate", str(REPO / "studies" / "pick_and_place" / "study.toml"), "--out", str(tmp_path),
+                 "--no-plots"]) == 0
+    out = capsys.readouterr().out
+    # the console's DC-link line under the axis table
+    assert "DC link bus (diode): grid import" in out and "peak supply current" in out and "voltage" in out
+    _check(tmp_path / "report.html", "simulate", min_traces=6 * 1 + 1)
+
+
+def test_the_optimise_report_renders_and_motion_blocks_hold_the_chosen_limits(tmp_path, capsys):
+    study = write_study(tmp_path, pendulum_document("pendulum_report", dwells=(0.4, 0.3)))
+    out = tmp_path / "opt"
+    assert main(["optimise", str(study), "--out", str(out), "--generations", "3", "--population", "4", "--quiet"]) == 0
+    assert "generation" not in capsys.readouterr().err                     # --quiet: no progress
+    _check(out / "report.html", "optimise", min_traces=2 * 6 + 1)
+    rows = list(csv.DictReader((out / "motion_blocks.csv").open()))
+    optimised = energyopt.load_study(out / "optimised_study.toml")
+    assert len(rows) == sum(len(m.targets) for m in optimised.moves)
+    ratio = optimised.axes[0].drivetrain.gearbox.gear_ratio
+    for row, move in zip(rows, optimised.moves):
+        assert float(row["position_rad"]) == move.targets["P"]
+        assert float(row["velocity_rad_s"]) == pytest.approx(move.max_velocity["P"], rel=1e-12)
+        assert float(row["acceleration_rad_s2"]) == pytest.approx(move.max_acceleration["P"], rel=1e-12)
+        assert float(row["jerk_rad_s3"]) == pytest.approx(move.max_jerk["P"], rel=1e-12)
+        assert float(row["dwell_s"]) == pytest.approx(move.dwell_s)
+        # motor units through the gear: rpm = rad/s * N * 60 / (2 pi)
+        assert float(row["velocity_rpm"]) == pytest.approx(move.max_velocity["P"] * abs(ratio) * 60 / (2 * math.pi))
+
+
+def test_the_validate_report_renders(tmp_path):
+    cases = closed_form_cases(tmp_path)
+    page = write_report(validation_page(cases), tmp_path)
+    _check(page, "validate", min_traces=1, height=1300)
+
+
+def test_progress_is_a_bar_on_a_terminal_lines_otherwise_and_nothing_when_quiet():
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+    bar, lines, quiet = Terminal(), io.StringIO(), io.StringIO()
+    for stream, q in ((bar, False), (lines, False), (quiet, True)):
+        report = optimiser_progress(4, q, stream)
+        for g in range(1, 5):
+            report(g, 1.0 / g, 10 * g, 0.1 * g)
+        report.close()
+    assert "4/4" in bar.getvalue() and "generation/s" in bar.getvalue()         # the bar, with its rate
+    assert lines.getvalue().count("\n") == 4 and "generation   4: best objective 0.25000" in lines.getvalue()
+    assert quiet.getvalue() == ""
+    p = Progress(None, "group", False, lines)
+    p.step("validating: closed form")
+    assert lines.getvalue().endswith("  validating: closed form\n")
