@@ -7,6 +7,7 @@ failed), 2 invalid input (message on stderr, no traceback, nothing written).
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import sys
 import tempfile
@@ -53,6 +54,18 @@ def _parser() -> argparse.ArgumentParser:
     opt.add_argument("--report", action=argparse.BooleanOptionalAction, default=True,
                      help="write DIR/report.html, one self-contained interactive report (default: on)")
     opt.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+    swp = sub.add_parser("sweep", help="run a design sweep over study fields (docs/sweep.md)")
+    swp.add_argument("sweep", help="sweep TOML file")
+    swp.add_argument("--out", default=None, help="output folder (default: out/<sweep file name>)")
+    swp.add_argument("--workers", type=int, default=os.cpu_count() or 1, metavar="N",
+                     help="local worker processes (default: the machine's cores)")
+    swp.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="run on a Dask distributed scheduler, e.g. tcp://host:8786 (extra energyopt[dask])")
+    swp.add_argument("--resume", action="store_true", help="continue a sweep in --out: finished cases are kept")
+    swp.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    swp.add_argument("--report", action=argparse.BooleanOptionalAction, default=True,
+                     help="write DIR/report.html (default: on)")
 
     val = sub.add_parser("validate", help="run the validation cases against independent references")
     val.add_argument("--out", default=None, help="folder for validation.json and validation.md")
@@ -218,6 +231,47 @@ def cmd_validate(args) -> int:
     return 1 if failed else 0
 
 
+def cmd_sweep(args) -> int:
+    import json
+
+    from .progress import Progress
+    from .sweep import figures, read_sweep, run_sweep, summarise
+
+    if not 1 <= args.workers <= 1024:
+        raise InputError("--workers", "", f"is {args.workers}; allowed: 1 to 1024")
+    if args.scheduler is not None and not args.scheduler.startswith(("tcp://", "tls://", "inproc://")):
+        raise InputError("--scheduler", "", f"is {args.scheduler[:60]!r}; allowed: a Dask scheduler address, "
+                         "tcp://HOST:PORT")
+    if args.scheduler is not None:
+        import importlib.util
+        if importlib.util.find_spec("distributed") is None:
+            raise InputError("--scheduler", "", "needs Dask: pip install 'energyopt[dask]'")
+    sweep = read_sweep(Path(args.sweep))
+    out = Path(args.out) if args.out else Path("out") / safe_file_name(Path(args.sweep).stem)
+    print(f"sweeping {len(sweep['cases'])} cases of {sweep['study'].name} ({sweep['design']}, {sweep['action']}) "
+          f"{'on ' + args.scheduler if args.scheduler else f'with {args.workers} workers'} ...", file=sys.stderr)
+    progress = Progress(len(sweep["cases"]), "case", args.quiet)
+    results = run_sweep(sweep, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                        progress=lambda n: progress.step("cases", f"{n} more done",
+                                                         to=progress.bar.n + n if progress.bar else None))
+    progress.close()
+    summary = summarise(sweep, results)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
+    files = [results, out / "summary.json"] + figures(sweep, results, out)
+    if args.report:
+        from .html_report import sweep_page, write_report
+        files.append(write_report(sweep_page(sweep, results, summary), out))
+    print(f"{summary['cases']} cases: {summary['by_status']['ok']} ok, {summary['by_status']['fault']} with a fault, "
+          f"{summary['by_status']['invalid']} invalid")
+    for key in ("least_cycle_energy", "least_peak_supply_current"):
+        if key in summary:
+            best = summary[key]
+            print(f"{key.replace('_', ' ')}: case {best['case']}, {best['cycle_energy_j']:.2f} J, "
+                  f"{best['peak_supply_current_a']:.3f} A")
+    print(f"wrote {', '.join(str(f) for f in files)}")
+    return 0
+
+
 def _one_line(message: str, limit: int = 2000) -> str:
     """A message as one line (a user's value may hold a newline), cut to ``limit`` characters."""
     flat = " ".join(message.split("\n"))
@@ -252,6 +306,8 @@ def _main(argv: list[str] | None) -> int:
             return cmd_optimise(args)
         if args.command == "validate":
             return cmd_validate(args)
+        if args.command == "sweep":
+            return cmd_sweep(args)
     except InputError as exc:
         print(f"energyopt: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2

@@ -223,6 +223,40 @@ def validation_page(cases) -> dict:
             "plots": [plot], "sankeys": [], "inputs": None}
 
 
+def sweep_page(sweep: dict, results, summary: dict) -> dict:
+    import pyarrow.parquet as pq
+    rows = pq.read_table(results).to_pylist()
+    params = [f"parameter.{p}" for p in sweep["parameters"]]
+    head = ["case"] + params + ["status", "cycle energy [J]", "peak supply current [A]", "message"]
+    table_rows = [[r["case"]] + [_cell(r.get(p)) for p in params]
+                  + [r["status"], _cell(r.get("cycle_energy_j")) if r.get("cycle_energy_j") is not None else "",
+                     _cell(r.get("peak_supply_current_a")) if r.get("peak_supply_current_a") is not None else "",
+                     (r.get("message") or r.get("fault_cause") or "")[:200]] for r in rows]
+    ok = [r for r in rows if r["status"] == "ok"]
+    front = summary.get("pareto", [])
+    scatter = {"title": "Cycle energy against peak supply current (hover: the case)", "y": "peak supply current [A]",
+               "xlabel": "cycle energy [J]",
+               "traces": [{"x": [r["cycle_energy_j"] for r in ok], "y": [r["peak_supply_current_a"] for r in ok],
+                           "text": [f"case {r['case']}: " + ", ".join(f"{p[10:]}={r.get(p)}" for p in params) for r in ok],
+                           "mode": "markers", "type": "scatter", "name": "cases"},
+                          {"x": [r["cycle_energy_j"] for r in front], "y": [r["peak_supply_current_a"] for r in front],
+                           "mode": "lines+markers", "type": "scatter", "name": "Pareto set"}]}
+    plots = [scatter]
+    for p in params:
+        plots.append({"title": f"Cycle energy against {p[10:]}", "y": "cycle energy [J]", "xlabel": p[10:],
+                      "traces": [{"x": [r.get(p) for r in ok], "y": [r["cycle_energy_j"] for r in ok],
+                                  "mode": "markers", "type": "scatter", "name": "cycle energy [J]"}]})
+    best = [[key.replace("_", " "), str(v["case"]), f"{v['cycle_energy_j']:.3f}", f"{v['peak_supply_current_a']:.4f}"]
+            for key, v in summary.items() if key.startswith("least_")]
+    return {"kind": "sweep", "title": f"Sweep: {Path(sweep['path']).name}",
+            "subtitle": f"{summary['cases']} cases of {Path(sweep['study']).name}, {sweep['design']} design; "
+                        + ", ".join(f"{n} {k}" for k, n in summary["by_status"].items()),
+            "tables": [{"title": "Best cases", "columns": ["objective", "case", "cycle energy [J]",
+                                                          "peak supply current [A]"], "rows": best},
+                       {"title": "Cases", "columns": head, "rows": table_rows}],
+            "plots": plots, "sankeys": [], "inputs": None}
+
+
 # ------------------------------------------------------------------------------------------ rendering
 def render(page: dict) -> str:
     import plotly.offline

@@ -87,6 +87,23 @@ def reject_periodic(study: Study, vary: str) -> None:
                          "study without cycle_time_s")
 
 
+def run_optimiser(study: Study, vary: str = "limits", objective: str = "energy", **options) -> "OptimisationResult":
+    """Any optimiser by what it varies (the library form of ``optimise --vary``): options are passed on
+    (generations, population and seed to the limit optimiser, seed to sequencing)."""
+    if vary == "limits":
+        return optimise(study, objective=objective, **options)
+    if vary == "timing":
+        from .optimise_timing import optimise_timing
+        return optimise_timing(study, objective=objective)
+    if vary == "trajectory":
+        from .optimise_trajectory import optimise_trajectory
+        return optimise_trajectory(study, objective=objective)
+    if vary == "sequence":
+        from .optimise_sequence import optimise_sequence
+        return optimise_sequence(study, objective=objective, seed=options.get("seed", 0))
+    raise InputError("--vary", "", f"is {vary!r}; allowed: limits, timing, trajectory, sequence")
+
+
 def chosen_cycle_time(own_cycle_s: float, max_cycle_time_s: float | None, vary: str) -> float:
     """The cycle time a move-shaping optimiser (--vary timing, trajectory) works at [s]: the study's own,
     or ``--max-cycle-time``, which may lengthen the cycle but not shorten it."""

@@ -1,0 +1,368 @@
+"""Design-phase sweeps: ``energyopt sweep SWEEP.toml`` (docs/sweep.md).
+
+A sweep file names a base study and parameters by their ``--set`` paths, each a list of values, a range with a
+count (linear or log) or, for a sampled design, a range to sample; the design is the full grid, the zipped lists
+or a space-filling sample (scipy.stats.qmc: Sobol or Latin hypercube, seeded). Each case is the base study with its
+values set, run by ``simulate`` (or ``optimise`` with the sweep's options); its row holds its parameters, every
+scalar of its summary (units in the column names), the cycle energy and the peak supply current, and its status:
+``ok``, ``fault`` (the first fault's axis, cause and time) or ``invalid`` (the input error's message). A case that
+fails is a row, never the end of the sweep.
+
+Results are written as they finish, one Parquet file per chunk of cases in ``DIR/parts/`` (written to a temporary
+name and renamed, so a part is whole or absent), and merged into ``DIR/results.parquet`` at the end. A case's
+identity is a hash of its resolved study document and action, so ``--resume`` recomputes nothing that finished,
+and a changed sweep file recomputes only the cases that changed. Chunks run on a local process pool, or with
+``--scheduler tcp://HOST:PORT`` on a Dask distributed cluster; the rows are the same whichever runs them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._version import __version__
+from .errors import EnergyoptError, InputError
+from .schema import Table, check_depth, read_toml
+
+DESIGNS = ("grid", "zip", "sobol", "lhs")
+ACTIONS = ("simulate", "optimise")
+MAX_CASES = 1_000_000
+#: cases per chunk: one task of the pool or the cluster, one part file
+CHUNK_CASES = 8
+
+
+# ------------------------------------------------------------------------------------------ the sweep file
+def read_sweep(path: Path) -> dict[str, Any]:
+    """The validated sweep: base study path, cases (list of {path: value}), action and options."""
+    path = Path(path)
+    document = read_toml(path)
+    check_depth(document, str(path))
+    top = Table(document, str(path))
+    st = top.table("sweep")
+    study = st.string("study")
+    base = (path.parent / study).resolve()
+    if not base.is_file():
+        raise st.error("study", f"is {study!r}: no such file (relative to {path.name}); allowed: a study TOML file")
+    design = st.string("design", "grid", choices=DESIGNS)
+    seed = st.integer("seed", 0, ge=0, le=2 ** 31 - 1)
+    samples = st.integer("samples", 64, ge=1, le=MAX_CASES) if design in ("sobol", "lhs") else None
+    action = st.string("action", "simulate", choices=ACTIONS)
+    options = {}
+    if st.has("optimise"):
+        ot = st.table("optimise")
+        options = {"vary": ot.string("vary", "limits", choices=("limits", "timing", "trajectory", "sequence")),
+                   "objective": ot.string("objective", "energy", choices=("energy", "peak-current", "weighted")),
+                   "generations": ot.integer("generations", 20, ge=1, le=1000),
+                   "population": ot.integer("population", 6, ge=1, le=100), "seed": ot.integer("seed", 0, ge=0)}
+        ot.finish()
+    st.finish()
+    params = []
+    tables = top.list_of_tables("parameters")
+    if not tables:
+        raise top.error("parameters", "at least one [[parameters]] table is required")
+    for k, pt in enumerate(tables):
+        name = pt.string("path")
+        if not name or any(not part for part in name.split(".")):
+            raise pt.error("path", f"is {name!r}; allowed: a dotted --set path, e.g. bus.extra_capacitance_f")
+        kinds = [kind for kind in ("values", "range") if pt.has(kind)]
+        if len(kinds) != 1:
+            raise pt.error("values", "give either values = [...] or range = [low, high] (with count, or sampled)")
+        if kinds[0] == "values":
+            values = pt.raw("values")
+            if not isinstance(values, list) or not values:
+                raise pt.error("values", "allowed: a non-empty list of values")
+            params.append({"path": name, "values": values})
+        else:
+            low, high = pt.vector("range", 2)
+            if not low < high:
+                raise pt.error("range", f"is [{low:g}, {high:g}]: empty; allowed: low < high")
+            scale = pt.string("scale", "linear", choices=("linear", "log"))
+            if scale == "log" and low <= 0:
+                raise pt.error("range", f"starts at {low:g}; allowed: a positive low end on a log scale")
+            entry = {"path": name, "range": (low, high), "scale": scale}
+            if design in ("grid", "zip"):
+                count = pt.integer("count", ge=1, le=MAX_CASES) if pt.has("count") else None
+                if count is None:
+                    raise pt.error("count", "missing; a range on a grid or zip design needs count = <number of values>")
+                entry["values"] = list(np.geomspace(low, high, count) if scale == "log" else np.linspace(low, high, count))
+            params.append(entry)
+        pt.finish()
+    outputs_t = top.table("outputs", {})
+    keep = outputs_t.raw("keep", None)
+    if keep is not None and (not isinstance(keep, list) or not all(isinstance(x, str) for x in keep)):
+        raise outputs_t.error("keep", "allowed: a list of output column names")
+    outputs_t.finish()
+    top.finish()
+    _check_paths(path, base, params)
+    cases = _design(path, design, params, samples, seed)
+    if len(cases) > MAX_CASES:
+        raise InputError(str(path), "parameters", f"give {len(cases)} cases; allowed: at most {MAX_CASES}")
+    return {"path": path, "study": base, "design": design, "action": action, "options": options,
+            "parameters": [p["path"] for p in params], "cases": cases, "keep": keep}
+
+
+def _check_paths(path: Path, base: Path, params: list[dict]) -> None:
+    """Every parameter names a field the study has: the base study with each path set alone to its first value
+    must not be rejected for an unknown field (a value out of range is the case's own error: an invalid row)."""
+    from .study import load_study
+    for k, p in enumerate(params):
+        value = p["values"][0] if "values" in p else p["range"][0]
+        try:
+            load_study(base, {p["path"]: value})
+        except InputError as exc:
+            if "unknown field" in str(exc) or "cannot set" in str(exc):
+                raise InputError(str(path), f"parameters[{k}].path", f"is {p['path']!r}, which the study {base.name} "
+                                 f"does not have ({str(exc)[:300]})") from None
+
+
+def _design(path: Path, design: str, params: list[dict], samples: int | None, seed: int) -> list[dict]:
+    if design == "grid":
+        return [dict(zip((p["path"] for p in params), combo))
+                for combo in itertools.product(*(p["values"] for p in params))]
+    if design == "zip":
+        lengths = {len(p["values"]) for p in params}
+        if len(lengths) != 1:
+            raise InputError(str(path), "parameters", f"a zip design needs lists of one length; they have "
+                             f"{sorted(lengths)} values")
+        return [dict(zip((p["path"] for p in params), combo)) for combo in zip(*(p["values"] for p in params))]
+    from scipy.stats import qmc
+    sampler = qmc.Sobol(len(params), seed=seed) if design == "sobol" else qmc.LatinHypercube(len(params), seed=seed)
+    unit = sampler.random(samples)
+    cases = []
+    for row in unit:
+        case = {}
+        for u, p in zip(row, params):
+            if "range" in p:
+                low, high = p["range"]
+                case[p["path"]] = float(low * (high / low) ** u if p["scale"] == "log" else low + u * (high - low))
+            else:                              # a list on a sampled design: one of its values
+                case[p["path"]] = p["values"][min(int(u * len(p["values"])), len(p["values"]) - 1)]
+        cases.append(case)
+    return cases
+
+
+# ------------------------------------------------------------------------------------------ one case
+def case_id(sweep: dict, case: dict) -> str:
+    """The case's identity: a hash of its resolved study document (or its input error), action and options."""
+    from .study import _read_with_base, _override_items  # noqa: PLC0415 (the study reader's own merge)
+    try:
+        document, _ = _read_with_base(sweep["study"], ())
+        from .schema import apply_override
+        for key, text in _override_items(case):
+            apply_override(document, key, text)
+        resolved = json.dumps(document, sort_keys=True, default=str)
+    except EnergyoptError as exc:
+        resolved = f"invalid: {exc}"
+    text = json.dumps([resolved, sweep["action"], sweep["options"], __version__], sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:20]
+
+
+def run_case(study_path: str, case: dict, action: str, options: dict) -> dict[str, Any]:
+    """One case's row: status, message, fault, and the outputs (every scalar of the summary)."""
+    from .optimise import cycle_energy, peak_supply_current
+    from .simulate import simulate
+    from .study import load_study
+    row: dict[str, Any] = {"status": "ok", "message": "", "fault_axis": "", "fault_cause": "", "fault_time_s": None}
+    try:
+        study = load_study(study_path, case)
+        if action == "simulate":
+            result = simulate(study)
+        else:
+            from .optimise import run_optimiser
+            result = run_optimiser(study, **options).optimised
+        summary = result.summary()
+    except EnergyoptError as exc:
+        row.update(status="invalid", message=str(exc)[:2000])
+        return row
+    if summary["faults"]:
+        fault = summary["faults"][0]
+        row.update(status="fault", fault_axis=fault["axis"], fault_cause=fault["cause"], fault_time_s=fault["time_s"])
+    row.update(_scalars(summary))
+    row["cycle_energy_j"] = cycle_energy(summary)
+    row["peak_supply_current_a"] = peak_supply_current(result)
+    return row
+
+
+def _scalars(summary: dict, prefix: str = "") -> dict[str, float]:
+    out = {}
+    for key, value in summary.items():
+        if key in ("units", "faults", "study"):
+            continue
+        if isinstance(value, dict):
+            out.update(_scalars(value, f"{prefix}{key}."))
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            out[f"{prefix}{key}"] = float(value)
+    return out
+
+
+def run_chunk(study_path: str, chunk: list[tuple[int, str, dict]], action: str, options: dict) -> list[dict]:
+    """Rows of a chunk of (index, id, case): run where the pool or the cluster put it."""
+    rows = []
+    for index, cid, case in chunk:
+        row = {"case": index, "case_id": cid, **{f"parameter.{k}": _cell(v) for k, v in case.items()}}
+        row.update(run_case(study_path, case, action, options))
+        rows.append(row)
+    return rows
+
+
+def _cell(value):
+    return value if isinstance(value, (int, float, str, bool)) else json.dumps(value)
+
+
+# ------------------------------------------------------------------------------------------ the sweep
+def run_sweep(sweep: dict, out: Path, *, workers: int = 1, scheduler: str | None = None, resume: bool = False,
+              progress=None) -> Path:
+    """Run the sweep's cases not finished yet into ``out`` (module docstring); returns results.parquet."""
+    import pyarrow.parquet as pq
+
+    out = Path(out)
+    parts = out / "parts"
+    if parts.exists() and any(parts.iterdir()) and not resume:
+        raise InputError("--out", str(out), "holds results of a sweep already; allowed: --resume to continue it, or "
+                         "another --out")
+    parts.mkdir(parents=True, exist_ok=True)
+    done = set()
+    for part in sorted(parts.glob("part-*.parquet")):
+        done.update(pq.read_table(part, columns=["case_id"]).column("case_id").to_pylist())
+    todo = []
+    for index, case in enumerate(sweep["cases"]):
+        cid = case_id(sweep, case)
+        if cid not in done:
+            todo.append((index, cid, case))
+    chunks = [todo[k:k + CHUNK_CASES] for k in range(0, len(todo), CHUNK_CASES)]
+    args = (str(sweep["study"]), sweep["action"], sweep["options"])
+
+    def store(rows: list[dict]) -> None:
+        name = hashlib.sha256("".join(r["case_id"] for r in rows).encode()).hexdigest()[:16]
+        tmp = parts / f".tmp-{name}-{os.getpid()}.parquet"
+        pq.write_table(_table(rows), tmp)
+        os.replace(tmp, parts / f"part-{name}.parquet")          # whole or absent, whenever the sweep stops
+        if progress:
+            progress(len(rows))
+
+    if scheduler:
+        from distributed import Client, as_completed as dask_completed
+        with Client(scheduler, timeout="20s") as client:
+            futures = [client.submit(run_chunk, args[0], chunk, args[1], args[2], pure=False) for chunk in chunks]
+            for future in dask_completed(futures):
+                store(future.result())
+    elif workers > 1 and len(chunks) > 1:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(run_chunk, args[0], chunk, args[1], args[2]) for chunk in chunks]
+            for future in as_completed(futures):
+                store(future.result())
+    else:
+        for chunk in chunks:
+            store(run_chunk(args[0], chunk, args[1], args[2]))
+    return merge(sweep, out)
+
+
+def _table(rows: list[dict]):
+    """A pyarrow table of rows that need not share their keys (an invalid case has no outputs): every column
+    any row has, in the order they first appear, missing cells null."""
+    import pyarrow as pa
+    columns: dict[str, None] = {}
+    for row in rows:
+        columns.update(dict.fromkeys(row))
+    return pa.table({c: [row.get(c) for row in rows] for c in columns})
+
+
+def merge(sweep: dict, out: Path) -> Path:
+    """results.parquet: the rows of the sweep's cases (from the parts, latest part per case), in case order."""
+    import pyarrow.parquet as pq
+
+    wanted = {case_id(sweep, case): index for index, case in enumerate(sweep["cases"])}
+    rows = {}
+    for part in sorted((out / "parts").glob("part-*.parquet"), key=lambda p: p.stat().st_mtime):
+        for row in pq.read_table(part).to_pylist():
+            if row["case_id"] in wanted:
+                row["case"] = wanted[row["case_id"]]
+                rows[row["case_id"]] = row
+    ordered = sorted(rows.values(), key=lambda r: r["case"])
+    keep = sweep.get("keep")
+    if keep:
+        fixed = ["case", "case_id", "status", "message", "fault_axis", "fault_cause", "fault_time_s"]
+        params = [c for c in ordered[0] if c.startswith("parameter.")] if ordered else []
+        ordered = [{k: r.get(k) for k in fixed + params + keep} for r in ordered]
+    table = _table(ordered)
+    path = out / "results.parquet"
+    tmp = out / ".results.parquet.tmp"
+    pq.write_table(table, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+# ------------------------------------------------------------------------------------------ the summary
+def summarise(sweep: dict, results: Path) -> dict[str, Any]:
+    """Best cases per objective (cycle energy, peak supply current), counts by status, the Pareto set of the
+    ok cases in (cycle energy, peak supply current)."""
+    import pyarrow.parquet as pq
+    rows = pq.read_table(results).to_pylist()
+    ok = [r for r in rows if r["status"] == "ok"]
+    params = [f"parameter.{p}" for p in sweep["parameters"]]
+    def pick(r):
+        return {"case": r["case"], **{p: r.get(p) for p in params}, "cycle_energy_j": r.get("cycle_energy_j"),
+                "peak_supply_current_a": r.get("peak_supply_current_a")}
+    out = {"cases": len(rows), "by_status": {s: sum(1 for r in rows if r["status"] == s) for s in ("ok", "fault", "invalid")}}
+    if ok:
+        out["least_cycle_energy"] = pick(min(ok, key=lambda r: r["cycle_energy_j"]))
+        out["least_peak_supply_current"] = pick(min(ok, key=lambda r: r["peak_supply_current_a"]))
+        pts = np.array([[r["cycle_energy_j"], r["peak_supply_current_a"]] for r in ok])
+        front = [i for i in range(len(ok)) if not np.any(np.all(pts <= pts[i], axis=1) & np.any(pts < pts[i], axis=1))]
+        out["pareto"] = [pick(ok[i]) for i in sorted(front, key=lambda i: pts[i, 0])]
+    return out
+
+
+def figures(sweep: dict, results: Path, out: Path) -> list[Path]:
+    """sensitivity.png (each parameter against cycle energy and peak supply current) and pareto.png."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pyarrow.parquet as pq
+    rows = [r for r in pq.read_table(results).to_pylist() if r["status"] == "ok"]
+    if not rows:
+        return []
+    params = sweep["parameters"]
+    fig, axes = plt.subplots(2, len(params), figsize=(3.6 * len(params), 6), squeeze=False)
+    for j, p in enumerate(params):
+        x = [r[f"parameter.{p}"] for r in rows]
+        numeric = all(isinstance(v, (int, float)) for v in x)
+        labels = sorted(set(map(str, x)))
+        xs = x if numeric else [labels.index(str(v)) for v in x]
+        for i, (key, unit) in enumerate((("cycle_energy_j", "cycle energy [J]"), ("peak_supply_current_a",
+                                                                                 "peak supply current [A]"))):
+            ax = axes[i, j]
+            ax.scatter(xs, [r[key] for r in rows], s=10, alpha=0.6)
+            ax.set_xlabel(p)
+            if not numeric:
+                ax.set_xticks(range(len(labels)), labels, rotation=20, fontsize=7)
+            if j == 0:
+                ax.set_ylabel(unit)
+            ax.grid(alpha=0.3)
+    fig.suptitle(f"sensitivity: {len(rows)} cases")
+    fig.tight_layout()
+    paths = [out / "sensitivity.png"]
+    fig.savefig(paths[0], dpi=100)
+    plt.close(fig)
+    s = summarise(sweep, results)
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    ax.scatter([r["cycle_energy_j"] for r in rows], [r["peak_supply_current_a"] for r in rows], s=10, alpha=0.5,
+               label="cases")
+    front = s.get("pareto", [])
+    ax.plot([r["cycle_energy_j"] for r in front], [r["peak_supply_current_a"] for r in front], "r-o", ms=4,
+            label="Pareto set")
+    ax.set(xlabel="cycle energy [J]", ylabel="peak supply current [A]", title="energy against peak supply current")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    paths.append(out / "pareto.png")
+    fig.savefig(paths[1], dpi=100)
+    plt.close(fig)
+    return paths

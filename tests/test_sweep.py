@@ -1,0 +1,141 @@
+"""Design sweeps: designs, invalid and faulted cases as rows, a real kill and resume, a changed sweep file,
+the local pool against a real Dask cluster, bad sweep files."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import REPO
+from energyopt.cli import main
+from energyopt.sweep import read_sweep
+
+REFERENCE = REPO / "studies" / "pick_and_place" / "study.toml"
+
+
+def _sweep(folder: Path, body: str, name: str = "sweep.toml") -> Path:
+    path = folder / name
+    path.write_text(f'[sweep]\nstudy = "{REFERENCE.as_posix()}"\n' + body)
+    return path
+
+
+def _rows(path: Path) -> list[dict]:
+    import pyarrow.parquet as pq
+    return pq.read_table(path).to_pylist()
+
+
+GRID = """design = "grid"
+[[parameters]]
+path = "robot.payload.mass_kg"
+range = [0.0, 8.0]
+count = 4
+[[parameters]]
+path = "bus.extra_capacitance_f"
+values = [0.0, 0.002, -1.0]
+"""
+
+
+def test_a_grid_sweep_gives_one_row_per_case_and_bad_values_are_rows(tmp_path):
+    path = _sweep(tmp_path, GRID)
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out"), "--workers", "2", "--quiet"]) == 0
+    rows = _rows(tmp_path / "out" / "results.parquet")
+    assert [r["case"] for r in rows] == list(range(12)) and len({r["case_id"] for r in rows}) == 12
+    invalid = [r for r in rows if r["parameter.bus.extra_capacitance_f"] == -1.0]
+    assert len(invalid) == 4 and all(r["status"] == "invalid" and "extra_capacitance_f" in r["message"] for r in invalid)
+    ok = [r for r in rows if r["status"] == "ok"]
+    assert len(ok) == 8
+    # physics in the table: more payload costs more energy at equal capacitance
+    for cap in (0.0, 0.002):
+        energies = [r["cycle_energy_j"] for r in sorted(ok, key=lambda r: r["parameter.robot.payload.mass_kg"])
+                    if r["parameter.bus.extra_capacitance_f"] == cap]
+        assert energies == sorted(energies)
+    for name in ("summary.json", "sensitivity.png", "pareto.png", "report.html"):
+        assert (tmp_path / "out" / name).is_file()
+
+
+def test_a_sweep_killed_midway_resumes_to_the_same_rows_without_duplicates(tmp_path):
+    body = """design = "grid"
+[[parameters]]
+path = "robot.payload.mass_kg"
+range = [0.0, 10.0]
+count = 24
+"""
+    path = _sweep(tmp_path, body)
+    assert main(["sweep", str(path), "--out", str(tmp_path / "whole"), "--workers", "1", "--quiet", "--no-report"]) == 0
+    whole = _rows(tmp_path / "whole" / "results.parquet")
+    out = tmp_path / "killed"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen([sys.executable, "-m", "energyopt", "sweep", str(path), "--out", str(out), "--workers", "1",
+                             "--quiet", "--no-report"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while time.time() < deadline and not list((out / "parts").glob("part-*.parquet")):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)               # a real kill, mid-sweep: no clean-up runs
+    proc.wait()
+    parts = list((out / "parts").glob("part-*.parquet"))
+    assert 1 <= len(parts) < 3 and not (out / "results.parquet").exists()
+    assert main(["sweep", str(path), "--out", str(out), "--quiet", "--no-report"]) == 2      # not without --resume
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "1", "--resume", "--quiet", "--no-report"]) == 0
+    resumed = _rows(out / "results.parquet")
+    assert resumed == whole
+    # the parts hold every case exactly once: nothing finished was computed again
+    import pyarrow.parquet as pq
+    ids = [i for part in (out / "parts").glob("part-*.parquet") for i in pq.read_table(part).column("case_id").to_pylist()]
+    assert sorted(ids) == sorted(r["case_id"] for r in whole)
+
+
+def test_a_changed_sweep_file_recomputes_only_the_new_cases(tmp_path):
+    first = _sweep(tmp_path, 'design = "zip"\n[[parameters]]\npath = "robot.payload.mass_kg"\nvalues = [1.0, 2.0]\n')
+    out = tmp_path / "out"
+    assert main(["sweep", str(first), "--out", str(out), "--workers", "1", "--quiet", "--no-report"]) == 0
+    second = _sweep(tmp_path, 'design = "zip"\n[[parameters]]\npath = "robot.payload.mass_kg"\nvalues = [1.0, 2.0, 3.0]\n')
+    import pyarrow.parquet as pq
+    before = {p.name for p in (out / "parts").glob("part-*.parquet")}
+    assert main(["sweep", str(second), "--out", str(out), "--workers", "1", "--resume", "--quiet", "--no-report"]) == 0
+    new = [p for p in (out / "parts").glob("part-*.parquet") if p.name not in before]
+    assert len(new) == 1 and pq.read_table(new[0]).num_rows == 1
+    assert [r["parameter.robot.payload.mass_kg"] for r in _rows(out / "results.parquet")] == [1.0, 2.0, 3.0]
+
+
+def test_a_dask_cluster_gives_the_same_table_as_the_local_pool(tmp_path):
+    distributed = pytest.importorskip("distributed", reason="Dask is the optional extra energyopt[dask]")
+    body = 'design = "sobol"\nsamples = 8\nseed = 3\n[[parameters]]\npath = "robot.payload.mass_kg"\nrange = [0.0, 8.0]\n' \
+           '[[parameters]]\npath = "simulation.start_delay_s"\nrange = [0.05, 0.2]\n'
+    path = _sweep(tmp_path, body)
+    assert main(["sweep", str(path), "--out", str(tmp_path / "local"), "--workers", "2", "--quiet", "--no-report"]) == 0
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        assert main(["sweep", str(path), "--out", str(tmp_path / "dask"), "--scheduler", cluster.scheduler_address,
+                     "--quiet", "--no-report"]) == 0
+    assert _rows(tmp_path / "dask" / "results.parquet") == _rows(tmp_path / "local" / "results.parquet")
+
+
+@pytest.mark.parametrize("body, phrase", [
+    ('[[parameters]]\npath = "bus.no_such_field"\nvalues = [1.0]\n', "does not have"),
+    ('[[parameters]]\npath = "robot.payload.mass_kg"\nrange = [2.0, 2.0]\ncount = 3\n', "empty"),
+    ('[[parameters]]\npath = "robot.payload.mass_kg"\nrange = [0.0, 2.0]\ncount = -3\n', "count"),
+    ('design = "random"\n[[parameters]]\npath = "robot.payload.mass_kg"\nvalues = [1.0]\n', "design"),
+    ('[[parameters]]\npath = "robot.payload.mass_kg"\nrange = [0.0, 2.0]\n', "count: missing"),
+    ('[[parameters]]\npath = "robot.payload.mass_kg"\nvalues = []\n', "non-empty list"),
+    ('', "parameters: missing"),
+])
+def test_bad_sweep_files_are_clear_errors_and_write_nothing(tmp_path, capsys, body, phrase):
+    path = _sweep(tmp_path, body)
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert phrase in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_sampled_designs_are_seeded():
+    import tempfile
+    with tempfile.TemporaryDirectory() as tmp:
+        body = 'design = "lhs"\nsamples = 5\nseed = 7\n[[parameters]]\npath = "robot.payload.mass_kg"\nrange = [1.0, 9.0]\n'
+        path = _sweep(Path(tmp), body)
+        a, b = read_sweep(path)["cases"], read_sweep(path)["cases"]
+        assert a == b and len(a) == 5 and all(1.0 <= c["robot.payload.mass_kg"] <= 9.0 for c in a)
