@@ -51,10 +51,17 @@ def _fingerprint_of(study: Study) -> str:
     return hashlib.sha256("|".join(parts).encode()).hexdigest()
 
 
+def step_key(study: Study) -> tuple:
+    """What the compiled step of a study depends on: studies with equal keys share one step (and may be
+    simulated together, :func:`simulate_batch`)."""
+    supply_types = tuple(bus.supply.type for bus in study.buses)
+    return (_model_fingerprint(study), study.simulation.substeps, supply_types, study.simulation.integrator)
+
+
 def step_function(study: Study):
     """The compiled closed-loop step for this study's mechanics (built once per process)."""
-    supply_types = tuple(bus.supply.type for bus in study.buses)
-    key = (_model_fingerprint(study), study.simulation.substeps, supply_types, study.simulation.integrator)
+    key = step_key(study)
+    supply_types = key[2]
     if key not in _STEP_CACHE:
         _STEP_CACHE[key] = compiled_step(study.mechanics.symbolic(), study.simulation.substeps,
                                          supply_types, study.simulation.integrator, key=repr(key))
@@ -240,10 +247,10 @@ def run_steps(step, x0: np.ndarray, xb0: np.ndarray, ref_matrix: np.ndarray, pm:
     cols = ref_matrix.shape[1] // n_steps
     n, nx = x0.shape
     nb, nxb = xb0.shape
-    ny = step.size1_out(2)
+    ny, cy = step.size1_out(2), step.size2_out(2)
     x_all = np.empty((n, n_steps * nx), order="F")
     xb_all = np.empty((nb, n_steps * nxb), order="F")
-    y_all = np.empty((ny, n_steps), order="F")
+    y_all = np.empty((ny, n_steps * cy), order="F")
     constants = [pm, pbm, membership, np.array([[h]])]
     x, xb = x0, xb0
     done = 0
@@ -256,7 +263,7 @@ def run_steps(step, x0: np.ndarray, xb0: np.ndarray, ref_matrix: np.ndarray, pm:
             out_x, out_xb, out_y = call_in_place(_RUNNERS[key][1], [x, xb, ref_chunk, *constants])
             x_all[:, done * nx:(done + size) * nx] = out_x
             xb_all[:, done * nxb:(done + size) * nxb] = out_xb
-            y_all[:, done:done + size] = out_y
+            y_all[:, done * cy:(done + size) * cy] = out_y
             x, xb = out_x[:, -nx:], out_xb[:, -nxb:]
             done += size
     return x_all, xb_all, y_all
@@ -285,6 +292,51 @@ def simulate(study: Study, reference: Reference | None = None) -> SimulationResu
     step = step_function(study)
     x_all, xb_all, y_all = run_steps(step, x0, xb0, ref_matrix, pm, pbm, membership, sim.substep_s, n_steps)
     return _result(study, ref, params, x0, xb0, pbm, x_all, xb_all, y_all, n_steps)
+
+
+#: mapped steps (several scenarios in one call), by (step, number of scenarios)
+_MAPPED: dict[tuple[int, int], object] = {}
+
+
+def simulate_batch(studies: list[Study]) -> list[SimulationResult]:
+    """Several studies that share one compiled step (equal :func:`step_key`; they may differ in every drive,
+    motor, gear, bus and move parameter) simulated together: the step mapped over the scenarios (casadi's
+    serial map of the compiled step, their states and parameters side by side) and chained over time in one
+    call per chunk of steps. Each result equals :func:`simulate` of its study (the same compiled code runs
+    on the same numbers); runs of different lengths run to the longest, each result cut to its own.
+    Periodic studies are simulated one by one."""
+    if len(studies) <= 1 or any(st.simulation.cycle_time_s is not None for st in studies):
+        return [simulate(st) for st in studies]
+    keys = {step_key(st) for st in studies}
+    if len(keys) != 1 or len({(len(st.axes), len(st.buses), st.simulation.substep_s) for st in studies}) != 1:
+        raise ValueError("simulate_batch: the studies do not share one compiled step (group them by step_key)")
+    refs = [reference_for(st) for st in studies]
+    lengths = [int(math.ceil(r.duration_s / st.simulation.step_s - 1e-9)) for r, st in zip(refs, studies)]
+    N, S = max(lengths), len(studies)
+    step = step_function(studies[0])
+    setups = [_setup(st) for st in studies]
+    n = len(studies[0].axes)
+    cols = REF_CHANNELS * studies[0].simulation.substeps
+    # per step, the scenarios' inputs side by side: (n, N, S, cols) -> (n, N * S * cols)
+    refs_m = np.stack([_reference_matrix(st, r, N).reshape(n, N, cols) for st, r in zip(studies, refs)], axis=2)
+    key = (id(step), S)
+    if key not in _MAPPED:
+        # the membership of axes in links and the controller cycle are one for all: not repeated
+        _MAPPED[key] = step.map(f"energyopt_batch{S}", "serial", S, [5, 6], [])
+    mapped = _MAPPED[key]
+    stack = [np.hstack([s[k] for s in setups]) for k in (2, 3, 1, 4)]      # x0, xb0, pm, pbm side by side
+    x_all, xb_all, y_all = run_steps(mapped, stack[0], stack[1], refs_m.reshape(n, N * S * cols), stack[2], stack[3],
+                                     setups[0][5], studies[0].simulation.substep_s, N)
+    nx, nb, nxb, ny = len(STATE), len(studies[0].buses), len(BUS_STATE), y_all.shape[0]
+    x4 = x_all.reshape(n, N, S, nx)
+    xb4 = xb_all.reshape(nb, N, S, nxb)
+    y3 = y_all.reshape(ny, N, S)
+    results = []
+    for s_idx, (st, ref, setup, steps) in enumerate(zip(studies, refs, setups, lengths)):
+        params, _, x0, xb0, pbm, _ = setup
+        results.append(_result(st, ref, params, x0, xb0, pbm, x4[:, :steps, s_idx, :].reshape(n, steps * nx),
+                               xb4[:, :steps, s_idx, :].reshape(nb, steps * nxb), y3[:, :steps, s_idx], steps))
+    return results
 
 
 def _result(study, ref, params, x0, xb0, pbm, x_all, xb_all, y_all, n_steps, cycles: int | None = None):

@@ -166,21 +166,26 @@ def case_id(sweep: dict, case: dict) -> str:
 
 def run_case(study_path: str, case: dict, action: str, options: dict) -> dict[str, Any]:
     """One case's row: status, message, fault, and the outputs (every scalar of the summary)."""
-    from .optimise import cycle_energy, peak_supply_current
-    from .simulate import simulate
     from .study import load_study
-    row: dict[str, Any] = {"status": "ok", "message": "", "fault_axis": "", "fault_cause": "", "fault_time_s": None}
     try:
         study = load_study(study_path, case)
         if action == "simulate":
-            result = simulate(study)
-        else:
-            from .optimise import run_optimiser
-            result = run_optimiser(study, **options).optimised
-        summary = result.summary()
+            from .simulate import simulate
+            return _row(simulate(study))
+        from .optimise import run_optimiser
+        return _row(run_optimiser(study, **options).optimised)
     except EnergyoptError as exc:
-        row.update(status="invalid", message=str(exc)[:2000])
-        return row
+        return _invalid(exc)
+
+
+def _invalid(exc: Exception) -> dict[str, Any]:
+    return {"status": "invalid", "message": str(exc)[:2000], "fault_axis": "", "fault_cause": "", "fault_time_s": None}
+
+
+def _row(result) -> dict[str, Any]:
+    from .optimise import cycle_energy, peak_supply_current
+    summary = result.summary()
+    row: dict[str, Any] = {"status": "ok", "message": "", "fault_axis": "", "fault_cause": "", "fault_time_s": None}
     if summary["faults"]:
         fault = summary["faults"][0]
         row.update(status="fault", fault_axis=fault["axis"], fault_cause=fault["cause"], fault_time_s=fault["time_s"])
@@ -188,6 +193,33 @@ def run_case(study_path: str, case: dict, action: str, options: dict) -> dict[st
     row["cycle_energy_j"] = cycle_energy(summary)
     row["peak_supply_current_a"] = peak_supply_current(result)
     return row
+
+
+def _simulated_rows(study_path: str, cases: list[dict]) -> list[dict]:
+    """Rows of simulate cases: the studies that share a compiled step simulated together (simulate_batch:
+    the same numbers as one by one), a group that fails one by one, so each error is its own case's row."""
+    from .simulate import simulate, simulate_batch, step_key
+    from .study import load_study
+    rows: list[dict | None] = [None] * len(cases)
+    groups: dict[tuple, list[tuple[int, Any]]] = {}
+    for k, case in enumerate(cases):
+        try:
+            study = load_study(study_path, case)
+            groups.setdefault(step_key(study), []).append((k, study))
+        except EnergyoptError as exc:
+            rows[k] = _invalid(exc)
+    for members in groups.values():
+        try:
+            results = simulate_batch([study for _, study in members])
+            for (k, _), result in zip(members, results):
+                rows[k] = _row(result)
+        except EnergyoptError:
+            for k, study in members:
+                try:
+                    rows[k] = _row(simulate(study))
+                except EnergyoptError as exc:
+                    rows[k] = _invalid(exc)
+    return rows
 
 
 def _scalars(summary: dict, prefix: str = "") -> dict[str, float]:
@@ -204,11 +236,11 @@ def _scalars(summary: dict, prefix: str = "") -> dict[str, float]:
 
 def run_chunk(study_path: str, chunk: list[tuple[int, str, dict]], action: str, options: dict) -> list[dict]:
     """Rows of a chunk of (index, id, case): run where the pool or the cluster put it."""
+    outputs = (_simulated_rows(study_path, [case for _, _, case in chunk]) if action == "simulate"
+               else [run_case(study_path, case, action, options) for _, _, case in chunk])
     rows = []
-    for index, cid, case in chunk:
-        row = {"case": index, "case_id": cid, **{f"parameter.{k}": _cell(v) for k, v in case.items()}}
-        row.update(run_case(study_path, case, action, options))
-        rows.append(row)
+    for (index, cid, case), output in zip(chunk, outputs):
+        rows.append({"case": index, "case_id": cid, **{f"parameter.{k}": _cell(v) for k, v in case.items()}, **output})
     return rows
 
 

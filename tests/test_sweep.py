@@ -139,3 +139,23 @@ def test_sampled_designs_are_seeded():
         path = _sweep(Path(tmp), body)
         a, b = read_sweep(path)["cases"], read_sweep(path)["cases"]
         assert a == b and len(a) == 5 and all(1.0 <= c["robot.payload.mass_kg"] <= 9.0 for c in a)
+
+
+def test_batched_simulation_equals_one_at_a_time():
+    """Studies that share a compiled step (different capacitance, drive limits, gear efficiency, moves of
+    different lengths) simulated together give each study's own run, to the last bit."""
+    import numpy as np
+
+    import energyopt
+    from energyopt.simulate import simulate_batch
+    overrides = [{}, {"bus.extra_capacitance_f": 0.003}, {"axes.A2.max_velocity_rad_s": 1.0},
+                 {"moves.1.dwell_s": 0.2, "axes.A3.max_acceleration_rad_s2": 4.0}]
+    studies = [energyopt.load_study(REFERENCE, o) for o in overrides]
+    batch = simulate_batch(studies)
+    for study, together in zip(studies, batch):
+        alone = energyopt.simulate(study)
+        assert together.duration_s == alone.duration_s
+        for name in ("position", "current_a", "energy_j", "power_w"):
+            assert np.max(np.abs(getattr(together, name) - getattr(alone, name))) <= 1e-9
+        assert abs(together.summary()["total_grid_energy_j"] - alone.summary()["total_grid_energy_j"]) <= 1e-9
+    assert len({r.duration_s for r in batch}) > 1                 # runs of different lengths in one batch

@@ -1,0 +1,81 @@
+"""Speed of sweeps: batched simulation and the sweep's case rate.
+
+    python benchmarks/sweep.py
+
+1. The compiled step mapped over scenarios (simulate.simulate_batch) on the reference study: wall time per
+   scenario-step of the chained step alone (no planning, no results), for 1 and for 64 scenarios, divided by one
+   ``pinocchio.aba`` call on the study's robot model, measured in this process. Target of issue 11: batched
+   <= 1 per scenario-step; goal <= 0.3.
+2. Whole cases per second of ``energyopt sweep`` (load, plan, simulate, summarise, write) on a 32-case
+   capacitance sweep of the reference study, with 1 and with 2 local workers.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+import timeit
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+import energyopt
+from energyopt.closed_loop import REF_CHANNELS
+from energyopt.simulate import _reference_matrix, _setup, reference_for, run_steps, step_function
+from energyopt.sweep import read_sweep, run_sweep
+
+REPO = Path(__file__).resolve().parent.parent
+STUDY = REPO / "studies" / "pick_and_place" / "study.toml"
+
+
+def step_cost(study, scenarios: int, repeats: int = 3) -> float:
+    """Seconds per scenario-step of the chained (mapped) step."""
+    ref = reference_for(study)
+    n_steps = int(round(ref.duration_s / study.simulation.step_s))
+    params, pm, x0, xb0, pbm, membership = _setup(study)
+    step = step_function(study)
+    n, cols = len(study.axes), REF_CHANNELS * study.simulation.substeps
+    one = _reference_matrix(study, ref, n_steps).reshape(n, n_steps, 1, cols)
+    refs = np.repeat(one, scenarios, axis=2).reshape(n, n_steps * scenarios * cols)
+    mapped = step if scenarios == 1 else step.map(f"bench{scenarios}", "serial", scenarios, [5, 6], [])
+    args = (np.hstack([x0] * scenarios), np.hstack([xb0] * scenarios), refs, np.hstack([pm] * scenarios),
+            np.hstack([pbm] * scenarios), membership, study.simulation.substep_s, n_steps)
+    run_steps(mapped, *args)                        # builds the chained functions once
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        run_steps(mapped, *args)
+        best = min(best, time.perf_counter() - t0)
+    return best / (n_steps * scenarios)
+
+
+def main() -> None:
+    study = energyopt.load_study(STUDY)
+    energyopt.simulate(study)                       # compiled step loaded
+    # one aba on the full robot model at a random state, as benchmarks/simulate.py measures it
+    model = study.mechanics.full_model
+    data = model.createData()
+    rng = np.random.default_rng(0)
+    q = pin.randomConfiguration(model) if np.all(np.isfinite(model.upperPositionLimit)) else pin.neutral(model)
+    v, tau = rng.standard_normal(model.nv), rng.standard_normal(model.nv)
+    aba = min(timeit.repeat(lambda: pin.aba(model, data, q, v, tau), number=20000, repeat=5)) / 20000
+    for scenarios in (1, 64):
+        cost = step_cost(study, scenarios)
+        print(f"step, {scenarios:2d} scenario(s): {cost * 1e6:6.1f} us per scenario-step = {cost / aba:5.2f} aba "
+              f"(aba {aba * 1e6:.2f} us; target <= 1, goal <= 0.3)")
+    with tempfile.TemporaryDirectory() as tmp:
+        sweep_file = Path(tmp) / "sweep.toml"
+        sweep_file.write_text(f'[sweep]\nstudy = "{STUDY.as_posix()}"\n[[parameters]]\npath = "bus.extra_capacitance_f"\n'
+                              'range = [0.0, 0.004]\ncount = 32\n')
+        sweep = read_sweep(sweep_file)
+        for workers in (1, 2):
+            t0 = time.perf_counter()
+            run_sweep(sweep, Path(tmp) / f"out{workers}", workers=workers)
+            wall = time.perf_counter() - t0
+            print(f"sweep, {workers} worker(s): {len(sweep['cases'])} cases in {wall:.1f} s = "
+                  f"{len(sweep['cases']) / wall:.1f} cases/s")
+
+
+if __name__ == "__main__":
+    main()
