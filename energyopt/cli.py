@@ -32,11 +32,11 @@ def _parser() -> argparse.ArgumentParser:
     opt = sub.add_parser("optimise", help="choose per-move v/a/j limits (or path timings, or trajectories) that "
                          "minimise energy / peak supply current")
     opt.add_argument("study", help="study TOML file")
-    opt.add_argument("--vary", choices=("limits", "timing", "trajectory", "sequence"), default="limits",
+    opt.add_argument("--vary", choices=("limits", "timing", "trajectory", "sequence", "limits,sequence"), default="limits",
                      help="limits: v/a/j limits and dwell split of positioning moves (default); timing: the "
                           "energy-optimal timing of path moves; trajectory: minimum-energy trajectories of "
                           "positioning moves, streamed in CSP mode; sequence: when each sequence of a cell starts "
-                          "in the cycle")
+                          "in the cycle; limits,sequence: both, each sequence's speed with its offsets")
     opt.add_argument("--moves", default=None, metavar="K,K,...",
                      help="--vary trajectory: the moves to shape, by index from 0 (default: every positioning move)")
     opt.add_argument("--objective", choices=("energy", "peak-current", "weighted"), default="energy",
@@ -164,6 +164,10 @@ def cmd_optimise(args) -> int:
         from .optimise_timing import optimise_timing
         result = optimise_timing(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time,
                                  progress=progress)
+    elif args.vary == "limits,sequence":
+        from .optimise_sequence import optimise_limits_and_sequence
+        result = optimise_limits_and_sequence(study, objective=args.objective, weight=args.weight, seed=args.seed,
+                                              progress=progress)
     elif args.vary == "sequence":
         from .optimise_sequence import optimise_sequence
         result = optimise_sequence(study, objective=args.objective, weight=args.weight, seed=args.seed,

@@ -17,6 +17,7 @@ steady state) and the closed loop decides, as for the limits.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import itertools
 import math
@@ -319,3 +320,87 @@ def _with_starts(study: Study, first_starts: list[float]) -> Study:
 def _chopper(result) -> float:
     return float(sum(b.energies["e_chopper"][-1] for b in result.buses))
 
+
+
+#: speed factors of the joint limits-and-sequence search: a sequence's v, a, j limits scaled by k, k^2, k^3
+#: (its drive profiles slowed by exactly 1/k)
+STRETCH_FACTORS = (0.8, 0.6)
+
+
+def _stretched(study: Study, factors: dict[str, float]) -> Study:
+    """The study with each named sequence's positioning moves slowed by its factor k (limits k, k^2, k^3)."""
+    moves = list(study.moves)
+    for seq in study.sequences:
+        k = factors.get(seq.name, 1.0)
+        if k == 1.0:
+            continue
+        for m in seq.moves:
+            move = moves[m]
+            if move.stream is None:
+                moves[m] = dataclasses.replace(move, max_velocity={a: v * k for a, v in move.max_velocity.items()},
+                                               max_acceleration={a: v * k ** 2 for a, v in move.max_acceleration.items()},
+                                               max_jerk={a: v * k ** 3 for a, v in move.max_jerk.items()})
+    return dataclasses.replace(study, moves=tuple(moves))
+
+
+def _fits(study: Study) -> bool:
+    starts, ends = _rigid(study)
+    dwells = [m.dwell_s for m in study.moves]
+    return all(ends[seq.moves[-1]] + dwells[seq.moves[-1]] - starts[seq.moves[0]] <= study.simulation.cycle_time_s + 1e-9
+               for seq in study.sequences if seq.moves)
+
+
+def optimise_limits_and_sequence(study: Study, *, objective: str = "energy", weight: float = 1.0, seed: int = 0,
+                                 progress=None) -> OptimisationResult:
+    """``--vary limits,sequence``: the offsets (and free orders) of the sequences together with how fast each
+    sequence moves, by coordinate descent: from the sequencing optimum at the study's limits, each sequence in
+    turn is slowed by each of STRETCH_FACTORS (its moves' v, a, j limits scaled by k, k^2, k^3, where its moves
+    and dwells still fit in the cycle) and the offsets searched again; a change is kept when the closed loop
+    scores it better. The limits vary per sequence, not per move (the limit optimiser's per-move search does
+    not run on a cell)."""
+    import time as _time
+    t_start = _time.perf_counter()
+    best = optimise_sequence(study, objective=objective, weight=weight, seed=seed)
+    baseline = best.baseline                        # the study as it is (each variant's own is slowed)
+    e0, i0 = cycle_energy(baseline.summary()), peak_supply_current(baseline)
+
+    def score(result) -> float:
+        e, i = cycle_energy(result.summary()) / e0, peak_supply_current(result) / i0
+        return {"energy": e, "peak-current": i, "weighted": e + weight * i}[objective]
+
+    factors = {seq.name: 1.0 for seq in study.sequences}
+    best_score, tried = score(best.optimised), [{"factors": dict(factors), "score": score(best.optimised)}]
+    for seq in study.sequences:
+        for k in STRETCH_FACTORS:
+            trial = {**factors, seq.name: k}
+            variant = _stretched(study, trial)
+            if not _fits(variant):
+                continue
+            result = optimise_sequence(variant, objective=objective, weight=weight, seed=seed)
+            s = score(result.optimised) if not result.optimised.summary()["faults"] else math.inf
+            tried.append({"factors": trial, "score": s})
+            if progress:
+                progress(f"{seq.name} at {k:g} x speed", s, len(tried), _time.perf_counter() - t_start)
+            if s < best_score - 1e-12:
+                best, best_score, factors = result, s, trial
+    written = copy.deepcopy(best.optimised_study)
+    by_name = {a.name: a for a in study.axes}
+    for name, k in factors.items():                 # the chosen speeds as the moves' limits, per axis
+        if k == 1.0:
+            continue
+        for move in written["sequences"][name]["moves"]:
+            if "targets_rad" not in move:
+                continue
+            for key, attr, power in (("max_velocity_rad_s", "max_velocity", 1), ("max_acceleration_rad_s2",
+                                                                                 "max_acceleration", 2),
+                                     ("max_jerk_rad_s3", "max_jerk", 3)):
+                own = move.get(key, {})
+                move[key] = {a: (own[a] if isinstance(own, dict) and a in own else getattr(by_name[a], attr)) * k ** power
+                             for a in move["targets_rad"]}
+    stats = dict(best.stats)
+    stats.update({"method": "coordinate descent over each sequence's speed (limits x k, k^2, k^3) with the "
+                            "offsets searched again for each; " + best.stats["method"],
+                  "speed_factors": factors, "speed_trials": tried, "wall_time_s": _time.perf_counter() - t_start})
+    return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=best.cycle_time_s,
+                              baseline=baseline, optimised=best.optimised, baseline_limits=best.baseline_limits, limits=best.limits,
+                              optimised_study=written, stats=stats, vary="limits,sequence")

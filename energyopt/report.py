@@ -141,7 +141,7 @@ def cycle_energy_of(result) -> float:
 def write_report(result, out_dir: Path) -> list[Path]:
     out_dir = Path(out_dir)
     figures = [_before_after(result, out_dir)]
-    if result.vary == "sequence":
+    if result.vary in ("sequence", "limits,sequence"):
         figures.append(_gantt(result, out_dir))
     if result.vary == "trajectory":
         figures.append(_trajectories(result, out_dir))
@@ -151,7 +151,8 @@ def write_report(result, out_dir: Path) -> list[Path]:
     d = result.to_dict()
     s = d["savings"]
     title = {"limits": "Limit optimisation", "timing": "Path timing optimisation",
-             "trajectory": "Trajectory optimisation", "sequence": "Sequencing"}.get(result.vary, "Optimisation")
+             "trajectory": "Trajectory optimisation", "sequence": "Sequencing",
+             "limits,sequence": "Sequencing and speeds"}.get(result.vary, "Optimisation")
     lines = [f"# {title}: {result.study.name}", "",
              f"Objective **{result.objective}**" + (f" (weight {result.weight:g})" if result.objective == "weighted" else "")
              + f", cycle time {result.cycle_time_s:.3f} s. All numbers are closed-loop simulations.", "",
@@ -169,7 +170,7 @@ def write_report(result, out_dir: Path) -> list[Path]:
         lines += [f"| {m['move']} | {m['present_duration_s']:.3f} | {m['budget_s']:.3f} | {m['motion_s']:.3f} | "
                   f"{m['status']} | {m['iterations']} | {m['solve_s']:.2f} | {m['predicted_energy_j']:.2f} | "
                   f"{m['closed_loop_energy_j']:.2f} |" for m in st["trajectory"]]
-    if result.vary == "sequence":
+    if result.vary in ("sequence", "limits,sequence"):
         seq = st["sequence"]
         lines += ["", "## Sequences", "", f"Chosen in closed loop: **{st['chosen']}**.", "",
                   "| sequence | first move at [s] (was) | moves in order |", "|---|---|---|"]
@@ -178,6 +179,9 @@ def write_report(result, out_dir: Path) -> list[Path]:
         lines += ["", "| candidate | cycle grid energy [J] | peak supply current [A] | chopper [J] |", "|---|---|---|---|"]
         lines += [f"| {name} | {c['cycle_energy_j']:.2f} | {c['peak_supply_current_a']:.3f} | {c['chopper_energy_j']:.2f} |"
                   for name, c in st["candidates"].items()]
+        if "speed_factors" in st:
+            lines += ["", "Speed of each sequence (its v, a, j limits times k, k², k³): "
+                      + ", ".join(f"{name} {k:g}" for name, k in st["speed_factors"].items()) + "."]
         lines += ["", f"{st['method']}; {st['fast_tier_candidates']} fast-tier candidates in "
                   f"{st['fast_tier_seconds']:.2f} s ({st['candidates_per_second']:.0f} per second); wall time "
                   f"{st['wall_time_s']:.1f} s.", ""]

@@ -212,3 +212,19 @@ def test_vary_sequence_needs_sequences_and_the_other_optimisers_refuse_a_cell(tm
     assert main(["optimise", str(CELL), "--vary", "trajectory", "--out", str(tmp_path / "b")]) == 2
     assert "runs periodically" in capsys.readouterr().err
     assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+
+
+def test_limits_and_sequence_jointly_beat_the_sequence_alone_and_re_simulate_exactly(tmp_path):
+    """--vary limits,sequence on the shipped cell (2.8 s cycle with slack): slower sequences where they fit,
+    offsets searched again; the steady cycle costs less than with the offsets alone, and the written study
+    (the chosen speeds as its moves' limits) reproduces it."""
+    from energyopt.optimise_sequence import optimise_limits_and_sequence
+    study = energyopt.load_study(CELL)
+    joint = optimise_limits_and_sequence(study, objective="energy")
+    alone = optimise_sequence(study, objective="energy")
+    assert joint.optimised.summary()["faults"] == []
+    assert cycle_energy(joint.optimised.summary()) < cycle_energy(alone.optimised.summary())
+    assert any(k < 1.0 for k in joint.stats["speed_factors"].values())
+    joint.write(tmp_path)
+    again = energyopt.simulate(energyopt.load_study(tmp_path / "optimised_study.toml"))
+    assert cycle_energy(again.summary()) == pytest.approx(cycle_energy(joint.optimised.summary()), rel=1e-12)
