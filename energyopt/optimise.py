@@ -114,6 +114,14 @@ def chosen_cycle_time(own_cycle_s: float, max_cycle_time_s: float | None, vary: 
     return cycle
 
 
+def baseline_and_cycle(study: Study, max_cycle_time_s: float | None, vary: str) -> tuple[SimulationResult, float, float]:
+    """A move-shaping optimiser's start: the study's closed-loop baseline, its own cycle time (first command
+    to the end of the last dwell) and the cycle time to work at (chosen_cycle_time) [s]."""
+    baseline = simulate(study)
+    own_cycle = baseline.duration_s - study.simulation.start_delay_s
+    return baseline, own_cycle, chosen_cycle_time(own_cycle, max_cycle_time_s, vary)
+
+
 def move_budgets(study: Study, present: dict[int, float], extra_s: float) -> dict[int, float]:
     """Each chosen move's time budget [s]: its ``present`` duration plus its share of the spare time, the
     spare dwell of the chosen moves (dwell_s - min_dwell_s) and ``extra_s`` of added cycle time, shared in

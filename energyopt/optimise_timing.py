@@ -21,7 +21,7 @@ import time
 
 from .errors import InputError
 from .fast import study_limits
-from .optimise import (OptimisationResult, chosen_cycle_time, cycle_energy, move_budgets, peak_supply_current,
+from .optimise import (OptimisationResult, baseline_and_cycle, cycle_energy, move_budgets, peak_supply_current,
                        reject_periodic, study_document)
 from .simulate import simulate
 from .study import Study, study_from_document
@@ -52,9 +52,7 @@ def optimise_timing(study: Study, *, objective: str = "energy", max_cycle_time_s
     reject_periodic(study, "timing")
     t_start = time.perf_counter()
     sim = study.simulation
-    baseline = simulate(study)
-    own_cycle = baseline.duration_s - sim.start_delay_s
-    cycle = chosen_cycle_time(own_cycle, max_cycle_time_s, "timing")
+    baseline, own_cycle, cycle = baseline_and_cycle(study, max_cycle_time_s, "timing")
     present = {k: _timing_duration(study, k) for k in moves}
     budget = move_budgets(study, present, cycle - own_cycle)
 

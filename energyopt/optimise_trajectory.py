@@ -25,7 +25,7 @@ import numpy as np
 
 from .errors import InputError
 from .fast import study_limits
-from .optimise import (OptimisationResult, chosen_cycle_time, cycle_energy, move_budgets, peak_supply_current,
+from .optimise import (OptimisationResult, baseline_and_cycle, cycle_energy, move_budgets, peak_supply_current,
                        reject_periodic, study_document)
 from .simulate import axis_parameters, simulate
 from .study import Study, initial_positions, regeneration_credit_and_voltage
@@ -93,9 +93,7 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
     reject_periodic(study, "trajectory")
     t_start = time.perf_counter()
     sim = study.simulation
-    baseline = simulate(study)
-    own_cycle = baseline.duration_s - sim.start_delay_s
-    cycle = chosen_cycle_time(own_cycle, max_cycle_time_s, "trajectory")
+    baseline, own_cycle, cycle = baseline_and_cycle(study, max_cycle_time_s, "trajectory")
     present = {k: baseline.move_ends_s[k] - baseline.move_starts_s[k] for k in chosen}
     budget = move_budgets(study, present, cycle - own_cycle)
     padded = dataclasses.replace(sim, min_duration_s=sim.start_delay_s + cycle)

@@ -9,6 +9,14 @@ import numpy as np
 from .plots import _pyplot
 
 
+def _save(fig, path: Path) -> Path:
+    """Lay out, write at 110 dpi, close."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _pyplot().close(fig)
+    return path
+
+
 def _before_after(result, out_dir: Path) -> Path:
     plt = _pyplot()
     base, opt = result.baseline, result.optimised
@@ -36,11 +44,7 @@ def _before_after(result, out_dir: Path) -> Path:
     s = result.savings()
     fig.suptitle(f"{result.study.name}: baseline (dashed) vs optimised — {s['energy_percent']:.1f} % less cycle energy, "
                  f"{s['peak_supply_current_percent']:.1f} % lower peak supply current")
-    fig.tight_layout()
-    path = out_dir / "before_after.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, out_dir / "before_after.png")
 
 
 def _pareto(result, out_dir: Path) -> Path | None:
@@ -59,11 +63,7 @@ def _pareto(result, out_dir: Path) -> Path | None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(f"{result.study.name}: energy vs peak supply current vs cycle time")
-    fig.tight_layout()
-    path = out_dir / "pareto.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, out_dir / "pareto.png")
 
 
 def _trajectories(result, out_dir: Path) -> Path:
@@ -90,11 +90,7 @@ def _trajectories(result, out_dir: Path) -> Path:
     for ax in (ax_q, ax_path, ax_tau):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    path = out_dir / "trajectories.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, out_dir / "trajectories.png")
 
 
 def _gantt(result, out_dir: Path) -> Path:
@@ -126,11 +122,7 @@ def _gantt(result, out_dir: Path) -> Path:
         ax_p.set(xlabel="time in the cycle [s]", ylabel="power [W]")
         ax_p.grid(alpha=0.3)
         ax_p.legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
-    path = out_dir / "sequence.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, out_dir / "sequence.png")
 
 
 def cycle_energy_of(result) -> float:
