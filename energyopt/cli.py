@@ -67,6 +67,30 @@ def _parser() -> argparse.ArgumentParser:
     swp.add_argument("--report", action=argparse.BooleanOptionalAction, default=True,
                      help="write DIR/report.html (default: on)")
 
+    onl = sub.add_parser("online", help="run the twin beside a machine's command stream (docs/online.md)")
+    onl.add_argument("study", help="study TOML file")
+    source = onl.add_mutually_exclusive_group(required=True)
+    source.add_argument("--listen", metavar="udp://HOST:PORT", help="receive frames on this UDP address")
+    source.add_argument("--replay", metavar="FILE", help="a replay file (Parquet or CSV) instead of a live stream")
+    onl.add_argument("--out", default=None, help="output folder (default: out/<study>_online)")
+    onl.add_argument("--mode", choices=("tracking", "free"), default="tracking",
+                     help="tracking: pull the twin toward the measured positions; free: commands only")
+    onl.add_argument("--learn-frames", type=int, default=500, help="normal frames the anomaly threshold learns on")
+    onl.add_argument("--threshold", type=float, default=6.0, help="anomaly flag above this score")
+    onl.add_argument("--idle", type=float, default=2.0, metavar="S", help="stop after this long without a frame [s]")
+    onl.add_argument("--quiet", action="store_true", help="no live status on stderr")
+
+    emu = sub.add_parser("emulate", help="play the machine: send a study's frames to a twin (docs/online.md)")
+    emu.add_argument("study", help="study TOML file")
+    emu.add_argument("--send", required=True, metavar="udp://HOST:PORT", help="where to send the frames")
+    emu.add_argument("--cycles", type=int, default=1, help="repetitions of the study's run (default 1)")
+    emu.add_argument("--inject", default=None, metavar="AXIS:friction=K@T",
+                     help="a deviation, e.g. A2:friction=1.3@6.0 (that axis' friction times 1.3 from 6.0 s)")
+    emu.add_argument("--noise", type=float, default=0.0, metavar="A", help="current measurement noise [A rms]")
+    emu.add_argument("--realtime", action="store_true", help="one frame per bus cycle of wall time")
+    emu.add_argument("--seed", type=int, default=0, help="seed of the noise")
+    emu.add_argument("--replay-file", default=None, metavar="FILE", help="also write the frames as a replay file")
+
     val = sub.add_parser("validate", help="run the validation cases against independent references")
     val.add_argument("--out", default=None, help="folder for validation.json and validation.md")
     val.add_argument("--json", default=None, metavar="FILE", help="write the cases as a JSON list to FILE")
@@ -276,6 +300,91 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def _udp_address(text: str, option: str) -> tuple[str, int]:
+    import re
+    match = re.fullmatch(r"udp://([A-Za-z0-9.\-]+):(\d{1,5})", text or "")
+    if not match or not 1 <= int(match.group(2)) <= 65535:
+        raise InputError(option, "", f"is {str(text)[:60]!r}; allowed: udp://HOST:PORT, e.g. udp://127.0.0.1:15001")
+    return match.group(1), int(match.group(2))
+
+
+def cmd_online(args) -> int:
+    import json
+
+    from .online import ParquetLog, Twin, listen_udp, read_replay, run_frames
+    from .study import load_study
+
+    study = load_study(args.study)
+    if not 1 <= args.learn_frames <= 10_000_000:
+        raise InputError("--learn-frames", "", f"is {args.learn_frames}; allowed: 1 to 10^7")
+    address = _udp_address(args.listen, "--listen") if args.listen else None
+    frames = read_replay(args.replay, study) if args.replay else None
+    out = Path(args.out) if args.out else Path("out") / f"{safe_file_name(study.name)}_online"
+    twin = Twin(study, mode=args.mode, learn_frames=args.learn_frames, threshold=args.threshold)
+    log = ParquetLog(out / "log")
+    flagged: dict[str, float] = {}
+
+    def on_row(row):
+        log.add(row)
+        for a in study.axis_names:
+            if row[f"{a}.anomaly"] and a not in flagged:
+                flagged[a] = row["time_s"]
+                if not args.quiet:
+                    print(f"anomaly on {a} at {row['time_s']:.3f} s (score {row[f'{a}.score']:.1f})", file=sys.stderr)
+        if not args.quiet and sys.stderr.isatty() and twin.counts["frames"] % 500 == 0:
+            print(f"\r{twin.counts['frames']} frames, t = {row['time_s']:.2f} s", end="", file=sys.stderr)
+    if frames is not None:
+        for row in run_frames(twin, frames):
+            on_row(row)
+    else:
+        print(f"listening on udp://{address[0]}:{address[1]} ...", file=sys.stderr)
+        listen_udp(twin, *address, idle_s=args.idle, on_row=on_row)
+    log.flush()
+    summary = {"frames": twin.counts, "anomalies_first_s": flagged, "log_files": [str(p) for p in log.files]}
+    (out / "online.json").write_text(json.dumps(summary, indent=2) + "\n")
+    bad = {k: v for k, v in twin.counts.items() if k != "frames" and v}
+    print(f"{twin.counts['frames']} frames, bad: {bad or 'none'}; anomalies: "
+          + (", ".join(f"{a} from {t:.3f} s" for a, t in flagged.items()) or "none"))
+    print(f"wrote {out / 'online.json'} and {len(log.files)} log file(s) in {out / 'log'}")
+    return 0
+
+
+def cmd_emulate(args) -> int:
+    import re
+
+    from .online import emulated_frames, replay_rows, send_udp
+    from .study import load_study
+
+    study = load_study(args.study)
+    host, port = _udp_address(args.send, "--send")
+    if not 1 <= args.cycles <= 100_000:
+        raise InputError("--cycles", "", f"is {args.cycles}; allowed: 1 to 100000")
+    if not (args.noise >= 0 and args.noise < 1e3):
+        raise InputError("--noise", "", f"is {args.noise}; allowed: 0 to 1000 A")
+    inject = None
+    if args.inject:
+        match = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_-]*):friction=([0-9.eE+-]+)@([0-9.eE+-]+)", args.inject)
+        if not match or match.group(1) not in study.axis_names:
+            raise InputError("--inject", "", f"is {args.inject[:60]!r}; allowed: AXIS:friction=K@T with an axis of "
+                             f"the study ({', '.join(study.axis_names)}), e.g. A2:friction=1.3@6.0")
+        inject = {"axis": match.group(1), "friction": float(match.group(2)), "from_s": float(match.group(3))}
+        if not (0 <= inject["friction"] <= 100 and 0 <= inject["from_s"] <= 1e6):
+            raise InputError("--inject", "", "allowed: a friction factor 0..100 and a time 0..1e6 s")
+    frames = emulated_frames(study, inject=inject, noise_a=args.noise, seed=args.seed, cycles=args.cycles)
+    if args.replay_file:
+        import csv
+        rows = replay_rows(frames, study)
+        path = Path(args.replay_file)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with path.open("w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+    send_udp(frames, host, port, study.simulation.bus_cycle_s if args.realtime else None)
+    print(f"sent {len(frames)} frames to udp://{host}:{port}")
+    return 0
+
+
 def _one_line(message: str, limit: int = 2000) -> str:
     """A message as one line (a user's value may hold a newline), cut to ``limit`` characters."""
     flat = " ".join(message.split("\n"))
@@ -312,6 +421,10 @@ def _main(argv: list[str] | None) -> int:
             return cmd_validate(args)
         if args.command == "sweep":
             return cmd_sweep(args)
+        if args.command == "online":
+            return cmd_online(args)
+        if args.command == "emulate":
+            return cmd_emulate(args)
     except InputError as exc:
         print(f"energyopt: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2

@@ -1,0 +1,388 @@
+"""The online twin: the same compiled closed-loop step, advanced frame by frame with a machine's commands
+(docs/online.md), beside the machine; and an emulator that plays the machine for tests and commissioning.
+
+Frame (one UDP datagram per bus cycle, little-endian): header ``<4sIdHHI`` (magic b"EOF1", sequence number,
+controller time [s], number of axes, flags, reserved; 24 bytes), per axis ``<BB6x7d`` (command mode: 0 hold,
+2 cyclic synchronous position; start toggle; target or setpoint [rad], max velocity [rad/s], max acceleration
+[rad/s^2], max jerk [rad/s^3], measured position [rad], measured velocity [rad/s], measured torque-producing
+current [A rms]; 64 bytes), per DC link ``<2d`` (measured voltage [V], measured supply current [A]; 16 bytes).
+A value the machine does not have is NaN.
+
+The twin (:class:`Twin`) advances by each frame's time in whole simulation steps, the frame's setpoints
+interpolated linearly over it (position, and the velocity feed-forward as the setpoint's rate), with the study's
+own parameters; ``tracking`` also pulls the twin's joint positions and velocities toward the measured ones
+(OBSERVER_GAIN of the difference per frame), so residuals stay meaningful over hours. Per frame it gives the
+predicted current, torque and DC power per axis, the residual against the measured current and an anomaly score:
+the residual's moving average (EWMA, SCORE_SMOOTHING) in units of its spread on the first ``learn_frames``
+normal frames; an axis is flagged above ``threshold``. Frames that cannot be used are counted by kind and never
+stop the twin: a late or missing frame holds the last command, a gap longer than MAX_GAP_S resynchronises.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import struct
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .closed_loop import REF_CHANNELS, S
+from .errors import InputError
+
+MAGIC = b"EOF1"
+HEADER = struct.Struct("<4sIdHHI")
+AXIS = struct.Struct("<BB6x7d")
+BUS = struct.Struct("<2d")
+#: the per-axis block as a numpy record (decode reads all axes at once)
+AXIS_DTYPE = np.dtype([("mode", "u1"), ("toggle", "u1"), ("pad", "V6"), ("values", "<f8", (7,))])
+HOLD, POSITIONING, CSP = 0, 1, 2
+#: share of the gap between measured and twin joint state closed per frame in tracking mode
+OBSERVER_GAIN = 0.2
+#: EWMA factor of the residual per frame (time constant 1 / factor frames: 0.1 s at 2 ms)
+SCORE_SMOOTHING = 0.02
+#: a gap in controller time beyond which the twin resynchronises instead of running through it [s]
+MAX_GAP_S = 1.0
+BAD_KINDS = ("magic", "length", "axis_count", "not_finite", "out_of_order", "duplicate", "gap")
+
+
+@dataclass
+class Frame:
+    sequence: int
+    time_s: float
+    mode: np.ndarray            # (n,) command mode
+    toggle: np.ndarray
+    command: np.ndarray         # (n, 4): target/setpoint, v, a, j
+    measured: np.ndarray        # (n, 3): position, velocity, current
+    bus: np.ndarray             # (nb, 2): voltage, supply current
+
+
+class FrameError(Exception):
+    def __init__(self, kind: str):
+        super().__init__(kind)
+        self.kind = kind
+
+
+def frame_size(n_axes: int, n_buses: int) -> int:
+    return HEADER.size + n_axes * AXIS.size + n_buses * BUS.size
+
+
+def encode(frame: Frame) -> bytes:
+    parts = [HEADER.pack(MAGIC, frame.sequence, frame.time_s, len(frame.mode), 0, 0)]
+    for k in range(len(frame.mode)):
+        parts.append(AXIS.pack(int(frame.mode[k]), int(frame.toggle[k]), *frame.command[k], *frame.measured[k]))
+    parts += [BUS.pack(*row) for row in frame.bus]
+    return b"".join(parts)
+
+
+def decode(data: bytes, n_axes: int, n_buses: int) -> Frame:
+    """The frame in ``data``; FrameError(kind) for a frame that cannot be used."""
+    if len(data) < HEADER.size:
+        raise FrameError("length")
+    magic, seq, t, count, _, _ = HEADER.unpack_from(data)
+    if magic != MAGIC:
+        raise FrameError("magic")
+    if count != n_axes:
+        raise FrameError("axis_count")
+    if len(data) != frame_size(n_axes, n_buses):
+        raise FrameError("length")
+    axes = np.frombuffer(data, AXIS_DTYPE, n_axes, HEADER.size)
+    bus = np.frombuffer(data, "<f8", 2 * n_buses, HEADER.size + n_axes * AXIS.size).reshape(n_buses, 2)
+    mode = axes["mode"].astype(int)
+    values = axes["values"]
+    if not math.isfinite(t) or np.any(mode > CSP) or not np.all(np.isfinite(values[mode == CSP, 0])):
+        raise FrameError("not_finite")
+    return Frame(seq, t, mode, axes["toggle"].astype(int), values[:, :4].copy(), values[:, 4:7].copy(), bus.copy())
+
+
+@dataclass
+class Twin:
+    """The study's closed loop advanced frame by frame (module docstring)."""
+
+    study: object
+    mode: str = "free"
+    learn_frames: int = 500
+    threshold: float = 6.0
+    counts: dict = field(default_factory=lambda: {k: 0 for k in ("frames",) + BAD_KINDS})
+
+    def __post_init__(self):
+        from .simulate import _setup, step_function
+        if self.mode not in ("free", "tracking"):
+            raise InputError("--mode", "", f"is {self.mode!r}; allowed: free, tracking")
+        sim = self.study.simulation
+        self.params, self.pm, x0, xb0, self.pbm, self.membership = _setup(self.study)
+        self.x, self.xb = x0.copy(), xb0.copy()
+        self.step = step_function(self.study)
+        self.n, self.nb = len(self.study.axes), len(self.study.buses)
+        self.setpoint = self.x[:, S["q"]].copy()
+        self.last_time, self.last_seq = None, None
+        self.residuals: list[np.ndarray] = []
+        self.spread = self.bias = None
+        self.smoothed = np.zeros(self.n)
+        self.score = np.zeros(self.n)
+        self.substeps, self.h = sim.substeps, sim.substep_s
+        self._templates: dict[int, tuple] = {}
+        self._runners: dict[int, object] = {}
+        self._keys = [tuple(f"{a}.{k}" for k in ("current_a", "torque_nm", "dc_power_w", "energy_j", "residual_a", "score",
+                                                "anomaly")) for a in self.study.axis_names]
+        self._bus_keys = [f"{b.name}.voltage_v" for b in self.study.buses]
+
+    def _run(self, steps: int):
+        """``steps`` steps of the compiled step chained in one call (the chunk runner of simulate.run_steps,
+        called directly: a frame is a few steps, where run_steps' bookkeeping would cost more than the step)."""
+        from .closed_loop import call_in_place
+        from .simulate import _runner
+        runner = self._runners.get(steps)
+        if runner is None:
+            runner = self._runners[steps] = _runner(self.step, steps)
+        h = np.array([[self.h]])
+        return lambda target: call_in_place(runner, [self.x, self.xb, self._reference(target, steps), self.pm, self.pbm,
+                                                      self.membership, h])
+
+    def _reference(self, target: np.ndarray, steps: int) -> np.ndarray:
+        """The step input for ``steps`` steps: the setpoint from the last to ``target``, linearly over them
+        (position), its rate as the velocity, no acceleration, tracking and enabled (the layout of
+        simulate._reference_matrix)."""
+        ns = self.substeps
+        template = self._templates.get(steps)
+        if template is None:                     # the constant channels and the ramp, once per frame length
+            ref = np.zeros((self.n, steps, REF_CHANNELS, ns))
+            ref[:, :, 3:5, :] = 1.0
+            ramp = (np.arange(1, steps * ns + 1) / (steps * ns)).reshape(steps, ns)
+            template = self._templates[steps] = (ref, ramp)
+        ref, ramp = template
+        delta = target - self.setpoint
+        ref[:, :, 0, :] = self.setpoint[:, None, None] + delta[:, None, None] * ramp[None]
+        ref[:, :, 1, :] = (delta / (steps * ns * self.h))[:, None, None]
+        return ref.reshape(self.n, steps * REF_CHANNELS * ns)
+
+    def advance(self, frame: Frame) -> dict | None:
+        """Advance by the frame; its row of predictions, residuals and flags (None for a frame not used)."""
+        self.counts["frames"] += 1
+        if self.last_seq is not None and frame.sequence == self.last_seq:
+            self.counts["duplicate"] += 1
+            return None
+        if self.last_time is not None and frame.time_s <= self.last_time:
+            self.counts["out_of_order"] += 1
+            return None
+        step_s = self.study.simulation.step_s
+        dt = self.study.simulation.bus_cycle_s if self.last_time is None else frame.time_s - self.last_time
+        if dt > MAX_GAP_S:                           # resynchronise: the machine was away; hold, do not run through
+            self.counts["gap"] += 1
+            dt = self.study.simulation.bus_cycle_s
+        steps = max(int(round(dt / step_s)), 1)
+        target = np.where(frame.mode == CSP, frame.command[:, 0], self.setpoint)
+        energy0 = self.x[:, S["e_consumed"]] - self.x[:, S["e_recovered"]]
+        x_all, xb_all, y_all = self._run(steps)(target)
+        self.x = np.array(x_all[:, -self.x.shape[1]:])
+        self.xb = np.array(xb_all[:, -self.xb.shape[1]:])
+        self.setpoint = target
+        if self.mode == "tracking":
+            for col, k in (("q", 0), ("v", 1)):
+                measured = frame.measured[:, k]
+                ok = np.isfinite(measured)
+                self.x[ok, S[col]] += OBSERVER_GAIN * (measured[ok] - self.x[ok, S[col]])
+        self.last_time, self.last_seq = frame.time_s, frame.sequence
+        current = self.x[:, S["i"]]
+        energy1 = self.x[:, S["e_consumed"]] - self.x[:, S["e_recovered"]]
+        residual = frame.measured[:, 2] - current
+        flags = np.zeros(self.n, dtype=bool)
+        if len(self.residuals) < self.learn_frames:
+            self.residuals.append(np.where(np.isfinite(residual), residual, 0.0))
+            if len(self.residuals) == self.learn_frames:
+                learnt = np.array(self.residuals)
+                self.bias = learnt.mean(axis=0)
+                # the spread of the residual's EWMA under the normal frames' noise: sigma sqrt(a / (2 - a))
+                self.spread = np.maximum(learnt.std(axis=0), 1e-4) * math.sqrt(SCORE_SMOOTHING / (2 - SCORE_SMOOTHING))
+        else:
+            r = np.where(np.isfinite(residual), residual - self.bias, 0.0)
+            self.smoothed = (1 - SCORE_SMOOTHING) * self.smoothed + SCORE_SMOOTHING * r
+            self.score = np.abs(self.smoothed) / self.spread
+            flags = self.score > self.threshold
+        row = {"time_s": frame.time_s, "sequence": frame.sequence}
+        power = ((energy1 - energy0) / (steps * step_s)).tolist()
+        columns = zip(current.tolist(), y_all[:self.n, -1].tolist(), power, energy1.tolist(), residual.tolist(),
+                      self.score.tolist(), flags.tolist())
+        for keys, values in zip(self._keys, columns):
+            row.update(zip(keys, values))
+        row.update(zip(self._bus_keys, self.xb[:, 0].tolist()))
+        return row
+
+
+def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, seed: int = 0,
+                    cycles: int = 1, energy_out: list | None = None) -> list[bytes]:
+    """The machine, emulated: the study's planned motion streamed as CSP setpoints, one frame per bus cycle,
+    followed by the same closed loop as the twin's (a :class:`Twin` on the machine's own parameters), whose
+    position, velocity and current are the frame's measurements, with Gaussian current noise ``noise_a``
+    [A rms]. ``inject = {"axis": name, "friction": k, "from_s": t}`` multiplies that axis' joint and motor
+    friction by k from controller time t [s]. ``cycles`` repeats the study's run. ``energy_out``, when given,
+    receives the machine's net DC energy of all its drives after each frame [J] (what a meter would read)."""
+    from .closed_loop import P
+    from .simulate import reference_for
+    sim = study.simulation
+    ref = reference_for(study)
+    per_bus = int(round(sim.bus_cycle_s / sim.substep_s))
+    setpoints = ref.position[per_bus::per_bus]
+    machine = Twin(study, learn_frames=1)
+    rng = np.random.default_rng(seed)
+    n, nb = len(study.axes), len(study.buses)
+    frames, injected = [], False
+    count = len(setpoints) * cycles
+    for f in range(count):
+        t = (f + 1) * sim.bus_cycle_s
+        if inject and not injected and t >= inject.get("from_s", 0.0):
+            k = study.axis_names.index(inject["axis"])
+            machine.pm = machine.pm.copy()
+            for name in ("joint_coulomb_nm", "joint_viscous_nm_s", "motor_coulomb_nm", "motor_viscous_nm_s"):
+                machine.pm[P[name], k] *= inject["friction"]
+            injected = True
+        command = np.column_stack([setpoints[f % len(setpoints)], np.full((n, 3), math.nan)])
+        frame = Frame(f, t, np.full(n, CSP), np.zeros(n, dtype=int), command, np.full((n, 3), math.nan),
+                      np.full((nb, 2), math.nan))
+        machine.advance(frame)
+        frame.measured = np.column_stack([machine.x[:, S["q"]], machine.x[:, S["v"]],
+                                          machine.x[:, S["i"]] + noise_a * rng.standard_normal(n)])
+        frame.bus = np.column_stack([machine.xb[:, 0], np.full(nb, math.nan)])
+        frames.append(encode(frame))
+        if energy_out is not None:
+            energy_out.append(float(np.sum(machine.x[:, S["e_consumed"]] - machine.x[:, S["e_recovered"]])))
+    return frames
+
+
+def run_frames(twin: Twin, frames) -> list[dict]:
+    """Feed the twin a sequence of datagrams; bad ones are counted, the others give rows."""
+    rows = []
+    for data in frames:
+        try:
+            frame = decode(data, twin.n, twin.nb)
+        except FrameError as exc:
+            twin.counts["frames"] += 1
+            twin.counts[exc.kind] += 1
+            continue
+        row = twin.advance(frame)
+        if row is not None:
+            rows.append(row)
+    return rows
+
+
+def listen_udp(twin: Twin, host: str, port: int, *, idle_s: float = 2.0, first_s: float = 120.0,
+               max_frames: int | None = None, on_row=None, ready=None) -> list[dict]:
+    """Receive frames on host:port until none came for ``idle_s`` once the stream has begun (``first_s`` for
+    the first frame), or ``max_frames``: the twin's rows. ``ready`` is called once the socket listens."""
+    rows = []
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
+        sock.bind((host, port))
+        sock.settimeout(first_s)
+        if ready:
+            ready()
+        while max_frames is None or twin.counts["frames"] < max_frames:
+            try:
+                data, _ = sock.recvfrom(65536)
+            except socket.timeout:
+                break
+            sock.settimeout(idle_s)
+            new = run_frames(twin, [data])
+            rows += new
+            if on_row:
+                for row in new:
+                    on_row(row)
+    return rows
+
+
+def send_udp(frames: list[bytes], host: str, port: int, realtime_period_s: float | None = None) -> None:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        start = time.perf_counter()
+        for k, data in enumerate(frames):
+            sock.sendto(data, (host, port))
+            if realtime_period_s:
+                delay = start + (k + 1) * realtime_period_s - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+            elif k % 64 == 63:
+                time.sleep(0.001)        # let the receiver keep up on one machine (UDP drops what overflows)
+
+
+class ParquetLog:
+    """The twin's rows written as they come, one Parquet file per ``rows_per_file`` rows (log-00000.parquet,
+    ...), so that a day of frames never sits in memory; each file written whole under a temporary name."""
+
+    def __init__(self, folder, rows_per_file: int = 50_000):
+        from pathlib import Path
+        self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.rows_per_file, self.rows, self.files = rows_per_file, [], []
+
+    def add(self, row: dict) -> None:
+        self.rows.append(row)
+        if len(self.rows) >= self.rows_per_file:
+            self.flush()
+
+    def flush(self) -> None:
+        import os
+
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+        if not self.rows:
+            return
+        path = self.folder / f"log-{len(self.files):05d}.parquet"
+        tmp = path.with_suffix(".tmp")
+        pq.write_table(pa.Table.from_pylist(self.rows), tmp)
+        os.replace(tmp, path)
+        self.files.append(path)
+        self.rows = []
+
+
+def read_replay(path, study) -> list[bytes]:
+    """A replay file (Parquet or CSV with the frame's fields as columns: time_s, sequence, <axis>.mode,
+    <axis>.setpoint_rad, <axis>.position_rad, <axis>.velocity_rad_s, <axis>.current_a, <bus>.voltage_v,
+    <bus>.supply_current_a) as the datagrams it stands for."""
+    import csv
+    from pathlib import Path
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("--replay", str(path), "no such file; allowed: a Parquet or CSV replay file (docs/online.md)")
+    if path.suffix == ".parquet":
+        import pyarrow.parquet as pq
+        rows = pq.read_table(path).to_pylist()
+    else:
+        with path.open(newline="") as fh:
+            rows = [{k: float(v) if v not in ("", None) else math.nan for k, v in r.items()} for r in csv.DictReader(fh)]
+    names, buses = study.axis_names, [b.name for b in study.buses]
+    needed = ["time_s"] + [f"{a}.setpoint_rad" for a in names]
+    missing = [c for c in needed if rows and c not in rows[0]]
+    if not rows or missing:
+        raise InputError(str(path), missing[0] if missing else "rows", "missing; a replay file has the columns of "
+                         "docs/online.md, one row per frame")
+    frames = []
+    for k, r in enumerate(rows):
+        def get(key):
+            value = r.get(key, math.nan)
+            return math.nan if value is None else float(value)
+        frames.append(encode(Frame(int(get("sequence")) if math.isfinite(get("sequence")) else k, get("time_s"),
+                                   np.array([int(get(f"{a}.mode")) if math.isfinite(get(f"{a}.mode")) else CSP
+                                             for a in names]),
+                                   np.zeros(len(names), dtype=int),
+                                   np.array([[get(f"{a}.setpoint_rad"), math.nan, math.nan, math.nan] for a in names]),
+                                   np.array([[get(f"{a}.position_rad"), get(f"{a}.velocity_rad_s"), get(f"{a}.current_a")]
+                                             for a in names]),
+                                   np.array([[get(f"{b}.voltage_v"), get(f"{b}.supply_current_a")] for b in buses])
+                                   .reshape(len(buses), 2))))
+    return frames
+
+
+def replay_rows(frames: list[bytes], study) -> list[dict]:
+    """The replay-file rows of datagrams (their frame fields as columns; for writing a replay file)."""
+    rows = []
+    for data in frames:
+        f = decode(data, len(study.axes), len(study.buses))
+        row = {"time_s": f.time_s, "sequence": f.sequence}
+        for k, a in enumerate(study.axis_names):
+            row.update({f"{a}.mode": int(f.mode[k]), f"{a}.setpoint_rad": f.command[k, 0],
+                        f"{a}.position_rad": f.measured[k, 0], f"{a}.velocity_rad_s": f.measured[k, 1],
+                        f"{a}.current_a": f.measured[k, 2]})
+        for b, bus in enumerate(study.buses):
+            row.update({f"{bus.name}.voltage_v": f.bus[b, 0], f"{bus.name}.supply_current_a": f.bus[b, 1]})
+        rows.append(row)
+    return rows

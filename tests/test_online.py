@@ -1,0 +1,117 @@
+"""The online twin beside an emulated machine: residuals and false alarms on normal cycles, a friction fault
+found on its axis, bad frames survived and counted, the same log live over UDP and from a replay file."""
+
+from __future__ import annotations
+
+import math
+import struct
+import threading
+
+import numpy as np
+import pytest
+
+import energyopt
+from conftest import REFERENCE_STUDY
+from energyopt.online import (CSP, Frame, Twin, decode, emulated_frames, encode, listen_udp, read_replay, replay_rows,
+                              run_frames, send_udp)
+
+
+@pytest.fixture(scope="module")
+def study():
+    return energyopt.load_study(REFERENCE_STUDY)
+
+
+def test_on_100_normal_noisy_cycles_the_twin_keeps_each_cycles_energy_within_half_a_percent_and_never_alarms(study):
+    machine_energy: list[float] = []
+    frames = emulated_frames(study, noise_a=0.01, seed=1, cycles=100, energy_out=machine_energy)
+    twin = Twin(study, mode="tracking", learn_frames=500)
+    rows = run_frames(twin, frames)
+    assert len(rows) == len(frames) and twin.counts["frames"] == len(frames)
+    per_cycle = len(frames) // 100
+    twin_energy = np.array([sum(r[f"{a}.energy_j"] for a in study.axis_names) for r in rows])
+    machine = np.array(machine_energy)
+    for c in range(1, 100):
+        i0, i1 = c * per_cycle - 1, (c + 1) * per_cycle - 1
+        twin_cycle, machine_cycle = twin_energy[i1] - twin_energy[i0], machine[i1] - machine[i0]
+        assert twin_cycle == pytest.approx(machine_cycle, rel=0.005)
+    assert not any(r[f"{a}.anomaly"] for r in rows for a in study.axis_names)
+
+
+def test_friction_up_30_percent_on_one_axis_is_flagged_on_that_axis_within_half_a_second(study):
+    frames = emulated_frames(study, noise_a=0.01, seed=2, cycles=6, inject={"axis": "A2", "friction": 1.3, "from_s": 6.0})
+    rows = run_frames(Twin(study, learn_frames=500), frames)
+    first = next(r["time_s"] for r in rows if r["A2.anomaly"])
+    assert 6.0 <= first <= 6.5
+    assert not any(r["A3.anomaly"] for r in rows)
+    assert not any(r["A2.anomaly"] for r in rows if r["time_s"] < 6.0)
+
+
+def test_ten_thousand_bad_frames_are_survived_and_counted_exactly(study):
+    good = emulated_frames(study, cycles=2)
+    rng = np.random.default_rng(0)
+    stream, expected = [], {"magic": 0, "length": 0, "axis_count": 0, "not_finite": 0, "duplicate": 0,
+                            "out_of_order": 0}
+    bad_total = 0
+    for k, data in enumerate(good):
+        stream.append(data)
+        for _ in range(10 if k % 2 else 0):          # 10 bad frames after every other good one: 10 210 in all
+            kind = rng.choice(list(expected))
+            if kind == "magic":
+                stream.append(b"XXXX" + data[4:])
+            elif kind == "length":
+                stream.append(data[:int(rng.integers(0, len(data)))])
+            elif kind == "axis_count":
+                stream.append(data[:16] + struct.pack("<H", 7) + data[18:])      # the axis count field
+            elif kind == "not_finite":
+                f = decode(data, 2, 1)
+                f.command[0, 0] = math.nan
+                stream.append(encode(f))
+            else:                                    # the good frame again (duplicate) or an older one (late)
+                stream.append(data if kind == "duplicate" else good[max(k - 3, 0)] if k >= 3 else data)
+                if kind == "out_of_order" and k < 3:
+                    kind = "duplicate"
+            expected[kind] += 1
+            bad_total += 1
+    twin = Twin(study, learn_frames=200)
+    rows = run_frames(twin, stream)
+    assert bad_total >= 10_000
+    assert len(rows) == len(good)                    # every good frame used, none of the bad ones
+    assert twin.counts["frames"] == len(stream)
+    assert {k: twin.counts[k] for k in expected} == expected
+
+
+def test_the_live_stream_over_udp_and_its_replay_file_give_the_same_log(study, tmp_path):
+    frames = emulated_frames(study, noise_a=0.01, seed=3, cycles=2)
+    live_twin = Twin(study, learn_frames=200)
+    listening = threading.Event()
+    result = {}
+
+    def listen():
+        result["rows"] = listen_udp(live_twin, "127.0.0.1", 15099, idle_s=2.0, first_s=30.0, ready=listening.set)
+
+    thread = threading.Thread(target=listen)
+    thread.start()
+    assert listening.wait(10)
+    send_udp(frames, "127.0.0.1", 15099)
+    thread.join(60)
+    assert live_twin.counts["frames"] == len(frames)          # nothing lost on the way
+    path = tmp_path / "replay.csv"
+    import csv
+    rows = replay_rows(frames, study)
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    replayed = run_frames(Twin(study, learn_frames=200), read_replay(path, study))
+    assert replayed == result["rows"]
+
+
+def test_frames_round_trip_through_their_format(study):
+    f = Frame(7, 0.014, np.full(2, CSP), np.zeros(2, dtype=int), np.array([[0.1, math.nan, math.nan, math.nan],
+                                                                         [0.2, 1.0, 2.0, 3.0]]),
+              np.array([[0.1, 0.0, 1.5], [0.2, 0.1, -0.5]]), np.array([[565.0, math.nan]]))
+    data = encode(f)
+    assert len(data) == 24 + 2 * 64 + 16
+    g = decode(data, 2, 1)
+    assert g.sequence == 7 and g.time_s == 0.014 and np.array_equal(g.measured, f.measured)
+    assert np.array_equal(g.command[:, 0], f.command[:, 0])
