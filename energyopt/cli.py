@@ -79,6 +79,9 @@ def _parser() -> argparse.ArgumentParser:
     onl.add_argument("--threshold", type=float, default=6.0, help="anomaly flag above this score")
     onl.add_argument("--idle", type=float, default=2.0, metavar="S", help="stop after this long without a frame [s]")
     onl.add_argument("--quiet", action="store_true", help="no live status on stderr")
+    onl.add_argument("--publish", default=None, metavar="udp://HOST:PORT", help="send a result frame per frame there")
+    onl.add_argument("--opcua", default=None, metavar="opc.tcp://HOST:PORT/PATH",
+                     help="serve the results as an OPC UA server (asyncua) at this endpoint")
 
     emu = sub.add_parser("emulate", help="play the machine: send a study's frames to a twin (docs/online.md)")
     emu.add_argument("study", help="study TOML file")
@@ -321,11 +324,25 @@ def cmd_online(args) -> int:
     frames = read_replay(args.replay, study) if args.replay else None
     out = Path(args.out) if args.out else Path("out") / f"{safe_file_name(study.name)}_online"
     twin = Twin(study, mode=args.mode, learn_frames=args.learn_frames, threshold=args.threshold)
+    publishers = []
+    if args.publish:
+        from .online import UdpPublisher
+        publishers.append(UdpPublisher(*_udp_address(args.publish, "--publish"), twin))
+    if args.opcua:
+        if not args.opcua.startswith("opc.tcp://"):
+            raise InputError("--opcua", "", f"is {args.opcua[:60]!r}; allowed: opc.tcp://HOST:PORT[/PATH]")
+        import importlib.util
+        if importlib.util.find_spec("asyncua") is None:
+            raise InputError("--opcua", "", "needs asyncua: pip install 'energyopt[online]'")
+        from .online import OpcUaPublisher
+        publishers.append(OpcUaPublisher(args.opcua, twin))
     log = ParquetLog(out / "log")
     flagged: dict[str, float] = {}
 
     def on_row(row):
         log.add(row)
+        for publisher in publishers:
+            publisher.publish(row)
         for a in study.axis_names:
             if row[f"{a}.anomaly"] and a not in flagged:
                 flagged[a] = row["time_s"]
@@ -340,6 +357,8 @@ def cmd_online(args) -> int:
         print(f"listening on udp://{address[0]}:{address[1]} ...", file=sys.stderr)
         listen_udp(twin, *address, idle_s=args.idle, on_row=on_row)
     log.flush()
+    for publisher in publishers:
+        publisher.close()
     summary = {"frames": twin.counts, "anomalies_first_s": flagged, "log_files": [str(p) for p in log.files]}
     (out / "online.json").write_text(json.dumps(summary, indent=2) + "\n")
     bad = {k: v for k, v in twin.counts.items() if k != "frames" and v}

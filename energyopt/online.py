@@ -45,6 +45,17 @@ SCORE_SMOOTHING = 0.02
 #: a gap in controller time beyond which the twin resynchronises instead of running through it [s]
 MAX_GAP_S = 1.0
 BAD_KINDS = ("magic", "length", "axis_count", "not_finite", "out_of_order", "duplicate", "gap")
+#: the winding-temperature virtual sensor: ambient [degC] and the winding's rise at continuous current [K]
+#: (assumptions: a 40 degC cabinet, a motor designed for 100 K rise, thermal class F), on the drive's own I2t
+#: model (first order with the motor's thermal time constant; load 1 = continuous current)
+AMBIENT_C = 40.0
+RATED_RISE_K = 100.0
+#: the result frame (publish): header, per axis, then the frame counts (docs/online.md)
+RESULT_MAGIC = b"EOR1"
+RESULT_HEADER = struct.Struct("<4sIdHH")
+RESULT_AXIS = struct.Struct("<7dB7x")
+RESULT_COUNTS = struct.Struct("<8I")
+LOSSES = ("copper", "iron", "friction", "gear", "inverter")
 
 
 @dataclass
@@ -125,7 +136,8 @@ class Twin:
         self._templates: dict[int, tuple] = {}
         self._runners: dict[int, object] = {}
         self._keys = [tuple(f"{a}.{k}" for k in ("current_a", "torque_nm", "dc_power_w", "energy_j", "residual_a", "score",
-                                                "anomaly")) for a in self.study.axis_names]
+                                                "anomaly", "winding_temperature_c")
+                            + tuple(f"{loss}_loss_j" for loss in LOSSES)) for a in self.study.axis_names]
         self._bus_keys = [f"{b.name}.voltage_v" for b in self.study.buses]
 
     def _run(self, steps: int):
@@ -202,8 +214,10 @@ class Twin:
             flags = self.score > self.threshold
         row = {"time_s": frame.time_s, "sequence": frame.sequence}
         power = ((energy1 - energy0) / (steps * step_s)).tolist()
+        temperature = AMBIENT_C + RATED_RISE_K * self.x[:, S["motor_load"]]
         columns = zip(current.tolist(), y_all[:self.n, -1].tolist(), power, energy1.tolist(), residual.tolist(),
-                      self.score.tolist(), flags.tolist())
+                      self.score.tolist(), flags.tolist(), temperature.tolist(),
+                      *(self.x[:, S[f"e_{loss}"]].tolist() for loss in LOSSES))
         for keys, values in zip(self._keys, columns):
             row.update(zip(keys, values))
         row.update(zip(self._bus_keys, self.xb[:, 0].tolist()))
@@ -386,3 +400,62 @@ def replay_rows(frames: list[bytes], study) -> list[dict]:
             row.update({f"{bus.name}.voltage_v": f.bus[b, 0], f"{bus.name}.supply_current_a": f.bus[b, 1]})
         rows.append(row)
     return rows
+
+
+class UdpPublisher:
+    """The twin's results back over UDP, one result frame per frame (docs/online.md)."""
+
+    def __init__(self, host: str, port: int, twin: Twin):
+        self.address, self.twin = (host, port), twin
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+    def publish(self, row: dict) -> None:
+        t = self.twin
+        parts = [RESULT_HEADER.pack(RESULT_MAGIC, row["sequence"], row["time_s"], t.n, 0)]
+        for a in t.study.axis_names:
+            parts.append(RESULT_AXIS.pack(row[f"{a}.current_a"], row[f"{a}.torque_nm"], row[f"{a}.dc_power_w"],
+                                          row[f"{a}.energy_j"], row[f"{a}.residual_a"], row[f"{a}.score"],
+                                          row[f"{a}.winding_temperature_c"], int(row[f"{a}.anomaly"])))
+        parts.append(RESULT_COUNTS.pack(*(t.counts[k] for k in ("frames",) + BAD_KINDS)))
+        self.sock.sendto(b"".join(parts), self.address)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class OpcUaPublisher:
+    """An OPC UA server (asyncua) with one object per axis: Energy_J, Power_W, Current_A, Residual_A, Score,
+    Anomaly, WindingTemperature_C; values updated every ``every`` frames (at most 10 Hz apart: every 50 frames
+    at 2 ms)."""
+
+    FIELDS = (("Energy_J", "energy_j"), ("Power_W", "dc_power_w"), ("Current_A", "current_a"),
+              ("Residual_A", "residual_a"), ("Score", "score"), ("Anomaly", "anomaly"),
+              ("WindingTemperature_C", "winding_temperature_c"))
+
+    def __init__(self, endpoint: str, twin: Twin, every: int = 50):
+        from asyncua.sync import Server
+        self.server = Server()
+        self.server.set_endpoint(endpoint)
+        self.server.set_server_name("energyopt online twin")
+        ns = self.server.register_namespace("urn:energyopt:online")
+        root = self.server.nodes.objects.add_object(ns, "energyopt")
+        self.nodes = {}
+        for a in twin.study.axis_names:
+            obj = root.add_object(ns, a)
+            for name, key in self.FIELDS:
+                node = obj.add_variable(ns, name, False if key == "anomaly" else 0.0)
+                self.nodes[(a, key)] = node
+        self.frames = root.add_variable(ns, "Frames", 0)
+        self.twin, self.every, self.count = twin, every, 0
+        self.server.start()
+
+    def publish(self, row: dict) -> None:
+        self.count += 1
+        if self.count % self.every:
+            return
+        for (a, key), node in self.nodes.items():
+            node.write_value(bool(row[f"{a}.{key}"]) if key == "anomaly" else float(row[f"{a}.{key}"]))
+        self.frames.write_value(int(self.twin.counts["frames"]))
+
+    def close(self) -> None:
+        self.server.stop()

@@ -115,3 +115,49 @@ def test_frames_round_trip_through_their_format(study):
     g = decode(data, 2, 1)
     assert g.sequence == 7 and g.time_s == 0.014 and np.array_equal(g.measured, f.measured)
     assert np.array_equal(g.command[:, 0], f.command[:, 0])
+
+
+def test_results_are_published_over_udp_and_an_opc_ua_client_reads_the_energy(study):
+    import socket
+    import struct as st
+
+    from energyopt.online import RESULT_AXIS, RESULT_HEADER, OpcUaPublisher, UdpPublisher
+    twin = Twin(study, learn_frames=50)
+    rows = run_frames(twin, emulated_frames(study, cycles=1)[:120])
+    receiver = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    receiver.bind(("127.0.0.1", 0))
+    receiver.settimeout(5)
+    udp = UdpPublisher("127.0.0.1", receiver.getsockname()[1], twin)
+    udp.publish(rows[-1])
+    data, _ = receiver.recvfrom(4096)
+    magic, seq, t, n, _ = RESULT_HEADER.unpack_from(data)
+    current, torque, power, energy, residual, score, temperature, flag = RESULT_AXIS.unpack_from(data, RESULT_HEADER.size)
+    assert magic == b"EOR1" and seq == rows[-1]["sequence"] and n == 2
+    assert energy == rows[-1]["A2.energy_j"] and current == rows[-1]["A2.current_a"]
+    assert st.unpack_from("<I", data, RESULT_HEADER.size + 2 * RESULT_AXIS.size)[0] == twin.counts["frames"]
+    udp.close()
+    receiver.close()
+    pytest.importorskip("asyncua", reason="the OPC UA server is the optional extra energyopt[online]")
+    from asyncua.sync import Client
+    server = OpcUaPublisher("opc.tcp://127.0.0.1:48431/energyopt/", twin, every=1)
+    try:
+        server.publish(rows[-1])
+        with Client("opc.tcp://127.0.0.1:48431/energyopt/") as client:
+            ns = client.get_namespace_index("urn:energyopt:online")
+            node = client.nodes.objects.get_child([f"{ns}:energyopt", f"{ns}:A2", f"{ns}:Energy_J"])
+            assert node.read_value() == pytest.approx(rows[-1]["A2.energy_j"])
+            temperature = client.nodes.objects.get_child([f"{ns}:energyopt", f"{ns}:A2", f"{ns}:WindingTemperature_C"])
+            assert 40.0 <= temperature.read_value() < 140.0          # the virtual sensor: ambient + I2t rise
+    finally:
+        server.close()
+
+
+def test_the_loss_split_virtual_sensor_closes_the_books(study):
+    """Per axis, the twin's net DC energy is the sum of its mechanical work and the reported losses."""
+    twin = Twin(study, learn_frames=50)
+    row = run_frames(twin, emulated_frames(study, cycles=1))[-1]
+    from energyopt.closed_loop import S as states
+    for k, a in enumerate(study.axis_names):
+        losses = sum(row[f"{a}.{loss}_loss_j"] for loss in ("copper", "iron", "friction", "gear", "inverter"))
+        mechanical = twin.x[k, states["e_mechanical"]] + twin.x[k, states["e_magnetic"]]
+        assert row[f"{a}.energy_j"] == pytest.approx(losses + mechanical, rel=1e-9, abs=1e-9)
