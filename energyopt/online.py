@@ -102,7 +102,9 @@ def decode(data: bytes, n_axes: int, n_buses: int) -> Frame:
     bus = np.frombuffer(data, "<f8", 2 * n_buses, HEADER.size + n_axes * AXIS.size).reshape(n_buses, 2)
     mode = axes["mode"].astype(int)
     values = axes["values"]
-    if not math.isfinite(t) or np.any(mode > CSP) or not np.all(np.isfinite(values[mode == CSP, 0])):
+    limits = values[mode == POSITIONING, :4]
+    if not math.isfinite(t) or np.any(mode > CSP) or not np.all(np.isfinite(values[mode == CSP, 0])) \
+            or not (np.all(np.isfinite(limits)) and np.all(limits[:, 1:] > 0)):
         raise FrameError("not_finite")
     return Frame(seq, t, mode, axes["toggle"].astype(int), values[:, :4].copy(), values[:, 4:7].copy(), bus.copy())
 
@@ -134,11 +136,41 @@ class Twin:
         self.score = np.zeros(self.n)
         self.substeps, self.h = sim.substeps, sim.substep_s
         self._templates: dict[int, tuple] = {}
+        # drive-controlled positioning (mode 1): each drive's own jerk-limited profile, started when the start
+        # toggle changes, from the reference's position and velocity at that instant
+        self._profiles: list = [None] * self.n
+        self._toggle = np.full(self.n, -1)
+        self._velocity = np.zeros(self.n)
         self._runners: dict[int, object] = {}
         self._keys = [tuple(f"{a}.{k}" for k in ("current_a", "torque_nm", "dc_power_w", "energy_j", "residual_a", "score",
                                                 "anomaly", "winding_temperature_c")
                             + tuple(f"{loss}_loss_j" for loss in LOSSES)) for a in self.study.axis_names]
         self._bus_keys = [f"{b.name}.voltage_v" for b in self.study.buses]
+
+    def _positioning(self, k: int, frame: Frame, dt: float) -> float:
+        """Axis k's positioning setpoint at the frame's end: its profile, new when the toggle changed."""
+        from ruckig import InputParameter, Result, Ruckig, Trajectory
+        if frame.toggle[k] != self._toggle[k] or self._profiles[k] is None:
+            self._toggle[k] = frame.toggle[k]
+            target, v, a, j = frame.command[k]
+            inp = InputParameter(1)
+            inp.current_position, inp.current_velocity, inp.current_acceleration = [self.setpoint[k]], \
+                [float(np.clip(self._velocity[k], -v, v))], [0.0]
+            inp.target_position, inp.target_velocity, inp.target_acceleration = [target], [0.0], [0.0]
+            inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
+            profile = Trajectory(1)
+            try:
+                ok = Ruckig(1).calculate(inp, profile) in (Result.Working, Result.Finished)
+            except Exception:     # a profile ruckig cannot plan (limits far off): hold
+                ok = False
+            self._profiles[k] = (profile, frame.time_s - dt) if ok else None
+            if not ok:
+                self.counts["not_finite"] += 1
+                return float(self.setpoint[k])
+        profile, t0 = self._profiles[k]
+        position, velocity, _ = profile.at_time(min(frame.time_s - t0, profile.duration))
+        self._velocity[k] = velocity[0]
+        return float(position[0])
 
     def _run(self, steps: int):
         """``steps`` steps of the compiled step chained in one call (the chunk runner of simulate.run_steps,
@@ -185,6 +217,8 @@ class Twin:
             dt = self.study.simulation.bus_cycle_s
         steps = max(int(round(dt / step_s)), 1)
         target = np.where(frame.mode == CSP, frame.command[:, 0], self.setpoint)
+        for k in np.nonzero(frame.mode == POSITIONING)[0]:
+            target[k] = self._positioning(k, frame, steps * step_s)
         energy0 = self.x[:, S["e_consumed"]] - self.x[:, S["e_recovered"]]
         x_all, xb_all, y_all = self._run(steps)(target)
         self.x = np.array(x_all[:, -self.x.shape[1]:])
@@ -225,20 +259,28 @@ class Twin:
 
 
 def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, seed: int = 0,
-                    cycles: int = 1, energy_out: list | None = None) -> list[bytes]:
+                    cycles: int = 1, energy_out: list | None = None, command: str = "csp") -> list[bytes]:
     """The machine, emulated: the study's planned motion streamed as CSP setpoints, one frame per bus cycle,
     followed by the same closed loop as the twin's (a :class:`Twin` on the machine's own parameters), whose
     position, velocity and current are the frame's measurements, with Gaussian current noise ``noise_a``
     [A rms]. ``inject = {"axis": name, "friction": k, "from_s": t}`` multiplies that axis' joint and motor
     friction by k from controller time t [s]. ``cycles`` repeats the study's run. ``energy_out``, when given,
-    receives the machine's net DC energy of all its drives after each frame [J] (what a meter would read)."""
+    receives the machine's net DC energy of all its drives after each frame [J] (what a meter would read).
+    ``command = "positioning"``: the study's moves as positioning commands instead (mode 1: each move's
+    targets and limits, its axes' start toggles flipped when the move starts), the drives interpolating."""
     from .closed_loop import P
     from .simulate import reference_for
     sim = study.simulation
     ref = reference_for(study)
     per_bus = int(round(sim.bus_cycle_s / sim.substep_s))
     setpoints = ref.position[per_bus::per_bus]
+    run_s = len(setpoints) * sim.bus_cycle_s
+    names = study.axis_names
     machine = Twin(study, learn_frames=1)
+    positioning = np.column_stack([np.array([a.initial_position for a in study.axes]), np.tile(
+        np.array([[a.max_velocity, a.max_acceleration, a.max_jerk] for a in study.axes]), (1, 1))])
+    toggles = np.zeros(len(names), dtype=int)
+    pending = []
     rng = np.random.default_rng(seed)
     n, nb = len(study.axes), len(study.buses)
     frames, injected = [], False
@@ -251,9 +293,20 @@ def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, 
             for name in ("joint_coulomb_nm", "joint_viscous_nm_s", "motor_coulomb_nm", "motor_viscous_nm_s"):
                 machine.pm[P[name], k] *= inject["friction"]
             injected = True
-        command = np.column_stack([setpoints[f % len(setpoints)], np.full((n, 3), math.nan)])
-        frame = Frame(f, t, np.full(n, CSP), np.zeros(n, dtype=int), command, np.full((n, 3), math.nan),
-                      np.full((nb, 2), math.nan))
+        if command == "positioning":
+            if f % len(setpoints) == 0:               # a new run: its moves, at their command times
+                pending = sorted(zip((s + (f // len(setpoints)) * run_s for s in ref.move_starts_s), study.moves),
+                                 key=lambda p: p[0])
+            while pending and pending[0][0] <= t - sim.bus_cycle_s + 1e-9:
+                _, move = pending.pop(0)
+                for axis, value in move.targets.items():
+                    k = names.index(axis)
+                    positioning[k] = (value, move.max_velocity[axis], move.max_acceleration[axis], move.max_jerk[axis])
+                    toggles[k] ^= 1
+            cmd, modes = positioning.copy(), np.full(n, POSITIONING)
+        else:
+            cmd, modes = np.column_stack([setpoints[f % len(setpoints)], np.full((n, 3), math.nan)]), np.full(n, CSP)
+        frame = Frame(f, t, modes, toggles.copy(), cmd, np.full((n, 3), math.nan), np.full((nb, 2), math.nan))
         machine.advance(frame)
         frame.measured = np.column_stack([machine.x[:, S["q"]], machine.x[:, S["v"]],
                                           machine.x[:, S["i"]] + noise_a * rng.standard_normal(n)])

@@ -161,3 +161,17 @@ def test_the_loss_split_virtual_sensor_closes_the_books(study):
         losses = sum(row[f"{a}.{loss}_loss_j"] for loss in ("copper", "iron", "friction", "gear", "inverter"))
         mechanical = twin.x[k, states["e_mechanical"]] + twin.x[k, states["e_magnetic"]]
         assert row[f"{a}.energy_j"] == pytest.approx(losses + mechanical, rel=1e-9, abs=1e-9)
+
+
+def test_positioning_commands_are_interpolated_by_the_twins_drives_like_the_simulators(study):
+    """Mode 1: the study's moves sent as positioning commands (target, limits, start toggle); the twin's
+    drives plan each profile themselves. One run costs what the closed-loop simulation of the same study
+    costs (its interpolator at the controller cycle, the twin's sampled per frame), within 2 %."""
+    frames = emulated_frames(study, noise_a=0.01, seed=4, cycles=2, command="positioning")
+    twin = Twin(study, learn_frames=300)
+    rows = run_frames(twin, frames)
+    assert twin.counts["not_finite"] == 0 and not any(r["A2.anomaly"] or r["A3.anomaly"] for r in rows)
+    per_run = len(rows) // 2
+    energy = sum(rows[per_run - 1][f"{a}.energy_j"] for a in study.axis_names)
+    assert energy == pytest.approx(energyopt.simulate(study).summary()["total_energy_j"], rel=0.02)
+    assert twin.x[:, 0] == pytest.approx([a.initial_position for a in study.axes], abs=1e-3)
