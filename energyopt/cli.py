@@ -87,8 +87,11 @@ def _parser() -> argparse.ArgumentParser:
     emu.add_argument("study", help="study TOML file")
     emu.add_argument("--send", required=True, metavar="udp://HOST:PORT", help="where to send the frames")
     emu.add_argument("--cycles", type=int, default=1, help="repetitions of the study's run (default 1)")
-    emu.add_argument("--inject", default=None, metavar="AXIS:friction=K@T",
-                     help="a deviation, e.g. A2:friction=1.3@6.0 (that axis' friction times 1.3 from 6.0 s)")
+    emu.add_argument("--inject", default=None, metavar="SPEC",
+                     help="a deviation from a time: AXIS:friction=K@T, AXIS:resistance=K@T, AXIS:encoder=stuck@T or "
+                          "payload=KG@T, e.g. A2:friction=1.3@6.0")
+    emu.add_argument("--positioning", action="store_true",
+                     help="send the study's moves as positioning commands (mode 1) instead of CSP setpoints")
     emu.add_argument("--noise", type=float, default=0.0, metavar="A", help="current measurement noise [A rms]")
     emu.add_argument("--realtime", action="store_true", help="one frame per bus cycle of wall time")
     emu.add_argument("--seed", type=int, default=0, help="seed of the noise")
@@ -382,14 +385,22 @@ def cmd_emulate(args) -> int:
         raise InputError("--noise", "", f"is {args.noise}; allowed: 0 to 1000 A")
     inject = None
     if args.inject:
-        match = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_-]*):friction=([0-9.eE+-]+)@([0-9.eE+-]+)", args.inject)
-        if not match or match.group(1) not in study.axis_names:
-            raise InputError("--inject", "", f"is {args.inject[:60]!r}; allowed: AXIS:friction=K@T with an axis of "
-                             f"the study ({', '.join(study.axis_names)}), e.g. A2:friction=1.3@6.0")
-        inject = {"axis": match.group(1), "friction": float(match.group(2)), "from_s": float(match.group(3))}
-        if not (0 <= inject["friction"] <= 100 and 0 <= inject["from_s"] <= 1e6):
-            raise InputError("--inject", "", "allowed: a friction factor 0..100 and a time 0..1e6 s")
-    frames = emulated_frames(study, inject=inject, noise_a=args.noise, seed=args.seed, cycles=args.cycles)
+        allowed = (f"allowed: AXIS:friction=K@T, AXIS:resistance=K@T, AXIS:encoder=stuck@T (an axis of the study: "
+                   f"{', '.join(study.axis_names)}) or payload=KG@T; K from 0 to 100, T from 0 to 1e6 s")
+        number = r"([0-9]+(?:\.[0-9]*)?(?:[eE][+-]?[0-9]+)?)"
+        axis = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_-]*):(friction|resistance)=" + number + "@" + number, args.inject)
+        stuck = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_-]*):encoder=stuck@" + number, args.inject)
+        payload = re.fullmatch(r"payload=" + number + "@" + number, args.inject)
+        if axis and axis.group(1) in study.axis_names and float(axis.group(3)) <= 100:
+            inject = {"axis": axis.group(1), axis.group(2): float(axis.group(3)), "from_s": float(axis.group(4))}
+        elif stuck and stuck.group(1) in study.axis_names:
+            inject = {"axis": stuck.group(1), "encoder": "stuck", "from_s": float(stuck.group(2))}
+        elif payload and float(payload.group(1)) <= 1e4:
+            inject = {"payload_kg": float(payload.group(1)), "from_s": float(payload.group(2))}
+        if inject is None or not inject["from_s"] <= 1e6:
+            raise InputError("--inject", "", f"is {args.inject[:60]!r}; {allowed}")
+    frames = emulated_frames(study, inject=inject, noise_a=args.noise, seed=args.seed, cycles=args.cycles,
+                             command="positioning" if args.positioning else "csp")
     if args.replay_file:
         import csv
         rows = replay_rows(frames, study)

@@ -263,8 +263,8 @@ def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, 
     """The machine, emulated: the study's planned motion streamed as CSP setpoints, one frame per bus cycle,
     followed by the same closed loop as the twin's (a :class:`Twin` on the machine's own parameters), whose
     position, velocity and current are the frame's measurements, with Gaussian current noise ``noise_a``
-    [A rms]. ``inject = {"axis": name, "friction": k, "from_s": t}`` multiplies that axis' joint and motor
-    friction by k from controller time t [s]. ``cycles`` repeats the study's run. ``energy_out``, when given,
+    [A rms]. ``inject``: a deviation from controller time ``from_s`` [s] (:func:`_injected`), e.g.
+    ``{"axis": "A2", "friction": 1.3, "from_s": 6.0}``. ``cycles`` repeats the study's run. ``energy_out``, when given,
     receives the machine's net DC energy of all its drives after each frame [J] (what a meter would read).
     ``command = "positioning"``: the study's moves as positioning commands instead (mode 1: each move's
     targets and limits, its axes' start toggles flipped when the move starts), the drives interpolating."""
@@ -283,15 +283,12 @@ def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, 
     pending = []
     rng = np.random.default_rng(seed)
     n, nb = len(study.axes), len(study.buses)
-    frames, injected = [], False
+    frames, injected, frozen = [], False, None
     count = len(setpoints) * cycles
     for f in range(count):
         t = (f + 1) * sim.bus_cycle_s
         if inject and not injected and t >= inject.get("from_s", 0.0):
-            k = study.axis_names.index(inject["axis"])
-            machine.pm = machine.pm.copy()
-            for name in ("joint_coulomb_nm", "joint_viscous_nm_s", "motor_coulomb_nm", "motor_viscous_nm_s"):
-                machine.pm[P[name], k] *= inject["friction"]
+            machine = _injected(machine, inject, P)
             injected = True
         if command == "positioning":
             if f % len(setpoints) == 0:               # a new run: its moves, at their command times
@@ -308,13 +305,41 @@ def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, 
             cmd, modes = np.column_stack([setpoints[f % len(setpoints)], np.full((n, 3), math.nan)]), np.full(n, CSP)
         frame = Frame(f, t, modes, toggles.copy(), cmd, np.full((n, 3), math.nan), np.full((nb, 2), math.nan))
         machine.advance(frame)
-        frame.measured = np.column_stack([machine.x[:, S["q"]], machine.x[:, S["v"]],
+        position = machine.x[:, S["q"]].copy()
+        if injected and inject.get("encoder") == "stuck":       # that axis' measured position frozen
+            k = study.axis_names.index(inject["axis"])
+            frozen = float(position[k]) if frozen is None else frozen
+            position[k] = frozen
+        frame.measured = np.column_stack([position, machine.x[:, S["v"]],
                                           machine.x[:, S["i"]] + noise_a * rng.standard_normal(n)])
         frame.bus = np.column_stack([machine.xb[:, 0], np.full(nb, math.nan)])
         frames.append(encode(frame))
         if energy_out is not None:
             energy_out.append(float(np.sum(machine.x[:, S["e_consumed"]] - machine.x[:, S["e_recovered"]])))
     return frames
+
+
+def _injected(machine: Twin, inject: dict, P: dict) -> Twin:
+    """The machine after a deviation: an axis' friction (``friction``: factor on joint and motor Coulomb and
+    viscous friction) or winding resistance (``resistance``: factor) changed, its encoder stuck
+    (``encoder = "stuck"``, applied to the measurements), or the payload's mass changed (``payload_kg``: a
+    different mechanics, so a twin of the study with that payload takes over the machine's state)."""
+    if "payload_kg" in inject:
+        from .study import load_study
+        study = load_study(machine.study.path, {"robot.payload.mass_kg": inject["payload_kg"]})
+        other = Twin(study, learn_frames=1)
+        for attr in ("x", "xb", "setpoint", "last_time", "last_seq", "_profiles", "_toggle", "_velocity"):
+            setattr(other, attr, getattr(machine, attr))
+        return other
+    if "axis" in inject and ("friction" in inject or "resistance" in inject):
+        k = machine.study.axis_names.index(inject["axis"])
+        machine.pm = machine.pm.copy()
+        if "friction" in inject:
+            for name in ("joint_coulomb_nm", "joint_viscous_nm_s", "motor_coulomb_nm", "motor_viscous_nm_s"):
+                machine.pm[P[name], k] *= inject["friction"]
+        if "resistance" in inject:
+            machine.pm[P["resistance"], k] *= inject["resistance"]
+    return machine
 
 
 def run_frames(twin: Twin, frames) -> list[dict]:

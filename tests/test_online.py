@@ -175,3 +175,16 @@ def test_positioning_commands_are_interpolated_by_the_twins_drives_like_the_simu
     energy = sum(rows[per_run - 1][f"{a}.energy_j"] for a in study.axis_names)
     assert energy == pytest.approx(energyopt.simulate(study).summary()["total_energy_j"], rel=0.02)
     assert twin.x[:, 0] == pytest.approx([a.initial_position for a in study.axes], abs=1e-3)
+
+
+@pytest.mark.parametrize("inject, axes", [({"payload_kg": 8.0, "from_s": 6.0}, {"A2", "A3"}),
+                                          ({"axis": "A2", "encoder": "stuck", "from_s": 6.0}, {"A2"})])
+def test_a_payload_change_and_a_stuck_encoder_are_flagged_within_half_a_second(study, inject, axes):
+    """A heavier part (5 kg -> 8 kg: both axes carry it) and A2's measured position frozen (the tracking
+    twin is pulled off and its currents leave the machine's)."""
+    rows = run_frames(Twin(study, mode="tracking", learn_frames=500),
+                      emulated_frames(study, noise_a=0.01, seed=5, cycles=5, inject=inject))
+    first = {a: next((r["time_s"] for r in rows if r[f"{a}.anomaly"]), None) for a in study.axis_names}
+    assert all(t is None or t >= 6.0 for t in first.values())
+    for a in axes:
+        assert first[a] is not None and first[a] <= 6.5
