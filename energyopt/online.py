@@ -102,10 +102,13 @@ def decode(data: bytes, n_axes: int, n_buses: int) -> Frame:
     bus = np.frombuffer(data, "<f8", 2 * n_buses, HEADER.size + n_axes * AXIS.size).reshape(n_buses, 2)
     mode = axes["mode"].astype(int)
     values = axes["values"]
-    limits = values[mode == POSITIONING, :4]
-    if not math.isfinite(t) or np.any(mode > CSP) or not np.all(np.isfinite(values[mode == CSP, 0])) \
-            or not (np.all(np.isfinite(limits)) and np.all(limits[:, 1:] > 0)):
+    # (checked in plain Python: for a handful of axes, numpy's reductions cost more than the loop)
+    if not math.isfinite(t):
         raise FrameError("not_finite")
+    for m, row in zip(mode.tolist(), values.tolist()):
+        if m > CSP or (m == CSP and not math.isfinite(row[0])) or (m == POSITIONING and not (
+                all(math.isfinite(v) for v in row[:4]) and min(row[1:4]) > 0)):
+            raise FrameError("not_finite")
     return Frame(seq, t, mode, axes["toggle"].astype(int), values[:, :4].copy(), values[:, 4:7].copy(), bus.copy())
 
 
