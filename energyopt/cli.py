@@ -362,7 +362,8 @@ def cmd_online(args) -> int:
     log.flush()
     for publisher in publishers:
         publisher.close()
-    summary = {"frames": twin.counts, "anomalies_first_s": flagged, "log_files": [str(p) for p in log.files]}
+    summary = {"frames": twin.counts, "anomalies_first_s": flagged, "log_files": [str(p) for p in log.files],
+               "events": [{"after_s": t, "kind": kind, "count": c} for t, kind, c in twin.events]}
     (out / "online.json").write_text(json.dumps(summary, indent=2) + "\n")
     bad = {k: v for k, v in twin.counts.items() if k != "frames" and v}
     print(f"{twin.counts['frames']} frames, bad: {bad or 'none'}; anomalies: "

@@ -44,7 +44,9 @@ OBSERVER_GAIN = 0.2
 SCORE_SMOOTHING = 0.02
 #: a gap in controller time beyond which the twin resynchronises instead of running through it [s]
 MAX_GAP_S = 1.0
-BAD_KINDS = ("magic", "length", "axis_count", "not_finite", "out_of_order", "duplicate", "gap")
+BAD_KINDS = ("magic", "length", "axis_count", "not_finite", "out_of_order", "duplicate", "gap", "missing")
+#: the most events (bad frames, with the controller time of the last good frame) kept for online.json
+MAX_EVENTS = 10_000
 #: the winding-temperature virtual sensor: ambient [degC] and the winding's rise at continuous current [K]
 #: (assumptions: a 40 degC cabinet, a motor designed for 100 K rise, thermal class F), on the drive's own I2t
 #: model (first order with the motor's thermal time constant; load 1 = continuous current)
@@ -54,7 +56,7 @@ RATED_RISE_K = 100.0
 RESULT_MAGIC = b"EOR1"
 RESULT_HEADER = struct.Struct("<4sIdHH")
 RESULT_AXIS = struct.Struct("<7dB7x")
-RESULT_COUNTS = struct.Struct("<8I")
+RESULT_COUNTS = struct.Struct("<9I")
 LOSSES = ("copper", "iron", "friction", "gear", "inverter")
 
 
@@ -121,6 +123,13 @@ class Twin:
     learn_frames: int = 500
     threshold: float = 6.0
     counts: dict = field(default_factory=lambda: {k: 0 for k in ("frames",) + BAD_KINDS})
+    #: what happened when: (controller time of the last good frame [s], kind), the first MAX_EVENTS
+    events: list = field(default_factory=list)
+
+    def note(self, kind: str, count: int = 1) -> None:
+        self.counts[kind] += count
+        if len(self.events) < MAX_EVENTS:
+            self.events.append((self.last_time, kind, count))
 
     def __post_init__(self):
         from .simulate import _setup, step_function
@@ -145,10 +154,15 @@ class Twin:
         self._toggle = np.full(self.n, -1)
         self._velocity = np.zeros(self.n)
         self._runners: dict[int, object] = {}
+        self._tracked = [S["q"], S["v"]]
         self._keys = [tuple(f"{a}.{k}" for k in ("current_a", "torque_nm", "dc_power_w", "energy_j", "residual_a", "score",
                                                 "anomaly", "winding_temperature_c")
                             + tuple(f"{loss}_loss_j" for loss in LOSSES)) for a in self.study.axis_names]
         self._bus_keys = [f"{b.name}.voltage_v" for b in self.study.buses]
+        self._link_power_keys = [f"{b.name}.dc_power_w" for b in self.study.buses]
+        self._membership_np = np.array([[1.0 if a in b.axes else 0.0 for a in self.study.axis_names]
+                                        for b in self.study.buses])
+        self._standby = np.array([b.supply.standby_power_w for b in self.study.buses])
 
     def _positioning(self, k: int, frame: Frame, dt: float) -> float:
         """Axis k's positioning setpoint at the frame's end: its profile, new when the toggle changed."""
@@ -168,7 +182,7 @@ class Twin:
                 ok = False
             self._profiles[k] = (profile, frame.time_s - dt) if ok else None
             if not ok:
-                self.counts["not_finite"] += 1
+                self.note("not_finite")
                 return float(self.setpoint[k])
         profile, t0 = self._profiles[k]
         position, velocity, _ = profile.at_time(min(frame.time_s - t0, profile.duration))
@@ -178,14 +192,14 @@ class Twin:
     def _run(self, steps: int):
         """``steps`` steps of the compiled step chained in one call (the chunk runner of simulate.run_steps,
         called directly: a frame is a few steps, where run_steps' bookkeeping would cost more than the step)."""
-        from .closed_loop import call_in_place
-        from .simulate import _runner
-        runner = self._runners.get(steps)
-        if runner is None:
-            runner = self._runners[steps] = _runner(self.step, steps)
-        h = np.array([[self.h]])
-        return lambda target: call_in_place(runner, [self.x, self.xb, self._reference(target, steps), self.pm, self.pbm,
-                                                      self.membership, h])
+        run = self._runners.get(steps)
+        if run is None:
+            from .closed_loop import call_in_place
+            from .simulate import _runner
+            runner, h = _runner(self.step, steps), np.array([[self.h]])
+            run = self._runners[steps] = lambda target: call_in_place(
+                runner, [self.x, self.xb, self._reference(target, steps), self.pm, self.pbm, self.membership, h])
+        return run
 
     def _reference(self, target: np.ndarray, steps: int) -> np.ndarray:
         """The step input for ``steps`` steps: the setpoint from the last to ``target``, linearly over them
@@ -208,30 +222,33 @@ class Twin:
         """Advance by the frame; its row of predictions, residuals and flags (None for a frame not used)."""
         self.counts["frames"] += 1
         if self.last_seq is not None and frame.sequence == self.last_seq:
-            self.counts["duplicate"] += 1
+            self.note("duplicate")
             return None
         if self.last_time is not None and frame.time_s <= self.last_time:
-            self.counts["out_of_order"] += 1
+            self.note("out_of_order")
             return None
+        if self.last_seq is not None and frame.sequence > self.last_seq + 1:
+            self.note("missing", frame.sequence - self.last_seq - 1)     # lost on the way: the command held
         step_s = self.study.simulation.step_s
         dt = self.study.simulation.bus_cycle_s if self.last_time is None else frame.time_s - self.last_time
         if dt > MAX_GAP_S:                           # resynchronise: the machine was away; hold, do not run through
-            self.counts["gap"] += 1
+            self.note("gap")
             dt = self.study.simulation.bus_cycle_s
         steps = max(int(round(dt / step_s)), 1)
         target = np.where(frame.mode == CSP, frame.command[:, 0], self.setpoint)
-        for k in np.nonzero(frame.mode == POSITIONING)[0]:
-            target[k] = self._positioning(k, frame, steps * step_s)
+        modes = frame.mode.tolist()
+        if POSITIONING in modes:
+            for k, m in enumerate(modes):
+                if m == POSITIONING:
+                    target[k] = self._positioning(k, frame, steps * step_s)
         energy0 = self.x[:, S["e_consumed"]] - self.x[:, S["e_recovered"]]
         x_all, xb_all, y_all = self._run(steps)(target)
         self.x = np.array(x_all[:, -self.x.shape[1]:])
         self.xb = np.array(xb_all[:, -self.xb.shape[1]:])
         self.setpoint = target
-        if self.mode == "tracking":
-            for col, k in (("q", 0), ("v", 1)):
-                measured = frame.measured[:, k]
-                ok = np.isfinite(measured)
-                self.x[ok, S[col]] += OBSERVER_GAIN * (measured[ok] - self.x[ok, S[col]])
+        if self.mode == "tracking":                  # (positions and velocities at once; NaN: not measured)
+            gap = frame.measured[:, :2] - self.x[:, self._tracked]
+            self.x[:, self._tracked] += OBSERVER_GAIN * np.where(np.isfinite(gap), gap, 0.0)
         self.last_time, self.last_seq = frame.time_s, frame.sequence
         current = self.x[:, S["i"]]
         energy1 = self.x[:, S["e_consumed"]] - self.x[:, S["e_recovered"]]
@@ -250,14 +267,18 @@ class Twin:
             self.score = np.abs(self.smoothed) / self.spread
             flags = self.score > self.threshold
         row = {"time_s": frame.time_s, "sequence": frame.sequence}
-        power = ((energy1 - energy0) / (steps * step_s)).tolist()
-        temperature = AMBIENT_C + RATED_RISE_K * self.x[:, S["motor_load"]]
-        columns = zip(current.tolist(), y_all[:self.n, -1].tolist(), power, energy1.tolist(), residual.tolist(),
-                      self.score.tolist(), flags.tolist(), temperature.tolist(),
-                      *(self.x[:, S[f"e_{loss}"]].tolist() for loss in LOSSES))
+        drive_power = (energy1 - energy0) / (steps * step_s)
+        power = drive_power.tolist()
+        state = self.x.T.tolist()                   # one conversion; the state's columns by index below
+        temperature = [AMBIENT_C + RATED_RISE_K * load for load in state[S["motor_load"]]]
+        columns = zip(state[S["i"]], y_all[:self.n, -1].tolist(), power, energy1.tolist(), residual.tolist(),
+                      self.score.tolist(), flags.tolist(), temperature, *(state[S[f"e_{loss}"]] for loss in LOSSES))
         for keys, values in zip(self._keys, columns):
             row.update(zip(keys, values))
         row.update(zip(self._bus_keys, self.xb[:, 0].tolist()))
+        # each link's DC power: its drives' plus its standby [W]
+        link_power = self._membership_np @ drive_power + self._standby
+        row.update(zip(self._link_power_keys, link_power.tolist()))
         return row
 
 
@@ -353,7 +374,7 @@ def run_frames(twin: Twin, frames) -> list[dict]:
             frame = decode(data, twin.n, twin.nb)
         except FrameError as exc:
             twin.counts["frames"] += 1
-            twin.counts[exc.kind] += 1
+            twin.note(exc.kind)
             continue
         row = twin.advance(frame)
         if row is not None:

@@ -78,6 +78,13 @@ def test_ten_thousand_bad_frames_are_survived_and_counted_exactly(study):
     assert len(rows) == len(good)                    # every good frame used, none of the bad ones
     assert twin.counts["frames"] == len(stream)
     assert {k: twin.counts[k] for k in expected} == expected
+    from energyopt.online import MAX_EVENTS
+    assert twin.counts["missing"] == 0 and len(twin.events) == min(bad_total, MAX_EVENTS)
+    # frames lost on the way: counted from the sequence numbers, the command held
+    lossy = Twin(study, learn_frames=200)
+    kept = [data for k, data in enumerate(good) if k % 10 != 5]
+    run_frames(lossy, kept)
+    assert lossy.counts["missing"] == len(good) - len(kept)
 
 
 def test_the_live_stream_over_udp_and_its_replay_file_give_the_same_log(study, tmp_path):
