@@ -17,7 +17,6 @@ import copy
 import dataclasses
 import json
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -447,14 +446,6 @@ class _Problem:
         return score
 
 
-def _progress_printer(stream):
-    def report(generation, best, evaluations, elapsed):
-        label = f"generation {generation:3d}" if isinstance(generation, int) else generation
-        print(f"  {label}: best objective {best:.5f} after {evaluations} candidates, {elapsed:.1f} s",
-              file=stream, flush=True)
-    return report
-
-
 def _search(problem: _Problem, x0: np.ndarray, seed: int, population: int, generations: int,
             progress: Callable | None) -> dict[str, Any]:
     dim = problem.space.dim
@@ -519,7 +510,7 @@ def optimise(study: Study, *, objective: str = "energy", max_cycle_time_s: float
     seed, population, generations :
         Differential evolution settings (population = ``population`` x number of variables).
     progress :
-        ``callable(generation, best, evaluations, elapsed_s)``, e.g. :func:`print_progress`.
+        ``callable(generation, best, evaluations, elapsed_s)``, e.g. :func:`energyopt.progress.optimiser_progress`.
     """
     if objective not in OBJECTIVES:
         raise InputError("--objective", "", f"is {objective!r}; allowed: {', '.join(OBJECTIVES)}")
@@ -608,7 +599,3 @@ def pareto_front(study, space, evaluator, own_cycle, fastest_cycle, norm, seed, 
                       "peak_supply_current_a": peak_supply_current(result), "faults": summary["faults"],
                       "fast_cycle_energy_j": float(pts[k, 0]), "fast_peak_supply_current_a": float(pts[k, 1])})
     return front
-
-
-def print_progress(stream=sys.stderr):
-    return _progress_printer(stream)
