@@ -301,8 +301,7 @@ def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, 
     run_s = len(setpoints) * sim.bus_cycle_s
     names = study.axis_names
     machine = Twin(study, learn_frames=1)
-    positioning = np.column_stack([np.array([a.initial_position for a in study.axes]), np.tile(
-        np.array([[a.max_velocity, a.max_acceleration, a.max_jerk] for a in study.axes]), (1, 1))])
+    positioning = np.array([[a.initial_position, a.max_velocity, a.max_acceleration, a.max_jerk] for a in study.axes])
     toggles = np.zeros(len(names), dtype=int)
     pending = []
     rng = np.random.default_rng(seed)

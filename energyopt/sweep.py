@@ -149,19 +149,33 @@ def _design(path: Path, design: str, params: list[dict], samples: int | None, se
 
 
 # ------------------------------------------------------------------------------------------ one case
-def case_id(sweep: dict, case: dict) -> str:
-    """The case's identity: a hash of its resolved study document (or its input error), action and options."""
-    from .study import _read_with_base, _override_items  # noqa: PLC0415 (the study reader's own merge)
-    try:
-        document, _ = _read_with_base(sweep["study"], ())
+def case_ids(sweep: dict) -> list[str]:
+    """Each case's identity: a hash of its resolved study document (or its input error), the action, its
+    options and energyopt's version. The base study is read once; the ids are kept on the sweep."""
+    if "ids" not in sweep:
+        import copy
+
         from .schema import apply_override
-        for key, text in _override_items(case):
-            apply_override(document, key, text)
-        resolved = json.dumps(document, sort_keys=True, default=str)
-    except EnergyoptError as exc:
-        resolved = f"invalid: {exc}"
-    text = json.dumps([resolved, sweep["action"], sweep["options"], __version__], sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:20]
+        from .study import _override_items, _read_with_base
+        try:
+            base, _ = _read_with_base(sweep["study"], ())
+        except EnergyoptError as exc:
+            base = exc
+        ids = []
+        for case in sweep["cases"]:
+            try:
+                if isinstance(base, EnergyoptError):
+                    raise base
+                document = copy.deepcopy(base)
+                for key, text in _override_items(case):
+                    apply_override(document, key, text)
+                resolved = json.dumps(document, sort_keys=True, default=str)
+            except EnergyoptError as exc:
+                resolved = f"invalid: {exc}"
+            text = json.dumps([resolved, sweep["action"], sweep["options"], __version__], sort_keys=True, default=str)
+            ids.append(hashlib.sha256(text.encode()).hexdigest()[:20])
+        sweep["ids"] = ids
+    return sweep["ids"]
 
 
 def run_case(study_path: str, case: dict, action: str, options: dict) -> dict[str, Any]:
@@ -263,11 +277,8 @@ def run_sweep(sweep: dict, out: Path, *, workers: int = 1, scheduler: str | None
     done = set()
     for part in sorted(parts.glob("part-*.parquet")):
         done.update(pq.read_table(part, columns=["case_id"]).column("case_id").to_pylist())
-    todo = []
-    for index, case in enumerate(sweep["cases"]):
-        cid = case_id(sweep, case)
-        if cid not in done:
-            todo.append((index, cid, case))
+    todo = [(index, cid, case) for index, (cid, case) in enumerate(zip(case_ids(sweep), sweep["cases"]))
+            if cid not in done]
     chunks = [todo[k:k + CHUNK_CASES] for k in range(0, len(todo), CHUNK_CASES)]
     args = (str(sweep["study"]), sweep["action"], sweep["options"])
 
@@ -310,7 +321,7 @@ def merge(sweep: dict, out: Path) -> Path:
     """results.parquet: the rows of the sweep's cases (from the parts, latest part per case), in case order."""
     import pyarrow.parquet as pq
 
-    wanted = {case_id(sweep, case): index for index, case in enumerate(sweep["cases"])}
+    wanted = {cid: index for index, cid in enumerate(case_ids(sweep))}
     rows = {}
     for part in sorted((out / "parts").glob("part-*.parquet"), key=lambda p: p.stat().st_mtime):
         for row in pq.read_table(part).to_pylist():
