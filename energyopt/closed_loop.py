@@ -347,17 +347,27 @@ def cache_dir() -> Path:
 _LOADED: dict[str, ca.Function] = {}
 
 
+def casadi_source(fn: ca.Function) -> str:
+    """casadi's C for ``fn``."""
+    with tempfile.TemporaryDirectory() as tmp:
+        gen = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
+        gen.add(fn)
+        gen.generate(tmp + os.sep)
+        return Path(tmp, f"{fn.name()}.c").read_text()
+
+
 def _compile(fn: ca.Function) -> Path | None:
     """The shared library of ``fn`` in the cache, compiled if it is not there yet (keyed by a hash of
     its generated source); None when no compiler works."""
-    name = fn.name()
-    with tempfile.TemporaryDirectory() as tmp:
-        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-        gen.add(fn)
-        gen.generate(tmp + os.sep)
-        source = Path(tmp, f"{name}.c").read_text()
-    flags = os.environ.get("ENERGYOPT_CFLAGS", "")
-    digest = hashlib.sha256((source + __version__ + flags).encode()).hexdigest()[:20]
+    return compile_source(fn.name(), casadi_source(fn), ["-O2"])
+
+
+def compile_source(name: str, source: str, flags: list[str]) -> Path | None:
+    """The shared library of the C ``source`` in the cache, compiled with ``flags`` (plus $ENERGYOPT_CFLAGS) if
+    it is not there yet, keyed by a hash of source, flags and version; None when no compiler works."""
+    extra = os.environ.get("ENERGYOPT_CFLAGS", "")
+    flags = [*flags, *extra.split()]
+    digest = hashlib.sha256((source + __version__ + " ".join(flags)).encode()).hexdigest()[:20]
     target = cache_dir() / f"{name}_{digest}.so"
     if not target.exists():
         try:
@@ -367,12 +377,12 @@ def _compile(fn: ca.Function) -> Path | None:
                 c_file.write_text(source)
                 so_tmp = Path(tmp, "fn.so")
                 compiler = os.environ.get("CC", "cc")
-                subprocess.run([compiler, "-O2", *flags.split(), "-shared", "-fPIC", "-o", str(so_tmp), str(c_file), "-lm"],
+                subprocess.run([compiler, *flags, "-shared", "-fPIC", "-o", str(so_tmp), str(c_file), "-lm"],
                                check=True, capture_output=True, timeout=600)
                 os.replace(so_tmp, target)   # atomic: parallel runs never load a half-written file
         except (OSError, subprocess.SubprocessError) as exc:
-            warnings.warn(f"energyopt: cannot compile {name} ({exc}); using casadi's interpreter, which gives "
-                          "the same numbers more slowly", RuntimeWarning, stacklevel=2)
+            warnings.warn(f"energyopt: cannot compile {name} ({exc}); using a slower path that gives the same "
+                          "numbers", RuntimeWarning, stacklevel=3)
             return None
     return target
 
@@ -401,31 +411,45 @@ _GENERATORS = ("closed_loop.py", "losses.py", "bus.py", "symbolic_dynamics.py")
 _GENERATOR_HASH: list[str] = []
 
 
-def compiled_by_key(name: str, key: str, build) -> ca.Function:
-    """Like ``compiled(build())``, but a library compiled before for the same ``key`` is loaded without
-    building the expression at all (for six axes that costs ~0.7 s a process). ``key`` is the caller's
-    description of what determines the function (the model's fingerprint, cycles per step, supply types,
-    integrator); the hash of the generating modules' source, casadi's and energyopt's versions and the
-    compiler flags are added here, so a change to any of them compiles anew."""
-    if os.environ.get("ENERGYOPT_NO_COMPILE"):
-        return build()
+def library_by_key(name: str, key: str, make_source, flags: list[str]) -> Path | None:
+    """The shared library of ``make_source()`` compiled with ``flags`` (:func:`compile_source`), found without
+    calling ``make_source`` when one was compiled before for the same ``key``: the caller's description of
+    what determines the source (the model's fingerprint, cycles per step, supply types, integrator). The hash
+    of the generating modules' source, casadi's and energyopt's versions and the flags are added here, so a
+    change to any of them compiles anew. None when no compiler works."""
     if not _GENERATOR_HASH:
         here = Path(__file__).resolve().parent
         _GENERATOR_HASH.append(hashlib.sha256(b"".join((here / f).read_bytes() for f in _GENERATORS)).hexdigest())
-    text = "|".join((key, _GENERATOR_HASH[0], ca.__version__, __version__, os.environ.get("ENERGYOPT_CFLAGS", "")))
+    text = "|".join((key, _GENERATOR_HASH[0], ca.__version__, __version__, " ".join(flags),
+                     os.environ.get("ENERGYOPT_CFLAGS", "")))
     alias = cache_dir() / f"{name}_key_{hashlib.sha256(text.encode()).hexdigest()[:20]}.so"
     if alias.exists():
-        return _load(name, alias)
-    fn = build()
-    target = _compile(fn)
+        return alias
+    target = compile_source(name, make_source(), flags)
     if target is None:
-        return fn
+        return None
     try:   # the key's name for the library just compiled (a hard link, placed atomically)
         tmp = alias.with_name(alias.name + f".{os.getpid()}.tmp")
         os.link(target, tmp)
         os.replace(tmp, alias)
     except OSError:
-        pass                                  # no alias: the next process builds the expression again
+        pass                                  # no alias: the next process generates the source again
+    return target
+
+
+def compiled_by_key(name: str, key: str, build) -> ca.Function:
+    """Like ``compiled(build())``, but a library compiled before for the same ``key`` is loaded without
+    building the expression at all (for six axes that costs ~0.7 s a process); see :func:`library_by_key`."""
+    if os.environ.get("ENERGYOPT_NO_COMPILE"):
+        return build()
+    built: list[ca.Function] = []
+
+    def source() -> str:
+        built.append(build())
+        return casadi_source(built[0])
+    target = library_by_key(name, key, source, ["-O2"])
+    if target is None:
+        return built[0] if built else build()
     return _load(name, target)
 
 
