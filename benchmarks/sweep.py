@@ -2,10 +2,10 @@
 
     python benchmarks/sweep.py
 
-1. The compiled step mapped over scenarios (simulate.simulate_batch) on the reference study: wall time per
-   scenario-step of the chained step alone (no planning, no results), for 1 and for 64 scenarios, divided by one
-   ``pinocchio.aba`` call on the study's robot model, measured in this process. Target of issue 11: batched
-   <= 1 per scenario-step; goal <= 0.3.
+1. Batched simulation (simulate.simulate_batch) on the reference study: wall time per scenario-step of the run
+   alone (no planning, no results) divided by one ``pinocchio.aba`` call on the study's robot model, measured in
+   this process: 1 scenario on simulate's compiled step, 4, 16 and 64 scenarios on the lane-parallel run
+   (energyopt.lanes). Target of issue 11: batched <= 1 per scenario-step; goal <= 0.3.
 2. Whole cases per second of ``energyopt sweep`` (load, plan, simulate, summarise, write) on a 32-case
    capacitance sweep of the reference study, with 1 and with 2 local workers.
 """
@@ -21,8 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 import energyopt
-from energyopt.closed_loop import REF_CHANNELS
-from energyopt.simulate import _reference_matrix, _setup, reference_for, run_steps, step_function
+from energyopt.simulate import _reference_matrix, _setup, lane_runner, reference_for, run_steps, step_function
 from energyopt.sweep import read_sweep, run_sweep
 
 REPO = Path(__file__).resolve().parent.parent
@@ -30,22 +29,27 @@ STUDY = REPO / "studies" / "pick_and_place" / "study.toml"
 
 
 def step_cost(study, scenarios: int, repeats: int = 3) -> float:
-    """Seconds per scenario-step of the chained (mapped) step."""
+    """Seconds per scenario-step of a batched run without planning or results: the lane-parallel run
+    (energyopt.lanes, layout conversions included) for several scenarios, simulate's compiled step for one."""
     ref = reference_for(study)
     n_steps = int(round(ref.duration_s / study.simulation.step_s))
     params, pm, x0, xb0, pbm, membership = _setup(study)
-    step = step_function(study)
-    n, cols = len(study.axes), REF_CHANNELS * study.simulation.substeps
-    one = _reference_matrix(study, ref, n_steps).reshape(n, n_steps, 1, cols)
-    refs = np.repeat(one, scenarios, axis=2).reshape(n, n_steps * scenarios * cols)
-    mapped = step if scenarios == 1 else step.map(f"bench{scenarios}", "serial", scenarios, [5, 6], [])
-    args = (np.hstack([x0] * scenarios), np.hstack([xb0] * scenarios), refs, np.hstack([pm] * scenarios),
-            np.hstack([pbm] * scenarios), membership, study.simulation.substep_s, n_steps)
-    run_steps(mapped, *args)                        # builds the chained functions once
+    ref_matrix = _reference_matrix(study, ref, n_steps)
+    sim = study.simulation
+    if scenarios == 1:
+        step = step_function(study)
+        def run():
+            run_steps(step, x0, xb0, ref_matrix, pm, pbm, membership, sim.substep_s, n_steps)
+    else:
+        runner = lane_runner(study)
+        def run():
+            runner.simulate([x0] * scenarios, [xb0] * scenarios, [ref_matrix] * scenarios, [pm] * scenarios,
+                            [pbm] * scenarios, membership, sim.substep_s, n_steps)
+    run()                                           # builds the chained functions once
     best = np.inf
     for _ in range(repeats):
         t0 = time.perf_counter()
-        run_steps(mapped, *args)
+        run()
         best = min(best, time.perf_counter() - t0)
     return best / (n_steps * scenarios)
 
@@ -60,7 +64,7 @@ def main() -> None:
     q = pin.randomConfiguration(model) if np.all(np.isfinite(model.upperPositionLimit)) else pin.neutral(model)
     v, tau = rng.standard_normal(model.nv), rng.standard_normal(model.nv)
     aba = min(timeit.repeat(lambda: pin.aba(model, data, q, v, tau), number=20000, repeat=5)) / 20000
-    for scenarios in (1, 64):
+    for scenarios in (1, 4, 16, 64):
         cost = step_cost(study, scenarios)
         print(f"step, {scenarios:2d} scenario(s): {cost * 1e6:6.1f} us per scenario-step = {cost / aba:5.2f} aba "
               f"(aba {aba * 1e6:.2f} us; target <= 1, goal <= 0.3)")

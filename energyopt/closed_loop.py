@@ -407,7 +407,7 @@ def compiled(fn: ca.Function) -> ca.Function:
 
 
 #: the modules whose code generates the closed-loop step: part of the key of a compiled step
-_GENERATORS = ("closed_loop.py", "losses.py", "bus.py", "symbolic_dynamics.py")
+_GENERATORS = ("closed_loop.py", "losses.py", "bus.py", "symbolic_dynamics.py", "lanes.py")
 _GENERATOR_HASH: list[str] = []
 
 

@@ -18,6 +18,7 @@ from .bus import BS, BUS_STATE, bus_parameter_matrix, steady_voltage
 from .closed_loop import (DISABLED, PARAMS, READY, REF_CHANNELS, STATE, S, call_in_place, compiled_step,
                           parameter_matrix, ENERGY_STATES, BUS_ENERGY_STATES, FAULT)
 from .errors import InputError
+from .lanes import compiled_runner
 from .interpolator import Reference, plan
 from .losses import DERIVED_PARAMETERS, NUMPY, derived_parameters, inverter_loss, switching_voltage_factor
 from .result import SimulationResult
@@ -300,11 +301,11 @@ _MAPPED: dict[tuple[int, int], object] = {}
 
 def simulate_batch(studies: list[Study]) -> list[SimulationResult]:
     """Several studies that share one compiled step (equal :func:`step_key`; they may differ in every drive,
-    motor, gear, bus and move parameter) simulated together: the step mapped over the scenarios (casadi's
-    serial map of the compiled step, their states and parameters side by side) and chained over time in one
-    call per chunk of steps. Each result equals :func:`simulate` of its study (the same compiled code runs
-    on the same numbers); runs of different lengths run to the longest, each result cut to its own.
-    Periodic studies are simulated one by one."""
+    motor, gear, bus and move parameter) simulated together: blocks of scenarios advanced by one stream of
+    vector instructions (energyopt.lanes), the whole run in one call. Each result equals :func:`simulate` of
+    its study to the last bit (the same IEEE operations in the same order on the same numbers); runs of
+    different lengths run to the longest, each result cut to its own. Periodic studies are simulated one by
+    one."""
     if len(studies) <= 1 or any(st.simulation.cycle_time_s is not None for st in studies):
         return [simulate(st) for st in studies]
     keys = {step_key(st) for st in studies}
@@ -313,30 +314,54 @@ def simulate_batch(studies: list[Study]) -> list[SimulationResult]:
     refs = [reference_for(st) for st in studies]
     lengths = [int(math.ceil(r.duration_s / st.simulation.step_s - 1e-9)) for r, st in zip(refs, studies)]
     N, S = max(lengths), len(studies)
-    step = step_function(studies[0])
     setups = [_setup(st) for st in studies]
-    n = len(studies[0].axes)
-    cols = REF_CHANNELS * studies[0].simulation.substeps
-    # per step, the scenarios' inputs side by side: (n, N, S, cols) -> (n, N * S * cols)
-    refs_m = np.stack([_reference_matrix(st, r, N).reshape(n, N, cols) for st, r in zip(studies, refs)], axis=2)
+    sim = studies[0].simulation
+    ref_matrices = [_reference_matrix(st, r, N) for st, r in zip(studies, refs)]
+    runner = lane_runner(studies[0])
+    if runner is not None:      # one stream of vector instructions for a block of scenarios (energyopt.lanes)
+        runs = runner.simulate([s[2] for s in setups], [s[3] for s in setups], ref_matrices, [s[1] for s in setups],
+                               [s[4] for s in setups], setups[0][5], sim.substep_s, N)
+    else:                       # no C compiler: casadi's map of the step over the scenarios
+        runs = _mapped_run(studies[0], setups, ref_matrices, N)
+    n, nb = len(studies[0].axes), len(studies[0].buses)
+    results = []
+    for s_idx, (st, ref, setup, steps) in enumerate(zip(studies, refs, setups, lengths)):
+        params, _, x0, xb0, pbm, _ = setup
+        x_all, xb_all, y_all = (out[s_idx] for out in runs)
+        if steps < N:          # a shorter run: its own steps of the longest
+            x_all = x_all.reshape(n, N, -1)[:, :steps].reshape(n, -1)
+            xb_all = xb_all.reshape(nb, N, -1)[:, :steps].reshape(nb, -1)
+            y_all = y_all[:, :steps]
+        results.append(_result(st, ref, params, x0, xb0, pbm, x_all, xb_all, y_all, steps))
+    return results
+
+
+def lane_runner(study: Study):
+    """The lane-parallel run of this study's step (energyopt.lanes), or None without a C compiler."""
+    key = step_key(study)
+    return compiled_runner(study.mechanics.symbolic(), study.simulation.substeps, key[2], study.simulation.integrator,
+                           repr(key))
+
+
+def _mapped_run(study: Study, setups: list, ref_matrices: list[np.ndarray], N: int):
+    """simulate_batch without a C compiler: the step mapped over the scenarios by casadi (serial) and chained
+    over time by :func:`run_steps`; per scenario the arrays energyopt.lanes.LaneRunner.simulate returns."""
+    S, n, sim = len(setups), len(study.axes), study.simulation
+    cols = REF_CHANNELS * sim.substeps
+    step = step_function(study)
     key = (id(step), S)
     if key not in _MAPPED:
         # the membership of axes in links and the controller cycle are one for all: not repeated
         _MAPPED[key] = step.map(f"energyopt_batch{S}", "serial", S, [5, 6], [])
-    mapped = _MAPPED[key]
+    # per step, the scenarios' inputs side by side: (n, N, S, cols) -> (n, N * S * cols)
+    refs = np.stack([r.reshape(n, N, cols) for r in ref_matrices], axis=2).reshape(n, N * S * cols)
     stack = [np.hstack([s[k] for s in setups]) for k in (2, 3, 1, 4)]      # x0, xb0, pm, pbm side by side
-    x_all, xb_all, y_all = run_steps(mapped, stack[0], stack[1], refs_m.reshape(n, N * S * cols), stack[2], stack[3],
-                                     setups[0][5], studies[0].simulation.substep_s, N)
-    nx, nb, nxb, ny = len(STATE), len(studies[0].buses), len(BUS_STATE), y_all.shape[0]
-    x4 = x_all.reshape(n, N, S, nx)
-    xb4 = xb_all.reshape(nb, N, S, nxb)
-    y3 = y_all.reshape(ny, N, S)
-    results = []
-    for s_idx, (st, ref, setup, steps) in enumerate(zip(studies, refs, setups, lengths)):
-        params, _, x0, xb0, pbm, _ = setup
-        results.append(_result(st, ref, params, x0, xb0, pbm, x4[:, :steps, s_idx, :].reshape(n, steps * nx),
-                               xb4[:, :steps, s_idx, :].reshape(nb, steps * nxb), y3[:, :steps, s_idx], steps))
-    return results
+    x_all, xb_all, y_all = run_steps(_MAPPED[key], stack[0], stack[1], refs, stack[2], stack[3], setups[0][5],
+                                     sim.substep_s, N)
+    nb, ny = len(study.buses), y_all.shape[0]
+    x4, xb4, y3 = x_all.reshape(n, N, S, len(STATE)), xb_all.reshape(nb, N, S, len(BUS_STATE)), y_all.reshape(ny, N, S)
+    return ([x4[:, :, k].reshape(n, -1) for k in range(S)], [xb4[:, :, k].reshape(nb, -1) for k in range(S)],
+            [y3[:, :, k] for k in range(S)])
 
 
 def _result(study, ref, params, x0, xb0, pbm, x_all, xb_all, y_all, n_steps, cycles: int | None = None):
