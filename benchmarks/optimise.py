@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 
 import energyopt
-from energyopt.fast import FastEvaluator, study_limits
-from energyopt.optimise import SearchSpace, _Problem, cycle_energy, optimise, peak_supply_current
-from energyopt.optimise_sequence import OffsetEvaluator, optimise_sequence
+from energyopt.sim.fast import FastEvaluator, study_limits
+from energyopt.optimise.limits import SearchSpace, _Problem, cycle_energy, optimise, peak_supply_current
+from energyopt.optimise.sequence import OffsetEvaluator, optimise_sequence
 
 REPO = Path(__file__).resolve().parent.parent
 

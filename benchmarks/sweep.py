@@ -21,7 +21,7 @@ import numpy as np
 import pinocchio as pin
 
 import energyopt
-from energyopt.simulate import _reference_matrix, _setup, lane_runner, reference_for, run_steps, step_function
+from energyopt.sim.simulate import _reference_matrix, _setup, lane_runner, reference_for, run_steps, step_function
 from energyopt.sweep import read_sweep, run_sweep
 
 REPO = Path(__file__).resolve().parent.parent

@@ -12,8 +12,8 @@ Library entry points::
 
 from ._version import __version__
 from .errors import EnergyoptError, InputError, SimulationError
-from .simulate import simulate
-from .study import load_study
-from .optimise import optimise  # noqa: E402  (the function; the module stays importable as energyopt.optimise)
+from .sim.simulate import simulate
+from .model.study import load_study
+from .optimise.limits import optimise  # noqa: E402  (the function; the package stays importable as energyopt.optimise)
 
 __all__ = ["__version__", "load_study", "simulate", "optimise", "EnergyoptError", "InputError", "SimulationError"]

@@ -155,8 +155,8 @@ def _write_atomically(out: Path, write) -> list[Path]:
 
 
 def cmd_simulate(args) -> int:
-    from .simulate import simulate
-    from .study import load_study
+    from .sim.simulate import simulate
+    from .model.study import load_study
 
     study = load_study(args.study, args.overrides)
     out = Path(args.out) if args.out else Path("out") / safe_file_name(study.name)
@@ -166,7 +166,7 @@ def cmd_simulate(args) -> int:
     def write(folder):
         files = result.write(folder, plots=not args.no_plots)
         if args.report:
-            from .html_report import simulation_page, write_report
+            from .report.html import simulation_page, write_report
             files.append(write_report(simulation_page(study, result), folder))
         return files
     files = _write_atomically(out, write)
@@ -176,8 +176,8 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_optimise(args) -> int:
-    from .optimise import check_options, optimise
-    from .study import load_study
+    from .optimise.limits import check_options, optimise
+    from .model.study import load_study
 
     check_options(seed=args.seed, population=args.population, generations=args.generations,
                   max_cycle_time_s=args.max_cycle_time, weight=args.weight)
@@ -191,19 +191,19 @@ def cmd_optimise(args) -> int:
     from .progress import optimiser_progress
     progress = optimiser_progress(args.generations if args.vary == "limits" and not args.pareto else None, args.quiet)
     if args.vary == "timing":
-        from .optimise_timing import optimise_timing
+        from .optimise.timing import optimise_timing
         result = optimise_timing(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time,
                                  progress=progress)
     elif args.vary == "limits,sequence":
-        from .optimise_sequence import optimise_limits_and_sequence
+        from .optimise.sequence import optimise_limits_and_sequence
         result = optimise_limits_and_sequence(study, objective=args.objective, weight=args.weight, seed=args.seed,
                                               progress=progress)
     elif args.vary == "sequence":
-        from .optimise_sequence import optimise_sequence
+        from .optimise.sequence import optimise_sequence
         result = optimise_sequence(study, objective=args.objective, weight=args.weight, seed=args.seed,
                                    progress=progress)
     elif args.vary == "trajectory":
-        from .optimise_trajectory import optimise_trajectory
+        from .optimise.trajectory import optimise_trajectory
         result = optimise_trajectory(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time,
                                      moves=_move_indices(args.moves), weight=args.weight, progress=progress)
     else:
@@ -251,7 +251,7 @@ def cmd_validate(args) -> int:
             (folder / "validation.md").write_text("```\n" + table + "\n```\n")
             files = [folder / "validation.json", folder / "validation.md"]
             if args.report:
-                from .html_report import validation_page, write_report
+                from .report.html import validation_page, write_report
                 files.append(write_report(validation_page(cases), folder))
             return files
         files = _write_atomically(Path(args.out) if args.out else Path("out") / "validation", write)
@@ -293,7 +293,7 @@ def cmd_sweep(args) -> int:
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     files = [results, out / "summary.json"] + figures(sweep, results, out)
     if args.report:
-        from .html_report import sweep_page, write_report
+        from .report.html import sweep_page, write_report
         files.append(write_report(sweep_page(sweep, results, summary), out))
     print(f"{summary['cases']} cases: {summary['by_status']['ok']} ok, {summary['by_status']['fault']} with a fault, "
           f"{summary['by_status']['invalid']} invalid")
@@ -318,7 +318,7 @@ def cmd_online(args) -> int:
     import json
 
     from .online import ParquetLog, Twin, listen_udp, read_replay, run_frames
-    from .study import load_study
+    from .model.study import load_study
 
     study = load_study(args.study)
     if not 1 <= args.learn_frames <= 10_000_000:
@@ -376,7 +376,7 @@ def cmd_emulate(args) -> int:
     import re
 
     from .online import emulated_frames, replay_rows, send_udp
-    from .study import load_study
+    from .model.study import load_study
 
     study = load_study(args.study)
     host, port = _udp_address(args.send, "--send")

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .closed_loop import REF_CHANNELS, S
+from .sim.closed_loop import REF_CHANNELS, S
 from .errors import InputError
 
 MAGIC = b"EOF1"
@@ -132,7 +132,7 @@ class Twin:
             self.events.append((self.last_time, kind, count))
 
     def __post_init__(self):
-        from .simulate import _setup, step_function
+        from .sim.simulate import _setup, step_function
         if self.mode not in ("free", "tracking"):
             raise InputError("--mode", "", f"is {self.mode!r}; allowed: free, tracking")
         sim = self.study.simulation
@@ -194,8 +194,8 @@ class Twin:
         called directly: a frame is a few steps, where run_steps' bookkeeping would cost more than the step)."""
         run = self._runners.get(steps)
         if run is None:
-            from .closed_loop import call_in_place
-            from .simulate import _runner
+            from .sim.closed_loop import call_in_place
+            from .sim.simulate import _runner
             runner, h = _runner(self.step, steps), np.array([[self.h]])
             run = self._runners[steps] = lambda target: call_in_place(
                 runner, [self.x, self.xb, self._reference(target, steps), self.pm, self.pbm, self.membership, h])
@@ -292,8 +292,8 @@ def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, 
     receives the machine's net DC energy of all its drives after each frame [J] (what a meter would read).
     ``command = "positioning"``: the study's moves as positioning commands instead (mode 1: each move's
     targets and limits, its axes' start toggles flipped when the move starts), the drives interpolating."""
-    from .closed_loop import P
-    from .simulate import reference_for
+    from .sim.closed_loop import P
+    from .sim.simulate import reference_for
     sim = study.simulation
     ref = reference_for(study)
     per_bus = int(round(sim.bus_cycle_s / sim.substep_s))
@@ -348,7 +348,7 @@ def _injected(machine: Twin, inject: dict, P: dict) -> Twin:
     (``encoder = "stuck"``, applied to the measurements), or the payload's mass changed (``payload_kg``: a
     different mechanics, so a twin of the study with that payload takes over the machine's state)."""
     if "payload_kg" in inject:
-        from .study import load_study
+        from .model.study import load_study
         study = load_study(machine.study.path, {"robot.payload.mass_kg": inject["payload_kg"]})
         other = Twin(study, learn_frames=1)
         for attr in ("x", "xb", "setpoint", "last_time", "last_seq", "_profiles", "_toggle", "_velocity"):

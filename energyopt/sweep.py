@@ -29,7 +29,7 @@ import numpy as np
 
 from ._version import __version__
 from .errors import EnergyoptError, InputError
-from .schema import Table, check_depth, read_toml
+from .model.schema import Table, check_depth, read_toml
 
 DESIGNS = ("grid", "zip", "sobol", "lhs")
 ACTIONS = ("simulate", "optimise")
@@ -111,7 +111,7 @@ def read_sweep(path: Path) -> dict[str, Any]:
 def _check_paths(path: Path, base: Path, params: list[dict]) -> None:
     """Every parameter names a field the study has: the base study with each path set alone to its first value
     must not be rejected for an unknown field (a value out of range is the case's own error: an invalid row)."""
-    from .study import load_study
+    from .model.study import load_study
     for k, p in enumerate(params):
         value = p["values"][0] if "values" in p else p["range"][0]
         try:
@@ -155,8 +155,8 @@ def case_ids(sweep: dict) -> list[str]:
     if "ids" not in sweep:
         import copy
 
-        from .schema import apply_override
-        from .study import _override_items, _read_with_base
+        from .model.schema import apply_override
+        from .model.study import _override_items, _read_with_base
         try:
             base, _ = _read_with_base(sweep["study"], ())
         except EnergyoptError as exc:
@@ -180,13 +180,13 @@ def case_ids(sweep: dict) -> list[str]:
 
 def run_case(study_path: str, case: dict, action: str, options: dict) -> dict[str, Any]:
     """One case's row: status, message, fault, and the outputs (every scalar of the summary)."""
-    from .study import load_study
+    from .model.study import load_study
     try:
         study = load_study(study_path, case)
         if action == "simulate":
-            from .simulate import simulate
+            from .sim.simulate import simulate
             return _row(simulate(study))
-        from .optimise import run_optimiser
+        from .optimise.limits import run_optimiser
         return _row(run_optimiser(study, **options).optimised)
     except EnergyoptError as exc:
         return _invalid(exc)
@@ -197,7 +197,7 @@ def _invalid(exc: Exception) -> dict[str, Any]:
 
 
 def _row(result) -> dict[str, Any]:
-    from .optimise import cycle_energy, peak_supply_current
+    from .optimise.limits import cycle_energy, peak_supply_current
     summary = result.summary()
     row: dict[str, Any] = {"status": "ok", "message": "", "fault_axis": "", "fault_cause": "", "fault_time_s": None}
     if summary["faults"]:
@@ -212,8 +212,8 @@ def _row(result) -> dict[str, Any]:
 def _simulated_rows(study_path: str, cases: list[dict]) -> list[dict]:
     """Rows of simulate cases: the studies that share a compiled step simulated together (simulate_batch:
     the same numbers as one by one), a group that fails one by one, so each error is its own case's row."""
-    from .simulate import simulate, simulate_batch, step_key
-    from .study import load_study
+    from .sim.simulate import simulate, simulate_batch, step_key
+    from .model.study import load_study
     rows: list[dict | None] = [None] * len(cases)
     groups: dict[tuple, list[tuple[int, Any]]] = {}
     for k, case in enumerate(cases):

@@ -189,7 +189,7 @@ def mujoco_cases(tmp: Path) -> list[Case]:
         return [_skip("mujoco_inverse_dynamics", "MuJoCo", "the mujoco package is not installed "
                       "(pip install 'energyopt[validation]')")]
     import energyopt
-    from .fast import FastEvaluator
+    from .sim.fast import FastEvaluator
 
     cases = []
     for label, path in (("pick_and_place", studies_dir() / "pick_and_place" / "study.toml"),

@@ -509,8 +509,8 @@ def run_case(seed: int, index: int, keep: Path | None = None) -> dict[str, Any]:
 def _trim_caches() -> None:
     """Each mutated robot builds its own step; keep the in-process caches from growing without bound."""
     import importlib
-    closed_loop = importlib.import_module("energyopt.closed_loop")
-    simulate = importlib.import_module("energyopt.simulate")   # the module, not the function of that name
+    closed_loop = importlib.import_module("energyopt.sim.closed_loop")
+    simulate = importlib.import_module("energyopt.sim.simulate")   # the module, not the function of that name
     if len(simulate._STEP_CACHE) > 4:
         simulate._STEP_CACHE.clear()
         simulate._RUNNERS.clear()

@@ -10,8 +10,8 @@ import pytest
 import energyopt
 from conftest import pendulum_document, write_study
 from energyopt.cli import main
-from energyopt.interpolator import interpolate
-from energyopt.setpoints import Stream
+from energyopt.motion.interpolator import interpolate
+from energyopt.motion.setpoints import Stream
 
 BUS = 0.002
 

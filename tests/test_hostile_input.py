@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from conftest import REFERENCE_STUDY, REPO, pendulum_document, write_study
-from energyopt import interpolator
+from energyopt.motion import interpolator
 from energyopt.cli import main
 
 KR10 = REPO / "robots" / "kr10_r1100_2"
@@ -97,7 +97,7 @@ def test_urdf_checked_as_data(tmp_path, capsys, case):
 
 
 def test_urdf_check_accepts_every_shipped_robot():
-    from energyopt.urdf import check_urdf
+    from energyopt.model.urdf import check_urdf
     for urdf in sorted((REPO / "robots").glob("*/robot.urdf")):
         info = check_urdf(urdf)
         assert info.joints, urdf

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 import energyopt
-from energyopt.closed_loop import compiled
-from energyopt.lanes import LANES, KernelFunction
-from energyopt.simulate import simulate_batch
+from energyopt.sim.closed_loop import compiled
+from energyopt.sim.lanes import LANES, KernelFunction
+from energyopt.sim.simulate import simulate_batch
 
 REFERENCE = Path(__file__).resolve().parent.parent / "studies" / "pick_and_place" / "study.toml"
 SPECIAL = [0.0, -0.0, 1.0, -1.0, 0.5, -2.5, 1e-300, -1e300, np.inf, -np.inf, np.nan]
@@ -67,7 +67,7 @@ def alone(tmp_path_factory):
 def test_batched_runs_equal_single_runs_to_the_bit(alone, runner, monkeypatch):
     studies, singles = alone
     if runner == "casadi map":                    # what simulate_batch does without a C compiler
-        monkeypatch.setattr(sys.modules["energyopt.simulate"], "lane_runner", lambda study: None)
+        monkeypatch.setattr(sys.modules["energyopt.sim.simulate"], "lane_runner", lambda study: None)
     assert len(studies) % LANES != 0
     for together, single in zip(simulate_batch(studies), singles):
         assert together.duration_s == single.duration_s

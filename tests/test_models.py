@@ -9,10 +9,10 @@ from ruckig import InputParameter, Ruckig, Trajectory
 
 import energyopt
 from conftest import REPO, single_axis_document, write_study
-from energyopt.interpolator import Move, _sample_profile, plan
-from energyopt.losses import NUMPY, derived_parameters, gear_input_torque, gear_transmission, inverter_loss, smooth_sign
-from energyopt.mechanics import Mechanics, Payload, load_urdf
-from energyopt.symbolic_dynamics import SymbolicDynamics
+from energyopt.motion.interpolator import Move, _sample_profile, plan
+from energyopt.model.losses import NUMPY, derived_parameters, gear_input_torque, gear_transmission, inverter_loss, smooth_sign
+from energyopt.model.mechanics import Mechanics, Payload, load_urdf
+from energyopt.model.symbolic_dynamics import SymbolicDynamics
 
 KR10 = REPO / "robots" / "kr10_r1100_2" / "robot.urdf"
 
@@ -201,7 +201,7 @@ def test_enable_after_the_first_command_is_rejected(tmp_path, capsys):
 def test_compiled_by_key_skips_the_build_only_for_the_same_key(tmp_path, monkeypatch):
     """A library compiled for a key is loaded without building the expression; another key builds anew."""
     import casadi as ca
-    from energyopt import closed_loop
+    from energyopt.sim import closed_loop
     monkeypatch.setenv("ENERGYOPT_CACHE_DIR", str(tmp_path))
     monkeypatch.delenv("ENERGYOPT_NO_COMPILE", raising=False)
     builds = []
@@ -223,7 +223,7 @@ def test_compiled_by_key_skips_the_build_only_for_the_same_key(tmp_path, monkeyp
 def test_model_fingerprint_sees_an_unaligned_axis(tmp_path):
     """Two robots that differ only in the direction of an unaligned joint axis get different compiled steps."""
     import shutil
-    from energyopt.simulate import _fingerprint_of
+    from energyopt.sim.simulate import _fingerprint_of
     prints = []
     for k, axis_xyz in enumerate(("0 0.6 0.8", "0 0.8 0.6")):
         folder = tmp_path / f"r{k}"

@@ -163,7 +163,7 @@ def test_the_loss_split_virtual_sensor_closes_the_books(study):
     """Per axis, the twin's net DC energy is the sum of its mechanical work and the reported losses."""
     twin = Twin(study, learn_frames=50)
     row = run_frames(twin, emulated_frames(study, cycles=1))[-1]
-    from energyopt.closed_loop import S as states
+    from energyopt.sim.closed_loop import S as states
     for k, a in enumerate(study.axis_names):
         losses = sum(row[f"{a}.{loss}_loss_j"] for loss in ("copper", "iron", "friction", "gear", "inverter"))
         mechanical = twin.x[k, states["e_mechanical"]] + twin.x[k, states["e_magnetic"]]

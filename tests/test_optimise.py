@@ -11,8 +11,8 @@ import pytest
 import energyopt
 from conftest import REFERENCE_STUDY, single_axis_document, write_study
 from energyopt.cli import main
-from energyopt.fast import FastEvaluator, reference_with, study_limits
-from energyopt.optimise import SearchSpace, _Problem, cycle_energy, optimise, peak_supply_current
+from energyopt.sim.fast import FastEvaluator, reference_with, study_limits
+from energyopt.optimise.limits import SearchSpace, _Problem, cycle_energy, optimise, peak_supply_current
 
 
 def test_fast_tier_agrees_with_closed_loop(reference_result):

@@ -105,7 +105,7 @@ def test_energy_optimal_timing_matches_the_closed_form_minimum_copper_motion(tmp
     linear acceleration, whose copper energy is k J^2 12 D^2 / T^3 (k = 3R / (K_T N)^2)."""
     import toppra as ta
     from conftest import IDEAL_GEAR, LOSSLESS_MOTOR, single_axis_document, write_study
-    from energyopt.path_moves import GRID_POINTS, energy_optimal_sd
+    from energyopt.motion.path_moves import GRID_POINTS, energy_optimal_sd
     no_inverter = {"igbt_threshold_voltage_v": 0.0, "diode_threshold_voltage_v": 0.0, "igbt_slope_resistance_ohm": 0.0,
                    "diode_slope_resistance_ohm": 0.0, "switching_energy_j": 0.0, "recovery_energy_j": 0.0}
     doc = single_axis_document("flywheel", "shaft", 0.0, [], motor_overrides=LOSSLESS_MOTOR, gearbox_overrides=IDEAL_GEAR,
@@ -153,8 +153,8 @@ def test_the_convex_programs_predicted_energy_is_within_3_percent_of_the_closed_
     """The KR10 path on its diode-supplied link (no regeneration credited), three axes under gravity: the
     program's own energy model of its solution against the closed-loop re-simulation of the stream it gives,
     both for the same motion, so every approximation of the program (and of its timing grid) shows."""
-    from energyopt.path_moves import path_stream
-    from energyopt.study import regeneration_credit_and_voltage
+    from energyopt.motion.path_moves import path_stream
+    from energyopt.model.study import regeneration_credit_and_voltage
     study = energyopt.load_study(_path_study(tmp_path, "energy-optimal", f"duration_s = {duration}\n"))
     result = energyopt.simulate(study)
     assert result.summary()["faults"] == []

@@ -15,7 +15,7 @@ import energyopt
 from browser import render
 from conftest import REPO, pendulum_document, write_study
 from energyopt.cli import main
-from energyopt.html_report import validation_page, write_report
+from energyopt.report.html import validation_page, write_report
 from energyopt.progress import Progress, optimiser_progress
 from energyopt.validation import closed_form_cases
 

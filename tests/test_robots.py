@@ -19,7 +19,7 @@ import tomli_w
 import energyopt
 from conftest import write_study
 from energyopt.cli import main
-from energyopt.mechanics import load_robot
+from energyopt.model.mechanics import load_robot
 
 
 def _inertial(mass, com, diag):

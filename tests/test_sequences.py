@@ -12,9 +12,9 @@ import pytest
 import energyopt
 from conftest import REPO, write_study
 from energyopt.cli import main
-from energyopt.optimise import cycle_energy, peak_supply_current
-from energyopt.optimise_sequence import OffsetEvaluator, _starts, _with_starts, optimise_sequence
-from energyopt.simulate import SETTLED_V
+from energyopt.optimise.limits import cycle_energy, peak_supply_current
+from energyopt.optimise.sequence import OffsetEvaluator, _starts, _with_starts, optimise_sequence
+from energyopt.sim.simulate import SETTLED_V
 
 CELL = REPO / "studies" / "cell_sequencing" / "study.toml"
 
@@ -191,7 +191,7 @@ def test_bad_sequences_are_clear_errors(tmp_path, capsys, change, phrase):
 def test_the_limit_optimiser_works_on_a_periodic_steady_cycle(tmp_path):
     """The reference study run periodically at its own cycle (1.944 s): the optimum costs less steady-cycle
     energy than the baseline, keeps the cycle and re-simulates exactly from its file."""
-    from energyopt.optimise import optimise
+    from energyopt.optimise.limits import optimise
     study = energyopt.load_study(REPO / "studies" / "pick_and_place" / "study.toml", ["simulation.cycle_time_s=1.944"])
     result = optimise(study, generations=10)
     base, opt = result.baseline.summary(), result.optimised.summary()
@@ -218,7 +218,7 @@ def test_limits_and_sequence_jointly_beat_the_sequence_alone_and_re_simulate_exa
     """--vary limits,sequence on the shipped cell (2.8 s cycle with slack): slower sequences where they fit,
     offsets searched again; the steady cycle costs less than with the offsets alone, and the written study
     (the chosen speeds as its moves' limits) reproduces it."""
-    from energyopt.optimise_sequence import optimise_limits_and_sequence
+    from energyopt.optimise.sequence import optimise_limits_and_sequence
     study = energyopt.load_study(CELL)
     joint = optimise_limits_and_sequence(study, objective="energy")
     alone = optimise_sequence(study, objective="energy")

@@ -147,7 +147,7 @@ def test_batched_simulation_equals_one_at_a_time():
     import numpy as np
 
     import energyopt
-    from energyopt.simulate import simulate_batch
+    from energyopt.sim.simulate import simulate_batch
     overrides = [{}, {"bus.extra_capacitance_f": 0.003}, {"axes.A2.max_velocity_rad_s": 1.0},
                  {"moves.1.dwell_s": 0.2, "axes.A3.max_acceleration_rad_s2": 4.0}]
     studies = [energyopt.load_study(REFERENCE, o) for o in overrides]

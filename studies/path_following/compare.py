@@ -17,9 +17,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import energyopt  # noqa: E402
-from energyopt.optimise import cycle_energy, peak_supply_current  # noqa: E402
-from energyopt.path_moves import path_stream  # noqa: E402
-from energyopt.study import regeneration_credit_and_voltage  # noqa: E402
+from energyopt.optimise.limits import cycle_energy, peak_supply_current  # noqa: E402
+from energyopt.motion.path_moves import path_stream  # noqa: E402
+from energyopt.model.study import regeneration_credit_and_voltage  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 STRETCH = 1.3

@@ -29,11 +29,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ._version import __version__
-from .losses import (CASADI, DERIVED_PARAMETERS, drag_signs, gear_transmission, inverter_loss, motor_drag_torques,
+from .._version import __version__
+from ..model.losses import (CASADI, DERIVED_PARAMETERS, drag_signs, gear_transmission, inverter_loss, motor_drag_torques,
                      switching_voltage_factor, voltage_limit)
-from .bus import BP, BS, BUS_PARAMS, BUS_STATE, supply_flow
-from .symbolic_dynamics import SymbolicDynamics
+from ..model.bus import BP, BS, BUS_PARAMS, BUS_STATE, supply_flow
+from ..model.symbolic_dynamics import SymbolicDynamics
 
 # per-axis parameters, in this order (row index of the parameter matrix)
 PARAMS = (
@@ -407,7 +407,7 @@ def compiled(fn: ca.Function) -> ca.Function:
 
 
 #: the modules whose code generates the closed-loop step: part of the key of a compiled step
-_GENERATORS = ("closed_loop.py", "losses.py", "bus.py", "symbolic_dynamics.py", "lanes.py")
+_GENERATORS = ("sim/closed_loop.py", "model/losses.py", "model/bus.py", "model/symbolic_dynamics.py", "sim/lanes.py")
 _GENERATOR_HASH: list[str] = []
 
 
@@ -418,7 +418,7 @@ def library_by_key(name: str, key: str, make_source, flags: list[str]) -> Path |
     of the generating modules' source, casadi's and energyopt's versions and the flags are added here, so a
     change to any of them compiles anew. None when no compiler works."""
     if not _GENERATOR_HASH:
-        here = Path(__file__).resolve().parent
+        here = Path(__file__).resolve().parent.parent          # the package
         _GENERATOR_HASH.append(hashlib.sha256(b"".join((here / f).read_bytes() for f in _GENERATORS)).hexdigest())
     text = "|".join((key, _GENERATOR_HASH[0], ca.__version__, __version__, " ".join(flags),
                      os.environ.get("ENERGYOPT_CFLAGS", "")))

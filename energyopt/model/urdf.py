@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 from .schema import DECIMAL_NUMBER
 
 #: the largest URDF file read [bytes]; robot descriptions are a few hundred kB at most

@@ -21,7 +21,7 @@ from dataclasses import replace as dataclass_replace
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 from .interpolator import Move, Reference, interpolate
 
 

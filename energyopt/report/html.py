@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from ._version import __version__
+from .._version import __version__
 
 #: most points per trace (longer series are decimated evenly; the report stays a few MB)
 MAX_POINTS = 4000

@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .schema import DECIMAL_NUMBER
+from ..errors import InputError
+from ..model.schema import DECIMAL_NUMBER
 
 INTERPOLATIONS = {"linear": 1, "cubic": 2}      # -> latency in bus cycles
 #: the longest stream read [rows]

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
 
-from .errors import InputError
+from ..errors import InputError
 from .setpoints import Stream
 
 #: documented bounds of the joint-side move limits (docs/study-format.md); ruckig itself fails on

@@ -25,13 +25,13 @@ from typing import Any, Callable
 import numpy as np
 from scipy.optimize import differential_evolution
 
-from .errors import InputError
-from .fast import FastEvaluator, MoveLimits, moves_with, reference_with, study_limits
-from .interpolator import interpolate, schedule
-from .paths import resolve
-from .result import SimulationResult
-from .simulate import max_samples, simulate
-from .study import Study, initial_positions
+from ..errors import InputError
+from ..sim.fast import FastEvaluator, MoveLimits, moves_with, reference_with, study_limits
+from ..motion.interpolator import interpolate, schedule
+from ..paths import resolve
+from ..sim.result import SimulationResult
+from ..sim.simulate import max_samples, simulate
+from ..model.study import Study, initial_positions
 
 OBJECTIVES = ("energy", "peak-current", "weighted")
 #: documented bounds of the search (docs/cli.md): options, decision variables, candidates per generation
@@ -92,13 +92,13 @@ def run_optimiser(study: Study, vary: str = "limits", objective: str = "energy",
     if vary == "limits":
         return optimise(study, objective=objective, **options)
     if vary == "timing":
-        from .optimise_timing import optimise_timing
+        from .timing import optimise_timing
         return optimise_timing(study, objective=objective)
     if vary == "trajectory":
-        from .optimise_trajectory import optimise_trajectory
+        from .trajectory import optimise_trajectory
         return optimise_trajectory(study, objective=objective)
     if vary == "sequence":
-        from .optimise_sequence import optimise_sequence
+        from .sequence import optimise_sequence
         return optimise_sequence(study, objective=objective, seed=options.get("seed", 0))
     raise InputError("--vary", "", f"is {vary!r}; allowed: limits, timing, trajectory, sequence")
 
@@ -222,7 +222,7 @@ class OptimisationResult:
     def write(self, out_dir: Path, html: bool = True) -> list[Path]:
         import tomli_w
 
-        from .report import write_report
+        from ..report.optimisation import write_report
 
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -250,7 +250,7 @@ class OptimisationResult:
             written.append(path)
         written.extend(write_report(self, out_dir))
         if html:
-            from .html_report import optimisation_page, write_report as write_html
+            from ..report.html import optimisation_page, write_report as write_html
             written.append(write_html(optimisation_page(self, blocks), out_dir))
         return written
 

@@ -11,7 +11,7 @@ stream of that motion. Candidates, all simulated in closed loop, with the closed
   slows the drive's own jerk-limited profile by exactly 1/k (what a practitioner does with spare time),
 - the minimum-energy trajectories.
 
-The result is an :class:`energyopt.optimise.OptimisationResult` like the other optimisers'; its study
+The result is an :class:`energyopt.optimise.limits.OptimisationResult` like the other optimisers'; its study
 re-simulates exactly, and the optimum's setpoint streams are written beside it.
 """
 
@@ -23,13 +23,13 @@ import time
 
 import numpy as np
 
-from .errors import InputError
-from .fast import study_limits
-from .optimise import (OptimisationResult, baseline_and_cycle, cycle_energy, move_budgets, peak_supply_current,
+from ..errors import InputError
+from ..sim.fast import study_limits
+from .limits import (OptimisationResult, baseline_and_cycle, cycle_energy, move_budgets, peak_supply_current,
                        reject_periodic, study_document)
-from .simulate import axis_parameters, simulate
-from .study import Study, initial_positions, regeneration_credit_and_voltage
-from .trajectory import _ruckig, minimum_energy_trajectory
+from ..sim.simulate import axis_parameters, simulate
+from ..model.study import Study, initial_positions, regeneration_credit_and_voltage
+from .trajectory_problem import _ruckig, minimum_energy_trajectory
 
 
 def positioning_moves(study: Study, chosen: list[int] | None) -> list[int]:

@@ -14,16 +14,16 @@ import os
 import casadi as ca
 import numpy as np
 
-from .bus import BS, BUS_STATE, bus_parameter_matrix, steady_voltage
+from ..model.bus import BS, BUS_STATE, bus_parameter_matrix, steady_voltage
 from .closed_loop import (DISABLED, PARAMS, READY, REF_CHANNELS, STATE, S, call_in_place, compiled_step,
                           parameter_matrix, ENERGY_STATES, BUS_ENERGY_STATES, FAULT)
-from .errors import InputError
+from ..errors import InputError
 from .lanes import compiled_runner
-from .interpolator import Reference, plan
-from .losses import DERIVED_PARAMETERS, NUMPY, derived_parameters, inverter_loss, switching_voltage_factor
+from ..motion.interpolator import Reference, plan
+from ..model.losses import DERIVED_PARAMETERS, NUMPY, derived_parameters, inverter_loss, switching_voltage_factor
 from .result import SimulationResult
-from .study import Study, bus_membership, initial_positions
-from .symbolic_dynamics import _axis_and_kind
+from ..model.study import Study, bus_membership, initial_positions
+from ..model.symbolic_dynamics import _axis_and_kind
 
 _STEP_CACHE: dict[tuple, object] = {}
 
@@ -345,7 +345,7 @@ def lane_runner(study: Study):
 
 def _mapped_run(study: Study, setups: list, ref_matrices: list[np.ndarray], N: int):
     """simulate_batch without a C compiler: the step mapped over the scenarios by casadi (serial) and chained
-    over time by :func:`run_steps`; per scenario the arrays energyopt.lanes.LaneRunner.simulate returns."""
+    over time by :func:`run_steps`; per scenario the arrays energyopt.sim.lanes.LaneRunner.simulate returns."""
     S, n, sim = len(setups), len(study.axes), study.simulation
     cols = REF_CHANNELS * sim.substeps
     step = step_function(study)
@@ -369,7 +369,7 @@ def _result(study, ref, params, x0, xb0, pbm, x_all, xb_all, y_all, n_steps, cyc
     x_all = x_all.reshape(n, n_steps, len(STATE)).transpose(1, 0, 2)          # (steps, n, nstate)
     xb_all = xb_all.reshape(nb, n_steps, len(BUS_STATE)).transpose(1, 0, 2)  # (steps, nb, nbstate)
     if not (np.all(np.isfinite(x_all)) and np.all(np.isfinite(xb_all))):
-        from .errors import SimulationError
+        from ..errors import SimulationError
         raise SimulationError("the simulation diverged (non-finite state); reduce simulation.step_s or check gains")
     result = SimulationResult.from_run(study, ref, x0, x_all, y_all, params, xb0, xb_all, pbm)
     result.periodic_cycles = cycles
@@ -381,7 +381,7 @@ def _simulate_periodic(study: Study, reference: Reference | None) -> SimulationR
     state the last one ended in, until the DC links repeat: every link's voltage at the end of a cycle within
     SETTLED_V of its value at the cycle's start and its chopper in the same state. Returns that steady cycle
     (its energies counted from its start); more than simulation.max_cycles is an input error."""
-    from .sequences import plan_cycle
+    from ..motion.sequences import plan_cycle
     sim = study.simulation
     ref = reference if reference is not None else plan_cycle(study)
     n_steps = int(round(sim.cycle_time_s / sim.step_s))

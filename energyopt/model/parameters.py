@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from .errors import InputError
+from ..errors import InputError
 from .schema import SourcedTable, Table, check_number, read_toml
 
 SQRT3 = math.sqrt(3.0)

@@ -10,8 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from .bus import BS, BUS_PARAMS, supply_flow
-from .losses import NUMPY
+from ..model.bus import BS, BUS_PARAMS, supply_flow
+from ..model.losses import NUMPY
 from .closed_loop import FAULT, FAULT_CODES, S
 
 #: summary fields of one axis, with their units (docs/output-format.md lists the same)
@@ -185,7 +185,7 @@ class SimulationResult:
                    comments="", fmt="%.10g")
         written.append(csv_path)
         if plots:
-            from .plots import plot_result
+            from ..report.plots import plot_result
             written.extend(plot_result(self, out_dir))
         return written
 

@@ -24,12 +24,12 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .bus import BS, RECTIFIER_FACTOR
+from ..model.bus import BS, RECTIFIER_FACTOR
 from .closed_loop import call_in_place, compiled
-from .interpolator import Move, Reference, plan
-from .losses import NUMPY, drive_dc_power, motor_current
+from ..motion.interpolator import Move, Reference, plan
+from ..model.losses import NUMPY, drive_dc_power, motor_current
 from .simulate import axis_parameters, initial_bus_state, initial_state, max_samples
-from .study import Study, bus_membership, initial_positions
+from ..model.study import Study, bus_membership, initial_positions
 
 #: samples per call of the compiled inverse dynamics
 _CHUNK = 4096

@@ -39,10 +39,10 @@ import casadi as ca
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
-from .errors import InputError
-from .losses import CASADI, drive_dc_power, motor_current
-from .path_moves import ACCELERATION_SHARE, TORQUE_SHARE, VELOCITY_SHARE
-from .setpoints import Stream
+from ..errors import InputError
+from ..model.losses import CASADI, drive_dc_power, motor_current
+from ..motion.path_moves import ACCELERATION_SHARE, TORQUE_SHARE, VELOCITY_SHARE
+from ..motion.setpoints import Stream
 
 #: the optimal-control problem's interval [s] (the jerk is constant over one)
 INTERVAL_S = 0.01
@@ -164,7 +164,7 @@ def minimum_energy_trajectory(study, move_index: int, start: np.ndarray, duratio
     P / U_nominal at every node and midpoint, with a thousandth of the energy against ties) or "weighted"
     (E / E0 + weight * I / I0, both normalised by the warm start's values).
     Raises InputError for a duration no trajectory can meet, naming the shortest feasible one."""
-    from .study import regeneration_credit_and_voltage
+    from ..model.study import regeneration_credit_and_voltage
 
     move = study.moves[move_index]
     names = study.axis_names

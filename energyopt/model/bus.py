@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 from .schema import SourcedTable, Table, read_toml
 
 SUPPLY_TYPES = {"ideal": 0.0, "diode": 1.0, "regenerative": 2.0}

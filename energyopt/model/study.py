@@ -16,15 +16,15 @@ from typing import Any
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 from .bus import Bus, read_buses
-from .interpolator import MAX_ACCELERATION, MAX_JERK, MIN_ACCELERATION, MIN_JERK, MIN_VELOCITY, Move
+from ..motion.interpolator import MAX_ACCELERATION, MAX_JERK, MIN_ACCELERATION, MIN_JERK, MIN_VELOCITY, Move
 from .mechanics import Mechanics, Payload, load_robot
 from .parameters import DriveTrain, check_gearbox_file, load_drive, load_gearbox, load_motor
-from .paths import resolve
-from .path_moves import MAX_WAYPOINTS, TIMINGS, path_stream
-from .sequences import Sequence, schedule_cell
-from .setpoints import INTERPOLATIONS, read_stream
+from ..paths import resolve
+from ..motion.path_moves import MAX_WAYPOINTS, TIMINGS, path_stream
+from ..motion.sequences import Sequence, schedule_cell
+from ..motion.setpoints import INTERPOLATIONS, read_stream
 from .schema import _MISSING, Table, _short, apply_override, check_depth, check_number, cut, read_toml
 
 

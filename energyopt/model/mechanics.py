@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .errors import InputError
+from ..errors import InputError
 from .urdf import UrdfInfo, check_urdf
 
 SUPPORTED_JOINTS = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelPX", "JointModelPY",
@@ -39,7 +39,7 @@ def load_urdf(path: Path) -> pin.Model:
 def load_robot(path: Path) -> tuple[pin.Model, UrdfInfo]:
     """The pinocchio model of a URDF and what the URDF says beyond it (friction, mimic joints).
 
-    The file is first checked as data (:func:`energyopt.urdf.check_urdf`): pinocchio's parser
+    The file is first checked as data (:func:`energyopt.model.urdf.check_urdf`): pinocchio's parser
     silently drops values it cannot read, so nothing reaches it unchecked. Continuous joints become
     revolute joints without position limits (see :meth:`UrdfInfo.as_revolute_xml`)."""
     path = Path(path)

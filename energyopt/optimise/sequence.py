@@ -9,7 +9,7 @@ no earlier than its move's end plus the delay, so in every candidate the sequenc
 Fast tier: mechanisms that share no mechanics meet only on the DC link, so each sequence's DC power over one
 steady cycle is taken once from a closed-loop run and shifted in time (a circular shift of the periodic
 profile, on the bus grid) for every candidate; the links are then evaluated by the quasi-static periodic model
-of :func:`energyopt.fast.periodic_link_totals`, vectorised over candidates. The search over the offsets is
+of :func:`energyopt.sim.fast.periodic_link_totals`, vectorised over candidates. The search over the offsets is
 exhaustive on the bus grid when that is small (EXHAUSTIVE_LIMIT) and otherwise seeded: random combinations,
 then coordinate sweeps from the best. The best distinct candidates are simulated in closed loop (periodic
 steady state) and the closed loop decides, as for the limits.
@@ -25,12 +25,12 @@ import time
 
 import numpy as np
 
-from .errors import InputError
-from .fast import periodic_link_totals, study_limits
-from .optimise import OptimisationResult, cycle_energy, peak_supply_current, study_document
-from .sequences import move_durations, returns_to_start, schedule_cell
-from .simulate import simulate
-from .study import Study
+from ..errors import InputError
+from ..sim.fast import periodic_link_totals, study_limits
+from .limits import OptimisationResult, cycle_energy, peak_supply_current, study_document
+from ..motion.sequences import move_durations, returns_to_start, schedule_cell
+from ..sim.simulate import simulate
+from ..model.study import Study
 
 #: above this many offset combinations on the bus grid the search is differential evolution, not exhaustive
 EXHAUSTIVE_LIMIT = 20_000

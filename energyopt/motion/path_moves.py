@@ -21,7 +21,7 @@ Timing (``timing``):
   keep it smooth enough for the drive, so it is streamed as planned, without the jerk smoothing: the stream
   takes ``duration_s`` and the program's predicted energy is that of the motion the drives are given.
 
-The result is a :class:`energyopt.setpoints.Stream` of joint setpoints per bus cycle, which the drives
+The result is a :class:`energyopt.motion.setpoints.Stream` of joint setpoints per bus cycle, which the drives
 follow with their cubic fine interpolation like any CSP stream.
 """
 
@@ -32,7 +32,7 @@ import time
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 from .setpoints import Stream
 
 TIMINGS = ("time-optimal", "uniform", "energy-optimal")

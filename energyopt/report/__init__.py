@@ -1,0 +1,1 @@
+"""Reports of every command: the HTML report, the optimisation report, PNG plots."""
