@@ -81,3 +81,20 @@ def test_batched_runs_equal_single_runs_to_the_bit(alone, runner, monkeypatch):
         assert together.faults == single.faults and together.summary() == single.summary()
     assert len({r.duration_s for r in singles}) > 1          # runs of different lengths in one batch
     assert singles[-1].faults and not singles[0].faults      # a drive trips in one of them
+
+
+def test_periodic_batch_equals_periodic_runs_to_the_bit():
+    """Periodic operation batched cycle by cycle: cycles of different lengths, and studies that settle after
+    different numbers of cycles, each give its own steady cycle exactly."""
+    overrides = [{"simulation.cycle_time_s": 2.0}, {"simulation.cycle_time_s": 2.3},
+                 {"simulation.cycle_time_s": 2.0, "bus.extra_capacitance_f": 0.5},    # settles in one cycle
+                 {"simulation.cycle_time_s": 2.1, "axes.A2.max_velocity_rad_s": 1.2},
+                 {"simulation.cycle_time_s": 2.0, "bus.chopper": "brake_chopper_100ohm"}]
+    studies = [energyopt.load_study(REFERENCE, o) for o in overrides]
+    singles = [energyopt.simulate(st) for st in studies]
+    for together, single in zip(simulate_batch(studies), singles):
+        assert together.periodic_cycles == single.periodic_cycles
+        for name in ("position", "current_a", "energy_j", "power_w"):
+            assert _same(getattr(together, name), getattr(single, name)), name
+        assert together.summary() == single.summary()
+    assert len({r.periodic_cycles for r in singles}) > 1 and len({r.duration_s for r in singles}) > 1

@@ -304,13 +304,20 @@ def simulate_batch(studies: list[Study]) -> list[SimulationResult]:
     motor, gear, bus and move parameter) simulated together: blocks of scenarios advanced by one stream of
     vector instructions (energyopt.lanes), the whole run in one call. Each result equals :func:`simulate` of
     its study to the last bit (the same IEEE operations in the same order on the same numbers); runs of
-    different lengths run to the longest, each result cut to its own. Periodic studies are simulated one by
-    one."""
-    if len(studies) <= 1 or any(st.simulation.cycle_time_s is not None for st in studies):
+    different lengths run to the longest, each result cut to its own. Periodic studies are batched cycle by
+    cycle (:func:`_simulate_periodic_batch`); a batch that mixes periodic and single runs, or of periodic
+    studies without a C compiler, is simulated one by one."""
+    if len(studies) <= 1:
         return [simulate(st) for st in studies]
     keys = {step_key(st) for st in studies}
     if len(keys) != 1 or len({(len(st.axes), len(st.buses), st.simulation.substep_s) for st in studies}) != 1:
         raise ValueError("simulate_batch: the studies do not share one compiled step (group them by step_key)")
+    periodic = [st.simulation.cycle_time_s is not None for st in studies]
+    if any(periodic):
+        runner = lane_runner(studies[0])
+        if not all(periodic) or runner is None:
+            return [simulate(st) for st in studies]
+        return _simulate_periodic_batch(studies, runner)
     refs = [reference_for(st) for st in studies]
     lengths = [int(math.ceil(r.duration_s / st.simulation.step_s - 1e-9)) for r, st in zip(refs, studies)]
     N, S = max(lengths), len(studies)
@@ -376,11 +383,10 @@ def _result(study, ref, params, x0, xb0, pbm, x_all, xb_all, y_all, n_steps, cyc
     return result
 
 
-def _simulate_periodic(study: Study, reference: Reference | None) -> SimulationResult:
-    """Periodic operation: the cycle's reference (sequences.plan_cycle) run cycle after cycle, each from the
-    state the last one ended in, until the DC links repeat: every link's voltage at the end of a cycle within
-    SETTLED_V of its value at the cycle's start and its chopper in the same state. Returns that steady cycle
-    (its energies counted from its start); more than simulation.max_cycles is an input error."""
+def _periodic_setup(study: Study, reference: Reference | None):
+    """What every cycle of a periodic run uses: (reference, steps per cycle, reference matrix, the first cycle's
+    axis and link states). The first cycle starts where the reference starts (a sequence may be moving there);
+    the cycles that follow settle what this start does not match (controller integrators, link voltage)."""
     from ..motion.sequences import plan_cycle
     sim = study.simulation
     ref = reference if reference is not None else plan_cycle(study)
@@ -388,24 +394,43 @@ def _simulate_periodic(study: Study, reference: Reference | None) -> SimulationR
     if n_steps * len(study.axes) > 10_000_000:
         raise InputError(str(study.path), "simulation.cycle_time_s", f"is {sim.cycle_time_s:g} s; allowed: up to 10^7 "
                          "axis steps per cycle")
-    ref_matrix = _reference_matrix(study, ref, n_steps)
-    params, pm, x0, xb0, pbm, membership = _setup(study)
+    params, _, x0, xb0, _, _ = _setup(study)
+    x = initial_state(study, params, ref.position[0], ref.velocity[0]) if sim.enable_time_s == 0 else x0.copy()
+    return ref, n_steps, _reference_matrix(study, ref, n_steps), x, xb0.copy()
+
+
+def _cycle_start(x: np.ndarray, xb: np.ndarray) -> None:
+    """A cycle's energies counted from its start; its link voltage extremes from its start voltage (in place)."""
+    x[:, [S[k] for k in ENERGY_STATES]] = 0.0
+    xb[:, [BS[k] for k in BUS_ENERGY_STATES]] = 0.0
+    xb[:, BS["min_voltage"]] = xb[:, BS["max_voltage"]] = xb[:, BS["voltage"]]
+
+
+def _cycle_verdict(xb: np.ndarray, x_end: np.ndarray, xb_end: np.ndarray) -> tuple[bool, float]:
+    """(done, drift [V]) of a cycle from link state ``xb`` to the end states: done when a drive faulted, or when
+    every link's voltage is back within SETTLED_V and its chopper in the same state."""
+    drift = float(np.max(np.abs(xb_end[:, BS["voltage"]] - xb[:, BS["voltage"]])))
+    faulted = bool(np.any(x_end[:, S["drive_state"]] == FAULT))
+    settled = drift <= SETTLED_V and bool(np.all(xb_end[:, BS["chopper_state"]] == xb[:, BS["chopper_state"]]))
+    return faulted or settled, drift
+
+
+def _simulate_periodic(study: Study, reference: Reference | None) -> SimulationResult:
+    """Periodic operation: the cycle's reference (sequences.plan_cycle) run cycle after cycle, each from the
+    state the last one ended in, until the DC links repeat: every link's voltage at the end of a cycle within
+    SETTLED_V of its value at the cycle's start and its chopper in the same state. Returns that steady cycle
+    (its energies counted from its start); more than simulation.max_cycles is an input error."""
+    sim = study.simulation
+    ref, n_steps, ref_matrix, x, xb = _periodic_setup(study, reference)
+    params, pm, _, _, pbm, membership = _setup(study)
     step = step_function(study)
-    # the first cycle starts where the reference starts (a sequence may be moving there); the cycles that
-    # follow settle what this start does not match (controller integrators, link voltage)
-    x = initial_state(study, params, ref.position[0], ref.velocity[0]) if study.simulation.enable_time_s == 0 else x0.copy()
-    xb = xb0.copy()
     drift = math.inf
     for cycle in range(1, sim.max_cycles + 1):
-        x[:, [S[k] for k in ENERGY_STATES]] = 0.0                # each cycle's energies from its start
-        xb[:, [BS[k] for k in BUS_ENERGY_STATES]] = 0.0
-        xb[:, BS["min_voltage"]] = xb[:, BS["max_voltage"]] = xb[:, BS["voltage"]]
+        _cycle_start(x, xb)
         x_all, xb_all, y_all = run_steps(step, x, xb, ref_matrix, pm, pbm, membership, sim.substep_s, n_steps)
-        x_end = x_all[:, -len(STATE):]
-        xb_end = xb_all[:, -len(BUS_STATE):]
-        drift = float(np.max(np.abs(xb_end[:, BS["voltage"]] - xb[:, BS["voltage"]])))
-        faulted = np.any(x_end[:, S["drive_state"]] == FAULT)
-        if faulted or (drift <= SETTLED_V and np.all(xb_end[:, BS["chopper_state"]] == xb[:, BS["chopper_state"]])):
+        x_end, xb_end = x_all[:, -len(STATE):], xb_all[:, -len(BUS_STATE):]
+        done, drift = _cycle_verdict(xb, x_end, xb_end)
+        if done:
             return _result(study, ref, params, x, xb, pbm, x_all, xb_all, y_all, n_steps, cycle)
         if not np.all(np.isfinite(x_end)):
             break
@@ -413,6 +438,47 @@ def _simulate_periodic(study: Study, reference: Reference | None) -> SimulationR
     raise InputError(str(study.path), "simulation.max_cycles", f"the DC links did not settle in {sim.max_cycles} cycles "
                      f"(the voltage at a cycle's start still moved by {drift:.3g} V in the last); allowed: more cycles, "
                      f"or a cycle the links can repeat")
+
+
+def _simulate_periodic_batch(studies: list[Study], runner) -> list[SimulationResult]:
+    """Periodic studies of one step simulated together: every unsettled study's next cycle in one lane-parallel
+    run (to the longest cycle; each ends at its own), a settled study leaving the batch with its steady cycle.
+    The same cycles as :func:`_simulate_periodic` to the last bit; a study that does not settle in its
+    max_cycles is run alone there, for its error."""
+    setups = [_setup(st) for st in studies]
+    runs = [list(_periodic_setup(st, None)) for st in studies]          # ref, n_steps, ref_matrix, x, xb
+    results: list[SimulationResult | None] = [None] * len(studies)
+    active = list(range(len(studies)))
+    h = studies[0].simulation.substep_s
+    for cycle in range(1, max(st.simulation.max_cycles for st in studies) + 1):
+        active = [k for k in active if cycle <= studies[k].simulation.max_cycles]
+        if not active:
+            break
+        N = max(runs[k][1] for k in active)
+        for k in active:
+            _cycle_start(runs[k][3], runs[k][4])
+        refs = [runs[k][2] if runs[k][1] == N else _reference_matrix(studies[k], runs[k][0], N) for k in active]
+        outs = runner.simulate([runs[k][3] for k in active], [runs[k][4] for k in active], refs,
+                               [setups[k][1] for k in active], [setups[k][4] for k in active], setups[0][5], h, N)
+        still = []
+        for j, k in enumerate(active):
+            study, (ref, n_steps, _, x, xb) = studies[k], runs[k]
+            n, nb = len(study.axes), len(study.buses)
+            x_all, xb_all, y_all = (o[j] for o in outs)
+            if n_steps < N:
+                x_all = x_all.reshape(n, N, -1)[:, :n_steps].reshape(n, -1)
+                xb_all = xb_all.reshape(nb, N, -1)[:, :n_steps].reshape(nb, -1)
+                y_all = y_all[:, :n_steps]
+            x_end, xb_end = x_all[:, -len(STATE):], xb_all[:, -len(BUS_STATE):]
+            done, _ = _cycle_verdict(xb, x_end, xb_end)
+            if done:
+                params, _, _, _, pbm, _ = setups[k]
+                results[k] = _result(study, ref, params, x, xb, pbm, x_all, xb_all, y_all, n_steps, cycle)
+            elif np.all(np.isfinite(x_end)):
+                runs[k][3], runs[k][4] = np.array(x_end), np.array(xb_end)
+                still.append(k)
+        active = still
+    return [result if result is not None else _simulate_periodic(st, None) for result, st in zip(results, studies)]
 
 
 def _reference_matrix(study: Study, ref: Reference, n_steps: int) -> np.ndarray:
