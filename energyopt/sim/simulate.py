@@ -334,13 +334,18 @@ def simulate_batch(studies: list[Study]) -> list[SimulationResult]:
     results = []
     for s_idx, (st, ref, setup, steps) in enumerate(zip(studies, refs, setups, lengths)):
         params, _, x0, xb0, pbm, _ = setup
-        x_all, xb_all, y_all = (out[s_idx] for out in runs)
-        if steps < N:          # a shorter run: its own steps of the longest
-            x_all = x_all.reshape(n, N, -1)[:, :steps].reshape(n, -1)
-            xb_all = xb_all.reshape(nb, N, -1)[:, :steps].reshape(nb, -1)
-            y_all = y_all[:, :steps]
+        x_all, xb_all, y_all = _first_steps([out[s_idx] for out in runs], n, nb, N, steps)
         results.append(_result(st, ref, params, x0, xb0, pbm, x_all, xb_all, y_all, steps))
     return results
+
+
+def _first_steps(run, n: int, nb: int, N: int, steps: int):
+    """The first ``steps`` of a batched run of N steps (a shorter run's own): axis states, link states, outputs."""
+    x_all, xb_all, y_all = run
+    if steps == N:
+        return x_all, xb_all, y_all
+    return (x_all.reshape(n, N, -1)[:, :steps].reshape(n, -1), xb_all.reshape(nb, N, -1)[:, :steps].reshape(nb, -1),
+            y_all[:, :steps])
 
 
 def lane_runner(study: Study):
@@ -464,11 +469,7 @@ def _simulate_periodic_batch(studies: list[Study], runner) -> list[SimulationRes
         for j, k in enumerate(active):
             study, (ref, n_steps, _, x, xb) = studies[k], runs[k]
             n, nb = len(study.axes), len(study.buses)
-            x_all, xb_all, y_all = (o[j] for o in outs)
-            if n_steps < N:
-                x_all = x_all.reshape(n, N, -1)[:, :n_steps].reshape(n, -1)
-                xb_all = xb_all.reshape(nb, N, -1)[:, :n_steps].reshape(nb, -1)
-                y_all = y_all[:, :n_steps]
+            x_all, xb_all, y_all = _first_steps([o[j] for o in outs], n, nb, N, n_steps)
             x_end, xb_end = x_all[:, -len(STATE):], xb_all[:, -len(BUS_STATE):]
             done, _ = _cycle_verdict(xb, x_end, xb_end)
             if done:
