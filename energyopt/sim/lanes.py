@@ -1,15 +1,16 @@
-"""Lane-parallel C for the closed-loop step: many scenarios advanced by one stream of SIMD instructions.
+"""Lane-parallel C for the closed-loop step: a block of scenarios advanced by one stream of vector instructions.
 
 casadi's code generator writes scalar C, and its ``map`` over scenarios is a loop of scalar calls: batching saves
 calls, not arithmetic. Here the step's two SX functions (the multibody terms and the controller cycle) are written
-out again from casadi's own instruction list, so that one statement computes a block of ``LANES`` scenarios and
-the C compiler turns it into vector instructions (``#pragma omp simd``). casadi has no such output, which is why
-this is hand-written.
+out again from casadi's own instruction list, one C statement per instruction on a vector of ``LANES`` doubles
+(GCC/clang vector extensions), so one instruction advances a block of scenarios. casadi has no such output, which
+is why this is hand-written.
 
-Bit-for-bit the same numbers as casadi's compiled step: every instruction becomes the same IEEE operation in the
+Bit for bit the same numbers as casadi's compiled step: every instruction becomes the same IEEE operation in the
 same order (no reassociation, no contraction into fused multiply-adds: ``-ffp-contract=off``); fmin/fmax keep
-C99's NaN rule; the transcendental functions (tanh, pow, sin, cos, ...) are libm's own scalar calls, one per lane,
-between the vectorised segments of straight-line code (libm has no vector variant with the same results).
+C99's NaN rule; comparisons, logic and if_else become masks and blends giving casadi's 1.0/0.0; the
+transcendental functions (tanh, pow, sin, cos, ...) are libm's own scalar calls, lane by lane (libm has no vector
+variant with the same results).
 
 Inside a kernel, element ``j`` of an input or output (a matrix's elements column-major, as casadi numbers its
 nonzeros) is the vector at ``[j * LANES]``: lane ``l`` is scenario ``l`` of the block. Inputs that are one for all
@@ -84,8 +85,9 @@ def _literal(value: float) -> str:
 
 def kernel_source(fn: ca.Function, name: str, shared: frozenset[int] = frozenset()) -> str:
     """C of ``static void name(const double** arg, double** res)`` evaluating the SX function ``fn`` for one
-    block of LANES lanes in the blocked layout; inputs numbered in ``shared`` are one for all lanes. casadi's
-    instructions in their order, one vector statement each (its work slots renamed into single assignments)."""
+    block of LANES scenarios: element ``j`` of an argument or result is the vector at ``[j * LANES]`` (inputs
+    numbered in ``shared``: one value for all, at ``[j]``). casadi's instructions in their order, one vector
+    statement each (its work slots renamed into single assignments)."""
     if not fn.is_a("SXFunction"):
         raise TypeError(f"{fn.name()}: only SX functions are written lane-parallel")
     slot: dict[int, str] = {}
@@ -207,10 +209,11 @@ ENERGYOPT_EXPORT int energyopt_lanes_run(const double* const* x0, const double* 
             + kernel_source(cycle, "energyopt_lanes_cycle", frozenset({5, 6, 12})) + body)
 
 
-#: flags of the lane-parallel library: vectorised, and the same IEEE operations as the scalar step
-#: (no contraction into fused multiply-adds; errno is not set, which lets sqrt vectorise and changes no value)
 def compiler_flags() -> list[str]:
-    flags = ["-O3", "-ffp-contract=off", "-fno-math-errno"]
+    """Flags of the lane-parallel library: the same IEEE operations as the scalar step (no contraction into
+    fused multiply-adds), sqrt inlined (no errno to set; no value changes); AVX2 where the processor has it
+    (-O3 measured the same as -O2 here)."""
+    flags = ["-O2", "-ffp-contract=off", "-fno-math-errno"]
     if _cpu_has("avx2"):
         flags.append("-mavx2")
     return flags
@@ -281,7 +284,10 @@ def compiled_runner(dynamics, substeps: int, supply_types: tuple[str, ...], inte
         def source() -> str:
             builder = StepBuilder(dynamics, substeps, supply_types, integrator)
             return step_runner_source(builder._mechanics(), builder._cycle(), substeps)
-        library = library_by_key("energyopt_lanes", key, source, compiler_flags())
+        try:
+            library = library_by_key("energyopt_lanes", key, source, compiler_flags())
+        except NotImplementedError:          # an operation kernel_source has no form for: the casadi map serves
+            return None
         if library is None:
             return None
         _RUNNERS[key] = LaneRunner(library)
