@@ -8,6 +8,7 @@ never read (typos must not be silently ignored).
 
 from __future__ import annotations
 
+import hashlib
 import math
 import re
 import tomllib
@@ -44,8 +45,11 @@ def read_toml(path: Path, field: str = "") -> dict[str, Any]:
     if size > MAX_TOML_BYTES:
         raise InputError(str(path), "", f"is {size} bytes; allowed: at most {MAX_TOML_BYTES}{where}")
     try:
-        with path.open("rb") as fh:
-            document = tomllib.load(fh)
+        data = path.read_bytes()
+        key = (str(path.resolve()), hashlib.blake2b(data, digest_size=16).digest())
+        if key in _PARSED:
+            return _copy_tree(_PARSED[key])
+        document = tomllib.loads(data.decode("utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise InputError(str(path), "", f"not valid TOML ({exc}){where}") from None
     except RecursionError:
@@ -54,7 +58,25 @@ def read_toml(path: Path, field: str = "") -> dict[str, Any]:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else type(exc).__name__
         raise InputError(str(path), "", f"cannot be read ({reason}){where}") from None
     check_depth(document, str(path))
-    return document
+    if len(_PARSED) >= 256:
+        _PARSED.pop(next(iter(_PARSED)))
+    _PARSED[key] = document
+    return _copy_tree(document)
+
+
+def _copy_tree(node: Any) -> Any:
+    """A copy of a parsed TOML document: its tables and arrays copied, its values (str, numbers, dates:
+    immutable) shared; several times faster than copy.deepcopy, which the caching above relies on."""
+    if isinstance(node, dict):
+        return {k: _copy_tree(v) for k, v in node.items()}
+    if isinstance(node, list):
+        return [_copy_tree(v) for v in node]
+    return node
+
+
+#: documents parsed before, by file and content hash: a sweep loads the same motor, drive and supply files for
+#: every case, and parsing them was most of a case's load time (the caller gets a copy it may change)
+_PARSED: dict[tuple[str, bytes], dict[str, Any]] = {}
 
 
 def check_depth(document: Any, file: str) -> None:
