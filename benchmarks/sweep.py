@@ -4,8 +4,9 @@
 
 1. Batched simulation (simulate.simulate_batch) on the reference study: wall time per scenario-step of the run
    alone (no planning, no results) divided by one ``pinocchio.aba`` call on the study's robot model, measured in
-   this process: 1 scenario on simulate's compiled step, 4, 16 and 64 scenarios on the lane-parallel run
-   (energyopt.lanes). Target of issue 11: batched <= 1 per scenario-step; goal <= 0.3.
+   this process: casadi's compiled step for 1 scenario, and the lane-parallel run (energyopt.sim.lanes) on one lane
+   for 1 scenario (what simulate runs) and on blocks of four for 4, 16 and 64. Target of issue 11: batched <= 1
+   per scenario-step; goal <= 0.3.
 2. Whole cases per second of ``energyopt sweep`` (load, plan, simulate, summarise, write) on a 32-case
    capacitance sweep of the reference study, with 1 and with 2 local workers.
 """
@@ -21,6 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 import energyopt
+from energyopt.sim.lanes import LANES
 from energyopt.sim.simulate import _reference_matrix, _setup, lane_runner, reference_for, run_steps, step_function
 from energyopt.sweep import read_sweep, run_sweep
 
@@ -28,20 +30,21 @@ REPO = Path(__file__).resolve().parent.parent
 STUDY = REPO / "studies" / "pick_and_place" / "study.toml"
 
 
-def step_cost(study, scenarios: int, repeats: int = 3) -> float:
-    """Seconds per scenario-step of a batched run without planning or results: the lane-parallel run
-    (energyopt.lanes, layout conversions included) for several scenarios, simulate's compiled step for one."""
+def step_cost(study, scenarios: int, repeats: int = 3, casadi: bool = False) -> float:
+    """Seconds per scenario-step of a run without planning or results: the lane-parallel run (energyopt.sim.lanes,
+    layout conversions included) on one lane for a single scenario (what simulate runs) and on blocks of four for
+    several; ``casadi``: casadi's compiled step chained by run_steps instead (simulate's path without the lanes)."""
     ref = reference_for(study)
     n_steps = int(round(ref.duration_s / study.simulation.step_s))
     params, pm, x0, xb0, pbm, membership = _setup(study)
     ref_matrix = _reference_matrix(study, ref, n_steps)
     sim = study.simulation
-    if scenarios == 1:
+    if casadi:
         step = step_function(study)
         def run():
             run_steps(step, x0, xb0, ref_matrix, pm, pbm, membership, sim.substep_s, n_steps)
     else:
-        runner = lane_runner(study)
+        runner = lane_runner(study, lanes=1 if scenarios == 1 else LANES)
         def run():
             runner.simulate([x0] * scenarios, [xb0] * scenarios, [ref_matrix] * scenarios, [pm] * scenarios,
                             [pbm] * scenarios, membership, sim.substep_s, n_steps)
@@ -64,9 +67,11 @@ def main() -> None:
     q = pin.randomConfiguration(model) if np.all(np.isfinite(model.upperPositionLimit)) else pin.neutral(model)
     v, tau = rng.standard_normal(model.nv), rng.standard_normal(model.nv)
     aba = min(timeit.repeat(lambda: pin.aba(model, data, q, v, tau), number=20000, repeat=5)) / 20000
+    cost = step_cost(study, 1, casadi=True)
+    print(f"casadi's step, 1 scenario: {cost * 1e6:6.1f} us per scenario-step = {cost / aba:5.2f} aba")
     for scenarios in (1, 4, 16, 64):
         cost = step_cost(study, scenarios)
-        print(f"step, {scenarios:2d} scenario(s): {cost * 1e6:6.1f} us per scenario-step = {cost / aba:5.2f} aba "
+        print(f"lanes, {scenarios:2d} scenario(s):  {cost * 1e6:6.1f} us per scenario-step = {cost / aba:5.2f} aba "
               f"(aba {aba * 1e6:.2f} us; target <= 1, goal <= 0.3)")
     with tempfile.TemporaryDirectory() as tmp:
         sweep_file = Path(tmp) / "sweep.toml"

@@ -511,10 +511,13 @@ def _trim_caches() -> None:
     import importlib
     closed_loop = importlib.import_module("energyopt.sim.closed_loop")
     simulate = importlib.import_module("energyopt.sim.simulate")   # the module, not the function of that name
+    lanes = importlib.import_module("energyopt.sim.lanes")
     if len(simulate._STEP_CACHE) > 4:
         simulate._STEP_CACHE.clear()
         simulate._RUNNERS.clear()
         closed_loop._LOADED.clear()
+    if len(lanes._RUNNERS) > 4:
+        lanes._RUNNERS.clear()
 
 
 def campaign(seed: int, cases: int, progress=None) -> dict[str, Any]:

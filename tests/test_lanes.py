@@ -22,7 +22,8 @@ def _same(a, b):
     return np.array_equal(a, b, equal_nan=True) and np.array_equal(np.signbit(a), np.signbit(b))
 
 
-def test_every_operation_matches_casadi_bit_for_bit():
+@pytest.mark.parametrize("lanes", [1, LANES])
+def test_every_operation_matches_casadi_bit_for_bit(lanes):
     """Each operation the step uses, and the other casadi operations the kernel writes, on ordinary and
     special values (signed zeros, infinities, NaN): the kernel gives exactly what casadi's own C gives."""
     x, y, c = ca.SX.sym("x"), ca.SX.sym("y"), ca.SX.sym("c")
@@ -38,18 +39,18 @@ def test_every_operation_matches_casadi_bit_for_bit():
     values = np.vstack([grid, rng.normal(0, 3, (37, 2))])        # not a whole number of blocks
     cond = rng.choice([0.0, 1.0, -0.0, 2.0], len(values))
     h = np.array([[0.37]])
-    lanes, = KernelFunction(fn, frozenset({3}))(values[:, :1], values[:, 1:], cond[:, None], h)
+    out, = KernelFunction(fn, frozenset({3}), lanes)(values[:, :1], values[:, 1:], cond[:, None], h)
     reference = compiled(fn)
     for k, (a, b) in enumerate(values):
         expected = np.asarray(reference(a, b, cond[k], h[0, 0])).ravel()
-        assert _same(lanes[k], expected), (k, a, b, cond[k], np.flatnonzero(~np.isclose(lanes[k], expected,
-                                                                                         equal_nan=True)))
+        assert _same(out[k], expected), (k, a, b, cond[k], np.flatnonzero(~np.isclose(out[k], expected, equal_nan=True)))
 
 
 @pytest.fixture(scope="module")
 def alone(tmp_path_factory):
-    """Seven studies of one compiled step (two blocks, the second padded), each run alone: capacitance, limits,
-    move lengths, another brake chopper, a drive whose following-error window makes it trip."""
+    """Seven studies of one compiled step (two blocks, the second padded), each run alone on casadi's compiled
+    step (what simulate runs without the lane-parallel library): capacitance, limits, move lengths, another
+    brake chopper, a drive whose following-error window makes it trip."""
     drive = REFERENCE.parent.parent.parent / "robots" / "drives" / "compact_servo_400v.toml"
     text = drive.read_text()
     assert "following_error_limit_rad = { value = 0.02" in text
@@ -60,41 +61,53 @@ def alone(tmp_path_factory):
                  {"axes.A2.max_jerk_rad_s3": 20.0}, {"bus.chopper": "brake_chopper_100ohm"},
                  {"axes.A3.drive": str(tight)}]
     studies = [energyopt.load_study(REFERENCE, o) for o in overrides]
-    return studies, [energyopt.simulate(st) for st in studies]
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(sys.modules["energyopt.sim.simulate"], "lane_runner", lambda study, lanes=LANES: None)
+        return studies, [energyopt.simulate(st) for st in studies]
 
 
-@pytest.mark.parametrize("runner", ["lanes", "casadi map"])
-def test_batched_runs_equal_single_runs_to_the_bit(alone, runner, monkeypatch):
-    studies, singles = alone
-    if runner == "casadi map":                    # what simulate_batch does without a C compiler
-        monkeypatch.setattr(sys.modules["energyopt.sim.simulate"], "lane_runner", lambda study: None)
+def _assert_same_run(run, reference):
+    assert run.duration_s == reference.duration_s
+    for name in ("position", "velocity", "current_a", "torque_nm", "voltage_q_v", "power_w", "energy_j",
+                 "drive_state"):
+        assert _same(getattr(run, name), getattr(reference, name)), name
+    for term, series in reference.energies.items():
+        assert _same(run.energies[term], series), term
+    for bus, bus_alone in zip(run.buses, reference.buses):
+        assert _same(bus.voltage_v, bus_alone.voltage_v) and _same(bus.supply_current_a, bus_alone.supply_current_a)
+    assert run.faults == reference.faults and run.summary() == reference.summary()
+
+
+@pytest.mark.parametrize("way", ["one-lane single runs", "lane-parallel batch", "casadi map batch"])
+def test_runs_equal_casadi_step_runs_to_the_bit(alone, way, monkeypatch):
+    """simulate's one-lane step, the batch's four-lane step and the fallback without a C compiler (casadi's map)
+    all give the numbers of casadi's compiled step, to the last bit."""
+    studies, reference = alone
+    if way == "casadi map batch":
+        monkeypatch.setattr(sys.modules["energyopt.sim.simulate"], "lane_runner", lambda study, lanes=LANES: None)
     assert len(studies) % LANES != 0
-    for together, single in zip(simulate_batch(studies), singles):
-        assert together.duration_s == single.duration_s
-        for name in ("position", "velocity", "current_a", "torque_nm", "voltage_q_v", "power_w", "energy_j",
-                     "drive_state"):
-            assert _same(getattr(together, name), getattr(single, name)), name
-        for term, series in single.energies.items():
-            assert _same(together.energies[term], series), term
-        for bus, bus_alone in zip(together.buses, single.buses):
-            assert _same(bus.voltage_v, bus_alone.voltage_v) and _same(bus.supply_current_a, bus_alone.supply_current_a)
-        assert together.faults == single.faults and together.summary() == single.summary()
-    assert len({r.duration_s for r in singles}) > 1          # runs of different lengths in one batch
-    assert singles[-1].faults and not singles[0].faults      # a drive trips in one of them
+    runs = [energyopt.simulate(st) for st in studies] if way == "one-lane single runs" else simulate_batch(studies)
+    for run, single in zip(runs, reference):
+        _assert_same_run(run, single)
+    assert len({r.duration_s for r in reference}) > 1        # runs of different lengths in one batch
+    assert reference[-1].faults and not reference[0].faults  # a drive trips in one of them
 
 
-def test_periodic_batch_equals_periodic_runs_to_the_bit():
-    """Periodic operation batched cycle by cycle: cycles of different lengths, and studies that settle after
-    different numbers of cycles, each give its own steady cycle exactly."""
+def test_periodic_batch_equals_periodic_runs_to_the_bit(monkeypatch):
+    """Periodic operation batched cycle by cycle, and run alone on the one-lane step: cycles of different
+    lengths, and studies that settle after different numbers of cycles, each give casadi's step's steady cycle
+    exactly."""
     overrides = [{"simulation.cycle_time_s": 2.0}, {"simulation.cycle_time_s": 2.3},
                  {"simulation.cycle_time_s": 2.0, "bus.extra_capacitance_f": 0.5},    # settles in one cycle
                  {"simulation.cycle_time_s": 2.1, "axes.A2.max_velocity_rad_s": 1.2},
                  {"simulation.cycle_time_s": 2.0, "bus.chopper": "brake_chopper_100ohm"}]
     studies = [energyopt.load_study(REFERENCE, o) for o in overrides]
     singles = [energyopt.simulate(st) for st in studies]
-    for together, single in zip(simulate_batch(studies), singles):
-        assert together.periodic_cycles == single.periodic_cycles
-        for name in ("position", "current_a", "energy_j", "power_w"):
-            assert _same(getattr(together, name), getattr(single, name)), name
-        assert together.summary() == single.summary()
-    assert len({r.periodic_cycles for r in singles}) > 1 and len({r.duration_s for r in singles}) > 1
+    batch = simulate_batch(studies)
+    monkeypatch.setattr(sys.modules["energyopt.sim.simulate"], "lane_runner", lambda study, lanes=LANES: None)
+    reference = [energyopt.simulate(st) for st in studies]
+    for together, single, casadi_step in zip(batch, singles, reference):
+        assert together.periodic_cycles == single.periodic_cycles == casadi_step.periodic_cycles
+        _assert_same_run(together, casadi_step)
+        _assert_same_run(single, casadi_step)
+    assert len({r.periodic_cycles for r in reference}) > 1 and len({r.duration_s for r in reference}) > 1

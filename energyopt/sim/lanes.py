@@ -28,7 +28,9 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-#: scenarios per block: one 256-bit vector of doubles (AVX2 does it in one instruction, SSE2 in two)
+#: scenarios per block of a batch: one 256-bit vector of doubles (AVX2 does it in one instruction, SSE2 in two).
+#: A single run uses one lane: the same statements on scalars, faster than casadi's own C (locals in registers
+#: instead of its work array): 6.7 against 9.5 us a step on the reference study, 22.5 against 29.3 for six axes
 LANES = 4
 
 # each operation on vectors of LANES doubles (GCC/clang vector extensions). A comparison gives a mask (all bits
@@ -56,17 +58,20 @@ _CALLS = {
     ca.OP_POW: "pow", ca.OP_CONSTPOW: "pow", ca.OP_ATAN2: "atan2", ca.OP_FMOD: "fmod", ca.OP_HYPOT: "hypot",
 }
 
-PRELUDE = f"""#include <math.h>
+
+def prelude(lanes: int) -> str:
+    """The C types and macros of kernels on vectors of ``lanes`` doubles."""
+    return f"""#include <math.h>
 #include <string.h>
-typedef double V __attribute__((vector_size({8 * LANES})));
-typedef long long M __attribute__((vector_size({8 * LANES})));
-typedef double VU __attribute__((vector_size({8 * LANES}), aligned(8)));   /* unaligned access */
-#define BCAST(c) ((V){{{", ".join(["(c)"] * LANES)}}})
+typedef double V __attribute__((vector_size({8 * lanes})));
+typedef long long M __attribute__((vector_size({8 * lanes})));
+typedef double VU __attribute__((vector_size({8 * lanes}), aligned(8)));   /* unaligned access */
+#define BCAST(c) ((V){{{", ".join(["(c)"] * lanes)}}})
 #define ZERO BCAST(0.0)
 #define ONE BCAST(1.0)
 #define TWO BCAST(2.0)
-static const M ONE_BITS = {{{", ".join(["0x3ff0000000000000LL"] * LANES)}}};
-static const M ABS_BITS = {{{", ".join(["0x7fffffffffffffffLL"] * LANES)}}};
+static const M ONE_BITS = {{{", ".join(["0x3ff0000000000000LL"] * lanes)}}};
+static const M ABS_BITS = {{{", ".join(["0x7fffffffffffffffLL"] * lanes)}}};
 #define TRUTH(mask) ((V)((M)(mask) & ONE_BITS))
 #define KEEP(mask, x) ((V)((M)(mask) & (M)(x)))
 #define SELECT(mask, x, y) ((V)(((M)(mask) & (M)(x)) | (~(M)(mask) & (M)(y))))
@@ -83,9 +88,9 @@ def _literal(value: float) -> str:
     return f"BCAST({float(value).hex()})"        # exact
 
 
-def kernel_source(fn: ca.Function, name: str, shared: frozenset[int] = frozenset()) -> str:
+def kernel_source(fn: ca.Function, name: str, shared: frozenset[int] = frozenset(), lanes: int = LANES) -> str:
     """C of ``static void name(const double** arg, double** res)`` evaluating the SX function ``fn`` for one
-    block of LANES scenarios: element ``j`` of an argument or result is the vector at ``[j * LANES]`` (inputs
+    block of ``lanes`` scenarios: element ``j`` of an argument or result is the vector at ``[j * lanes]`` (inputs
     numbered in ``shared``: one value for all, at ``[j]``). casadi's instructions in their order, one vector
     statement each (its work slots renamed into single assignments)."""
     if not fn.is_a("SXFunction"):
@@ -95,20 +100,20 @@ def kernel_source(fn: ca.Function, name: str, shared: frozenset[int] = frozenset
     for k in range(fn.n_instructions()):
         op, ins, outs = fn.instruction_id(k), fn.instruction_input(k), fn.instruction_output(k)
         if op == ca.OP_OUTPUT:
-            body.append(f"STORE(r{outs[0]} + {outs[1] * LANES}, {slot[ins[0]]});")
+            body.append(f"STORE(r{outs[0]} + {outs[1] * lanes}, {slot[ins[0]]});")
             continue
         value = f"t{k}"
         if op == ca.OP_INPUT:
             source = f"a{ins[0]}"
-            expr = (f"BCAST({source}[{ins[1]}])" if ins[0] in shared else f"LOAD({source} + {ins[1] * LANES})")
+            expr = (f"BCAST({source}[{ins[1]}])" if ins[0] in shared else f"LOAD({source} + {ins[1] * lanes})")
         elif op == ca.OP_CONST:
             expr = _literal(fn.instruction_constant(k))
         elif op in _BINARY or op in _UNARY:
             expr = (_BINARY.get(op) or _UNARY[op]).format(*(slot[a] for a in ins))
         elif op in _CALLS:
             args = [slot[a] for a in ins]
-            lanes = ", ".join(f"{_CALLS[op]}({', '.join(f'{a}[{i}]' for a in args)})" for i in range(LANES))
-            expr = f"((V){{{lanes}}})"
+            calls = ", ".join(f"{_CALLS[op]}({', '.join(f'{a}[{i}]' for a in args)})" for i in range(lanes))
+            expr = f"((V){{{calls}}})"
         else:
             raise NotImplementedError(f"{fn.name()}: casadi operation {op} has no lane-parallel form")
         body.append(f"const V {value} = {expr};")
@@ -128,9 +133,9 @@ def _size(fn: ca.Function, k: int, output: bool = False) -> int:
     return sp.nnz()
 
 
-def step_runner_source(mechanics: ca.Function, cycle: ca.Function, substeps: int) -> str:
+def step_runner_source(mechanics: ca.Function, cycle: ca.Function, substeps: int, lanes: int = LANES) -> str:
     """C of ``energyopt_lanes_run``: ``n_steps`` closed-loop steps (the mechanics, then ``substeps`` controller
-    cycles, as closed_loop.StepBuilder.build chains them) of ``n_scenarios`` scenarios, LANES at a time.
+    cycles, as closed_loop.StepBuilder.build chains them) of ``n_scenarios`` scenarios, ``lanes`` at a time.
 
     Per scenario (arrays of pointers, one per scenario) the inputs as the casadi step takes them: initial axis
     state (n, nstate) and link state (nb, nbstate), column-major; the reference (n, n_steps * channels *
@@ -145,7 +150,7 @@ def step_runner_source(mechanics: ca.Function, cycle: ca.Function, substeps: int
     ny = _size(cycle, 2, True)
     mech_args = ", ".join(["x", "p", "&h"])
     cycle_args = ", ".join(["x", "xb", "r", "p", "pb", "A", "&h"] + [f"m{k}" for k in range(len(nm))] + ["&sd"])
-    L = LANES
+    L = lanes
     body = f"""
 #ifdef _WIN32
 #define ENERGYOPT_EXPORT __declspec(dllexport)
@@ -205,8 +210,8 @@ ENERGYOPT_EXPORT int energyopt_lanes_run(const double* const* x0, const double* 
 }}
 """
     # shared inputs: of the mechanics the cycle h; of the controller cycle the membership, h and the cycle's index
-    return (PRELUDE + kernel_source(mechanics, "energyopt_lanes_mechanics", frozenset({2}))
-            + kernel_source(cycle, "energyopt_lanes_cycle", frozenset({5, 6, 12})) + body)
+    return (prelude(lanes) + kernel_source(mechanics, "energyopt_lanes_mechanics", frozenset({2}), lanes)
+            + kernel_source(cycle, "energyopt_lanes_cycle", frozenset({5, 6, 12}), lanes) + body)
 
 
 def compiler_flags() -> list[str]:
@@ -269,29 +274,32 @@ class LaneRunner:
         return x_out, xb_out, y_out
 
 
-_RUNNERS: dict[str, LaneRunner] = {}
+_RUNNERS: dict[tuple[str, int], LaneRunner] = {}
 
 
-def compiled_runner(dynamics, substeps: int, supply_types: tuple[str, ...], integrator: str, key: str) -> LaneRunner | None:
-    """The lane-parallel run of the closed-loop step (closed_loop.StepBuilder's mechanics and controller cycle),
-    compiled once per ``key`` (closed_loop.library_by_key); None without a working C compiler."""
+def compiled_runner(make_dynamics, substeps: int, supply_types: tuple[str, ...], integrator: str, key: str,
+                    lanes: int = LANES) -> LaneRunner | None:
+    """The lane-parallel run of the closed-loop step (closed_loop.StepBuilder's mechanics and controller cycle)
+    on blocks of ``lanes`` scenarios, compiled once per ``key`` (closed_loop.library_by_key); None without a
+    working C compiler. ``make_dynamics()`` gives the symbolic dynamics, called only when the source is
+    generated."""
     import os
 
     from .closed_loop import StepBuilder, library_by_key
     if os.environ.get("ENERGYOPT_NO_COMPILE"):
         return None
-    if key not in _RUNNERS:
+    if (key, lanes) not in _RUNNERS:
         def source() -> str:
-            builder = StepBuilder(dynamics, substeps, supply_types, integrator)
-            return step_runner_source(builder._mechanics(), builder._cycle(), substeps)
+            builder = StepBuilder(make_dynamics(), substeps, supply_types, integrator)
+            return step_runner_source(builder._mechanics(), builder._cycle(), substeps, lanes)
         try:
-            library = library_by_key("energyopt_lanes", key, source, compiler_flags())
+            library = library_by_key(f"energyopt_lanes{lanes}", key, source, compiler_flags())
         except NotImplementedError:          # an operation kernel_source has no form for: the casadi map serves
             return None
         if library is None:
             return None
-        _RUNNERS[key] = LaneRunner(library)
-    return _RUNNERS[key]
+        _RUNNERS[key, lanes] = LaneRunner(library)
+    return _RUNNERS[key, lanes]
 
 
 class KernelFunction:
@@ -299,10 +307,10 @@ class KernelFunction:
     kernel against casadi: ``f(*inputs)`` with each input an (S, nnz) array of S scenarios (a shared input one
     row), returns the outputs as (S, nnz) arrays."""
 
-    def __init__(self, fn: ca.Function, shared: frozenset[int] = frozenset()):
+    def __init__(self, fn: ca.Function, shared: frozenset[int] = frozenset(), lanes: int = LANES):
         from .closed_loop import compile_source
-        self.fn, self.shared = fn, shared
-        source = (PRELUDE + kernel_source(fn, "kernel", shared) +
+        self.fn, self.shared, self.lanes = fn, shared, lanes
+        source = (prelude(lanes) + kernel_source(fn, "kernel", shared, lanes) +
                   "void energyopt_kernel(const double** arg, double** res) { kernel(arg, res); }\n")
         library = compile_source(f"energyopt_kernel_{fn.name()}", source, compiler_flags())
         if library is None:
@@ -311,7 +319,7 @@ class KernelFunction:
 
     def __call__(self, *inputs: np.ndarray) -> list[np.ndarray]:
         S = max(np.atleast_2d(a).shape[0] for k, a in enumerate(inputs) if k not in self.shared)
-        L = LANES
+        L = self.lanes
         blocks = -(-S // L)
         args = []
         for k, a in enumerate(inputs):

@@ -18,7 +18,7 @@ from ..model.bus import BS, BUS_STATE, bus_parameter_matrix, steady_voltage
 from .closed_loop import (DISABLED, PARAMS, READY, REF_CHANNELS, STATE, S, call_in_place, compiled_step,
                           parameter_matrix, ENERGY_STATES, BUS_ENERGY_STATES, FAULT)
 from ..errors import InputError
-from .lanes import compiled_runner
+from .lanes import LANES, compiled_runner
 from ..motion.interpolator import Reference, plan
 from ..model.losses import DERIVED_PARAMETERS, NUMPY, derived_parameters, inverter_loss, switching_voltage_factor
 from .result import SimulationResult
@@ -290,9 +290,21 @@ def simulate(study: Study, reference: Reference | None = None) -> SimulationResu
         raise InputError(str(study.path), "moves", f"the run lasts {ref.duration_s:g} s; allowed: up to 10^7 steps")
     ref_matrix = _reference_matrix(study, ref, n_steps)
     params, pm, x0, xb0, pbm, membership = _setup(study)
-    step = step_function(study)
-    x_all, xb_all, y_all = run_steps(step, x0, xb0, ref_matrix, pm, pbm, membership, sim.substep_s, n_steps)
+    x_all, xb_all, y_all = _run(study, x0, xb0, ref_matrix, n_steps)
     return _result(study, ref, params, x0, xb0, pbm, x_all, xb_all, y_all, n_steps)
+
+
+def _run(study: Study, x0: np.ndarray, xb0: np.ndarray, ref_matrix: np.ndarray, n_steps: int):
+    """``n_steps`` closed-loop steps of one study from the given states: the one-lane compiled step
+    (energyopt.sim.lanes: the same numbers as casadi's compiled step, faster), or casadi's step chained by
+    :func:`run_steps` without a C compiler. Returns what run_steps returns."""
+    _, pm, _, _, pbm, membership = _setup(study)
+    h = study.simulation.substep_s
+    runner = lane_runner(study, lanes=1)
+    if runner is None:
+        return run_steps(step_function(study), x0, xb0, ref_matrix, pm, pbm, membership, h, n_steps)
+    x_all, xb_all, y_all = runner.simulate([x0], [xb0], [ref_matrix], [pm], [pbm], membership, h, n_steps)
+    return x_all[0], xb_all[0], y_all[0]
 
 
 #: mapped steps (several scenarios in one call), by (step, number of scenarios)
@@ -348,11 +360,12 @@ def _first_steps(run, n: int, nb: int, N: int, steps: int):
             y_all[:, :steps])
 
 
-def lane_runner(study: Study):
-    """The lane-parallel run of this study's step (energyopt.lanes), or None without a C compiler."""
+def lane_runner(study: Study, lanes: int = LANES):
+    """The lane-parallel run of this study's step on blocks of ``lanes`` scenarios (energyopt.sim.lanes), or None
+    without a C compiler."""
     key = step_key(study)
-    return compiled_runner(study.mechanics.symbolic(), study.simulation.substeps, key[2], study.simulation.integrator,
-                           repr(key))
+    return compiled_runner(study.mechanics.symbolic, study.simulation.substeps, key[2], study.simulation.integrator,
+                           repr(key), lanes)
 
 
 def _mapped_run(study: Study, setups: list, ref_matrices: list[np.ndarray], N: int):
@@ -427,12 +440,11 @@ def _simulate_periodic(study: Study, reference: Reference | None) -> SimulationR
     (its energies counted from its start); more than simulation.max_cycles is an input error."""
     sim = study.simulation
     ref, n_steps, ref_matrix, x, xb = _periodic_setup(study, reference)
-    params, pm, _, _, pbm, membership = _setup(study)
-    step = step_function(study)
+    params, _, _, _, pbm, _ = _setup(study)
     drift = math.inf
     for cycle in range(1, sim.max_cycles + 1):
         _cycle_start(x, xb)
-        x_all, xb_all, y_all = run_steps(step, x, xb, ref_matrix, pm, pbm, membership, sim.substep_s, n_steps)
+        x_all, xb_all, y_all = _run(study, x, xb, ref_matrix, n_steps)
         x_end, xb_end = x_all[:, -len(STATE):], xb_all[:, -len(BUS_STATE):]
         done, drift = _cycle_verdict(xb, x_end, xb_end)
         if done:
