@@ -97,6 +97,15 @@ def kernel_source(fn: ca.Function, name: str, shared: frozenset[int] = frozenset
         raise TypeError(f"{fn.name()}: only SX functions are written lane-parallel")
     slot: dict[int, str] = {}
     body: list[str] = []
+    made: dict[str, tuple[int, tuple[str, ...]]] = {}     # value -> (operation, its arguments)
+
+    def branch(v: str):
+        """(condition, value, negated) of v = if_else_zero(condition, value), the condition unwrapped from a NOT."""
+        op, args = made.get(v, (None, ()))
+        if op != ca.OP_IF_ELSE_ZERO:
+            return None
+        inner = made.get(args[0], (None, ()))
+        return (inner[1][0], args[1], True) if inner[0] == ca.OP_NOT else (args[0], args[1], False)
     for k in range(fn.n_instructions()):
         op, ins, outs = fn.instruction_id(k), fn.instruction_input(k), fn.instruction_output(k)
         if op == ca.OP_OUTPUT:
@@ -109,7 +118,17 @@ def kernel_source(fn: ca.Function, name: str, shared: frozenset[int] = frozenset
         elif op == ca.OP_CONST:
             expr = _literal(fn.instruction_constant(k))
         elif op in _BINARY or op in _UNARY:
-            expr = (_BINARY.get(op) or _UNARY[op]).format(*(slot[a] for a in ins))
+            args = tuple(slot[a] for a in ins)
+            made[value] = (op, args)
+            expr = (_BINARY.get(op) or _UNARY[op]).format(*args)
+            if op == ca.OP_ADD and (sides := [branch(a) for a in args]) and None not in sides:
+                # casadi's if_else(c, a, b) is if_else_zero(c, a) + if_else_zero(!c, b): one blend instead. The
+                # same bits: where c holds, a + 0 (the other term is +0); elsewhere 0 + b, and IEEE addition
+                # commutes; so the blend is followed by + 0
+                (c1, v1, n1), (c2, v2, n2) = sides
+                if c1 == c2 and n1 != n2:
+                    taken, other = (v1, v2) if not n1 else (v2, v1)
+                    expr = f"(SELECT({c1}!=ZERO,{taken},{other})+ZERO)"
         elif op in _CALLS:
             args = [slot[a] for a in ins]
             calls = ", ".join(f"{_CALLS[op]}({', '.join(f'{a}[{i}]' for a in args)})" for i in range(lanes))
