@@ -29,8 +29,8 @@ import casadi as ca
 import numpy as np
 
 #: scenarios per block of a batch: one 256-bit vector of doubles (AVX2 does it in one instruction, SSE2 in two).
-#: A single run uses one lane: the same statements on scalars, faster than casadi's own C (locals in registers
-#: instead of its work array): 6.7 against 9.5 us a step on the reference study, 22.5 against 29.3 for six axes
+#: A single run uses one lane: the same statements on scalars, about a third faster than casadi's own C (named
+#: locals the compiler keeps in registers instead of its work array; benchmarks/sweep.py)
 LANES = 4
 
 # each operation on vectors of LANES doubles (GCC/clang vector extensions). A comparison gives a mask (all bits
