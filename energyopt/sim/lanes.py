@@ -157,9 +157,10 @@ def step_runner_source(mechanics: ca.Function, cycle: ca.Function, substeps: int
     cycles, as closed_loop.StepBuilder.build chains them) of ``n_scenarios`` scenarios, ``lanes`` at a time.
 
     Per scenario (arrays of pointers, one per scenario) the inputs as the casadi step takes them: initial axis
-    state (n, nstate) and link state (nb, nbstate), column-major; the reference (n, n_steps * channels *
-    substeps), row-major, its columns channel-major and substep-minor within a step; the parameter matrices,
-    column-major. The link membership and the controller cycle h [s] are one for all. Per scenario the results
+    state (n, nstate) and link state (nb, nbstate), column-major; the parameter matrices, column-major. The
+    reference per scenario and channel (``ref[k * channels + c]``): a row-major table of ``ref_rows`` controller
+    cycles by ``ref_width`` (n, or 1 for one value for all axes), a run longer than its table holding the last
+    row (what simulate._reference_matrix makes of it for casadi's step). The link membership and the controller cycle h [s] are one for all. Per scenario the results
     after every step, row-major: axis states (n, n_steps * nstate), link states (nb, n_steps * nbstate),
     outputs (ny, n_steps) - the layouts simulate's run_steps returns."""
     (n, nstate), (nb, nbstate) = cycle.size_in(0), cycle.size_in(1)
@@ -179,9 +180,9 @@ def step_runner_source(mechanics: ca.Function, cycle: ca.Function, substeps: int
 ENERGYOPT_EXPORT int energyopt_lanes_block(void) {{ return {L}; }}
 ENERGYOPT_EXPORT int energyopt_lanes_outputs(void) {{ return {ny}; }}
 ENERGYOPT_EXPORT int energyopt_lanes_run(const double* const* x0, const double* const* xb0, const double* const* ref,
+                        const long* ref_rows, const long* ref_width,
                         const double* const* pm, const double* const* pbm, const double* A, double h, long n_steps,
                         long n_scenarios, double* const* x_out, double* const* xb_out, double* const* y_out) {{
-  const long ref_row = n_steps * {channels * substeps};
   for (long first = 0; first < n_scenarios; first += {L}) {{
     double x[{nx * L}], xb[{nxb * L}], xn[{nx * L}], xbn[{nxb * L}], y[{ny * L}], r[{nref * L}];
     double p[{npm * L}], pb[{npb * L}];
@@ -202,10 +203,14 @@ ENERGYOPT_EXPORT int energyopt_lanes_run(const double* const* x0, const double* 
       energyopt_lanes_mechanics(margs, mres);
       for (int s = 0; s < {substeps}; ++s) {{
         const double sd = (double)s;
+        const long m = t * {substeps} + s;                      /* this controller cycle */
         for (int l = 0; l < {L}; ++l)
-          for (int c = 0; c < {channels}; ++c)
+          for (int c = 0; c < {channels}; ++c) {{
+            const long table = k[l] * {channels} + c;
+            const long row = m < ref_rows[table] ? m : ref_rows[table] - 1;
             for (int i = 0; i < {n}; ++i)
-              r[(i + {n} * c) * {L} + l] = ref[k[l]][i * ref_row + t * {channels * substeps} + c * {substeps} + s];
+              r[(i + {n} * c) * {L} + l] = ref[table][row * ref_width[table] + (ref_width[table] == 1 ? 0 : i)];
+          }}
         const double* cargs[{cycle.n_in()}] = {{{cycle_args}}};
         double* cres[3] = {{xn, xbn, y}};
         energyopt_lanes_cycle(cargs, cres);
@@ -262,33 +267,38 @@ class LaneRunner:
         self.outputs = self.library.energyopt_lanes_outputs()
         run = self.library.energyopt_lanes_run
         pointers = ctypes.POINTER(ctypes.POINTER(ctypes.c_double))
-        run.argtypes = [pointers] * 5 + [ctypes.POINTER(ctypes.c_double), ctypes.c_double, ctypes.c_long,
-                                         ctypes.c_long] + [pointers] * 3
+        longs = ctypes.POINTER(ctypes.c_long)
+        run.argtypes = [pointers] * 3 + [longs, longs] + [pointers] * 2 + [
+            ctypes.POINTER(ctypes.c_double), ctypes.c_double, ctypes.c_long, ctypes.c_long] + [pointers] * 3
         run.restype = ctypes.c_int
         self._run = run
 
-    def simulate(self, x0: list[np.ndarray], xb0: list[np.ndarray], ref: list[np.ndarray], pm: list[np.ndarray],
-                 pbm: list[np.ndarray], membership: np.ndarray, h: float, n_steps: int):
-        """``n_steps`` steps of S scenarios, each given by its matrices as the casadi step takes them: initial
-        axis and link states, reference matrix of n_steps steps, parameter matrices (the membership and the
-        controller cycle ``h`` [s] shared). Returns per scenario the axis states (n, n_steps * nstate), the link
-        states (nb, n_steps * nbstate) and the outputs (ny, n_steps) after every step, as run_steps does."""
+    def simulate(self, x0: list[np.ndarray], xb0: list[np.ndarray], ref: list[list[np.ndarray]],
+                 pm: list[np.ndarray], pbm: list[np.ndarray], membership: np.ndarray, h: float, n_steps: int):
+        """``n_steps`` steps of S scenarios, each given by its matrices as the casadi step takes them (initial
+        axis and link states, parameter matrices) and its reference channels (per channel a (cycles, n) or
+        (cycles,) array at the controller cycle, the last row held; the membership and the controller cycle ``h``
+        [s] shared). Returns per scenario the axis states (n, n_steps * nstate), the link states
+        (nb, n_steps * nbstate) and the outputs (ny, n_steps) after every step, as run_steps does."""
         S = len(x0)
         keep = []                                                # the arrays the pointers point into
 
         def table(arrays, order):
             arrays = [np.require(a, dtype=float, requirements=[order]) for a in arrays]
             keep.extend(arrays)
-            return (ctypes.POINTER(ctypes.c_double) * S)(*[a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
-                                                            for a in arrays])
+            return (ctypes.POINTER(ctypes.c_double) * len(arrays))(
+                *[a.ctypes.data_as(ctypes.POINTER(ctypes.c_double)) for a in arrays])
+        channels = [np.asarray(c, dtype=float) for scenario in ref for c in scenario]
+        rows = (ctypes.c_long * len(channels))(*[len(c) for c in channels])
+        widths = (ctypes.c_long * len(channels))(*[1 if c.ndim == 1 else c.shape[1] for c in channels])
         n, nstate = x0[0].shape
         nb, nbstate = xb0[0].shape
         x_out = [np.empty((n, n_steps * nstate)) for _ in range(S)]
         xb_out = [np.empty((nb, n_steps * nbstate)) for _ in range(S)]
         y_out = [np.empty((self.outputs, n_steps)) for _ in range(S)]
-        inputs = [table(x0, "F"), table(xb0, "F"), table(ref, "C"), table(pm, "F"), table(pbm, "F")]
         shared = np.require(membership, dtype=float, requirements=["F"])
-        self._run(*inputs, shared.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), float(h), int(n_steps), S,
+        self._run(table(x0, "F"), table(xb0, "F"), table(channels, "C"), rows, widths, table(pm, "F"), table(pbm, "F"),
+                  shared.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), float(h), int(n_steps), S,
                   table(x_out, "C"), table(xb_out, "C"), table(y_out, "C"))
         return x_out, xb_out, y_out
 

@@ -288,13 +288,12 @@ def simulate(study: Study, reference: Reference | None = None) -> SimulationResu
     n_steps = int(math.ceil(ref.duration_s / sim.step_s - 1e-9))
     if n_steps > 10_000_000:
         raise InputError(str(study.path), "moves", f"the run lasts {ref.duration_s:g} s; allowed: up to 10^7 steps")
-    ref_matrix = _reference_matrix(study, ref, n_steps)
     params, pm, x0, xb0, pbm, membership = _setup(study)
-    x_all, xb_all, y_all = _run(study, x0, xb0, ref_matrix, n_steps)
+    x_all, xb_all, y_all = _run(study, x0, xb0, ref, n_steps)
     return _result(study, ref, params, x0, xb0, pbm, x_all, xb_all, y_all, n_steps)
 
 
-def _run(study: Study, x0: np.ndarray, xb0: np.ndarray, ref_matrix: np.ndarray, n_steps: int):
+def _run(study: Study, x0: np.ndarray, xb0: np.ndarray, ref: Reference, n_steps: int):
     """``n_steps`` closed-loop steps of one study from the given states: the one-lane compiled step
     (energyopt.sim.lanes: the same numbers as casadi's compiled step, faster), or casadi's step chained by
     :func:`run_steps` without a C compiler. Returns what run_steps returns."""
@@ -302,8 +301,10 @@ def _run(study: Study, x0: np.ndarray, xb0: np.ndarray, ref_matrix: np.ndarray, 
     h = study.simulation.substep_s
     runner = lane_runner(study, lanes=1)
     if runner is None:
-        return run_steps(step_function(study), x0, xb0, ref_matrix, pm, pbm, membership, h, n_steps)
-    x_all, xb_all, y_all = runner.simulate([x0], [xb0], [ref_matrix], [pm], [pbm], membership, h, n_steps)
+        return run_steps(step_function(study), x0, xb0, _reference_matrix(study, ref, n_steps), pm, pbm, membership,
+                         h, n_steps)
+    x_all, xb_all, y_all = runner.simulate([x0], [xb0], [_reference_channels(study, ref, n_steps)], [pm], [pbm],
+                                           membership, h, n_steps)
     return x_all[0], xb_all[0], y_all[0]
 
 
@@ -335,13 +336,13 @@ def simulate_batch(studies: list[Study]) -> list[SimulationResult]:
     N, S = max(lengths), len(studies)
     setups = [_setup(st) for st in studies]
     sim = studies[0].simulation
-    ref_matrices = [_reference_matrix(st, r, N) for st, r in zip(studies, refs)]
     runner = lane_runner(studies[0])
-    if runner is not None:      # one stream of vector instructions for a block of scenarios (energyopt.lanes)
-        runs = runner.simulate([s[2] for s in setups], [s[3] for s in setups], ref_matrices, [s[1] for s in setups],
+    if runner is not None:      # one stream of vector instructions for a block of scenarios (energyopt.sim.lanes)
+        runs = runner.simulate([s[2] for s in setups], [s[3] for s in setups],
+                               [_reference_channels(st, r, N) for st, r in zip(studies, refs)], [s[1] for s in setups],
                                [s[4] for s in setups], setups[0][5], sim.substep_s, N)
     else:                       # no C compiler: casadi's map of the step over the scenarios
-        runs = _mapped_run(studies[0], setups, ref_matrices, N)
+        runs = _mapped_run(studies[0], setups, [_reference_matrix(st, r, N) for st, r in zip(studies, refs)], N)
     n, nb = len(studies[0].axes), len(studies[0].buses)
     results = []
     for s_idx, (st, ref, setup, steps) in enumerate(zip(studies, refs, setups, lengths)):
@@ -402,8 +403,8 @@ def _result(study, ref, params, x0, xb0, pbm, x_all, xb_all, y_all, n_steps, cyc
 
 
 def _periodic_setup(study: Study, reference: Reference | None):
-    """What every cycle of a periodic run uses: (reference, steps per cycle, reference matrix, the first cycle's
-    axis and link states). The first cycle starts where the reference starts (a sequence may be moving there);
+    """What every cycle of a periodic run uses: (reference, steps per cycle, the first cycle's axis and link
+    states). The first cycle starts where the reference starts (a sequence may be moving there);
     the cycles that follow settle what this start does not match (controller integrators, link voltage)."""
     from ..motion.sequences import plan_cycle
     sim = study.simulation
@@ -414,7 +415,7 @@ def _periodic_setup(study: Study, reference: Reference | None):
                          "axis steps per cycle")
     params, _, x0, xb0, _, _ = _setup(study)
     x = initial_state(study, params, ref.position[0], ref.velocity[0]) if sim.enable_time_s == 0 else x0.copy()
-    return ref, n_steps, _reference_matrix(study, ref, n_steps), x, xb0.copy()
+    return ref, n_steps, x, xb0.copy()
 
 
 def _cycle_start(x: np.ndarray, xb: np.ndarray) -> None:
@@ -439,12 +440,12 @@ def _simulate_periodic(study: Study, reference: Reference | None) -> SimulationR
     SETTLED_V of its value at the cycle's start and its chopper in the same state. Returns that steady cycle
     (its energies counted from its start); more than simulation.max_cycles is an input error."""
     sim = study.simulation
-    ref, n_steps, ref_matrix, x, xb = _periodic_setup(study, reference)
+    ref, n_steps, x, xb = _periodic_setup(study, reference)
     params, _, _, _, pbm, _ = _setup(study)
     drift = math.inf
     for cycle in range(1, sim.max_cycles + 1):
         _cycle_start(x, xb)
-        x_all, xb_all, y_all = _run(study, x, xb, ref_matrix, n_steps)
+        x_all, xb_all, y_all = _run(study, x, xb, ref, n_steps)
         x_end, xb_end = x_all[:, -len(STATE):], xb_all[:, -len(BUS_STATE):]
         done, drift = _cycle_verdict(xb, x_end, xb_end)
         if done:
@@ -463,7 +464,7 @@ def _simulate_periodic_batch(studies: list[Study], runner) -> list[SimulationRes
     The same cycles as :func:`_simulate_periodic` to the last bit; a study that does not settle in its
     max_cycles is run alone there, for its error."""
     setups = [_setup(st) for st in studies]
-    runs = [list(_periodic_setup(st, None)) for st in studies]          # ref, n_steps, ref_matrix, x, xb
+    runs = [list(_periodic_setup(st, None)) for st in studies]          # ref, n_steps, x, xb
     results: list[SimulationResult | None] = [None] * len(studies)
     active = list(range(len(studies)))
     h = studies[0].simulation.substep_s
@@ -473,13 +474,13 @@ def _simulate_periodic_batch(studies: list[Study], runner) -> list[SimulationRes
             break
         N = max(runs[k][1] for k in active)
         for k in active:
-            _cycle_start(runs[k][3], runs[k][4])
-        refs = [runs[k][2] if runs[k][1] == N else _reference_matrix(studies[k], runs[k][0], N) for k in active]
-        outs = runner.simulate([runs[k][3] for k in active], [runs[k][4] for k in active], refs,
+            _cycle_start(runs[k][2], runs[k][3])
+        refs = [_reference_channels(studies[k], runs[k][0], N) for k in active]
+        outs = runner.simulate([runs[k][2] for k in active], [runs[k][3] for k in active], refs,
                                [setups[k][1] for k in active], [setups[k][4] for k in active], setups[0][5], h, N)
         still = []
         for j, k in enumerate(active):
-            study, (ref, n_steps, _, x, xb) = studies[k], runs[k]
+            study, (ref, n_steps, x, xb) = studies[k], runs[k]
             n, nb = len(study.axes), len(study.buses)
             x_all, xb_all, y_all = _first_steps([o[j] for o in outs], n, nb, N, n_steps)
             x_end, xb_end = x_all[:, -len(STATE):], xb_all[:, -len(BUS_STATE):]
@@ -488,10 +489,21 @@ def _simulate_periodic_batch(studies: list[Study], runner) -> list[SimulationRes
                 params, _, _, _, pbm, _ = setups[k]
                 results[k] = _result(study, ref, params, x, xb, pbm, x_all, xb_all, y_all, n_steps, cycle)
             elif np.all(np.isfinite(x_end)):
-                runs[k][3], runs[k][4] = np.array(x_end), np.array(xb_end)
+                runs[k][2], runs[k][3] = np.array(x_end), np.array(xb_end)
                 still.append(k)
         active = still
     return [result if result is not None else _simulate_periodic(st, None) for result, st in zip(results, studies)]
+
+
+def _reference_channels(study: Study, ref: Reference, n_steps: int) -> list[np.ndarray]:
+    """The reference channels per controller cycle (position, velocity, acceleration, start trigger, enable;
+    REF_CHANNELS), as the lane-parallel run reads them: (cycles, n) or (cycles,) tables, a run longer than a
+    table holding its last row; the enable channel for the run's n_steps steps. The same values
+    :func:`_reference_matrix` lays out for casadi's step."""
+    sim = study.simulation
+    enabled = (np.arange(n_steps * sim.substeps) * sim.substep_s >= sim.enable_time_s - 1e-12).astype(float)
+    return [np.ascontiguousarray(c, dtype=float)
+            for c in (ref.position, ref.velocity, ref.acceleration, ref.tracking, enabled)]
 
 
 def _reference_matrix(study: Study, ref: Reference, n_steps: int) -> np.ndarray:
