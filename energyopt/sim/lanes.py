@@ -160,9 +160,10 @@ def step_runner_source(mechanics: ca.Function, cycle: ca.Function, substeps: int
     state (n, nstate) and link state (nb, nbstate), column-major; the parameter matrices, column-major. The
     reference per scenario and channel (``ref[k * channels + c]``): a row-major table of ``ref_rows`` controller
     cycles by ``ref_width`` (n, or 1 for one value for all axes), a run longer than its table holding the last
-    row (what simulate._reference_matrix makes of it for casadi's step). The link membership and the controller cycle h [s] are one for all. Per scenario the results
-    after every step, row-major: axis states (n, n_steps * nstate), link states (nb, n_steps * nbstate),
-    outputs (ny, n_steps) - the layouts simulate's run_steps returns."""
+    row (what simulate._reference_matrix makes of it for casadi's step). The link membership and the controller
+    cycle h [s] are one for all. Per scenario the results after every step, row-major: axis states
+    (n, n_steps * nstate), link states (nb, n_steps * nbstate), outputs (ny, n_steps) - the layouts simulate's
+    run_steps returns."""
     (n, nstate), (nb, nbstate) = cycle.size_in(0), cycle.size_in(1)
     channels = cycle.size2_in(2)
     nx, nxb, nref, npm, npb = (_size(cycle, k) for k in range(5))

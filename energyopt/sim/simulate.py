@@ -2,7 +2,9 @@
 
 The one small interface every optimiser, sweep and report calls. It plans the reference
 (command sequence + drive interpolators), runs the compiled closed-loop step over the whole
-run in a few chunked casadi ``mapaccum`` calls and returns a :class:`SimulationResult`.
+run in one call (the one-lane step of energyopt.sim.lanes; without a C compiler casadi's step in
+a few chunked ``mapaccum`` calls, the same numbers) and returns a :class:`SimulationResult`.
+:func:`simulate_batch` runs several studies of one step together.
 """
 
 from __future__ import annotations
