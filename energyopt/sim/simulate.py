@@ -287,12 +287,18 @@ def simulate(study: Study, reference: Reference | None = None) -> SimulationResu
     if sim.cycle_time_s is not None:
         return _simulate_periodic(study, reference)
     ref = reference if reference is not None else reference_for(study)
-    n_steps = int(math.ceil(ref.duration_s / sim.step_s - 1e-9))
-    if n_steps > 10_000_000:
-        raise InputError(str(study.path), "moves", f"the run lasts {ref.duration_s:g} s; allowed: up to 10^7 steps")
+    n_steps = _run_steps_of(study, ref)
     params, pm, x0, xb0, pbm, membership = _setup(study)
     x_all, xb_all, y_all = _run(study, x0, xb0, ref, n_steps)
     return _result(study, ref, params, x0, xb0, pbm, x_all, xb_all, y_all, n_steps)
+
+
+def _run_steps_of(study: Study, ref: Reference) -> int:
+    """Steps of a (single, not periodic) run of the study; more than 10^7 is an input error."""
+    n_steps = int(math.ceil(ref.duration_s / study.simulation.step_s - 1e-9))
+    if n_steps > 10_000_000:
+        raise InputError(str(study.path), "moves", f"the run lasts {ref.duration_s:g} s; allowed: up to 10^7 steps")
+    return n_steps
 
 
 def _run(study: Study, x0: np.ndarray, xb0: np.ndarray, ref: Reference, n_steps: int):
@@ -334,7 +340,7 @@ def simulate_batch(studies: list[Study]) -> list[SimulationResult]:
             return [simulate(st) for st in studies]
         return _simulate_periodic_batch(studies, runner)
     refs = [reference_for(st) for st in studies]
-    lengths = [int(math.ceil(r.duration_s / st.simulation.step_s - 1e-9)) for r, st in zip(refs, studies)]
+    lengths = [_run_steps_of(st, r) for r, st in zip(refs, studies)]
     N, S = max(lengths), len(studies)
     setups = [_setup(st) for st in studies]
     sim = studies[0].simulation
