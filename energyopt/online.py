@@ -30,6 +30,7 @@ import numpy as np
 
 from .sim.closed_loop import REF_CHANNELS, S
 from .errors import InputError
+from .motion.interpolator import ruckig_trajectory
 
 MAGIC = b"EOF1"
 HEADER = struct.Struct("<4sIdHHI")
@@ -166,7 +167,7 @@ class Twin:
 
     def _positioning(self, k: int, frame: Frame, dt: float) -> float:
         """Axis k's positioning setpoint at the frame's end: its profile, new when the toggle changed."""
-        from ruckig import InputParameter, Result, Ruckig, Trajectory
+        from ruckig import InputParameter, Result
         if frame.toggle[k] != self._toggle[k] or self._profiles[k] is None:
             self._toggle[k] = frame.toggle[k]
             target, v, a, j = frame.command[k]
@@ -175,9 +176,9 @@ class Twin:
                 [float(np.clip(self._velocity[k], -v, v))], [0.0]
             inp.target_position, inp.target_velocity, inp.target_acceleration = [target], [0.0], [0.0]
             inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
-            profile = Trajectory(1)
             try:
-                ok = Ruckig(1).calculate(inp, profile) in (Result.Working, Result.Finished)
+                result, profile = ruckig_trajectory(inp, 1)
+                ok = result in (Result.Working, Result.Finished)
             except Exception:     # a profile ruckig cannot plan (limits far off): hold
                 ok = False
             self._profiles[k] = (profile, frame.time_s - dt) if ok else None

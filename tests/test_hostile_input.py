@@ -82,7 +82,6 @@ URDF_CASES = {
     "inertia_negative": (lambda t: t.replace(IXX, 'ixx="-1"'), "link 'link_2': inertia", "semi-definite"),
     "inertia_indefinite": (lambda t: t.replace(IXX + ' ixy="0.0"', IXX + ' ixy="10"'), "link 'link_2': inertia",
                            "semi-definite"),
-    "inertia_triangle": (lambda t: t.replace(IXX, 'ixx="5.0"'), "link 'link_2': inertia", "triangle"),
     "limits_reversed": (_reverse_limits, "joint 'joint_2': limit", "lower <= upper"),
     "zero_axis": (_zero_axis, "joint 'joint_2': axis xyz", "non-zero"),
 }
@@ -94,6 +93,18 @@ def test_urdf_checked_as_data(tmp_path, capsys, case):
     urdf = _kr10_copy(tmp_path, edit)
     _rejects(["simulate", str(REFERENCE_STUDY), "--set", f"robot.model={urdf}"], capsys, tmp_path / "out",
              str(urdf), field, phrase)
+
+
+def test_urdf_inertia_breaking_the_triangle_inequality_warns_or_is_refused_when_strict(tmp_path, capsys):
+    """Published CAD exports break I1 + I2 >= I3: accepted with one warning naming the link and the margin when
+    the link moves with a driven joint; ``robot.strict_inertia = true`` refuses it (issue 23)."""
+    urdf = _kr10_copy(tmp_path, lambda t: t.replace(IXX, 'ixx="5.0"'))
+    _rejects(["simulate", str(REFERENCE_STUDY), "--set", f"robot.model={urdf}", "--set", "robot.strict_inertia=true"],
+             capsys, tmp_path / "out", str(urdf), "link 'link_2': inertia", "triangle", "joint_2")
+    assert main(["simulate", str(REFERENCE_STUDY), "--set", f"robot.model={urdf}", "--no-plots", "--no-report",
+                 "--out", str(tmp_path / "ok")]) == 0
+    warned = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
+    assert len(warned) == 1 and "link 'link_2'" in warned[0] and "79.8 %" in warned[0], warned
 
 
 def test_urdf_check_accepts_every_shipped_robot():

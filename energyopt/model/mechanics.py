@@ -7,6 +7,8 @@ reflected through the gear (J_rotor * N**2) is carried as pinocchio ``armature``
 
 from __future__ import annotations
 
+import dataclasses
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,7 +16,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InputError
-from .urdf import UrdfInfo, check_urdf
+from .mjcf import load_mjcf
+from .urdf import InertiaNote, UrdfInfo, check_urdf
 
 SUPPORTED_JOINTS = {"JointModelRX", "JointModelRY", "JointModelRZ", "JointModelPX", "JointModelPY",
                     "JointModelPZ", "JointModelRevoluteUnaligned", "JointModelPrismaticUnaligned"}
@@ -37,14 +40,17 @@ def load_urdf(path: Path) -> pin.Model:
 
 
 def load_robot(path: Path) -> tuple[pin.Model, UrdfInfo]:
-    """The pinocchio model of a URDF and what the URDF says beyond it (friction, mimic joints).
+    """The pinocchio model of a URDF (or of an MJCF ``.xml`` file, :mod:`energyopt.model.mjcf`) and what the
+    file says beyond it (friction, mimic joints, inertias no rigid body has).
 
     The file is first checked as data (:func:`energyopt.model.urdf.check_urdf`): pinocchio's parser
     silently drops values it cannot read, so nothing reaches it unchecked. Continuous joints become
     revolute joints without position limits (see :meth:`UrdfInfo.as_revolute_xml`)."""
     path = Path(path)
     if not path.is_file():
-        raise InputError(str(path), "", "URDF file not found")
+        raise InputError(str(path), "", "robot model file not found")
+    if path.suffix.lower() == ".xml":
+        return _separate_frame_names(*load_mjcf(path))
     info = check_urdf(path)
     try:
         if info.continuous:
@@ -58,7 +64,66 @@ def load_robot(path: Path) -> tuple[pin.Model, UrdfInfo]:
         idx = model.joints[model.getJointId(name)].idx_q
         model.lowerPositionLimit[idx] = -np.inf
         model.upperPositionLimit[idx] = np.inf
+    return _separate_frame_names(model, info)
+
+
+#: the frame name of a link that has a joint's name (URDF and MJCF allow it; pinocchio's reduced model does not)
+LINK_FRAME_SUFFIX = ":link"
+
+
+def _separate_frame_names(model: pin.Model, info: UrdfInfo) -> tuple[pin.Model, UrdfInfo]:
+    """A link frame with a joint's name is renamed ``<name>:link``: pinocchio's buildReducedModel cannot tell
+    the two frames apart ("Several frames match the filter"). The joint's frame keeps the name (in a URDF it is
+    where the joint's child link is)."""
+    joints = set(model.names)
+    renamed = {}
+    for k in range(len(model.frames)):
+        frame = model.frames[k]
+        if frame.type == pin.FrameType.BODY and frame.name in joints:
+            renamed[frame.name] = frame.name + LINK_FRAME_SUFFIX
+            frame.name = renamed[frame.name]
+            model.frames[k] = frame
+    if renamed:
+        notes = {renamed.get(link, link): dataclasses.replace(note, link=renamed.get(link, link))
+                 for link, note in info.inertia_notes.items()}
+        info = dataclasses.replace(info, inertia_notes=notes)
     return model, info
+
+
+def frame_id(model: pin.Model, name: str) -> int:
+    """The frame called ``name``, the link's where a joint has the same name (URDF allows it)."""
+    if model.existFrame(name, pin.FrameType.BODY):
+        return model.getFrameId(name, pin.FrameType.BODY)
+    return model.getFrameId(name)
+
+
+def check_moving_inertias(model: pin.Model, moving_ids: list[int], notes: dict[str, InertiaNote], strict: bool,
+                          robot_file: str) -> None:
+    """Links whose inertia no rigid body has (URDF/MJCF rounding beyond the tolerance, CAD exports), judged
+    where it matters: a link that does not move with a driven joint does not enter the dynamics and is accepted.
+    A moving link with a negative principal moment is refused (its mass matrix can lose definiteness); one that
+    breaks the triangle inequality gets one warning (the dynamics may be unphysical), or is refused with
+    ``robot.strict_inertia = true``."""
+    moving = set(moving_ids)
+    for link, note in notes.items():
+        if not model.existFrame(link, pin.FrameType.BODY):
+            continue
+        joint = model.frames[model.getFrameId(link, pin.FrameType.BODY)].parentJoint
+        chain = []
+        while joint > 0:
+            chain.append(joint)
+            joint = model.parents[joint]
+        driven = [model.names[j] for j in chain if j in moving]
+        if not driven:
+            continue
+        if strict or note.kind == "indefinite":
+            allowed = "" if note.kind == "indefinite" else "; allowed: moments a rigid body can have " \
+                "(robot.strict_inertia = true)"
+            raise InputError(robot_file, f"link {link!r}: inertia", f"{note.describe()}{allowed} (it moves with "
+                             f"joint {driven[0]!r})")
+        warnings.warn(f"{robot_file}: link {link!r}: {note.describe()}; it moves with joint {driven[0]!r}, so the "
+                      "dynamics may be unphysical (robot.strict_inertia = true refuses it)", RuntimeWarning,
+                      stacklevel=3)
 
 
 class Mechanics:
@@ -84,7 +149,9 @@ class Mechanics:
     def __init__(self, full_model: pin.Model, actuated_joints: list[str], locked_positions: dict[str, float],
                  armature_kg_m2: dict[str, float], payload: Payload | None, origin: str,
                  gravity_m_s2: tuple[float, float, float] = (0.0, 0.0, -9.81),
-                 mimic: dict[str, tuple[str, float, float]] | None = None):
+                 mimic: dict[str, tuple[str, float, float]] | None = None,
+                 inertia_notes: dict[str, InertiaNote] | None = None, strict_inertia: bool = False,
+                 robot_file: str = ""):
         model = full_model.copy()
         mimic = dict(mimic or {})
         for follower, (leader, _, _) in mimic.items():
@@ -112,7 +179,7 @@ class Mechanics:
             if not model.existFrame(payload.frame):
                 frames = [f.name for f in model.frames]
                 raise InputError(origin, "robot.payload.frame", f"no frame {payload.frame!r}; frames are: {', '.join(frames)}")
-            frame = model.frames[model.getFrameId(payload.frame)]
+            frame = model.frames[frame_id(model, payload.frame)]
             inertia = pin.Inertia(payload.mass_kg, np.array(payload.center_of_mass_m, dtype=float),
                                   np.diag(np.array(payload.inertia_kg_m2, dtype=float)))
             model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + frame.placement.act(inertia)
@@ -133,6 +200,7 @@ class Mechanics:
         actuated_ids = sorted(model.getJointId(j) for j in actuated_joints)
         followers = {f: m for f, m in mimic.items() if m[0] in actuated_joints}
         kept_ids = sorted(actuated_ids + [model.getJointId(f) for f in followers])
+        check_moving_inertias(model, kept_ids, inertia_notes or {}, strict_inertia, robot_file or origin)
         locked_ids = [jid for jid in range(1, model.njoints) if jid not in kept_ids]
         try:
             self.model = pin.buildReducedModel(model, locked_ids, q_full) if locked_ids else model.copy()

@@ -227,6 +227,8 @@ def data_file(table: Table, name: str, kind: str, base: Path) -> Path:
         local = kind in ("gearboxes", "setpoint stream")      # always a path, never a shipped name
         path = (base / reference) if local else resolve(reference, kind, base)
         exists = path.is_file()
+    except LookupError as exc:          # example-robot-data:<name> (paths.published_robot)
+        raise table.error(name, str(exc)) from None
     except (OSError, ValueError) as exc:
         raise table.error(name, f"{_short(reference)} cannot be a file name ({type(exc).__name__}); allowed: a shipped "
                           f"{kind} name or a path to a file") from None
@@ -284,7 +286,9 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
     gear_path = urdf.parent / "gearboxes.toml"
     if robot_t.has("gearboxes"):  # a path relative to the study; default: beside the URDF
         gear_path = data_file(robot_t, "gearboxes", "gearboxes", top.base_of("robot"))
+
     gravity = robot_t.vector("gravity_m_s2", 3, (0.0, 0.0, -9.81), ge=-1e3, le=1e3)
+    strict_inertia = robot_t.boolean("strict_inertia", False)
     locked_t = robot_t.table("locked_configuration", {})
     locked = {k: locked_t.number(k, ge=-1e3, le=1e3) for k in locked_t.keys()}
     locked_t.finish()
@@ -301,6 +305,10 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
         pt.finish()
     robot_t.finish()
     full_model, urdf_info = load_robot(urdf)
+    if not robot_t.has("gearboxes") and not gear_path.is_file():
+        raise robot_t.error("gearboxes", f"missing, and {urdf.name} has no gearboxes.toml beside it; allowed: the path "
+                            "of a gearboxes file (gear ratio, efficiencies, friction per driven joint), relative to "
+                            "the study")
 
     axes_t = top.table("axes")
     if not axes_t.keys():
@@ -360,7 +368,7 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
 
     armature = {a.joint: a.drivetrain.motor.rotor_inertia_kg_m2 * a.drivetrain.gearbox.gear_ratio ** 2 for a in axes}
     mechanics = Mechanics(full_model, [a.joint for a in axes], locked, armature, payload, top.file_of("robot"), gravity,
-                          urdf_info.mimic)
+                          urdf_info.mimic, urdf_info.inertia_notes, strict_inertia, str(urdf))
     # keep axes in the model's joint order: the simulator's vectors follow it
     order = {j: k for k, j in enumerate(mechanics.joint_names)}
     axes.sort(key=lambda a: order[a.joint])

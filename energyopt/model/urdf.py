@@ -11,6 +11,7 @@ attribute. It also returns what the simulator needs from the file besides pinocc
 from __future__ import annotations
 
 import copy
+import dataclasses
 import warnings
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
@@ -28,9 +29,13 @@ MAX_MASS_KG = 1e5
 MAX_INERTIA_KG_M2 = 1e5
 MAX_OFFSET_M = 100.0
 MAX_ANGLE_RAD = 1e3
-MAX_JOINT_RANGE = 1e3
-#: relative tolerance of the triangle inequality of principal moments (rounding in data files)
+#: relative tolerance of the triangle inequality of principal moments (rounding in data files): a link whose
+#: moments break I1 + I2 >= I3 by less than this share of I3 is accepted silently; beyond it, it is accepted
+#: and noted (:attr:`UrdfInfo.inertia_notes`): the study warns when the link moves with a driven joint, or
+#: refuses it with ``robot.strict_inertia = true`` (a negative moment: refused when the link moves)
 TRIANGLE_TOLERANCE = 1e-6
+#: below this every principal moment is rounding noise (1e-12 kg m^2: a gram at 30 um) [kg m^2]
+ABSOLUTE_INERTIA_TOLERANCE_KG_M2 = 1e-12
 
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
 #: URDF joint types a fixed-base machine model cannot have: they name a free body, not a drive
@@ -51,12 +56,34 @@ class UrdfJoint:
 
 
 @dataclass(frozen=True)
+class InertiaNote:
+    """A link's inertia that no rigid body has: its principal moments [kg m^2] and by how much they miss
+    (a share of the largest moment: 0.01 is 1 %)."""
+
+    link: str
+    principal_kg_m2: tuple[float, float, float]
+    margin: float
+    #: "triangle": I3 > I1 + I2; "indefinite": a negative principal moment (margin: its share of the largest)
+    kind: str = "triangle"
+
+    def describe(self) -> str:
+        moments = ", ".join(f"{p:.4g}" for p in self.principal_kg_m2)
+        if self.kind == "indefinite":
+            return f"principal moments {moments} kg m^2; allowed: a positive semi-definite tensor (no negative " \
+                   "principal moment)"
+        return (f"principal moments {moments} kg m^2 break the triangle inequality I1 + I2 >= I3 by "
+                f"{100 * self.margin:.3g} % of I3")
+
+
+@dataclass(frozen=True)
 class UrdfInfo:
     """The checked URDF: its joints by name, in file order, and the parsed document."""
 
     path: Path
     joints: dict[str, UrdfJoint]
     root: ET.Element | None = field(default=None, compare=False, repr=False)
+    #: links whose principal moments break the triangle inequality beyond TRIANGLE_TOLERANCE: link -> note
+    inertia_notes: dict[str, "InertiaNote"] = field(default_factory=dict, compare=False)
 
     @property
     def continuous(self) -> list[str]:
@@ -121,21 +148,25 @@ def _origin(element: ET.Element, path: Path, where: str) -> None:
         _vector(origin.get("rpy"), path, where, "origin rpy", (0.0, 0.0, 0.0), MAX_ANGLE_RAD)
 
 
-def _check_inertial(link: ET.Element, path: Path) -> None:
+def _check_inertial(link: ET.Element, path: Path) -> InertiaNote | None:
+    """Check a link's <inertial> as data; returns a note when its moments are not a rigid body's (the caller
+    decides by where the link is, see :func:`check_urdf`)."""
     inertial = link.find("inertial")
     if inertial is None:
-        return                                   # a massless frame link: allowed, pinocchio gives it no inertia
+        return None                              # a massless frame link: allowed, pinocchio gives it no inertia
     where = _where(path, "link", link.get("name", "?"))
     _origin(inertial, path, where + " inertial")
     mass_el = inertial.find("mass")
     if mass_el is None:
         raise InputError(str(path), f"{where}: inertial mass", "missing; an <inertial> needs <mass value=...>")
     mass = _number(mass_el.get("value"), path, where, "mass value")
-    if not 0.0 < mass <= MAX_MASS_KG:
-        raise InputError(str(path), f"{where}: mass value", f"is {mass:g} kg; allowed: > 0 and <= {MAX_MASS_KG:g} kg "
-                         "(a link without mass has no <inertial>)")
+    if not 0.0 <= mass <= MAX_MASS_KG:
+        raise InputError(str(path), f"{where}: mass value", f"is {mass:g} kg; allowed: > 0 and <= {MAX_MASS_KG:g} kg, "
+                         "or 0 (a frame)")
     inertia_el = inertial.find("inertia")
     if inertia_el is None:
+        if mass == 0.0:
+            return None                          # <mass value="0"/> alone: a frame, as URDF writers mark them
         raise InputError(str(path), f"{where}: inertial inertia", "missing; an <inertial> needs <inertia ixx=... izz=...>")
     names = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
     ixx, ixy, ixz, iyy, iyz, izz = (_number(inertia_el.get(n), path, where, f"inertia {n}") for n in names)
@@ -143,18 +174,25 @@ def _check_inertial(link: ET.Element, path: Path) -> None:
         if abs(value) > MAX_INERTIA_KG_M2:
             raise InputError(str(path), f"{where}: inertia {n}", f"is {value:g} kg m^2; allowed: |value| <= "
                              f"{MAX_INERTIA_KG_M2:g}")
-    tensor = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    return inertia_note(link.get("name", "?"), np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
+
+
+def inertia_note(link: str, tensor: np.ndarray) -> InertiaNote | None:
+    """Check a rotational inertia about the centre of mass [kg m^2]: a note of kind ``indefinite`` for a
+    negative principal moment beyond rounding, of kind ``triangle`` for moments that break I1 + I2 >= I3 by
+    more than TRIANGLE_TOLERANCE of I3; None for moments a rigid body can have. URDF and MJCF links alike."""
     principal = np.linalg.eigvalsh(tensor)
-    scale = max(float(np.max(np.abs(principal))), 1e-300)
+    scale = max(float(np.max(np.abs(principal))), ABSOLUTE_INERTIA_TOLERANCE_KG_M2)
     # A body of non-negative density has a positive semi-definite inertia whose principal moments
     # satisfy I_a + I_b >= I_c. Semi-definite, not definite: a point mass (all zero) or a thin rod
     # (one zero moment) is physical, and the link's mass keeps the mass matrix regular.
+    moments = tuple(float(p) for p in principal)
     if principal[0] < -TRIANGLE_TOLERANCE * scale:
-        raise InputError(str(path), f"{where}: inertia", f"principal moments {', '.join(f'{p:.4g}' for p in principal)} "
-                         "kg m^2; allowed: a positive semi-definite tensor (no negative principal moment)")
-    if principal[0] + principal[1] < principal[2] * (1.0 - TRIANGLE_TOLERANCE) - TRIANGLE_TOLERANCE * scale:
-        raise InputError(str(path), f"{where}: inertia", f"principal moments {', '.join(f'{p:.4g}' for p in principal)} "
-                         "kg m^2 break the triangle inequality I1 + I2 >= I3; allowed: moments a rigid body can have")
+        return InertiaNote(link, moments, float(-principal[0] / scale), "indefinite")
+    excess = principal[2] - principal[0] - principal[1]
+    if excess > TRIANGLE_TOLERANCE * scale:
+        return InertiaNote(link, moments, float(excess / scale), "triangle")
+    return None
 
 
 def _vector_n(text: str | None, path: Path, where: str, attribute: str, count: int) -> None:
@@ -231,9 +269,6 @@ def _check_joint(joint: ET.Element, path: Path, links: set[str]) -> UrdfJoint:
         if not lower <= upper:
             raise InputError(str(path), f"{where}: limit", f"lower = {lower:g} is above upper = {upper:g}; allowed: "
                              "lower <= upper")
-        if max(abs(lower), abs(upper)) > MAX_JOINT_RANGE:
-            raise InputError(str(path), f"{where}: limit", f"[{lower:g}, {upper:g}]; allowed: within "
-                             f"+-{MAX_JOINT_RANGE:g}")
     limit = joint.find("limit")
     if limit is not None:   # urdfdom parses a <limit> of any joint type, so every one is checked
         for attribute in ("lower", "upper"):
@@ -281,6 +316,7 @@ def check_urdf(path: Path) -> UrdfInfo:
     if root.tag != "robot":
         raise InputError(str(path), "", f"not a valid URDF (the root element is <{root.tag}>, not <robot>)")
     links: set[str] = set()
+    notes: dict[str, InertiaNote] = {}
     for link in root.findall("link"):
         name = link.get("name")
         if not name:
@@ -288,7 +324,9 @@ def check_urdf(path: Path) -> UrdfInfo:
         if name in links:
             raise InputError(str(path), _where(path, "link", name), "defined twice")
         links.add(name)
-        _check_inertial(link, path)
+        note = _check_inertial(link, path)
+        if note is not None:
+            notes[name] = note
         _check_geometry(link, path)
     joints: dict[str, UrdfJoint] = {}
     children: set[str] = set()
@@ -296,9 +334,8 @@ def check_urdf(path: Path) -> UrdfInfo:
         joint = _check_joint(element, path, links)
         if joint.name in joints:
             raise InputError(str(path), _where(path, "joint", joint.name), "defined twice")
-        if joint.name in links:   # pinocchio names a frame after every link and joint: they must differ
-            raise InputError(str(path), _where(path, "joint", joint.name), "has the name of a link; allowed: a name no "
-                             "link or other joint has")
+        # a joint may have a link's name (URDF keeps them apart, and so does pinocchio's frame types;
+        # a payload frame of that name is the link, see Mechanics)
         if joint.child in children:
             raise InputError(str(path), f"{_where(path, 'joint', joint.name)}: child link",
                              f"{joint.child!r} is the child of two joints; a URDF is a tree")
@@ -320,14 +357,20 @@ def check_urdf(path: Path) -> UrdfInfo:
     if reached != links:
         raise InputError(str(path), f"link {sorted(links - reached)[0]!r}", f"is not reachable from the root link "
                          f"{roots[0]!r} (the joints form a loop); allowed: a tree")
-    for joint in joints.values():
-        if joint.mimic is not None and joint.mimic[0] not in joints:
-            raise InputError(str(path), f"{_where(path, 'joint', joint.name)}: mimic joint",
-                             f"{joint.mimic[0]!r} is not a joint of this URDF")
+    for name, joint in list(joints.items()):
+        if joint.mimic is None:
+            continue
+        if joint.type == "fixed" or joints.get(joint.mimic[0], joint).type == "fixed":
+            joints[name] = dataclasses.replace(joint, mimic=None)     # nothing moves: a <mimic> there says nothing
+        elif joint.mimic[0] not in joints:
+            # pinocchio reads such a file and moves the joint on its own; so does energyopt, saying so
+            warn_once(path, f"mimic {name}", f"joint {name!r} mimics {joint.mimic[0]!r}, which is not a joint of this "
+                      "URDF: it is treated as a joint of its own")
+            joints[name] = dataclasses.replace(joint, mimic=None)
     if root.find("transmission") is not None:
         warn_once(path, "transmission", "<transmission> elements are ignored: gear ratios, efficiencies and joint "
                   "friction come from the gearboxes file (docs/study-format.md)")
-    return UrdfInfo(path, joints, root)
+    return UrdfInfo(path, joints, root, notes)
 
 
 _WARNED: set[tuple[str, str]] = set()

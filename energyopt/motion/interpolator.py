@@ -109,6 +109,25 @@ class _Positioning:
         return float(self.trajectory.profiles[0][column].pf)
 
 
+#: how much the limits are lowered when ruckig fails on a move that lies exactly on the boundary between two
+#: of its profile types (e.g. 0.05 rad at 10 rad/s^2 and 200 rad/s^3, where the acceleration just reaches its
+#: limit: ruckig 0.19 reports "error in step 1" from some start positions); a drive's planner always plans it
+BOUNDARY_RETRY_FACTOR = 1.0 - 1e-9
+
+
+def ruckig_trajectory(inp: InputParameter, dofs: int):
+    """ruckig's trajectory for ``inp``; if ruckig fails, once more with acceleration and jerk limits lowered by
+    BOUNDARY_RETRY_FACTOR (the result still within the limits), raising that attempt's error if it fails too."""
+    traj = Trajectory(dofs)
+    try:
+        return Ruckig(dofs).calculate(inp, traj), traj
+    except Exception:   # RuckigError or an unknown result code (ValueError)
+        inp.max_acceleration = [a * BOUNDARY_RETRY_FACTOR for a in inp.max_acceleration]
+        inp.max_jerk = [j * BOUNDARY_RETRY_FACTOR for j in inp.max_jerk]
+        traj = Trajectory(dofs)
+        return Ruckig(dofs).calculate(inp, traj), traj
+
+
 def interpolate(axes: list[str], initial: np.ndarray, moves: list[Move], origin: str = "study"):
     """Each move's motion as the drive runs it: (the moving axes' indices, an object with ``duration``,
     ``sample(column, t_rel)`` and ``final(column)``) -- a ruckig trajectory for a positioning move, the
@@ -148,9 +167,8 @@ def interpolate(axes: list[str], initial: np.ndarray, moves: list[Move], origin:
         inp.max_acceleration = [move.max_acceleration[a] for a in move.targets]
         inp.max_jerk = [move.max_jerk[a] for a in move.targets]
         inp.synchronization = Synchronization.Time if move.synchronized else Synchronization.No
-        traj = Trajectory(len(dofs))
         try:
-            result = Ruckig(len(dofs)).calculate(inp, traj)
+            result, traj = ruckig_trajectory(inp, len(dofs))
         except Exception as exc:   # RuckigError, or a result code its Python enum does not know (ValueError)
             reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise InputError(origin, f"moves[{m_idx}]", f"the drive interpolator cannot plan this move ({reason}); "

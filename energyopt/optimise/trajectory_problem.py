@@ -37,7 +37,9 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from ruckig import InputParameter, Result, Ruckig, Trajectory
+from ruckig import InputParameter, Result, Trajectory
+
+from ..motion.interpolator import ruckig_trajectory
 
 from ..errors import InputError
 from ..model.losses import CASADI, drive_dc_power, motor_current
@@ -103,8 +105,8 @@ def _ruckig(start: np.ndarray, target: np.ndarray, v: np.ndarray, a: np.ndarray,
     inp.current_position, inp.target_position = list(start), list(target)
     inp.current_velocity = inp.current_acceleration = inp.target_velocity = inp.target_acceleration = [0.0] * n
     inp.max_velocity, inp.max_acceleration, inp.max_jerk = list(v), list(a), list(j)
-    trajectory = Trajectory(n)
-    if Ruckig(n).calculate(inp, trajectory) not in (Result.Working, Result.Finished):
+    result, trajectory = ruckig_trajectory(inp, n)
+    if result not in (Result.Working, Result.Finished):
         raise InputError("trajectory", "", "ruckig cannot plan the warm start of this move")
     return trajectory
 
