@@ -256,3 +256,36 @@ def test_hostile_mjcf_is_refused_naming_the_file_and_the_part(tmp_path, capsys, 
     assert phrase is None or phrase in err, err
     assert phrase is not None or "triangle" in err
     assert not (tmp_path / "out").exists()
+
+
+# --------------------------------------------------------------------------- the shipped cobot study
+def test_ur5_cobot_study_runs_on_its_48v_bus(tmp_path):
+    """studies/ur5_cobot: the published UR5 by name on a 48 V diode-type supply with a shunt resistor."""
+    from conftest import REPO
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        study = energyopt.load_study(REPO / "studies" / "ur5_cobot" / "study.toml")
+    result = energyopt.simulate(study)
+    summary = result.summary()
+    assert summary["faults"] == []
+    bus = result.buses[0]
+    assert 38.0 < np.min(bus.voltage_v) and np.max(bus.voltage_v) < 60.0       # within the drives' trip levels
+    assert summary["bus"]["grid_export_energy_j"] == 0.0                       # a switched-mode supply takes nothing back
+    assert _balance(study, result) <= 1e-5
+    # the URDF's <dynamics friction="0"> and the gearbox file's value: the source says which one is used
+    source = study.axes[study.axis_names.index("shoulder")].sources["gearbox.coulomb_friction_nm"]
+    assert "used instead of URDF ur5_robot.urdf: <dynamics friction>" in source
+
+
+def test_ruckig_boundary_profile_is_planned_just_below_the_limits():
+    """0.05 rad at 10 rad/s^2 and 200 rad/s^3 reaches the acceleration limit exactly: ruckig 0.19 fails from some
+    start positions ("error in step 1"); the drive's planner plans it within the limits."""
+    from energyopt.motion.interpolator import Move, interpolate
+    move = Move(targets={"a": 1.05}, max_velocity={"a": 1.0}, max_acceleration={"a": 10.0}, max_jerk={"a": 200.0},
+                dwell_s=0.0)
+    (dofs, motion), = interpolate(["a"], np.array([1.0]), [move])
+    t = np.linspace(0.0, motion.duration, 2001)
+    position, velocity, acceleration = motion.sample(0, t)[:3]
+    assert motion.duration == pytest.approx(0.2, abs=1e-6)           # 4 jerk phases of 0.05 s: the closed form
+    assert position[-1] == pytest.approx(1.05, abs=1e-12)
+    assert np.max(np.abs(acceleration)) <= 10.0 and np.max(np.abs(velocity)) <= 1.0

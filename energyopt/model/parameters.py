@@ -285,7 +285,8 @@ def load_gearbox(path: Path, joint: str, overrides: Table | None = None,
                  urdf_friction: tuple[float | None, float | None, str] | None = None) -> tuple[Gearbox, dict]:
     """The gearbox entry of ``joint``. ``urdf_friction`` = (damping, friction, URDF file) from the joint's
     ``<dynamics>``: used as joint viscous / Coulomb friction where the entry does not set them (the
-    gearboxes file wins; a study's gearbox_overrides win over both)."""
+    gearboxes file wins; a study's gearbox_overrides win over both). The source of each of these fields says
+    which was used: the URDF's, or the file's "used instead of" the URDF's value."""
     doc = read_toml(path)
     if joint not in doc:
         raise InputError(str(path), joint, f"no gearbox for joint {joint!r}; this file has: {', '.join(doc) or '(none)'}")
@@ -297,7 +298,12 @@ def load_gearbox(path: Path, joint: str, overrides: Table | None = None,
         if friction is not None:
             defaults["coulomb_friction_nm"] = (friction, f"URDF {urdf}: <dynamics friction> of {joint}")
     gearbox, sources = _read_sourced(doc[joint], Gearbox, str(path), joint, overrides, defaults)
-    return gearbox, {k.replace(f"{joint}.", "gearbox.", 1): v for k, v in sources.items()}
+    sources = {k.replace(f"{joint}.", "gearbox.", 1): v for k, v in sources.items()}
+    for name, (value, urdf_source) in defaults.items():     # one line per field: which of the two was used
+        key = f"gearbox.{name}"
+        if key in sources and sources[key] != urdf_source:
+            sources[key] = f"{sources[key]} (used instead of {urdf_source} = {value:g})"
+    return gearbox, sources
 
 
 def with_changes(obj: Any, **changes: Any) -> Any:
