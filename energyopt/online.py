@@ -450,6 +450,11 @@ class ParquetLog:
         self.rows = []
 
 
+def _first_line(exc: Exception) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0][:200] if text else type(exc).__name__
+
+
 def read_replay(path, study) -> list[bytes]:
     """A replay file (Parquet or CSV with the frame's fields as columns: time_s, sequence, <axis>.mode,
     <axis>.setpoint_rad, <axis>.position_rad, <axis>.velocity_rad_s, <axis>.current_a, <bus>.voltage_v,
@@ -459,12 +464,24 @@ def read_replay(path, study) -> list[bytes]:
     path = Path(path)
     if not path.is_file():
         raise InputError("--replay", str(path), "no such file; allowed: a Parquet or CSV replay file (docs/online.md)")
-    if path.suffix == ".parquet":
-        import pyarrow.parquet as pq
-        rows = pq.read_table(path).to_pylist()
-    else:
-        with path.open(newline="") as fh:
-            rows = [{k: float(v) if v not in ("", None) else math.nan for k, v in r.items()} for r in csv.DictReader(fh)]
+    try:
+        if path.suffix == ".parquet":
+            import pyarrow as pa
+            import pyarrow.parquet as pq
+            try:
+                rows = pq.read_table(path).to_pylist()
+            except (pa.ArrowException, OSError) as exc:       # empty, truncated or not Parquet at all
+                raise InputError(str(path), "", f"not a readable Parquet replay file ({_first_line(exc)}); allowed: "
+                                 "a Parquet or CSV replay file (docs/online.md)") from None
+        else:
+            with path.open(newline="") as fh:
+                rows = [{k: float(v) if v not in ("", None) else math.nan for k, v in r.items()}
+                        for r in csv.DictReader(fh)]
+    except (ValueError, TypeError, UnicodeDecodeError, csv.Error) as exc:
+        if isinstance(exc, InputError):
+            raise
+        raise InputError(str(path), "", f"not a readable replay file ({_first_line(exc)}); allowed: a Parquet or CSV "
+                         "file of numbers with the columns of docs/online.md") from None
     names, buses = study.axis_names, [b.name for b in study.buses]
     needed = ["time_s"] + [f"{a}.setpoint_rad" for a in names]
     missing = [c for c in needed if rows and c not in rows[0]]

@@ -316,3 +316,44 @@ def test_urdf_parts_energyopt_ignores_are_checked_too(tmp_path, capsys, case):
     urdf = _kr10_copy(tmp_path, lambda t: t.replace('<link name="tool0" />', f'<link name="tool0">{element}</link>', 1))
     _rejects(["simulate", str(REFERENCE_STUDY), "--set", f"robot.model={urdf}"], capsys, tmp_path / "out", str(urdf),
              "link 'tool0'", field)
+
+
+@pytest.mark.parametrize("files, accepted", [(16, True), (17, False)])
+def test_extends_chain_of_at_most_16_files(tmp_path, capsys, files, accepted):
+    """docs/study-format.md: chains of up to 16 files (the study and its bases); one more is an error."""
+    base = tmp_path / "f0.toml"
+    base.write_text(f'extends = "{REFERENCE_STUDY}"\n')
+    for k in range(1, files - 1):
+        (tmp_path / f"f{k}.toml").write_text(f'extends = "f{k - 1}.toml"\n')
+    top = tmp_path / f"f{files - 2}.toml"
+    if accepted:
+        import energyopt
+        assert energyopt.load_study(top).name == "pick_and_place"
+    else:
+        _rejects(["simulate", str(top)], capsys, tmp_path / "out", "extends", "longer than 16 files")
+
+
+def test_two_moves_of_a_sequence_with_one_name_are_refused(tmp_path, capsys):
+    """after = "robot.lift" must name one move: a second move called "lift" in that sequence is an error."""
+    import tomllib
+    cell = REPO / "studies" / "cell_sequencing" / "study.toml"
+    doc = tomllib.loads(cell.read_text())
+    sequence, moves = next((k, v["moves"]) for k, v in doc["sequences"].items()
+                           if sum("name" in m for m in v["moves"]) >= 1 and len(v["moves"]) >= 2)
+    named = next(k for k, m in enumerate(moves) if "name" in m)
+    other = 1 if named == 0 else 0
+    moves[other]["name"] = moves[named]["name"]
+    doc["robot"]["model"] = str(REPO / "robots" / "kr10_cell" / "robot.urdf")
+    study = write_study(tmp_path, doc)
+    _rejects(["simulate", str(study)], capsys, tmp_path / "out", f"sequences.{sequence}.moves", "name",
+             "another move of this sequence")
+
+
+@pytest.mark.parametrize("name, content", [("empty.parquet", b""), ("garbage.parquet", b"PAR1 not really parquet"),
+                                           ("text.csv", b"time_s,A2.setpoint_rad\nabc,def\n"),
+                                           ("binary.csv", b"\xff\xfe\x00garbage")])
+def test_unreadable_replay_file_is_a_clear_error(tmp_path, capsys, name, content):
+    replay = tmp_path / name
+    replay.write_bytes(content)
+    _rejects(["online", str(REFERENCE_STUDY), "--replay", str(replay)], capsys, tmp_path / "out", str(replay),
+             "replay file")

@@ -132,7 +132,7 @@ def _read_with_base(path: Path, chain: tuple[Path, ...]) -> tuple[dict[str, Any]
     reference = document.pop("extends")
     if not isinstance(reference, str) or not reference.strip():
         raise InputError(str(path), "extends", "must be the path of a base study file (relative to this file)")
-    if len(chain) >= MAX_EXTENDS:
+    if len(chain) + 2 > MAX_EXTENDS:     # this file is number len(chain) + 1 of the chain, its base the next
         raise InputError(str(path), "extends", f"the chain of base studies is longer than {MAX_EXTENDS} files")
     try:
         base_path = (path.parent / reference).resolve()
@@ -630,6 +630,9 @@ def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle_s:
             move_name = mt.string("name", str(k))
             if not move_name or len(move_name) > 100 or not move_name.isprintable() or "." in move_name:
                 raise mt.error("name", f"is {_short(move_name)}; allowed: up to 100 printable characters without '.'")
+            if move_name in [f[0] for f in sequence_fields]:     # after = "<sequence>.<name>" would be ambiguous
+                raise mt.error("name", f"is {_short(move_name)}, the name (or index) of another move of this sequence; "
+                               "allowed: a name no other move of the sequence has")
             sequence_fields.append((move_name, after, delay))
         if mt.has("setpoints") or mt.has("path"):
             move = (_read_stream_move(mt, axes, mechanics, bus_cycle_s, top.base_of("moves")) if mt.has("setpoints")
