@@ -26,6 +26,18 @@ def axis(joint: str, q0: float, **extra) -> dict:
     return base
 
 
+def energy_balance_residual(study, result) -> float:
+    """|mechanical work of the axes - change of kinetic + potential energy| / energy consumed: the rigid body's
+    own energy balance over a run (pinocchio's energies of the study's mechanics)."""
+    mech, s = study.mechanics, result.summary()
+    q, v = result.position, result.velocity
+    delta = (mech.kinetic_energy(q[-1], v[-1])[0] + mech.potential_energy(q[-1])[0]
+             - mech.kinetic_energy(q[0], v[0])[0] - mech.potential_energy(q[0])[0])
+    mechanical = sum(a["mechanical_energy_j"] for a in s["axes"].values())
+    consumed = sum(a["consumed_energy_j"] for a in s["axes"].values())
+    return abs(mechanical - delta) / consumed
+
+
 def write_study(tmp_path: Path, document: dict, name: str = "study.toml") -> Path:
     path = Path(tmp_path) / name
     path.write_text(tomli_w.dumps(document))

@@ -18,7 +18,7 @@ import pinocchio as pin
 import pytest
 
 import energyopt
-from conftest import write_study
+from conftest import REPO, energy_balance_residual, write_study
 from energyopt.cli import main
 from energyopt.errors import InputError
 from energyopt.model.mechanics import load_robot
@@ -59,16 +59,6 @@ def _random_state(mech, rng):
     return q, rng.normal(size=mech.n), rng.normal(size=mech.n)
 
 
-def _balance(study, result) -> float:
-    mech, s = study.mechanics, result.summary()
-    q, v = result.position, result.velocity
-    delta = (mech.kinetic_energy(q[-1], v[-1])[0] + mech.potential_energy(q[-1])[0]
-             - mech.kinetic_energy(q[0], v[0])[0] - mech.potential_energy(q[0])[0])
-    mechanical = sum(a["mechanical_energy_j"] for a in s["axes"].values())
-    consumed = sum(a["consumed_energy_j"] for a in s["axes"].values())
-    return abs(mechanical - delta) / consumed
-
-
 @pytest.mark.parametrize("urdf", READABLE, ids=_id)
 def test_published_robot_agrees_with_pinocchio_and_simulates(urdf, tmp_path, monkeypatch):
     monkeypatch.setenv("ENERGYOPT_NO_COMPILE", "1")
@@ -100,7 +90,7 @@ def test_published_robot_agrees_with_pinocchio_and_simulates(urdf, tmp_path, mon
     assert result.summary()["faults"] == []
     back = np.array([case.start[j] for j in case.driven])
     np.testing.assert_allclose(result.position[-1], back, atol=2e-3)
-    assert _balance(study, result) <= 1e-5
+    assert energy_balance_residual(study, result) <= 1e-5
 
 
 def test_moving_link_with_negative_principal_moment_is_refused_naming_it(tmp_path, capsys):
@@ -180,7 +170,7 @@ def test_ur5_with_continuous_joints_simulates_past_a_turn_and_agrees_with_pinocc
     assert result.summary()["faults"] == []
     w = study.axis_names.index("J5")
     assert np.max(result.position[:, w]) == pytest.approx(6.8, abs=2e-3)
-    assert _balance(study, result) <= 1e-5
+    assert energy_balance_residual(study, result) <= 1e-5
 
 
 # --------------------------------------------------------------------------- MJCF
@@ -223,7 +213,7 @@ def test_mjcf_model_loads_and_agrees_with_pinocchio_and_with_the_urdf(name, tmp_
         reference = native_inverse_dynamics(urdf, case, {}, armature, q, v, a, model=from_urdf)
         np.testing.assert_allclose(ours, reference, rtol=1e-4, atol=1e-4 * np.max(np.abs(reference)))
     result = energyopt.simulate(study)
-    assert result.summary()["faults"] == [] and _balance(study, result) <= 1e-5
+    assert result.summary()["faults"] == [] and energy_balance_residual(study, result) <= 1e-5
 
 
 MJCF_BASE = """<mujoco model="arm"><compiler angle="radian"/><worldbody><body name="b1" pos="0 0 1">
@@ -261,7 +251,6 @@ def test_hostile_mjcf_is_refused_naming_the_file_and_the_part(tmp_path, capsys, 
 # --------------------------------------------------------------------------- the shipped cobot study
 def test_ur5_cobot_study_runs_on_its_48v_bus(tmp_path):
     """studies/ur5_cobot: the published UR5 by name on a 48 V diode-type supply with a shunt resistor."""
-    from conftest import REPO
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         study = energyopt.load_study(REPO / "studies" / "ur5_cobot" / "study.toml")
@@ -271,7 +260,7 @@ def test_ur5_cobot_study_runs_on_its_48v_bus(tmp_path):
     bus = result.buses[0]
     assert 38.0 < np.min(bus.voltage_v) and np.max(bus.voltage_v) < 60.0       # within the drives' trip levels
     assert summary["bus"]["grid_export_energy_j"] == 0.0                       # a switched-mode supply takes nothing back
-    assert _balance(study, result) <= 1e-5
+    assert energy_balance_residual(study, result) <= 1e-5
     # the URDF's <dynamics friction="0"> and the gearbox file's value: the source says which one is used
     source = study.axes[study.axis_names.index("shoulder")].sources["gearbox.coulomb_friction_nm"]
     assert "used instead of URDF ur5_robot.urdf: <dynamics friction>" in source

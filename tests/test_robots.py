@@ -17,7 +17,7 @@ import pytest
 import tomli_w
 
 import energyopt
-from conftest import write_study
+from conftest import energy_balance_residual, write_study
 from energyopt.cli import main
 from energyopt.model.mechanics import load_robot
 
@@ -88,17 +88,6 @@ def _ur_study(tmp_path: Path, urdf: Path) -> Path:
     return write_study(tmp_path, doc)
 
 
-def _balance(study, result) -> float:
-    mech = study.mechanics
-    s = result.summary()
-    q, v = result.position, result.velocity
-    delta = (mech.kinetic_energy(q[-1], v[-1])[0] + mech.potential_energy(q[-1])[0]
-             - mech.kinetic_energy(q[0], v[0])[0] - mech.potential_energy(q[0])[0])
-    mechanical = sum(a["mechanical_energy_j"] for a in s["axes"].values())
-    consumed = sum(a["consumed_energy_j"] for a in s["axes"].values())
-    return abs(mechanical - delta) / consumed
-
-
 def test_continuous_joints_load_and_simulate_as_multi_turn_axes(tmp_path):
     urdf = ur_type_urdf(tmp_path / "ur")
     study = energyopt.load_study(_ur_study(tmp_path, urdf))
@@ -107,7 +96,7 @@ def test_continuous_joints_load_and_simulate_as_multi_turn_axes(tmp_path):
     assert summary["faults"] == []
     w = study.axis_names.index("W")
     assert result.position[np.argmax(result.time_s > result.move_ends_s[0] + 0.01), w] == pytest.approx(7.0, abs=1e-3)
-    assert _balance(study, result) <= 1e-6
+    assert energy_balance_residual(study, result) <= 1e-6
     for a in summary["axes"].values():
         assert a["energy_j"] == pytest.approx(sum(a[k] for k in ("mechanical_energy_j", "copper_loss_j", "iron_loss_j",
                                                                   "friction_loss_j", "gear_loss_j", "inverter_loss_j",
@@ -197,7 +186,7 @@ def test_mimic_joint_follows_its_leader_like_pinocchios_mimic_model(tmp_path):
         assert float(M_sym) == pytest.approx(M_native, rel=1e-10) and float(b_sym) == pytest.approx(b_native, rel=1e-9)
     result = energyopt.simulate(study)
     assert result.summary()["faults"] == []
-    assert _balance(study, result) <= 1e-6
+    assert energy_balance_residual(study, result) <= 1e-6
 
 
 def test_mimic_joint_cannot_have_a_drive(tmp_path, capsys):

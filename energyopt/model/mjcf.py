@@ -17,8 +17,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InputError
-from .urdf import (MAX_INERTIA_KG_M2, MAX_MASS_KG, MAX_OFFSET_M, MAX_URDF_BYTES, InertiaNote, UrdfInfo, UrdfJoint,
-                   _number, inertia_note, warn_once)
+from .urdf import (MAX_INERTIA_KG_M2, MAX_MASS_KG, MAX_OFFSET_M, InertiaNote, UrdfInfo, UrdfJoint, _number,
+                   inertia_note, read_xml, warn_once)
 
 #: pinocchio's joint models of MJCF hinge and slide joints (any axis)
 _KINDS = {**dict.fromkeys(("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned"), "revolute"),
@@ -27,20 +27,7 @@ _KINDS = {**dict.fromkeys(("JointModelRX", "JointModelRY", "JointModelRZ", "Join
 
 
 def _read_xml(path: Path) -> ET.Element:
-    try:
-        size = path.stat().st_size
-    except OSError as exc:
-        raise InputError(str(path), "", f"MJCF file cannot be read ({exc.strerror or exc})") from None
-    if size > MAX_URDF_BYTES:
-        raise InputError(str(path), "", f"is {size} bytes; allowed: an MJCF file of at most {MAX_URDF_BYTES} bytes")
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        raise InputError(str(path), "", f"not a valid MJCF file (XML: {exc})") from None
-    except (OSError, RecursionError, ValueError) as exc:
-        raise InputError(str(path), "", f"not a valid MJCF file ({type(exc).__name__})") from None
-    if root.tag != "mujoco":
-        raise InputError(str(path), "", f"not a valid MJCF file (the root element is <{root.tag}>, not <mujoco>)")
+    root = read_xml(path, "MJCF file", "mujoco")
     for joint in root.iter("joint"):
         kind = joint.get("type", "hinge")
         if kind in ("free", "ball"):

@@ -297,24 +297,31 @@ def _check_joint(joint: ET.Element, path: Path, links: set[str]) -> UrdfJoint:
     return UrdfJoint(name, kind, ends["parent"], ends["child"], damping, friction, mimic)
 
 
+def read_xml(path: Path, kind: str, root_tag: str) -> ET.Element:
+    """The root element of a robot description file of ``kind`` ("URDF", "MJCF file"), of bounded size, valid
+    XML and with the ``root_tag`` root; :class:`InputError` naming the file otherwise."""
+    try:
+        size = path.stat().st_size
+    except OSError as exc:
+        raise InputError(str(path), "", f"{kind} cannot be read ({exc.strerror or exc})") from None
+    if size > MAX_URDF_BYTES:
+        raise InputError(str(path), "", f"is {size} bytes; allowed: a {kind} of at most {MAX_URDF_BYTES} bytes")
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as exc:
+        raise InputError(str(path), "", f"not a valid {kind} (XML: {exc})") from None
+    except (OSError, RecursionError, ValueError) as exc:
+        raise InputError(str(path), "", f"not a valid {kind} ({type(exc).__name__})") from None
+    if root.tag != root_tag:
+        raise InputError(str(path), "", f"not a valid {kind} (the root element is <{root.tag}>, not <{root_tag}>)")
+    return root
+
+
 def check_urdf(path: Path) -> UrdfInfo:
     """Read a URDF as data and check every value the dynamics use; raise :class:`InputError` naming the
     URDF, the link or joint and the attribute. Returns the joints' extra data (dynamics, mimic)."""
     path = Path(path)
-    try:
-        size = path.stat().st_size
-    except OSError as exc:
-        raise InputError(str(path), "", f"URDF file cannot be read ({exc.strerror or exc})") from None
-    if size > MAX_URDF_BYTES:
-        raise InputError(str(path), "", f"is {size} bytes; allowed: a URDF of at most {MAX_URDF_BYTES} bytes")
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        raise InputError(str(path), "", f"not a valid URDF (XML: {exc})") from None
-    except (OSError, RecursionError, ValueError) as exc:
-        raise InputError(str(path), "", f"not a valid URDF ({type(exc).__name__})") from None
-    if root.tag != "robot":
-        raise InputError(str(path), "", f"not a valid URDF (the root element is <{root.tag}>, not <robot>)")
+    root = read_xml(path, "URDF", "robot")
     links: set[str] = set()
     notes: dict[str, InertiaNote] = {}
     for link in root.findall("link"):
