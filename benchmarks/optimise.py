@@ -24,7 +24,8 @@ import numpy as np
 
 import energyopt
 from energyopt.sim.fast import FastEvaluator, study_limits
-from energyopt.optimise.limits import SearchSpace, _Problem, cycle_energy, optimise, peak_supply_current
+from energyopt.optimise.core import cycle_energy, peak_supply_current
+from energyopt.optimise.limits import SearchSpace, _Problem, optimise
 from energyopt.optimise.sequence import OffsetEvaluator, optimise_sequence
 
 REPO = Path(__file__).resolve().parent.parent

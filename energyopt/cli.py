@@ -176,7 +176,8 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_optimise(args) -> int:
-    from .optimise.limits import check_options, optimise
+    from .optimise.core import check_options
+    from .optimise.limits import optimise
     from .model.study import load_study
 
     check_options(seed=args.seed, population=args.population, generations=args.generations,

@@ -197,7 +197,7 @@ def _invalid(exc: Exception) -> dict[str, Any]:
 
 
 def _row(result) -> dict[str, Any]:
-    from .optimise.limits import cycle_energy, peak_supply_current
+    from .optimise.core import cycle_energy, peak_supply_current
     summary = result.summary()
     row: dict[str, Any] = {"status": "ok", "message": "", "fault_axis": "", "fault_cause": "", "fault_time_s": None}
     if summary["faults"]:

@@ -12,7 +12,8 @@ import energyopt
 from conftest import REFERENCE_STUDY, single_axis_document, write_study
 from energyopt.cli import main
 from energyopt.sim.fast import FastEvaluator, reference_with, study_limits
-from energyopt.optimise.limits import SearchSpace, _Problem, cycle_energy, optimise, peak_supply_current
+from energyopt.optimise.core import cycle_energy, peak_supply_current
+from energyopt.optimise.limits import SearchSpace, _Problem, optimise
 
 
 def test_fast_tier_agrees_with_closed_loop(reference_result):

@@ -12,7 +12,7 @@ import energyopt
 from conftest import IDEAL_GEAR, LOSSLESS_MOTOR, REFERENCE_STUDY, pendulum_document, single_axis_document, write_study
 from energyopt.cli import main
 from energyopt.errors import InputError
-from energyopt.optimise.limits import cycle_energy
+from energyopt.optimise.core import cycle_energy
 from energyopt.optimise.trajectory import optimise_trajectory
 from energyopt.sim.simulate import axis_parameters
 from energyopt.model.study import initial_positions

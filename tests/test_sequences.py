@@ -12,7 +12,7 @@ import pytest
 import energyopt
 from conftest import REPO, write_study
 from energyopt.cli import main
-from energyopt.optimise.limits import cycle_energy, peak_supply_current
+from energyopt.optimise.core import cycle_energy, peak_supply_current
 from energyopt.optimise.sequence import OffsetEvaluator, _starts, _with_starts, optimise_sequence
 from energyopt.sim.simulate import SETTLED_V
 

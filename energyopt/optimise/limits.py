@@ -13,13 +13,9 @@ Cycle time = time from the first command (after ``start_delay_s``) to the end of
 
 from __future__ import annotations
 
-import copy
 import dataclasses
-import json
 import math
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
@@ -28,62 +24,14 @@ from scipy.optimize import differential_evolution
 from ..errors import InputError
 from ..sim.fast import FastEvaluator, MoveLimits, moves_with, reference_with, study_limits
 from ..motion.interpolator import interpolate, schedule
-from ..paths import resolve
-from ..sim.result import SimulationResult
 from ..sim.simulate import max_samples, simulate
 from ..model.study import Study, initial_positions
-
-OBJECTIVES = ("energy", "peak-current", "weighted")
-#: documented bounds of the search (docs/cli.md): options, decision variables, candidates per generation
-MAX_GENERATIONS = 10_000
-MAX_POPULATION = 1_000
-MAX_VARIABLES = 600
-MAX_CANDIDATES_PER_GENERATION = 20_000
-MAX_CYCLE_TIME_S = 3600.0
+from .core import (MAX_CANDIDATES_PER_GENERATION, MAX_VARIABLES, OBJECTIVES, OptimisationResult, check_options,
+                   cycle_energy, peak_supply_current, reject_periodic, study_document)
 
 
-def check_options(*, seed: int, population: int, generations: int, max_cycle_time_s: float | None,
-                  weight: float) -> None:
-    """Reject optimiser options outside their documented ranges (named as the CLI spells them)."""
-    for option, value, low, high in (("--seed", seed, 0, 2 ** 32 - 1), ("--population", population, 1, MAX_POPULATION),
-                                     ("--generations", generations, 1, MAX_GENERATIONS)):
-        if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-            raise InputError(option, "", f"is {value!r}; allowed: an integer from {low} to {high}")
-    if max_cycle_time_s is not None and not (isinstance(max_cycle_time_s, (int, float)) and
-                                             0 < max_cycle_time_s <= MAX_CYCLE_TIME_S):
-        raise InputError("--max-cycle-time", "", f"is {max_cycle_time_s!r}; allowed: a cycle time > 0 and <= "
-                         f"{MAX_CYCLE_TIME_S:g} s")
-    if not (isinstance(weight, (int, float)) and 0 <= weight <= 1e6):
-        raise InputError("--weight", "", f"is {weight!r}; allowed: a finite number >= 0 and <= 1e6")
 #: constraint margins in the fast tier (the closed loop needs a little more than the reference)
 FAST_MARGIN = 0.95
-
-
-def cycle_energy(summary: dict) -> float:
-    """The cost of one cycle [J]: of a periodic steady cycle its grid import - export; of a single run
-    grid import - export - the energy left in the DC links (which the next cycle would use)."""
-    buses = summary["buses"] if "buses" in summary else {"bus": summary["bus"]}
-    credit = 0.0 if "periodic" in summary else 1.0
-    return float(sum(b["grid_import_energy_j"] - b["grid_export_energy_j"] - credit * b["capacitor_energy_change_j"]
-                     for b in buses.values()))
-
-
-def peak_supply_current(result: SimulationResult) -> float:
-    """Peak of the summed DC-side supply currents of all links [A]."""
-    return float(np.max(np.abs(np.sum([b.supply_current_a for b in result.buses], axis=0))))
-
-
-def reject_periodic(study: Study, vary: str) -> None:
-    """The timing and trajectory optimisers work on one run of a move list, the limit optimiser also on a
-    periodic one, none (yet) on a cell of several sequences: a clear error instead of figures on the wrong
-    horizon."""
-    if vary == "limits" and len(study.sequences) > 1:
-        raise InputError(str(study.path), "sequences", "--vary limits optimises one move list; this study is a cell "
-                         "of several sequences; allowed: --vary sequence, or a study with one [[moves]] list")
-    if vary != "limits" and study.simulation.cycle_time_s is not None:
-        raise InputError(str(study.path), "simulation.cycle_time_s", f"--vary {vary} optimises one run of a move list; "
-                         "this study runs periodically (cycle_time_s, sequences); allowed: --vary sequence, or the "
-                         "study without cycle_time_s")
 
 
 def run_optimiser(study: Study, vary: str = "limits", objective: str = "energy", **options) -> "OptimisationResult":
@@ -101,158 +49,6 @@ def run_optimiser(study: Study, vary: str = "limits", objective: str = "energy",
         from .sequence import optimise_sequence
         return optimise_sequence(study, objective=objective, seed=options.get("seed", 0))
     raise InputError("--vary", "", f"is {vary!r}; allowed: limits, timing, trajectory, sequence")
-
-
-def chosen_cycle_time(own_cycle_s: float, max_cycle_time_s: float | None, vary: str) -> float:
-    """The cycle time a move-shaping optimiser (--vary timing, trajectory) works at [s]: the study's own,
-    or ``--max-cycle-time``, which may lengthen the cycle but not shorten it."""
-    cycle = own_cycle_s if max_cycle_time_s is None else float(max_cycle_time_s)
-    if not own_cycle_s - 1e-9 <= cycle <= MAX_CYCLE_TIME_S:
-        raise InputError("--max-cycle-time", "", f"is {cycle:.4g} s; allowed: from the study's own cycle time "
-                         f"{own_cycle_s:.3f} s to {MAX_CYCLE_TIME_S:g} s (--vary {vary} does not shorten a cycle)")
-    return cycle
-
-
-def baseline_and_cycle(study: Study, max_cycle_time_s: float | None, vary: str) -> tuple[SimulationResult, float, float]:
-    """A move-shaping optimiser's start: the study's closed-loop baseline, its own cycle time (first command
-    to the end of the last dwell) and the cycle time to work at (chosen_cycle_time) [s]."""
-    baseline = simulate(study)
-    own_cycle = baseline.duration_s - study.simulation.start_delay_s
-    return baseline, own_cycle, chosen_cycle_time(own_cycle, max_cycle_time_s, vary)
-
-
-def move_budgets(study: Study, present: dict[int, float], extra_s: float) -> dict[int, float]:
-    """Each chosen move's time budget [s]: its ``present`` duration plus its share of the spare time, the
-    spare dwell of the chosen moves (dwell_s - min_dwell_s) and ``extra_s`` of added cycle time, shared in
-    proportion to the present durations, floored to the bus cycle. The dwells become min_dwell_s, so the
-    cycle keeps its length."""
-    spare = sum(study.moves[k].dwell_s - study.moves[k].min_dwell_s for k in present) + extra_s
-    total = sum(present.values())
-    bus = study.simulation.bus_cycle_s
-    return {k: math.floor((t + spare * t / total) / bus + 1e-9) * bus for k, t in present.items()}
-
-
-#: units of motion_blocks.csv / .json (docs/optimise.md)
-MOTION_BLOCK_UNITS = {"position_rad": "rad", "velocity_rad_s": "rad/s", "acceleration_rad_s2": "rad/s^2",
-                      "deceleration_rad_s2": "rad/s^2", "jerk_rad_s3": "rad/s^3", "position_motor_rev": "rev",
-                      "velocity_rpm": "1/min", "acceleration_rpm_s": "1/min/s", "deceleration_rpm_s": "1/min/s",
-                      "jerk_rpm_s2": "1/min/s^2", "gear_ratio": "-", "dwell_s": "s"}
-
-
-@dataclass
-class OptimisationResult:
-    """Baseline and optimum (both closed loop), the chosen limits and the solver's statistics."""
-
-    study: Study
-    objective: str
-    weight: float
-    cycle_time_s: float
-    baseline: SimulationResult
-    optimised: SimulationResult
-    baseline_limits: tuple[MoveLimits, ...]
-    limits: tuple[MoveLimits, ...]
-    optimised_study: dict[str, Any]
-    stats: dict[str, Any]
-    pareto: list[dict[str, Any]] = field(default_factory=list)
-    #: what was varied: "limits" (this module), "timing" (optimise_timing.py), "trajectory" (optimise_trajectory.py)
-    vary: str = "limits"
-    #: further files of the optimum, name -> text (the setpoint streams of a timing optimum)
-    extra_files: dict[str, str] = field(default_factory=dict)
-
-    def savings(self) -> dict[str, float]:
-        e0, e1 = cycle_energy(self.baseline.summary()), cycle_energy(self.optimised.summary())
-        i0, i1 = peak_supply_current(self.baseline), peak_supply_current(self.optimised)
-        return {"energy_j": e0 - e1, "energy_percent": 100.0 * (e0 - e1) / e0 if e0 else 0.0,
-                "peak_supply_current_a": i0 - i1,
-                "peak_supply_current_percent": 100.0 * (i0 - i1) / i0 if i0 else 0.0}
-
-    def to_dict(self) -> dict[str, Any]:
-        names = self.study.axis_names
-
-        def limits_dict(limits):
-            return [{"move": k, "dwell_s": l.dwell_s,
-                     "axes": {a: {"max_velocity_rad_s": l.max_velocity[a], "max_acceleration_rad_s2": l.max_acceleration[a],
-                                  "max_jerk_rad_s3": l.max_jerk[a]} for a in names if a in l.max_velocity}}
-                    for k, l in enumerate(limits)]
-        base, opt = self.baseline.summary(), self.optimised.summary()
-        for s, r in ((base, self.baseline), (opt, self.optimised)):
-            s["cycle_energy_j"] = cycle_energy(s)
-            s["peak_supply_current_a"] = peak_supply_current(r)
-        return {"study": self.study.name, "vary": self.vary, "objective": self.objective, "weight": self.weight,
-                "cycle_time_s": self.cycle_time_s, "baseline": base, "optimised": opt,
-                "baseline_limits": limits_dict(self.baseline_limits), "limits": limits_dict(self.limits),
-                "savings": self.savings(), "solver": self.stats, "pareto": self.pareto,
-                "units": {"cycle_time_s": "s", "cycle_energy_j": "J", "peak_supply_current_a": "A",
-                          "max_velocity_rad_s": "rad/s", "max_acceleration_rad_s2": "rad/s^2",
-                          "max_jerk_rad_s3": "rad/s^3", "dwell_s": "s"}}
-
-    def motion_blocks(self) -> list[dict[str, Any]]:
-        """The optimum's positioning moves as the parameters of a PLCopen MC_MoveAbsolute call or a drive's
-        positioning block, per move and axis: target position, velocity, acceleration, deceleration (the
-        drive's profile is symmetric: = acceleration) and jerk, joint side [rad, rad/s, rad/s^2, rad/s^3] and
-        motor side [rev, rpm, rpm/s, rpm/s^2] through the gear, with the dwell after the move [s]. Streamed
-        (CSP) and path moves have no block: their setpoints are the files beside the study."""
-        doc = self.optimised_study
-        by_name = {a.name: a for a in self.study.axes}
-        groups = [("", doc.get("moves", []))] + [(f"{name}.", table.get("moves", []))
-                                                 for name, table in doc.get("sequences", {}).items()]
-        rows = []
-        for prefix, moves in groups:
-            for k, move in enumerate(moves):
-                if "targets_rad" not in move:
-                    continue
-                for axis, target in move["targets_rad"].items():
-                    a = by_name[axis]
-                    ratio = a.drivetrain.gearbox.gear_ratio
-                    def limit(key, default):
-                        value = move.get(key, {})
-                        return float(value.get(axis, default)) if isinstance(value, dict) else float(value)
-                    v = limit("max_velocity_rad_s", a.max_velocity)
-                    acc = limit("max_acceleration_rad_s2", a.max_acceleration)
-                    jerk = limit("max_jerk_rad_s3", a.max_jerk)
-                    per_rpm = 60.0 / (2.0 * math.pi) * abs(ratio)
-                    rows.append({"move": f"{prefix}{move.get('name', k)}", "axis": axis, "position_rad": float(target),
-                                 "velocity_rad_s": v, "acceleration_rad_s2": acc, "deceleration_rad_s2": acc,
-                                 "jerk_rad_s3": jerk, "position_motor_rev": float(target) * ratio / (2.0 * math.pi),
-                                 "velocity_rpm": v * per_rpm, "acceleration_rpm_s": acc * per_rpm,
-                                 "deceleration_rpm_s": acc * per_rpm, "jerk_rpm_s2": jerk * per_rpm,
-                                 "gear_ratio": ratio, "dwell_s": float(move.get("dwell_s", 0.0))})
-        return rows
-
-    def write(self, out_dir: Path, html: bool = True) -> list[Path]:
-        import tomli_w
-
-        from ..report.optimisation import write_report
-
-        out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        written = []
-        path = out_dir / "optimisation.json"
-        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
-        written.append(path)
-        path = out_dir / "optimised_study.toml"
-        path.write_text("# Written by energyopt optimise: the optimum as a study; `energyopt simulate` runs it unchanged.\n"
-                        + tomli_w.dumps(self.optimised_study))
-        written.append(path)
-        for name, text in self.extra_files.items():
-            path = out_dir / name
-            path.write_text(text)
-            written.append(path)
-        blocks = self.motion_blocks()
-        if blocks:
-            path = out_dir / "motion_blocks.csv"
-            columns = list(blocks[0])
-            path.write_text(",".join(columns) + "\n" + "".join(
-                ",".join(repr(b[c]) if isinstance(b[c], float) else str(b[c]) for c in columns) + "\n" for b in blocks))
-            written.append(path)
-            path = out_dir / "motion_blocks.json"
-            path.write_text(json.dumps({"units": MOTION_BLOCK_UNITS, "blocks": blocks}, indent=2) + "\n")
-            written.append(path)
-        written.extend(write_report(self, out_dir))
-        if html:
-            from ..report.html import optimisation_page, write_report as write_html
-            written.append(write_html(optimisation_page(self, blocks), out_dir))
-        return written
 
 
 # --------------------------------------------------------------------------- search space
@@ -350,42 +146,6 @@ def study_with(study: Study, limits: tuple[MoveLimits, ...], cycle_time_s: float
                                                                                       cycle_time_s=cycle_time_s))
     sim = dataclasses.replace(study.simulation, min_duration_s=study.simulation.start_delay_s + cycle_time_s)
     return dataclasses.replace(study, moves=moves, simulation=sim)
-
-
-def study_document(study: Study, limits: tuple[MoveLimits, ...], cycle_time_s: float,
-                   keep_moves: bool = False) -> dict[str, Any]:
-    """The study file of a limit set: the original document with these limits, paths made absolute
-    (``keep_moves``: the document's moves as they are, e.g. a timing optimum's path moves)."""
-    doc = copy.deepcopy(study.document)
-    base = Path(study.path).parent
-    robot = doc.setdefault("robot", {})
-    if "/" in robot.get("model", "") or "." in robot.get("model", ""):
-        robot["model"] = str(resolve(robot["model"], "robot", base).resolve())
-    if "gearboxes" in robot:
-        robot["gearboxes"] = str((base / robot["gearboxes"]).resolve())
-    for axis in doc.get("axes", {}).values():
-        for key in ("motor", "drive"):
-            if "/" in axis.get(key, "") or "." in axis.get(key, ""):
-                axis[key] = str(resolve(axis[key], key, base).resolve())
-    buses = [doc["bus"]] if "bus" in doc else list(doc.get("buses", {}).values())
-    for bus in buses:
-        for key in ("supply", "chopper"):
-            if key in bus and ("/" in bus[key] or "." in bus[key]):
-                bus[key] = str(resolve(bus[key], key, base).resolve())
-    for move in doc.get("moves", []) if keep_moves else []:
-        if "setpoints" in move and "/" not in move["setpoints"]:
-            move["setpoints"] = str((base / move["setpoints"]).resolve())
-    for move, l in zip([] if keep_moves else doc["moves"], limits):
-        move["max_velocity_rad_s"] = dict(l.max_velocity)
-        move["max_acceleration_rad_s2"] = dict(l.max_acceleration)
-        move["max_jerk_rad_s3"] = dict(l.max_jerk)
-        move["dwell_s"] = l.dwell_s
-    if study.simulation.cycle_time_s is not None:
-        doc.setdefault("simulation", {})["cycle_time_s"] = cycle_time_s
-    else:
-        doc.setdefault("simulation", {})["min_duration_s"] = study.simulation.start_delay_s + cycle_time_s
-    doc.setdefault("study", {})["name"] = f"{study.name}_optimised"
-    return doc
 
 
 def _check_search_size(study: Study, space: SearchSpace, population: int, cycle_time_s: float) -> None:

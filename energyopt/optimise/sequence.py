@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..sim.fast import periodic_link_totals, study_limits
-from .limits import OptimisationResult, cycle_energy, peak_supply_current, study_document
+from .core import OptimisationResult, cycle_energy, peak_supply_current, study_document
 from ..motion.sequences import move_durations, returns_to_start, schedule_cell
 from ..sim.simulate import simulate
 from ..model.study import Study

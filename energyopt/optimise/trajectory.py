@@ -11,7 +11,7 @@ stream of that motion. Candidates, all simulated in closed loop, with the closed
   slows the drive's own jerk-limited profile by exactly 1/k (what a practitioner does with spare time),
 - the minimum-energy trajectories.
 
-The result is an :class:`energyopt.optimise.limits.OptimisationResult` like the other optimisers'; its study
+The result is an :class:`energyopt.optimise.core.OptimisationResult` like the other optimisers'; its study
 re-simulates exactly, and the optimum's setpoint streams are written beside it.
 """
 
@@ -25,8 +25,8 @@ import numpy as np
 
 from ..errors import InputError
 from ..sim.fast import study_limits
-from .limits import (OptimisationResult, baseline_and_cycle, cycle_energy, move_budgets, peak_supply_current,
-                       reject_periodic, study_document)
+from .core import (OptimisationResult, baseline_and_cycle, cycle_energy, move_budgets, peak_supply_current,
+                   reject_periodic, study_document)
 from ..sim.simulate import axis_parameters, simulate
 from ..model.study import Study, initial_positions, regeneration_credit_and_voltage
 from .trajectory_problem import _ruckig, minimum_energy_trajectory

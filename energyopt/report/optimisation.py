@@ -126,7 +126,7 @@ def _gantt(result, out_dir: Path) -> Path:
 
 
 def cycle_energy_of(result) -> float:
-    from ..optimise.limits import cycle_energy
+    from ..optimise.core import cycle_energy
     return cycle_energy(result.summary())
 
 
