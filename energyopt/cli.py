@@ -32,25 +32,26 @@ def _parser() -> argparse.ArgumentParser:
     opt = sub.add_parser("optimise", help="choose per-move v/a/j limits (or path timings, or trajectories) that "
                          "minimise energy / peak supply current")
     opt.add_argument("study", help="study TOML file")
-    opt.add_argument("--vary", choices=("limits", "timing", "trajectory", "sequence", "limits,sequence"), default="limits",
-                     help="limits: v/a/j limits and dwell split of positioning moves (default); timing: the "
-                          "energy-optimal timing of path moves; trajectory: minimum-energy trajectories of "
-                          "positioning moves, streamed in CSP mode; sequence: when each sequence of a cell starts "
-                          "in the cycle; limits,sequence: both, each sequence's speed with its offsets")
+    from .optimise.registry import KINDS
+    opt.add_argument("--vary", default="limits", metavar="KIND",
+                     help=f"what to optimise, one of {', '.join(KINDS)}: " + "; ".join(f"{k.name}: {k.summary}" for k in KINDS.values()))
     opt.add_argument("--moves", default=None, metavar="K,K,...",
                      help="--vary trajectory: the moves to shape, by index from 0 (default: every positioning move)")
     opt.add_argument("--objective", choices=("energy", "peak-current", "weighted"), default="energy",
                      help="cycle grid energy, peak supply current, or energy/E0 + W * current/I0 (default: energy)")
     opt.add_argument("--max-cycle-time", type=float, default=None, metavar="S",
                      help="cycle time to meet [s] (default: the study's own)")
-    opt.add_argument("--weight", type=float, default=1.0, metavar="W", help="weight W of the weighted objective")
+    opt.add_argument("--weight", type=float, default=None, metavar="W",
+                     help="weight W of the weighted objective (default 1)")
     opt.add_argument("--pareto", action="store_true", help="also compute the energy / peak current / cycle time front")
     opt.add_argument("--out", default=None, help="output folder (default: out/<study name>_optimised)")
     opt.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a study field by its dotted path (repeatable)")
-    opt.add_argument("--seed", type=int, default=0, help="seed of the search (default 0)")
-    opt.add_argument("--generations", type=int, default=40, help="differential evolution generations (default 40)")
-    opt.add_argument("--population", type=int, default=8, help="population per decision variable (default 8)")
+    opt.add_argument("--seed", type=int, default=None, help="seed of the search (default 0)")
+    opt.add_argument("--generations", type=int, default=None,
+                     help="differential evolution generations (--vary limits; default 40)")
+    opt.add_argument("--population", type=int, default=None,
+                     help="population per decision variable (--vary limits; default 8)")
     opt.add_argument("--report", action=argparse.BooleanOptionalAction, default=True,
                      help="write DIR/report.html, one self-contained interactive report (default: on)")
     opt.add_argument("--quiet", action="store_true", help="no progress on stderr")
@@ -175,44 +176,42 @@ def cmd_simulate(args) -> int:
     return 0
 
 
-def cmd_optimise(args) -> int:
-    from .optimise.core import check_options
-    from .optimise.limits import optimise
-    from .model.study import load_study
+#: the optimise options given on the command line -> the dispatcher's keyword options
+_OPTIMISE_ARGS = {"max_cycle_time": "max_cycle_time_s", "weight": "weight", "seed": "seed", "population": "population",
+                  "generations": "generations", "moves": "moves"}
 
-    check_options(seed=args.seed, population=args.population, generations=args.generations,
-                  max_cycle_time_s=args.max_cycle_time, weight=args.weight)
+
+def _optimise_options(args) -> dict:
+    """The options the user gave (an option a kind does not take is the dispatcher's error, naming it)."""
+    options = {key: getattr(args, arg) for arg, key in _OPTIMISE_ARGS.items() if getattr(args, arg) is not None}
+    if "moves" in options:
+        options["moves"] = _move_indices(options["moves"])
+    if args.pareto:
+        options["pareto"] = True
+    return options
+
+
+def cmd_optimise(args) -> int:
+    import inspect
+
+    from .model.study import load_study
+    from .optimise.registry import check_options, kind, optimise
+
+    entry = kind(args.vary)
+    options = _optimise_options(args)
+    check_options(entry, options)
     study = load_study(args.study, args.overrides)
     out = Path(args.out) if args.out else Path("out") / f"{safe_file_name(study.name)}_optimised"
-    print(f"optimising {study.name} for {args.objective} ({args.vary}) ...", file=sys.stderr)
-    if args.pareto and args.vary != "limits":
-        raise InputError("--pareto", "", "goes with --vary limits only")
-    if args.moves is not None and args.vary != "trajectory":
-        raise InputError("--moves", "", "goes with --vary trajectory only")
+    print(f"optimising {study.name} for {args.objective} ({entry.name}) ...", file=sys.stderr)
     from .progress import optimiser_progress
-    progress = optimiser_progress(args.generations if args.vary == "limits" and not args.pareto else None, args.quiet)
-    if args.vary == "timing":
-        from .optimise.timing import optimise_timing
-        result = optimise_timing(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time,
-                                 progress=progress)
-    elif args.vary == "limits,sequence":
-        from .optimise.sequence import optimise_limits_and_sequence
-        result = optimise_limits_and_sequence(study, objective=args.objective, weight=args.weight, seed=args.seed,
-                                              progress=progress)
-    elif args.vary == "sequence":
-        from .optimise.sequence import optimise_sequence
-        result = optimise_sequence(study, objective=args.objective, weight=args.weight, seed=args.seed,
-                                   progress=progress)
-    elif args.vary == "trajectory":
-        from .optimise.trajectory import optimise_trajectory
-        result = optimise_trajectory(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time,
-                                     moves=_move_indices(args.moves), weight=args.weight, progress=progress)
-    else:
-        result = optimise(study, objective=args.objective, max_cycle_time_s=args.max_cycle_time, weight=args.weight,
-                          pareto=args.pareto, seed=args.seed, generations=args.generations, population=args.population,
-                          progress=progress)
+    generations = options.get("generations", inspect.signature(entry.function).parameters.get("generations"))
+    if isinstance(generations, inspect.Parameter):
+        generations = generations.default
+    progress = optimiser_progress(generations if entry.name == "limits" and not args.pareto else None, args.quiet)
+    result = optimise(study, vary=entry.name, objective=args.objective, progress=progress, **options)
     progress.close()
-    files = _write_atomically(out, lambda folder: result.write(folder, html=args.report))
+    from .report.optimisation import write_result
+    files = _write_atomically(out, lambda folder: write_result(result, folder, html=args.report))
     d = result.to_dict()
     s = d["savings"]
     print(f"cycle time {d['cycle_time_s']:.3f} s (closed loop)")

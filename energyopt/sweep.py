@@ -39,6 +39,34 @@ CHUNK_CASES = 8
 
 
 # ------------------------------------------------------------------------------------------ the sweep file
+#: a sweep optimises every case: the limit optimiser's search is smaller by default than on the command line
+SWEEP_DEFAULTS = {"generations": 20, "population": 6}
+
+
+def _optimise_options(ot: Table) -> dict[str, Any]:
+    """``[sweep.optimise]``: vary, objective and the kind's options by their keyword names (registry.KINDS), each
+    checked before any case runs; an option the kind does not take is an error naming it."""
+    from .optimise.core import OBJECTIVES, OPTIONS
+    from .optimise.registry import check_options, kind
+    try:
+        entry = kind(ot.string("vary", "limits"))
+    except InputError as exc:
+        raise ot.error("vary", exc.problem) from None
+    options: dict[str, Any] = {"vary": entry.name, "objective": ot.string("objective", "energy", choices=OBJECTIVES)}
+    given = {name: ot.raw(name) for name in ot.keys() if name not in ("vary", "objective")}
+    for name in given:
+        if name not in OPTIONS or name == "progress":
+            raise ot.error(name, f"unknown option; allowed: vary, objective, "
+                           f"{', '.join(o for o in entry.options if o != 'progress')}")
+        try:
+            check_options(entry, {name: given[name]})
+        except InputError as exc:
+            raise ot.error(name, exc.problem) from None
+    defaults = {k: v for k, v in SWEEP_DEFAULTS.items() if k in entry.options and k not in given}
+    ot.finish()
+    return {**options, **defaults, **given}
+
+
 def read_sweep(path: Path) -> dict[str, Any]:
     """The validated sweep: base study path, cases (list of {path: value}), action and options."""
     path = Path(path)
@@ -57,11 +85,7 @@ def read_sweep(path: Path) -> dict[str, Any]:
     options = {}
     if st.has("optimise"):
         ot = st.table("optimise")
-        options = {"vary": ot.string("vary", "limits", choices=("limits", "timing", "trajectory", "sequence")),
-                   "objective": ot.string("objective", "energy", choices=("energy", "peak-current", "weighted")),
-                   "generations": ot.integer("generations", 20, ge=1, le=1000),
-                   "population": ot.integer("population", 6, ge=1, le=100), "seed": ot.integer("seed", 0, ge=0)}
-        ot.finish()
+        options = _optimise_options(ot)
     st.finish()
     params = []
     tables = top.list_of_tables("parameters")
@@ -186,8 +210,8 @@ def run_case(study_path: str, case: dict, action: str, options: dict) -> dict[st
         if action == "simulate":
             from .sim.simulate import simulate
             return _row(simulate(study))
-        from .optimise.limits import run_optimiser
-        return _row(run_optimiser(study, **options).optimised)
+        from .optimise.registry import optimise
+        return _row(optimise(study, **options).optimised)
     except EnergyoptError as exc:
         return _invalid(exc)
 

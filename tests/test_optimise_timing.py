@@ -51,7 +51,7 @@ def test_the_closed_loop_chooses_the_cheapest_candidate(optimum):
 @pytest.mark.parametrize("args, phrase", [
     ([str(REFERENCE_STUDY), "--vary", "timing"], "has none"),
     ([str(PATH_STUDY), "--vary", "timing", "--objective", "peak-current"], "allowed: energy"),
-    ([str(PATH_STUDY), "--vary", "timing", "--pareto"], "--vary limits only"),
+    ([str(PATH_STUDY), "--vary", "timing", "--pareto"], "--vary timing does not take this option"),
     ([str(PATH_STUDY), "--vary", "timing", "--max-cycle-time", "1.0"], "does not shorten a cycle"),
     ([str(PATH_STUDY)], "--vary timing"),
 ])

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import energyopt
+from energyopt.report.optimisation import write_result
 from conftest import IDEAL_GEAR, LOSSLESS_MOTOR, REFERENCE_STUDY, pendulum_document, single_axis_document, write_study
 from energyopt.cli import main
 from energyopt.errors import InputError
@@ -27,7 +28,7 @@ def reference(tmp_path_factory):
     out = tmp_path_factory.mktemp("trajectory")
     study = energyopt.load_study(REFERENCE_STUDY)
     result = optimise_trajectory(study)
-    result.write(out)
+    write_result(result, out)
     return study, result, out
 
 
@@ -127,7 +128,7 @@ def test_a_duration_below_the_shortest_motion_is_a_clear_error_naming_it(tmp_pat
 @pytest.mark.parametrize("args, phrase", [
     (["--moves", "x"], "--moves"),
     (["--moves", "7"], "names move 7"),
-    (["--vary", "limits", "--moves", "0"], "goes with --vary trajectory"),
+    (["--vary", "limits", "--moves", "0"], "--vary limits does not take this option"),
 ])
 def test_trajectory_optimiser_input_errors(tmp_path, capsys, args, phrase):
     path = write_study(tmp_path, pendulum_document("pendulum_errors", dwells=(0.5, 0.5)))

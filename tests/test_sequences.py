@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import energyopt
+from energyopt.report.optimisation import write_result
 from conftest import REPO, write_study
 from energyopt.cli import main
 from energyopt.optimise.core import cycle_energy, peak_supply_current
@@ -114,7 +115,7 @@ def test_the_optimiser_is_within_1_percent_of_an_exhaustive_search_on_the_bus_gr
 
 def test_the_written_optimum_re_simulates_exactly(small, tmp_path):
     study, result = small
-    result.write(tmp_path)
+    write_result(result, tmp_path)
     again = energyopt.simulate(energyopt.load_study(tmp_path / "optimised_study.toml"))
     assert peak_supply_current(again) == pytest.approx(peak_supply_current(result.optimised), rel=1e-12)
     assert cycle_energy(again.summary()) == pytest.approx(cycle_energy(result.optimised.summary()), rel=1e-12)
@@ -146,7 +147,7 @@ def test_a_free_order_is_searched_within_its_moves_only(tmp_path):
     assert all(c["order"]["robot"] == ["lift", "lower"] for c in result.stats["candidates"].values())
     assert {tuple(c["order"]["table"]) for c in result.stats["candidates"].values()} == {
         ("swivel", "half", "back"), ("half", "swivel", "back")}                # both orders reached the closed loop
-    result.write(tmp_path / "out")
+    write_result(result, tmp_path / "out")
     again = energyopt.simulate(energyopt.load_study(tmp_path / "out" / "optimised_study.toml"))
     assert peak_supply_current(again) == pytest.approx(peak_supply_current(result.optimised), rel=1e-12)
     import tomllib
@@ -198,7 +199,7 @@ def test_the_limit_optimiser_works_on_a_periodic_steady_cycle(tmp_path):
     assert "periodic" in base and "periodic" in opt and opt["faults"] == []
     assert opt["duration_s"] == pytest.approx(1.944)
     assert cycle_energy(opt) < cycle_energy(base)
-    result.write(tmp_path)
+    write_result(result, tmp_path)
     again = energyopt.simulate(energyopt.load_study(tmp_path / "optimised_study.toml"))
     assert cycle_energy(again.summary()) == pytest.approx(cycle_energy(opt), rel=1e-12)
 
@@ -225,6 +226,6 @@ def test_limits_and_sequence_jointly_beat_the_sequence_alone_and_re_simulate_exa
     assert joint.optimised.summary()["faults"] == []
     assert cycle_energy(joint.optimised.summary()) < cycle_energy(alone.optimised.summary())
     assert any(k < 1.0 for k in joint.stats["speed_factors"].values())
-    joint.write(tmp_path)
+    write_result(joint, tmp_path)
     again = energyopt.simulate(energyopt.load_study(tmp_path / "optimised_study.toml"))
     assert cycle_energy(again.summary()) == pytest.approx(cycle_energy(joint.optimised.summary()), rel=1e-12)

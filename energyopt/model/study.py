@@ -21,7 +21,7 @@ from .bus import Bus, read_buses
 from ..motion.interpolator import MAX_ACCELERATION, MAX_JERK, MIN_ACCELERATION, MIN_JERK, MIN_VELOCITY, Move
 from .mechanics import Mechanics, Payload, load_robot
 from .parameters import DriveTrain, check_gearbox_file, load_drive, load_gearbox, load_motor
-from ..paths import resolve
+from ..paths import PUBLISHED_PREFIX, resolve
 from ..motion.path_moves import MAX_WAYPOINTS, TIMINGS, path_stream
 from ..motion.sequences import Sequence, schedule_cell
 from ..motion.setpoints import INTERPOLATIONS, read_stream
@@ -79,6 +79,9 @@ class Study:
     document: dict[str, Any]
     #: the cell's parallel sequences (sequences.py); empty: the moves run one after the other, once
     sequences: tuple = ()
+    #: per top-level key of ``document``, the file that defined it (``extends``): relative data-file paths in it
+    #: are relative to that file's folder (see :func:`portable_document`)
+    origins: dict[str, Path] = field(default_factory=dict)
 
     @property
     def axis_names(self) -> list[str]:
@@ -243,6 +246,43 @@ def data_file(table: Table, name: str, kind: str, base: Path) -> Path:
     return path
 
 
+def _is_path(reference: Any, kind: str) -> bool:
+    """A data-file reference that is a path (not a shipped name nor a published robot's name)."""
+    if not isinstance(reference, str) or (kind == "robot" and reference.startswith(PUBLISHED_PREFIX)):
+        return False
+    return kind in ("gearboxes", "setpoint stream") or "/" in reference or "\\" in reference or "." in reference
+
+
+def portable_document(study: Study) -> dict[str, Any]:
+    """A copy of the study's document whose data-file references are absolute paths, each resolved against the
+    folder of the file that wrote it (``extends`` chains across folders): a study written anywhere from it loads
+    the same files. Shipped names (``kr10_r1100_2``, ``msk050b_0600``) and ``example-robot-data:`` names stay."""
+    doc = copy.deepcopy(study.document)
+
+    def absolute(table: dict, key: str, kind: str, top: str) -> None:
+        if _is_path(table.get(key), kind):
+            base = study.origins.get(top, study.path).parent
+            table[key] = str((base / table[key]).resolve() if kind in ("gearboxes", "setpoint stream")
+                             else resolve(table[key], kind, base).resolve())
+
+    robot = doc.get("robot", {})
+    absolute(robot, "model", "robot", "robot")
+    absolute(robot, "gearboxes", "gearboxes", "robot")
+    for axis in doc.get("axes", {}).values():
+        for key in ("motor", "drive"):
+            absolute(axis, key, key, "axes")
+    for top, buses in (("bus", [doc.get("bus", {})]), ("buses", list(doc.get("buses", {}).values()))):
+        for bus in buses:
+            for key in ("supply", "chopper"):
+                absolute(bus, key, key, top)
+    for move in doc.get("moves", []):
+        absolute(move, "setpoints", "setpoint stream", "moves")
+    for sequence in doc.get("sequences", {}).values():
+        for move in sequence.get("moves", []) if isinstance(sequence, dict) else []:
+            absolute(move, "setpoints", "setpoint stream", "sequences")
+    return doc
+
+
 def study_from_document(document: dict[str, Any], path: Path, origins: dict[str, Path] | None = None) -> Study:
     """Validate a parsed study document (``path`` is used for messages and relative paths;
     ``origins``: per top-level key the file that defined it, when ``extends`` merged several)."""
@@ -394,7 +434,8 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
             _check_periodic(top.file_of("moves") if top.has("moves") else file, "moves", sequences[0], moves, axes)
     top.finish()
     return Study(path=path, name=name, description=description, mechanics=mechanics, axes=tuple(axes), moves=moves,
-                 simulation=simulation, buses=buses, document=document, sequences=sequences)
+                 simulation=simulation, buses=buses, document=document, sequences=sequences,
+                 origins={key: Path(p) for key, p in (origins or {}).items()})
 
 
 class _SequenceTable(Table):

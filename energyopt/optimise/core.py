@@ -8,18 +8,14 @@ share, so that each is written once.
 
 from __future__ import annotations
 
-import copy
-import json
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
 from ..errors import InputError
-from ..model.study import Study
-from ..paths import resolve
+from ..model.study import Study, portable_document
 from ..sim.fast import MoveLimits
 from ..sim.result import SimulationResult
 from ..sim.simulate import simulate
@@ -44,19 +40,46 @@ MAX_CANDIDATES_PER_GENERATION = 20_000
 MAX_CYCLE_TIME_S = 3600.0
 
 
-def check_options(*, seed: int, population: int, generations: int, max_cycle_time_s: float | None,
-                  weight: float) -> None:
-    """Reject optimiser options outside their documented ranges (named as the CLI spells them)."""
-    for option, value, low, high in (("--seed", seed, 0, 2 ** 32 - 1), ("--population", population, 1, MAX_POPULATION),
-                                     ("--generations", generations, 1, MAX_GENERATIONS)):
-        if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-            raise InputError(option, "", f"is {value!r}; allowed: an integer from {low} to {high}")
-    if max_cycle_time_s is not None and not (isinstance(max_cycle_time_s, (int, float)) and
-                                             0 < max_cycle_time_s <= MAX_CYCLE_TIME_S):
-        raise InputError("--max-cycle-time", "", f"is {max_cycle_time_s!r}; allowed: a cycle time > 0 and <= "
-                         f"{MAX_CYCLE_TIME_S:g} s")
-    if not (isinstance(weight, (int, float)) and 0 <= weight <= 1e6):
-        raise InputError("--weight", "", f"is {weight!r}; allowed: a finite number >= 0 and <= 1e6")
+@dataclass(frozen=True)
+class Option:
+    """A keyword option of the decision kinds: its command-line flag (also its name in messages) and its range."""
+
+    name: str
+    flag: str
+    check: Callable[[Any], bool]
+    allowed: str
+
+
+def _integer(low: int, high: int) -> Callable[[Any], bool]:
+    return lambda v: not isinstance(v, bool) and isinstance(v, int) and low <= v <= high
+
+
+def _number(low: float, high: float, low_open: bool = False) -> Callable[[Any], bool]:
+    return lambda v: (not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+                      and (low < v if low_open else low <= v) and v <= high)
+
+
+#: every option of every kind, with its documented range (docs/cli.md); registry.KINDS says which kind takes which
+OPTIONS = {o.name: o for o in (
+    Option("max_cycle_time_s", "--max-cycle-time", lambda v: v is None or _number(0.0, MAX_CYCLE_TIME_S, True)(v),
+           f"a cycle time > 0 and <= {MAX_CYCLE_TIME_S:g} s"),
+    Option("weight", "--weight", _number(0.0, 1e6), "a finite number >= 0 and <= 1e6"),
+    Option("seed", "--seed", _integer(0, 2 ** 32 - 1), f"an integer from 0 to {2 ** 32 - 1}"),
+    Option("population", "--population", _integer(1, MAX_POPULATION), f"an integer from 1 to {MAX_POPULATION}"),
+    Option("generations", "--generations", _integer(1, MAX_GENERATIONS), f"an integer from 1 to {MAX_GENERATIONS}"),
+    Option("pareto", "--pareto", lambda v: isinstance(v, bool), "true or false"),
+    Option("moves", "--moves", lambda v: v is None or (isinstance(v, (list, tuple)) and all(
+        isinstance(k, int) and not isinstance(k, bool) and k >= 0 for k in v)), "a list of move indices from 0"),
+    Option("progress", "progress", lambda v: v is None or callable(v), "a callable or None"),
+)}
+
+
+def check_options(**options: Any) -> None:
+    """Reject option values outside their documented ranges (named as the CLI spells them)."""
+    for name, value in options.items():
+        option = OPTIONS[name]
+        if not option.check(value):
+            raise InputError(option.flag, "", f"is {value!r}; allowed: {option.allowed}")
 
 
 def cycle_energy(summary: dict) -> float:
@@ -202,65 +225,13 @@ class OptimisationResult:
                                  "gear_ratio": ratio, "dwell_s": float(move.get("dwell_s", 0.0))})
         return rows
 
-    def write(self, out_dir: Path, html: bool = True) -> list[Path]:
-        import tomli_w
-
-        from ..report.optimisation import write_report
-
-        out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
-        written = []
-        path = out_dir / "optimisation.json"
-        path.write_text(json.dumps(self.to_dict(), indent=2) + "\n")
-        written.append(path)
-        path = out_dir / "optimised_study.toml"
-        path.write_text("# Written by energyopt optimise: the optimum as a study; `energyopt simulate` runs it unchanged.\n"
-                        + tomli_w.dumps(self.optimised_study))
-        written.append(path)
-        for name, text in self.extra_files.items():
-            path = out_dir / name
-            path.write_text(text)
-            written.append(path)
-        blocks = self.motion_blocks()
-        if blocks:
-            path = out_dir / "motion_blocks.csv"
-            columns = list(blocks[0])
-            path.write_text(",".join(columns) + "\n" + "".join(
-                ",".join(repr(b[c]) if isinstance(b[c], float) else str(b[c]) for c in columns) + "\n" for b in blocks))
-            written.append(path)
-            path = out_dir / "motion_blocks.json"
-            path.write_text(json.dumps({"units": MOTION_BLOCK_UNITS, "blocks": blocks}, indent=2) + "\n")
-            written.append(path)
-        written.extend(write_report(self, out_dir))
-        if html:
-            from ..report.html import optimisation_page, write_report as write_html
-            written.append(write_html(optimisation_page(self, blocks), out_dir))
-        return written
 
 
 def study_document(study: Study, limits: tuple[MoveLimits, ...], cycle_time_s: float,
                    keep_moves: bool = False) -> dict[str, Any]:
     """The study file of a limit set: the original document with these limits, paths made absolute
     (``keep_moves``: the document's moves as they are, e.g. a timing optimum's path moves)."""
-    doc = copy.deepcopy(study.document)
-    base = Path(study.path).parent
-    robot = doc.setdefault("robot", {})
-    if "/" in robot.get("model", "") or "." in robot.get("model", ""):
-        robot["model"] = str(resolve(robot["model"], "robot", base).resolve())
-    if "gearboxes" in robot:
-        robot["gearboxes"] = str((base / robot["gearboxes"]).resolve())
-    for axis in doc.get("axes", {}).values():
-        for key in ("motor", "drive"):
-            if "/" in axis.get(key, "") or "." in axis.get(key, ""):
-                axis[key] = str(resolve(axis[key], key, base).resolve())
-    buses = [doc["bus"]] if "bus" in doc else list(doc.get("buses", {}).values())
-    for bus in buses:
-        for key in ("supply", "chopper"):
-            if key in bus and ("/" in bus[key] or "." in bus[key]):
-                bus[key] = str(resolve(bus[key], key, base).resolve())
-    for move in doc.get("moves", []) if keep_moves else []:
-        if "setpoints" in move and "/" not in move["setpoints"]:
-            move["setpoints"] = str((base / move["setpoints"]).resolve())
+    doc = portable_document(study)
     for move, l in zip([] if keep_moves else doc["moves"], limits):
         move["max_velocity_rad_s"] = dict(l.max_velocity)
         move["max_acceleration_rad_s2"] = dict(l.max_acceleration)

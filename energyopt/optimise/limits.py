@@ -34,23 +34,6 @@ from .core import (MAX_CANDIDATES_PER_GENERATION, MAX_VARIABLES, OBJECTIVES, Opt
 FAST_MARGIN = 0.95
 
 
-def run_optimiser(study: Study, vary: str = "limits", objective: str = "energy", **options) -> "OptimisationResult":
-    """Any optimiser by what it varies (the library form of ``optimise --vary``): options are passed on
-    (generations, population and seed to the limit optimiser, seed to sequencing)."""
-    if vary == "limits":
-        return optimise(study, objective=objective, **options)
-    if vary == "timing":
-        from .timing import optimise_timing
-        return optimise_timing(study, objective=objective)
-    if vary == "trajectory":
-        from .trajectory import optimise_trajectory
-        return optimise_trajectory(study, objective=objective)
-    if vary == "sequence":
-        from .sequence import optimise_sequence
-        return optimise_sequence(study, objective=objective, seed=options.get("seed", 0))
-    raise InputError("--vary", "", f"is {vary!r}; allowed: limits, timing, trajectory, sequence")
-
-
 # --------------------------------------------------------------------------- search space
 class SearchSpace:
     """Maps x in [0, 1]^d to limit sets: log-scaled v, a, j per move and axis, plus dwell shares."""

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 
+from ..optimise.core import MOTION_BLOCK_UNITS, cycle_energy
 from .plots import _pyplot
 
 
@@ -126,7 +128,6 @@ def _gantt(result, out_dir: Path) -> Path:
 
 
 def cycle_energy_of(result) -> float:
-    from ..optimise.core import cycle_energy
     return cycle_energy(result.summary())
 
 
@@ -219,3 +220,40 @@ def write_report(result, out_dir: Path) -> list[Path]:
     path = out_dir / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return figures + [path]
+
+
+def write_result(result, out_dir: Path, html: bool = True) -> list[Path]:
+    """Every file of an optimisation result (docs/optimise.md): optimisation.json, optimised_study.toml (and the
+    setpoint files it names), motion_blocks.csv/.json, report.md with its figures and, with ``html``,
+    report.html. The optimisers return results; this is where they become files."""
+    import tomli_w
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    path = out_dir / "optimisation.json"
+    path.write_text(json.dumps(result.to_dict(), indent=2) + "\n")
+    written.append(path)
+    path = out_dir / "optimised_study.toml"
+    path.write_text("# Written by energyopt optimise: the optimum as a study; `energyopt simulate` runs it unchanged.\n"
+                    + tomli_w.dumps(result.optimised_study))
+    written.append(path)
+    for name, text in result.extra_files.items():
+        path = out_dir / name
+        path.write_text(text)
+        written.append(path)
+    blocks = result.motion_blocks()
+    if blocks:
+        path = out_dir / "motion_blocks.csv"
+        columns = list(blocks[0])
+        path.write_text(",".join(columns) + "\n" + "".join(
+            ",".join(repr(b[c]) if isinstance(b[c], float) else str(b[c]) for c in columns) + "\n" for b in blocks))
+        written.append(path)
+        path = out_dir / "motion_blocks.json"
+        path.write_text(json.dumps({"units": MOTION_BLOCK_UNITS, "blocks": blocks}, indent=2) + "\n")
+        written.append(path)
+    written.extend(write_report(result, out_dir))
+    if html:
+        from .html import optimisation_page, write_report as write_html
+        written.append(write_html(optimisation_page(result, blocks), out_dir))
+    return written

@@ -1,0 +1,189 @@
+"""The optimiser core (issue 21): one registry of decision kinds, one dispatcher that the CLI, the sweep and
+planning scripts all call, no import cycle, and optimised studies that travel (a study that ``extends`` a base
+in another folder, with data files named by relative paths, run from a third folder).
+"""
+
+from __future__ import annotations
+
+import ast
+import copy
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import tomli_w
+
+import energyopt
+from conftest import REPO, pendulum_document, write_study
+from energyopt.cli import main
+from energyopt.errors import InputError
+from energyopt.optimise.core import cycle_energy
+from energyopt.optimise.registry import KINDS
+from energyopt.report.optimisation import write_result
+
+PACKAGE = REPO / "energyopt"
+
+
+# --------------------------------------------------------------------------- structure
+def _module_imports() -> dict[str, set[str]]:
+    """Every import between the package's modules, lazy (function-level) ones included."""
+    modules = {}
+    for file in PACKAGE.rglob("*.py"):
+        parts = list(file.relative_to(REPO).with_suffix("").parts)
+        package = parts[-1] == "__init__"
+        modules[".".join(parts[:-1] if package else parts)] = (file, package)
+    edges: dict[str, set[str]] = {name: set() for name in modules}
+    for name, (file, package) in modules.items():
+        here = name if package else name.rsplit(".", 1)[0]
+        for node in ast.walk(ast.parse(file.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                base = here.split(".")[: len(here.split(".")) - node.level + 1] if node.level else []
+                target = ".".join(base + ([node.module] if node.module else []))
+                found = {f"{target}.{a.name}" for a in node.names} & set(modules)
+                edges[name] |= found or ({target} & set(modules))
+            elif isinstance(node, ast.Import):
+                edges[name] |= {a.name for a in node.names} & set(modules)
+        edges[name].discard(name)
+    return edges
+
+
+def _cycle(edges: dict[str, set[str]]) -> list[str] | None:
+    state: dict[str, int] = {}
+    path: list[str] = []
+
+    def visit(node: str) -> list[str] | None:
+        state[node] = 1
+        path.append(node)
+        for nxt in sorted(edges[node]):
+            if state.get(nxt) == 1:
+                return path[path.index(nxt):] + [nxt]
+            if nxt not in state and (found := visit(nxt)):
+                return found
+        state[node] = 2
+        path.pop()
+        return None
+
+    for start in sorted(edges):
+        if start not in state and (found := visit(start)):
+            return found
+    return None
+
+
+def test_no_module_imports_one_that_imports_it_back():
+    edges = _module_imports()
+    assert len(edges) > 30
+    assert _cycle(edges) is None, " -> ".join(_cycle(edges))
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == ["a", "b", "c", "a"]
+
+
+def test_report_imports_only_the_optimiser_core_and_optimisers_write_no_files():
+    edges = _module_imports()
+    for module in [m for m in edges if m.startswith("energyopt.report")]:
+        assert {t for t in edges[module] if t.startswith("energyopt.optimise")} <= {"energyopt.optimise.core"}, module
+    for module in [m for m in edges if m.startswith("energyopt.optimise")]:
+        assert not {t for t in edges[module] if t.startswith("energyopt.report")}, module
+
+
+def test_the_optimise_package_is_the_dispatcher_and_its_modules_import():
+    code = "import energyopt.optimise.timing as t, energyopt; print(t.__name__, callable(energyopt.optimise))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=120)
+    assert out.returncode == 0 and out.stdout.split() == ["energyopt.optimise.timing", "True"], out.stderr
+
+
+def test_help_lists_every_registered_kind(capsys):
+    assert main(["optimise", "--help"]) == 0
+    text = "".join(capsys.readouterr().out.split())           # argparse wraps lines, also after hyphens
+    for name, entry in KINDS.items():
+        assert "".join(f"{name}: {entry.summary}".split()) in text
+
+
+def test_an_option_a_kind_does_not_take_is_an_error_naming_it(tmp_path, capsys):
+    study = energyopt.load_study(write_study(tmp_path, pendulum_document()))
+    with pytest.raises(InputError) as info:
+        energyopt.optimise(study, vary="timing", seed=3)
+    assert info.value.file == "--seed" and "--vary timing does not take" in str(info.value)
+    with pytest.raises(InputError, match="allowed: limits, timing, trajectory, sequence, limits,sequence"):
+        energyopt.optimise(study, vary="speed")
+    with pytest.raises(InputError, match="--generations"):
+        energyopt.optimise(study, vary="limits", generations=0)
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text(f'[sweep]\nstudy = "study.toml"\naction = "optimise"\n[sweep.optimise]\nvary = "sequence"\n'
+                     f'population = 4\n[[parameters]]\npath = "moves.0.dwell_s"\nvalues = [0.2]\n')
+    assert main(["sweep", str(sweep), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "sweep.optimise.population" in err and "--vary sequence does not take" in err
+    assert main(["optimise", str(tmp_path / "study.toml"), "--vary", "sequence,limits", "--generations", "3",
+                 "--out", str(tmp_path / "o")]) == 2
+    assert "--generations" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- studies that travel
+def _small_cell() -> dict:
+    from test_sequences import small_cell
+    return small_cell()
+
+
+def _path_study() -> dict:
+    return copy.deepcopy(energyopt.load_study(REPO / "studies" / "path_following" / "study.toml").document)
+
+
+def _pendulum(name: str) -> dict:
+    document = pendulum_document(name, dwells=(0.5, 0.5))
+    for move in document["moves"]:
+        move["min_dwell_s"] = 0.1                      # spare dwell for the moves to use
+    return document
+
+
+#: per kind: the base study's document and the options (small searches)
+CASES = {
+    "limits": (lambda: _pendulum("travel_limits"), {"seed": 0, "generations": 3, "population": 3}),
+    "trajectory": (lambda: _pendulum("travel_trajectory"), {}),
+    "timing": (_path_study, {}),
+    "sequence": (_small_cell, {"seed": 0}),
+    "limits,sequence": (_small_cell, {"seed": 0}),
+}
+
+
+def _travelling_study(tmp_path: Path, document: dict) -> Path:
+    """base/<base>.toml names its motor and drive by relative paths into base/data/; variant/variant.toml
+    extends it from another folder; the caller works from a third folder."""
+    base, variant = tmp_path / "base", tmp_path / "variant"
+    (base / "data").mkdir(parents=True)
+    variant.mkdir()
+    for name in ("msk050b_0600", "compact_servo_400v"):
+        shutil.copy(REPO / "robots" / "drives" / f"{name}.toml", base / "data" / f"my_{name}.toml")
+    document = copy.deepcopy(document)
+    for axis in document["axes"].values():
+        axis["motor"], axis["drive"] = "data/my_msk050b_0600.toml", "data/my_compact_servo_400v.toml"
+    (base / "base.toml").write_text(tomli_w.dumps(document))
+    study = variant / "variant.toml"
+    study.write_text('extends = "../base/base.toml"\n[study]\nname = "variant"\n')
+    return study
+
+
+@pytest.mark.parametrize("vary", list(KINDS))
+def test_every_kind_writes_an_optimum_of_an_extends_study_elsewhere_that_re_simulates_exactly(vary, tmp_path,
+                                                                                             monkeypatch):
+    make, options = CASES[vary]
+    study_path = _travelling_study(tmp_path, make())
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    study = energyopt.load_study(Path("..") / study_path.relative_to(tmp_path))
+    result = energyopt.optimise(study, vary=vary, **options)
+    write_result(result, tmp_path / "out", html=False)
+    again = energyopt.simulate(energyopt.load_study(tmp_path / "out" / "optimised_study.toml"))
+    assert cycle_energy(again.summary()) == pytest.approx(cycle_energy(result.optimised.summary()), rel=1e-12)
+    # the same kind with the same options from the command line gives the same optimum
+    flags = {"seed": "--seed", "generations": "--generations", "population": "--population"}
+    args = [a for k, v in options.items() for a in (flags[k], str(v))]
+    assert main(["optimise", str(study_path), "--vary", vary, *args, "--no-report", "--quiet",
+                 "--out", str(tmp_path / "cli")]) == 0
+    written = json.loads((tmp_path / "cli" / "optimisation.json").read_text())
+    assert written["optimised"]["cycle_energy_j"] == pytest.approx(cycle_energy(result.optimised.summary()), rel=1e-12)
