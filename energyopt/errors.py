@@ -34,3 +34,28 @@ class InputError(EnergyoptError, ValueError):
 
 class SimulationError(EnergyoptError, RuntimeError):
     """The simulation could not be carried out (numerical failure, not a drive fault)."""
+
+
+class SolverError(EnergyoptError, RuntimeError):
+    """A solver inside an optimiser failed and no verified alternative was left (exit status 1): the study is
+    valid, the optimiser could not do its job. Names the decision kind, the move, the solver, its status and
+    what to try.
+
+    Parameters
+    ----------
+    kind :
+        The decision kind (``trajectory``, ``timing``, ...).
+    move :
+        The move's index in the study (None: the whole problem).
+    solver :
+        ``ipopt``, ``clarabel``, ``toppra``, ``ruckig``, or ``closed loop`` when every candidate faulted.
+    status :
+        The solver's own status word.
+    hint :
+        What to try.
+    """
+
+    def __init__(self, kind: str, move: int | None, solver: str, status: str, hint: str):
+        self.kind, self.move, self.solver, self.status, self.hint = kind, move, solver, status, hint
+        where = f"move {move}" if move is not None else "the problem"
+        super().__init__(f"--vary {kind}: {where}: {solver} failed ({status}); {hint}")

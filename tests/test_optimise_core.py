@@ -113,7 +113,7 @@ def test_an_option_a_kind_does_not_take_is_an_error_naming_it(tmp_path, capsys):
     with pytest.raises(InputError, match="--generations"):
         energyopt.optimise(study, vary="limits", generations=0)
     sweep = tmp_path / "sweep.toml"
-    sweep.write_text(f'[sweep]\nstudy = "study.toml"\naction = "optimise"\n[sweep.optimise]\nvary = "sequence"\n'
+    sweep.write_text('[sweep]\nstudy = "study.toml"\naction = "optimise"\n[sweep.optimise]\nvary = "sequence"\n'
                      f'population = 4\n[[parameters]]\npath = "moves.0.dwell_s"\nvalues = [0.2]\n')
     assert main(["sweep", str(sweep), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
@@ -187,3 +187,41 @@ def test_every_kind_writes_an_optimum_of_an_extends_study_elsewhere_that_re_simu
                  "--out", str(tmp_path / "cli")]) == 0
     written = json.loads((tmp_path / "cli" / "optimisation.json").read_text())
     assert written["optimised"]["cycle_energy_j"] == pytest.approx(cycle_energy(result.optimised.summary()), rel=1e-12)
+
+
+# --------------------------------------------------------------------------- solver failures
+def test_a_trajectory_that_does_not_converge_keeps_its_uniform_stretch_and_the_run_goes_on(tmp_path, monkeypatch):
+    """ipopt stopped after 3 iterations: no move converges, each keeps the drive's profile stretched into its
+    budget, the run reports the status per move and its optimum re-simulates; a SolverError only when nothing
+    valid is left."""
+    from energyopt.optimise import trajectory_problem
+    real = trajectory_problem.MAX_ITERATIONS
+    monkeypatch.setattr(trajectory_problem, "MAX_ITERATIONS", 3)
+    study = energyopt.load_study(write_study(tmp_path, _pendulum("not_converging")))
+    result = energyopt.optimise(study, vary="trajectory")
+    moves = result.stats["trajectory"]
+    assert [m["kept"] for m in moves] == ["uniform stretch", "uniform stretch"]
+    assert all("Maximum_Iterations_Exceeded" in m["status"] for m in moves)
+    assert result.stats["chosen"] in ("uniform", "baseline") and "trajectory" not in result.stats["candidates"]
+    write_result(result, tmp_path / "out", html=False)
+    again = energyopt.simulate(energyopt.load_study(tmp_path / "out" / "optimised_study.toml"))
+    assert cycle_energy(again.summary()) == pytest.approx(cycle_energy(result.optimised.summary()), rel=1e-12)
+    monkeypatch.setattr(trajectory_problem, "MAX_ITERATIONS", real)
+    assert energyopt.optimise(study, vary="trajectory").stats["chosen"] == "trajectory"
+
+
+def test_solver_error_names_kind_move_solver_and_status_and_exits_1(tmp_path, capsys, monkeypatch):
+    from energyopt.errors import SolverError
+    from energyopt.optimise import trajectory
+    path = write_study(tmp_path, _pendulum("no_valid"))
+
+    def nothing_valid(*args, **kwargs):
+        raise SolverError("trajectory", None, "closed loop", "every candidate faulted or overran the cycle", "check")
+    monkeypatch.setattr(trajectory, "optimise_trajectory", nothing_valid)
+    monkeypatch.setitem(KINDS, "trajectory", KINDS["trajectory"].__class__(
+        "trajectory", nothing_valid, KINDS["trajectory"].options, KINDS["trajectory"].summary))
+    assert main(["optimise", str(path), "--vary", "trajectory", "--out", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("energyopt: error: --vary trajectory: the problem: closed loop failed") and \
+        "Traceback" not in "".join(err)
+    assert not (tmp_path / "out").exists()

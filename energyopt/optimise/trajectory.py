@@ -19,17 +19,18 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import math
 import time
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InputError, SolverError
 from ..sim.fast import study_limits
 from .core import (OptimisationResult, baseline_and_cycle, cycle_energy, move_budgets, peak_supply_current,
                    reject_periodic, study_document)
 from ..sim.simulate import axis_parameters, simulate
 from ..model.study import Study, initial_positions, regeneration_credit_and_voltage
-from .trajectory_problem import _ruckig, minimum_energy_trajectory
+from .trajectory_problem import INTERVAL_S, _ruckig, minimum_energy_trajectory
 
 
 def positioning_moves(study: Study, chosen: list[int] | None) -> list[int]:
@@ -82,6 +83,21 @@ def _uniform_stretch(study: Study, k: int, budget: float, present: float):
                                max_jerk={a: v * factor ** 3 for a, v in move.max_jerk.items()}, dwell_s=move.min_dwell_s)
 
 
+#: a problem that does not converge is tried once more on a grid this much coarser (fewer, longer intervals)
+COARSER_GRID = 2.0
+
+
+def _solve(study: Study, k: int, start, duration_s: float, params: dict, warm_start, objective: str, weight: float):
+    """Move k's minimum-energy trajectory; if ipopt does not converge, once more on a coarser grid (a smaller
+    problem that converges where the fine one stalls), raising that attempt's SolverError if it fails too."""
+    try:
+        return minimum_energy_trajectory(study, k, start, duration_s, params, warm_start, objective=objective,
+                                         weight=weight)
+    except SolverError:
+        return minimum_energy_trajectory(study, k, start, duration_s, params, warm_start,
+                                         interval_s=COARSER_GRID * INTERVAL_S, objective=objective, weight=weight)
+
+
 def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_time_s: float | None = None,
                         moves: list[int] | None = None, weight: float = 1.0, progress=None) -> OptimisationResult:
     """Minimum-energy (or least peak supply current, or weighted) trajectories of the study's positioning
@@ -108,32 +124,48 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
         profiles[k] = _ruckig(starts[k][columns], np.array([move.targets[names[c]] for c in columns]),
                               *(np.array([getattr(move, attr)[names[c]] for c in columns])
                                 for attr in ("max_velocity", "max_acceleration", "max_jerk")))
-    solutions, streams = {}, {}
+    solutions, streams, failed = {}, {}, {}
     for k in chosen:
         latency = 2 * sim.bus_cycle_s              # the stream's cubic fine interpolation (setpoints.py)
-        solutions[k] = minimum_energy_trajectory(study, k, starts[k], budget[k] - latency, params, profiles[k],
-                                                 objective=objective, weight=weight)
+        clock = time.perf_counter()
+        try:
+            solutions[k] = _solve(study, k, starts[k], budget[k] - latency, params, profiles[k], objective, weight)
+        except SolverError as exc:                 # this move keeps its uniform stretch; the others go on
+            failed[k] = exc
+            if progress:
+                progress(f"move {k} trajectory: {exc.solver} {exc.status}, keeps its uniform stretch", math.nan,
+                         len(solutions) + len(failed), time.perf_counter() - clock)
+            continue
         streams[k] = solutions[k].stream(sim.bus_cycle_s)
         if progress:
-            progress(f"move {k} trajectory", solutions[k].predicted_energy_j, len(solutions), 0.0)
+            progress(f"move {k} trajectory", solutions[k].predicted_energy_j, len(solutions) + len(failed),
+                     time.perf_counter() - clock)
 
     def variant(replace) -> Study:
         new_moves = tuple(replace(k) if k in chosen else move for k, move in enumerate(study.moves))
         return dataclasses.replace(study, moves=new_moves, simulation=padded)
 
+    def uniform_move(k):
+        return _uniform_stretch(study, k, profiles[k].duration + budget[k] - present[k], profiles[k].duration)
+
     def stream_move(k):
+        if k in failed:
+            return uniform_move(k)
         move = study.moves[k]
         return dataclasses.replace(move, targets={a: streams[k].final(c) for c, a in enumerate(streams[k].axes)},
                                    stream=streams[k], dwell_s=move.min_dwell_s)
 
     candidates = {
         "baseline": baseline if cycle <= own_cycle + 1e-9 else simulate(dataclasses.replace(study, simulation=padded)),
-        "uniform": simulate(variant(lambda k: _uniform_stretch(
-            study, k, profiles[k].duration + budget[k] - present[k], profiles[k].duration))),
-        "trajectory": simulate(variant(stream_move)),
+        "uniform": simulate(variant(uniform_move)),
     }
+    if solutions:
+        candidates["trajectory"] = simulate(variant(stream_move))
     limit = sim.start_delay_s + cycle + sim.step_s + 1e-9
     valid = {name: r for name, r in candidates.items() if not r.summary()["faults"] and r.duration_s <= limit}
+    if not valid:
+        raise SolverError("trajectory", None, "closed loop", "every candidate faulted or overran the cycle",
+                          "the study's own motion faults at this cycle time; check it with energyopt simulate")
     e0, i0 = cycle_energy(baseline.summary()), peak_supply_current(baseline)
 
     def score(r):
@@ -144,9 +176,10 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
     optimised = valid[chosen_name]
     figures = {name: {"cycle_energy_j": cycle_energy(r.summary()), "peak_supply_current_a": peak_supply_current(r),
                       "faults": r.summary()["faults"], "duration_s": r.duration_s} for name, r in candidates.items()}
-    per_move = []
-    trajectory = candidates["trajectory"]
-    for k in chosen:
+    per_move = [{"move": k, "present_duration_s": present[k], "budget_s": budget[k], "status": exc.status,
+                 "solver": exc.solver, "kept": "uniform stretch"} for k, exc in failed.items()]
+    trajectory = candidates.get("trajectory")
+    for k in [k for k in chosen if k in solutions]:
         sol = solutions[k]
         t0 = trajectory.move_starts_s[k] + streams[k].latency_s
         closed = link_energy(trajectory, study, t0, t0 + sol.duration_s)
@@ -165,7 +198,12 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
     written = study_document(study, limits, cycle, keep_moves=True)
     extra = {}
     if chosen_name == "trajectory":
-        for k in chosen:
+        for k in [k for k in chosen if k in failed]:
+            move = uniform_move(k)
+            written["moves"][k].update(max_velocity_rad_s=dict(move.max_velocity),
+                                       max_acceleration_rad_s2=dict(move.max_acceleration),
+                                       max_jerk_rad_s3=dict(move.max_jerk), dwell_s=move.dwell_s)
+        for k in [k for k in chosen if k in solutions]:
             name = f"move_{k}_setpoints.csv"
             written["moves"][k] = {"setpoints": name, "dwell_s": study.moves[k].min_dwell_s,
                                    "min_dwell_s": study.moves[k].min_dwell_s}

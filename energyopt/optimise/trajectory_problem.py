@@ -41,7 +41,7 @@ from ruckig import InputParameter, Result, Trajectory
 
 from ..motion.interpolator import ruckig_trajectory
 
-from ..errors import InputError
+from ..errors import InputError, SolverError
 from ..model.losses import CASADI, drive_dc_power, motor_current
 from ..motion.path_moves import ACCELERATION_SHARE, TORQUE_SHARE, VELOCITY_SHARE
 from ..motion.setpoints import Stream
@@ -300,8 +300,9 @@ def minimum_energy_trajectory(study, move_index: int, start: np.ndarray, duratio
                              f"voltage limits in {duration_s:.4f} s (ipopt: {status}); allowed: a longer duration "
                              f"(the shortest within the axes' v/a/j limits is {shortest:.4f} s; the drives' "
                              "limits may need more)") from None
-        raise InputError(str(study.path), field, f"the trajectory optimiser did not converge (ipopt: {status} after "
-                         f"{stats.get('iter_count', 0)} iterations)") from None
+        raise SolverError("trajectory", move_index, "ipopt", f"{status} after {stats.get('iter_count', 0)} "
+                          "iterations", "the move keeps the drive's own profile; try a longer budget "
+                          "(--max-cycle-time) or fewer moves (--moves)") from None
     solve_s = time.perf_counter() - clock
     position, velocity, acceleration = (np.atleast_2d(values(X)).reshape(m, -1).T for X in (Q, V, A))
     jerk = np.atleast_2d(values(J)).reshape(m, -1).T

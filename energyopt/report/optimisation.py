@@ -91,7 +91,8 @@ def _trajectories(result, out_dir: Path) -> Path:
     ax_tau.set(ylabel="motor torque [N m]", xlabel="time [s]", title="motor torques")
     for ax in (ax_q, ax_path, ax_tau):
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=7, loc="best")
     return _save(fig, out_dir / "trajectories.png")
 
 
@@ -162,7 +163,9 @@ def write_report(result, out_dir: Path) -> list[Path]:
                   "closed loop [J] |", "|---|---|---|---|---|---|---|---|---|"]
         lines += [f"| {m['move']} | {m['present_duration_s']:.3f} | {m['budget_s']:.3f} | {m['motion_s']:.3f} | "
                   f"{m['status']} | {m['iterations']} | {m['solve_s']:.2f} | {m['predicted_energy_j']:.2f} | "
-                  f"{m['closed_loop_energy_j']:.2f} |" for m in st["trajectory"]]
+                  f"{m['closed_loop_energy_j']:.2f} |" if "motion_s" in m else
+                  f"| {m['move']} | {m['present_duration_s']:.3f} | {m['budget_s']:.3f} | - | {m['status']} | - | - | "
+                  f"- | kept its {m['kept']} |" for m in st["trajectory"]]
     if result.vary in ("sequence", "limits,sequence"):
         seq = st["sequence"]
         lines += ["", "## Sequences", "", f"Chosen in closed loop: **{st['chosen']}**.", "",
