@@ -128,7 +128,7 @@ def _print_table(summary: dict) -> None:
               f"{a['user_model_energy_j']:>16.3f}{a['peak_current_a']:>12.3f}{a['rms_current_a']:>11.3f}"
               f"{a['max_following_error']:>14.2e}")
     print(f"total energy {summary['total_energy_j']:.3f} J over {summary['duration_s']:.3f} s")
-    buses = summary["buses"] if "buses" in summary else {"bus": summary["bus"]}
+    buses = summary["buses"]
     for name, b in buses.items():
         print(f"DC link {name} ({b['supply']}): grid import {b['grid_import_energy_j']:.2f} J, export "
               f"{b['grid_export_energy_j']:.2f} J, chopper {b['chopper_energy_j']:.2f} J, capacitor change "

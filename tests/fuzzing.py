@@ -412,7 +412,7 @@ def check_outcome(args: list[str], status: int | None, stdout: str, stderr: str,
                 scale = axis["consumed_energy_j"] + axis["recovered_energy_j"] + 1e-9
                 if abs(axis["energy_j"] - terms) > 1e-6 * scale:
                     return "defect", f"axis {name}: net {axis['energy_j']} J but the terms add to {terms} J"
-            buses = summary["buses"] if "buses" in summary else {"bus": summary["bus"]}
+            buses = summary["buses"]
             for name, bus in buses.items():
                 moved = bus["grid_import_energy_j"] + bus["grid_export_energy_j"] + bus["chopper_energy_j"] + 1e-9
                 if abs(bus["books_residual_j"]) > 1e-6 * moved:

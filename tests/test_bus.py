@@ -19,7 +19,7 @@ def sharing_results():
 
 
 def _buses(summary):
-    return summary["buses"] if "buses" in summary else {"bus": summary["bus"]}
+    return summary["buses"]
 
 
 def test_books_close(reference_result, sharing_results):
@@ -64,14 +64,14 @@ def test_regenerated_energy_charges_the_capacitor(tmp_path):
     stored = 0.5 * bus.capacitance_f * (u2 ** 2 - u1 ** 2)
     assert returned > 1.0
     assert stored == pytest.approx(returned, rel=1e-6)
-    assert bus.max_voltage_v < 820.0 and result.summary()["bus"]["chopper_energy_j"] == 0.0
+    assert bus.max_voltage_v < 820.0 and result.summary()["buses"]["bus"]["chopper_energy_j"] == 0.0
 
 
 def test_chopper_holds_the_threshold(tmp_path):
     doc = _flywheel_brake_doc(chopper="brake_chopper_33ohm", chopper_overrides={"on_voltage_v": 600.0,
                                                                               "off_voltage_v": 580.0})
     result = energyopt.simulate(energyopt.load_study(write_study(tmp_path, doc)))
-    summary = result.summary()["bus"]
+    summary = result.summary()["buses"]["bus"]
     assert summary["chopper_energy_j"] > 1.0
     # the link can overshoot the on threshold only within one controller cycle's charge
     assert summary["max_voltage_v"] < 605.0
@@ -91,7 +91,7 @@ def test_diode_supply_never_exports(reference_result, sharing_results):
 
 
 def test_regenerative_supply_burns_nothing_in_the_chopper(sharing_results):
-    summary = sharing_results["regenerative"].summary()["bus"]
+    summary = sharing_results["regenerative"].summary()["buses"]["bus"]
     assert summary["supply"] == "regenerative"
     assert summary["chopper_energy_j"] == 0.0
     assert summary["grid_export_energy_j"] > 10.0

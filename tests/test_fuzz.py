@@ -53,7 +53,7 @@ def _summary(net=10.0, residual=0.0):
                 recovered_energy_j=2.0)
     bus = {"grid_import_energy_j": 12.0, "grid_export_energy_j": 0.0, "chopper_energy_j": 0.0,
            "books_residual_j": residual}
-    return {"axes": {"A": axis}, "bus": bus}
+    return {"axes": {"A": axis}, "buses": {"bus": bus}}
 
 
 def test_the_checker_can_fail(tmp_path):

@@ -26,7 +26,7 @@ def test_fast_tier_agrees_with_closed_loop(reference_result):
         assert fast.axis_energy_j[0, k] == pytest.approx(summary["axes"][name]["energy_j"], rel=0.02)
         assert fast.peak_current_a[0, k] == pytest.approx(summary["axes"][name]["peak_current_a"], rel=0.02)
     assert fast.cycle_energy_j[0] == pytest.approx(cycle_energy(summary), rel=0.02)
-    assert fast.grid_import_j[0] == pytest.approx(summary["bus"]["grid_import_energy_j"], rel=0.02)
+    assert fast.grid_import_j[0] == pytest.approx(summary["buses"]["bus"]["grid_import_energy_j"], rel=0.02)
     # the two inverse-dynamics backends (compiled symbolic RNEA, pinocchio.rnea) give the same torques
     ref = reference_with(study, study_limits(study), evaluator.sample_s)
     a = evaluator.inverse_dynamics(ref.position, ref.velocity, ref.acceleration)
@@ -95,7 +95,7 @@ def test_reference_study_optimum_resimulates_to_the_reported_numbers(tmp_path, c
     assert status == 0
     again = json.loads((tmp_path / "sim" / "summary.json").read_text())
     assert again["total_energy_j"] == pytest.approx(optimised["total_energy_j"], rel=1e-12)
-    assert again["bus"]["grid_import_energy_j"] == pytest.approx(optimised["bus"]["grid_import_energy_j"], rel=1e-12)
+    assert again["buses"]["bus"]["grid_import_energy_j"] == pytest.approx(optimised["buses"]["bus"]["grid_import_energy_j"], rel=1e-12)
     assert again["duration_s"] == pytest.approx(baseline["duration_s"])   # same cycle time
     for name in ("report.md", "before_after.png"):
         assert (out / name).stat().st_size > 0

@@ -174,6 +174,6 @@ def test_third_order_integrator_agrees_with_rk4(reference_result):
             assert a["axes"][name][key] == pytest.approx(b["axes"][name][key], rel=1e-6)
         assert a["axes"][name]["peak_current_a"] == pytest.approx(b["axes"][name]["peak_current_a"], rel=1e-4)
         assert a["axes"][name]["energy_j"] == pytest.approx(_balance_terms(a["axes"][name]), rel=1e-9)
-    assert a["bus"]["grid_import_energy_j"] == pytest.approx(b["bus"]["grid_import_energy_j"], rel=1e-6)
-    assert a["bus"]["peak_supply_current_a"] == pytest.approx(b["bus"]["peak_supply_current_a"], rel=1e-4)
+    assert a["buses"]["bus"]["grid_import_energy_j"] == pytest.approx(b["buses"]["bus"]["grid_import_energy_j"], rel=1e-6)
+    assert a["buses"]["bus"]["peak_supply_current_a"] == pytest.approx(b["buses"]["bus"]["peak_supply_current_a"], rel=1e-4)
     np.testing.assert_allclose(rk3.position, rk4.position, atol=1e-7)

@@ -259,7 +259,7 @@ def test_ur5_cobot_study_runs_on_its_48v_bus(tmp_path):
     assert summary["faults"] == []
     bus = result.buses[0]
     assert 38.0 < np.min(bus.voltage_v) and np.max(bus.voltage_v) < 60.0       # within the drives' trip levels
-    assert summary["bus"]["grid_export_energy_j"] == 0.0                       # a switched-mode supply takes nothing back
+    assert summary["buses"]["bus"]["grid_export_energy_j"] == 0.0                       # a switched-mode supply takes nothing back
     assert energy_balance_residual(study, result) <= 1e-5
     # the URDF's <dynamics friction="0"> and the gearbox file's value: the source says which one is used
     source = study.axes[study.axis_names.index("shoulder")].sources["gearbox.coulomb_friction_nm"]

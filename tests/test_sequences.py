@@ -55,10 +55,10 @@ def test_the_periodic_steady_cycle_repeats_and_its_books_close(cell):
     assert s["duration_s"] == pytest.approx(study.simulation.cycle_time_s)
     bus = result.buses[0]
     assert abs(bus.voltage_v[-1] - bus.voltage_v[0]) <= SETTLED_V
-    assert abs(s["bus"]["books_residual_j"]) <= 1e-6
+    assert abs(s["buses"]["bus"]["books_residual_j"]) <= 1e-6
     # steady: the cycle's grid energy is import - export, the capacitor's change is next to nothing
-    assert abs(s["bus"]["capacitor_energy_change_j"]) < 0.5
-    assert cycle_energy(s) == pytest.approx(s["bus"]["grid_import_energy_j"] - s["bus"]["grid_export_energy_j"])
+    assert abs(s["buses"]["bus"]["capacitor_energy_change_j"]) < 0.5
+    assert cycle_energy(s) == pytest.approx(s["buses"]["bus"]["grid_import_energy_j"] - s["buses"]["bus"]["grid_export_energy_j"])
     # every axis ends the cycle where it began it (the cycle repeats)
     assert np.allclose(result.position[-1], result.position[0], atol=1e-3)
     # each drive's energy is the sum of its terms

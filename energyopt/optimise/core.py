@@ -85,7 +85,7 @@ def check_options(**options: Any) -> None:
 def cycle_energy(summary: dict) -> float:
     """The cost of one cycle [J]: of a periodic steady cycle its grid import - export; of a single run
     grid import - export - the energy left in the DC links (which the next cycle would use)."""
-    buses = summary["buses"] if "buses" in summary else {"bus": summary["bus"]}
+    buses = summary["buses"]
     credit = 0.0 if "periodic" in summary else 1.0
     return float(sum(b["grid_import_energy_j"] - b["grid_export_energy_j"] - credit * b["capacitor_energy_change_j"]
                      for b in buses.values()))

@@ -91,7 +91,7 @@ def _energy_flow(summary: dict, bus_name: str, bus: dict, axes: dict[str, dict])
 
 
 def _buses(summary: dict) -> dict[str, dict]:
-    return summary["buses"] if "buses" in summary else {"bus": summary["bus"]}
+    return summary["buses"]
 
 
 def _axis_table(summary: dict) -> dict:

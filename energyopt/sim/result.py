@@ -139,10 +139,7 @@ class SimulationResult:
             "units": {**AXIS_FIELDS, "duration_s": "s", "step_s": "s", "total_energy_j": "J"},
         }
         bus_summaries = {bus.name: bus.summary(axes) for bus in self.buses}
-        if len(bus_summaries) == 1:
-            summary["bus"] = next(iter(bus_summaries.values()))
-        else:
-            summary["buses"] = bus_summaries
+        summary["buses"] = bus_summaries            # one shape for one link (named "bus" by default) or many
         summary["total_grid_energy_j"] = float(sum(b["grid_import_energy_j"] - b["grid_export_energy_j"]
                                                    for b in bus_summaries.values()))
         if self.periodic_cycles is not None:

@@ -39,7 +39,7 @@ def table(results) -> str:
             "|---|---|---|---|---|---|---|---|---|---|"]
     for label, result in results.values():
         s = result.summary()
-        buses = s["buses"] if "buses" in s else {"bus": s["bus"]}
+        buses = s["buses"]
         imp = sum(b["grid_import_energy_j"] for b in buses.values())
         exp = sum(b["grid_export_energy_j"] for b in buses.values())
         cap = sum(b["capacitor_energy_change_j"] for b in buses.values())
