@@ -8,6 +8,8 @@
    (target of issue 5: 10 000 in <= 60 s on this 2-core machine), and the same figure relative
    to one closed-loop simulation of the baseline in the same process.
 2. The wall time of a full ``optimise`` run on its defaults (40 generations).
+4. ``--trajectory``: ``--vary trajectory`` on studies/kr10_six_axis, each move's problem size (moving axes,
+   intervals), ipopt's iterations, status and solve time, and the whole run's wall time (issue 21: <= 3 min).
 3. Sequencing (``--vary sequence``) on studies/cell_sequencing: offset candidates per second of its fast tier
    (shifted DC power profiles and the periodic link model), in the optimiser's chunks, and relative to one
    closed-loop periodic simulation of the cell in the same process; the wall time of ``--vary sequence
@@ -31,7 +33,27 @@ from energyopt.optimise.sequence import OffsetEvaluator, optimise_sequence
 REPO = Path(__file__).resolve().parent.parent
 
 
+def trajectory() -> None:
+    study = energyopt.load_study(REPO / "studies" / "kr10_six_axis" / "study.toml")
+    t0 = time.perf_counter()
+    result = energyopt.optimise(study, vary="trajectory")
+    wall = time.perf_counter() - t0
+    for m in result.stats["trajectory"]:
+        axes = len(study.moves[m["move"]].targets)
+        if "iterations" in m:
+            print(f"move {m['move']}: {axes} axes, {m['intervals']} intervals, ipopt {m['status']} after "
+                  f"{m['iterations']} iterations, {m['solve_s']:.1f} s (budget {m['budget_s']:.3f} s)")
+        else:
+            print(f"move {m['move']}: {axes} axes, {m['status']}: kept its {m['kept']}")
+    s = result.savings()
+    print(f"optimise --vary trajectory ({study.name}): {wall:.1f} s wall time, chosen {result.stats['chosen']}, "
+          f"saving {s['energy_percent']:.1f} % energy (target: <= 180 s)")
+
+
 def main() -> None:
+    if "--trajectory" in sys.argv:
+        trajectory()
+        return
     count = int(sys.argv[1]) if len(sys.argv) > 1 else 10_000
     study = energyopt.load_study(REPO / "studies" / "pick_and_place" / "study.toml")
     baseline = energyopt.simulate(study)

@@ -23,7 +23,7 @@ import pinocchio as pin
 
 import energyopt
 from energyopt.sim.lanes import LANES
-from energyopt.sim.simulate import (_reference_channels, _reference_matrix, _setup, lane_runner, reference_for, run_steps,
+from energyopt.sim.simulate import (_reference_channels, _reference_matrix, study_setup, lane_runner, reference_for, run_steps,
                                     step_function)
 from energyopt.sweep import read_sweep, run_sweep
 
@@ -37,7 +37,7 @@ def step_cost(study, scenarios: int, repeats: int = 3, casadi: bool = False) -> 
     several; ``casadi``: casadi's compiled step chained by run_steps instead (simulate's path without the lanes)."""
     ref = reference_for(study)
     n_steps = int(round(ref.duration_s / study.simulation.step_s))
-    params, pm, x0, xb0, pbm, membership = _setup(study)
+    params, pm, x0, xb0, pbm, membership = study_setup(study)
     sim = study.simulation
     if casadi:
         ref_matrix = _reference_matrix(study, ref, n_steps)

@@ -133,11 +133,11 @@ class Twin:
             self.events.append((self.last_time, kind, count))
 
     def __post_init__(self):
-        from .sim.simulate import _setup, step_function
+        from .sim.simulate import step_function, study_setup
         if self.mode not in ("free", "tracking"):
             raise InputError("--mode", "", f"is {self.mode!r}; allowed: free, tracking")
         sim = self.study.simulation
-        self.params, self.pm, x0, xb0, self.pbm, self.membership = _setup(self.study)
+        self.params, self.pm, x0, xb0, self.pbm, self.membership = study_setup(self.study)
         self.x, self.xb = x0.copy(), xb0.copy()
         self.step = step_function(self.study)
         self.n, self.nb = len(self.study.axes), len(self.study.buses)
@@ -196,8 +196,8 @@ class Twin:
         run = self._runners.get(steps)
         if run is None:
             from .sim.closed_loop import call_in_place
-            from .sim.simulate import _runner
-            runner, h = _runner(self.step, steps), np.array([[self.h]])
+            from .sim.simulate import step_runner
+            runner, h = step_runner(self.step, steps), np.array([[self.h]])
             run = self._runners[steps] = lambda target: call_in_place(
                 runner, [self.x, self.xb, self._reference(target, steps), self.pm, self.pbm, self.membership, h])
         return run

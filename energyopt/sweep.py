@@ -180,9 +180,9 @@ def case_ids(sweep: dict) -> list[str]:
         import copy
 
         from .model.schema import apply_override
-        from .model.study import _override_items, _read_with_base
+        from .model.study import override_items, read_with_base
         try:
-            base, _ = _read_with_base(sweep["study"], ())
+            base, _ = read_with_base(sweep["study"], ())
         except EnergyoptError as exc:
             base = exc
         ids = []
@@ -191,7 +191,7 @@ def case_ids(sweep: dict) -> list[str]:
                 if isinstance(base, EnergyoptError):
                     raise base
                 document = copy.deepcopy(base)
-                for key, text in _override_items(case):
+                for key, text in override_items(case):
                     apply_override(document, key, text)
                 resolved = json.dumps(document, sort_keys=True, default=str)
             except EnergyoptError as exc:

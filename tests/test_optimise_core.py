@@ -114,7 +114,7 @@ def test_an_option_a_kind_does_not_take_is_an_error_naming_it(tmp_path, capsys):
         energyopt.optimise(study, vary="limits", generations=0)
     sweep = tmp_path / "sweep.toml"
     sweep.write_text('[sweep]\nstudy = "study.toml"\naction = "optimise"\n[sweep.optimise]\nvary = "sequence"\n'
-                     f'population = 4\n[[parameters]]\npath = "moves.0.dwell_s"\nvalues = [0.2]\n')
+                     'population = 4\n[[parameters]]\npath = "moves.0.dwell_s"\nvalues = [0.2]\n')
     assert main(["sweep", str(sweep), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "sweep.optimise.population" in err and "--vary sequence does not take" in err

@@ -15,6 +15,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from ..caches import remember
 from ..errors import InputError
 
 _MISSING = object()
@@ -58,9 +59,7 @@ def read_toml(path: Path, field: str = "") -> dict[str, Any]:
         reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else type(exc).__name__
         raise InputError(str(path), "", f"cannot be read ({reason}){where}") from None
     check_depth(document, str(path))
-    if len(_PARSED) >= 256:
-        _PARSED.pop(next(iter(_PARSED)))
-    _PARSED[key] = document
+    remember(_PARSED, key, document, limit=256)
     return _copy_tree(document)
 
 

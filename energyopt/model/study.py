@@ -99,8 +99,8 @@ def load_study(path: str | Path, overrides: list[str] | dict[str, Any] | None = 
         ``["simulation.step_s=0.0005", ...]`` or ``{"simulation.step_s": 0.0005}``.
     """
     path = Path(path)
-    document, origins = _read_with_base(path, ())
-    items = _override_items(overrides)
+    document, origins = read_with_base(path, ())
+    items = override_items(overrides)
     for key, text in items:
         apply_override(document, key, text)
     try:
@@ -124,7 +124,7 @@ def _same_field(field: str, dotted: str) -> bool:
 MAX_EXTENDS = 16
 
 
-def _read_with_base(path: Path, chain: tuple[Path, ...]) -> tuple[dict[str, Any], dict[str, Path]]:
+def read_with_base(path: Path, chain: tuple[Path, ...]) -> tuple[dict[str, Any], dict[str, Path]]:
     """Read a study; ``extends = "base.toml"`` starts from the base study, and every top-level
     table (or value) the variant defines replaces the base's one whole. Returns the merged
     document and, per top-level key, the file that defined it (messages name that file, and
@@ -146,7 +146,7 @@ def _read_with_base(path: Path, chain: tuple[Path, ...]) -> tuple[dict[str, Any]
         raise InputError(str(path), "extends", f"{_short(reference)} leads back to this file (circular extends)")
     if not exists:
         raise InputError(str(path), "extends", f"base study {_short(reference)} ({base_path}) does not exist")
-    merged, origins = _read_with_base(base_path, chain + (path.resolve(),))
+    merged, origins = read_with_base(base_path, chain + (path.resolve(),))
     if "bus" in document or "buses" in document:  # a variant's DC links replace the base's in either form
         for key in ("bus", "buses"):
             merged.pop(key, None)
@@ -156,7 +156,7 @@ def _read_with_base(path: Path, chain: tuple[Path, ...]) -> tuple[dict[str, Any]
     return merged, origins
 
 
-def _override_items(overrides) -> list[tuple[str, str]]:
+def override_items(overrides) -> list[tuple[str, str]]:
     if not overrides:
         return []
     if isinstance(overrides, dict):

@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 
-def _axis_and_kind(joint: pin.JointModel) -> tuple[np.ndarray, str]:
+def joint_axis_and_kind(joint: pin.JointModel) -> tuple[np.ndarray, str]:
     kind = joint.shortname()
     unit = {"X": np.array([1.0, 0, 0]), "Y": np.array([0, 1.0, 0]), "Z": np.array([0, 0, 1.0])}
     if kind.startswith("JointModelR") and kind[-1] in unit and len(kind) == len("JointModelRX"):
@@ -59,7 +59,7 @@ class SymbolicDynamics:
         self.n = model.nv if selection is None else self.selection.shape[1]
         self._joints = []
         for jid in range(1, model.njoints):
-            axis, kind = _axis_and_kind(model.joints[jid])
+            axis, kind = joint_axis_and_kind(model.joints[jid])
             placement = model.jointPlacements[jid]
             inertia = model.inertias[jid]
             self._joints.append({

@@ -387,5 +387,7 @@ def warn_once(path: Path, what: str, message: str) -> None:
     """A RuntimeWarning for a URDF part that is ignored by design, once per file and kind."""
     key = (str(path), what)
     if key not in _WARNED:
+        if len(_WARNED) >= 10_000:            # a long process over many files: bounded
+            _WARNED.clear()
         _WARNED.add(key)
         warnings.warn(f"{path}: {message}", RuntimeWarning, stacklevel=3)

@@ -285,7 +285,7 @@ def minimum_energy_trajectory(study, move_index: int, start: np.ndarray, duratio
                       else energy / e0 + weight * peak / i0)
     else:
         raise InputError("--objective", "", f"is {objective!r}; allowed: energy, peak-current, weighted")
-    opti.solver("ipopt", {"print_time": False, "ipopt.print_level": int(os.environ.get("ENERGYOPT_IPOPT_PRINT", "0")),
+    opti.solver("ipopt", {"expand": True, "print_time": False, "ipopt.print_level": int(os.environ.get("ENERGYOPT_IPOPT_PRINT", "0")),
                           "ipopt.sb": "yes", "ipopt.max_iter": MAX_ITERATIONS, "ipopt.tol": 1e-8})
     clock = time.perf_counter()
     try:

@@ -30,6 +30,7 @@ import casadi as ca
 import numpy as np
 
 from .._version import __version__
+from ..caches import remember
 from ..model.losses import (CASADI, DERIVED_PARAMETERS, drag_signs, gear_transmission, inverter_loss, motor_drag_torques,
                      switching_voltage_factor, voltage_limit)
 from ..model.bus import BP, BS, BUS_PARAMS, BUS_STATE, supply_flow
@@ -390,7 +391,7 @@ def compile_source(name: str, source: str, flags: list[str]) -> Path | None:
 def _load(name: str, path: Path) -> ca.Function:
     key = str(path)
     if key not in _LOADED:
-        _LOADED[key] = ca.external(name, key)
+        remember(_LOADED, key, ca.external(name, key))
     return _LOADED[key]
 
 
@@ -491,7 +492,7 @@ def call_in_place(fn: ca.Function, args: list[np.ndarray]) -> list[np.ndarray]:
     call = _BUFFERED.get(id(fn))
     if call is None or call.fn is not fn:
         call = _BufferedCall(fn)
-        _BUFFERED[id(fn)] = call
+        remember(_BUFFERED, id(fn), call)
     return call(args)
 
 

@@ -28,6 +28,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from ..caches import remember
+
 #: scenarios per block of a batch: one 256-bit vector of doubles (AVX2 does it in one instruction, SSE2 in two).
 #: A single run uses one lane: the same statements on scalars, about a third faster than casadi's own C (named
 #: locals the compiler keeps in registers instead of its work array; benchmarks/sweep.py)
@@ -328,7 +330,7 @@ def compiled_runner(make_dynamics, substeps: int, supply_types: tuple[str, ...],
             return None
         if library is None:
             return None
-        _RUNNERS[key, lanes] = LaneRunner(library)
+        remember(_RUNNERS, (key, lanes), LaneRunner(library))
     return _RUNNERS[key, lanes]
 
 

@@ -12,6 +12,8 @@ from __future__ import annotations
 import hashlib
 import math
 import os
+import weakref
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -19,15 +21,17 @@ import numpy as np
 from ..model.bus import BS, BUS_STATE, bus_parameter_matrix, steady_voltage
 from .closed_loop import (DISABLED, PARAMS, READY, REF_CHANNELS, STATE, S, call_in_place, compiled_step,
                           parameter_matrix, ENERGY_STATES, BUS_ENERGY_STATES, FAULT)
+from ..caches import remember
 from ..errors import InputError
 from .lanes import LANES, compiled_runner
 from ..motion.interpolator import Reference, plan
 from ..model.losses import DERIVED_PARAMETERS, NUMPY, derived_parameters, inverter_loss, switching_voltage_factor
 from .result import SimulationResult
 from ..model.study import Study, bus_membership, initial_positions
-from ..model.symbolic_dynamics import _axis_and_kind
+from ..model.symbolic_dynamics import joint_axis_and_kind
 
 _STEP_CACHE: dict[tuple, object] = {}
+
 
 
 def _model_fingerprint(study: Study) -> str:
@@ -46,7 +50,7 @@ def _fingerprint_of(study: Study) -> str:
     parts.append(repr(list(model.parents)))
     for jid in range(1, model.njoints):
         parts.append(model.joints[jid].shortname())
-        axis, kind = _axis_and_kind(model.joints[jid])     # an unaligned joint's axis is not in its name
+        axis, kind = joint_axis_and_kind(model.joints[jid])     # an unaligned joint's axis is not in its name
         parts.append(repr((kind, np.asarray(axis, dtype=float).round(15).tolist())))
         parts.append(repr(np.array(model.jointPlacements[jid].homogeneous).round(15).tolist()))
         inertia = model.inertias[jid]
@@ -54,20 +58,29 @@ def _fingerprint_of(study: Study) -> str:
     return hashlib.sha256("|".join(parts).encode()).hexdigest()
 
 
-def step_key(study: Study) -> tuple:
+class StepKey(NamedTuple):
     """What the compiled step of a study depends on: studies with equal keys share one step (and may be
     simulated together, :func:`simulate_batch`)."""
+
+    model: str
+    substeps: int
+    supply_types: tuple[str, ...]
+    integrator: str
+
+
+def step_key(study: Study) -> StepKey:
+    """The study's :class:`StepKey`."""
     supply_types = tuple(bus.supply.type for bus in study.buses)
-    return (_model_fingerprint(study), study.simulation.substeps, supply_types, study.simulation.integrator)
+    return StepKey(_model_fingerprint(study), study.simulation.substeps, supply_types, study.simulation.integrator)
 
 
 def step_function(study: Study):
     """The compiled closed-loop step for this study's mechanics (built once per process)."""
     key = step_key(study)
-    supply_types = key[2]
+    supply_types = key.supply_types
     if key not in _STEP_CACHE:
-        _STEP_CACHE[key] = compiled_step(study.mechanics.symbolic(), study.simulation.substeps,
-                                         supply_types, study.simulation.integrator, key=repr(key))
+        remember(_STEP_CACHE, key, compiled_step(study.mechanics.symbolic(), study.simulation.substeps,
+                                                 supply_types, study.simulation.integrator, key=repr(key)))
     return _STEP_CACHE[key]
 
 
@@ -233,7 +246,7 @@ _CHUNKS = (512, 64, 8, 1)
 _RUNNERS: dict[tuple[int, int], object] = {}
 
 
-def _runner(step, size: int):
+def step_runner(step, size: int):
     """``size`` steps in one call, the constant inputs given once (mapaccum wants them repeated)."""
     x, xb, ref = (ca.MX.sym(name, step.size_in(k)[0], step.size_in(k)[1] * (size if k == 2 else 1))
                   for k, name in enumerate(("x", "xb", "ref")))
@@ -261,7 +274,7 @@ def run_steps(step, x0: np.ndarray, xb0: np.ndarray, ref_matrix: np.ndarray, pm:
         key = (id(step), size)
         while n_steps - done >= size:
             if key not in _RUNNERS:
-                _RUNNERS[key] = (step, _runner(step, size))
+                remember(_RUNNERS, key, (step, step_runner(step, size)))
             ref_chunk = ref_matrix[:, done * cols:(done + size) * cols]
             out_x, out_xb, out_y = call_in_place(_RUNNERS[key][1], [x, xb, ref_chunk, *constants])
             x_all[:, done * nx:(done + size) * nx] = out_x
@@ -288,7 +301,7 @@ def simulate(study: Study, reference: Reference | None = None) -> SimulationResu
         return _simulate_periodic(study, reference)
     ref = reference if reference is not None else reference_for(study)
     n_steps = _run_steps_of(study, ref)
-    params, pm, x0, xb0, pbm, membership = _setup(study)
+    params, pm, x0, xb0, pbm, membership = study_setup(study)
     x_all, xb_all, y_all = _run(study, x0, xb0, ref, n_steps)
     return _result(study, ref, params, x0, xb0, pbm, x_all, xb_all, y_all, n_steps)
 
@@ -305,7 +318,7 @@ def _run(study: Study, x0: np.ndarray, xb0: np.ndarray, ref: Reference, n_steps:
     """``n_steps`` closed-loop steps of one study from the given states: the one-lane compiled step
     (energyopt.sim.lanes: the same numbers as casadi's compiled step, faster), or casadi's step chained by
     :func:`run_steps` without a C compiler. Returns what run_steps returns."""
-    _, pm, _, _, pbm, membership = _setup(study)
+    _, pm, _, _, pbm, membership = study_setup(study)
     h = study.simulation.substep_s
     runner = lane_runner(study, lanes=1)
     if runner is None:
@@ -342,7 +355,7 @@ def simulate_batch(studies: list[Study]) -> list[SimulationResult]:
     refs = [reference_for(st) for st in studies]
     lengths = [_run_steps_of(st, r) for r, st in zip(refs, studies)]
     N, S = max(lengths), len(studies)
-    setups = [_setup(st) for st in studies]
+    setups = [study_setup(st) for st in studies]
     sim = studies[0].simulation
     runner = lane_runner(studies[0])
     if runner is not None:      # one stream of vector instructions for a block of scenarios (energyopt.sim.lanes)
@@ -373,8 +386,8 @@ def lane_runner(study: Study, lanes: int = LANES):
     """The lane-parallel run of this study's step on blocks of ``lanes`` scenarios (energyopt.sim.lanes), or None
     without a C compiler."""
     key = step_key(study)
-    return compiled_runner(study.mechanics.symbolic, study.simulation.substeps, key[2], study.simulation.integrator,
-                           repr(key), lanes)
+    return compiled_runner(study.mechanics.symbolic, study.simulation.substeps, key.supply_types,
+                           study.simulation.integrator, repr(key), lanes)
 
 
 def _mapped_run(study: Study, setups: list, ref_matrices: list[np.ndarray], N: int):
@@ -386,7 +399,7 @@ def _mapped_run(study: Study, setups: list, ref_matrices: list[np.ndarray], N: i
     key = (id(step), S)
     if key not in _MAPPED:
         # the membership of axes in links and the controller cycle are one for all: not repeated
-        _MAPPED[key] = step.map(f"energyopt_batch{S}", "serial", S, [5, 6], [])
+        remember(_MAPPED, key, step.map(f"energyopt_batch{S}", "serial", S, [5, 6], []))
     # per step, the scenarios' inputs side by side: (n, N, S, cols) -> (n, N * S * cols)
     refs = np.stack([r.reshape(n, N, cols) for r in ref_matrices], axis=2).reshape(n, N * S * cols)
     stack = [np.hstack([s[k] for s in setups]) for k in (2, 3, 1, 4)]      # x0, xb0, pm, pbm side by side
@@ -421,7 +434,7 @@ def _periodic_setup(study: Study, reference: Reference | None):
     if n_steps * len(study.axes) > 10_000_000:
         raise InputError(str(study.path), "simulation.cycle_time_s", f"is {sim.cycle_time_s:g} s; allowed: up to 10^7 "
                          "axis steps per cycle")
-    params, _, x0, xb0, _, _ = _setup(study)
+    params, _, x0, xb0, _, _ = study_setup(study)
     x = initial_state(study, params, ref.position[0], ref.velocity[0]) if sim.enable_time_s == 0 else x0.copy()
     return ref, n_steps, x, xb0.copy()
 
@@ -449,7 +462,7 @@ def _simulate_periodic(study: Study, reference: Reference | None) -> SimulationR
     (its energies counted from its start); more than simulation.max_cycles is an input error."""
     sim = study.simulation
     ref, n_steps, x, xb = _periodic_setup(study, reference)
-    params, _, _, _, pbm, _ = _setup(study)
+    params, _, _, _, pbm, _ = study_setup(study)
     drift = math.inf
     for cycle in range(1, sim.max_cycles + 1):
         _cycle_start(x, xb)
@@ -471,7 +484,7 @@ def _simulate_periodic_batch(studies: list[Study], runner) -> list[SimulationRes
     run (to the longest cycle; each ends at its own), a settled study leaving the batch with its steady cycle.
     The same cycles as :func:`_simulate_periodic` to the last bit; a study that does not settle in its
     max_cycles is run alone there, for its error."""
-    setups = [_setup(st) for st in studies]
+    setups = [study_setup(st) for st in studies]
     runs = [list(_periodic_setup(st, None)) for st in studies]          # ref, n_steps, x, xb
     results: list[SimulationResult | None] = [None] * len(studies)
     active = list(range(len(studies)))
@@ -535,14 +548,30 @@ def _reference_matrix(study: Study, ref: Reference, n_steps: int) -> np.ndarray:
     return ref_matrix
 
 
-def _setup(study: Study):
-    """Parameters and initial states of a study: pure functions of the (immutable) study, computed once
-    per study object and kept on it (a study simulated again, e.g. by the online twin, skips them)."""
-    cached = study.__dict__.get("_setup")
+class StudySetup(NamedTuple):
+    """What a run of a study starts from: its per-axis parameters (by name and as the step's matrix), the
+    initial plant and DC-link states, the links' parameter matrix and the axis-to-link membership."""
+
+    params: dict
+    parameter_matrix: np.ndarray
+    initial_state: np.ndarray
+    initial_bus_state: np.ndarray
+    bus_parameters: np.ndarray
+    membership: np.ndarray
+
+
+#: set-ups by study object: pure functions of the (immutable) study, computed once per study and dropped with it
+_SETUPS: "weakref.WeakKeyDictionary[Study, StudySetup]" = weakref.WeakKeyDictionary()
+
+
+def study_setup(study: Study) -> StudySetup:
+    """The :class:`StudySetup` of a study, computed once per study object (a study simulated again, e.g. by the
+    online twin, skips it)."""
+    cached = _SETUPS.get(study)
     if cached is None:
         params = axis_parameters(study)
         x0 = initial_state(study, params)
-        cached = (params, parameter_matrix(params), x0, initial_bus_state(study, params, x0),
-                  bus_parameter_matrix(study.buses), bus_membership(study))
-        object.__setattr__(study, "_setup", cached)     # a private cache on a frozen value
+        cached = StudySetup(params, parameter_matrix(params), x0, initial_bus_state(study, params, x0),
+                            bus_parameter_matrix(study.buses), bus_membership(study))
+        _SETUPS[study] = cached
     return cached
