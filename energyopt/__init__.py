@@ -13,7 +13,7 @@ Library entry points::
 from ._version import __version__
 from .errors import EnergyoptError, InputError, SimulationError
 from .sim.simulate import simulate
-from .model.study import load_study
+from .study import load_study
 from . import optimise  # noqa: E402  (the package, callable: energyopt.optimise(study, vary=..., ...))
 
 __all__ = ["__version__", "load_study", "simulate", "optimise", "EnergyoptError", "InputError", "SimulationError"]

@@ -157,7 +157,7 @@ def _write_atomically(out: Path, write) -> list[Path]:
 
 def cmd_simulate(args) -> int:
     from .sim.simulate import simulate
-    from .model.study import load_study
+    from .study import load_study
 
     study = load_study(args.study, args.overrides)
     out = Path(args.out) if args.out else Path("out") / safe_file_name(study.name)
@@ -194,7 +194,7 @@ def _optimise_options(args) -> dict:
 def cmd_optimise(args) -> int:
     import inspect
 
-    from .model.study import load_study
+    from .study import load_study
     from .optimise.registry import check_options, kind, optimise
 
     entry = kind(args.vary)
@@ -318,7 +318,7 @@ def cmd_online(args) -> int:
     import json
 
     from .online import ParquetLog, Twin, listen_udp, read_replay, run_frames
-    from .model.study import load_study
+    from .study import load_study
 
     study = load_study(args.study)
     if not 1 <= args.learn_frames <= 10_000_000:
@@ -376,7 +376,7 @@ def cmd_emulate(args) -> int:
     import re
 
     from .online import emulated_frames, replay_rows, send_udp
-    from .model.study import load_study
+    from .study import load_study
 
     study = load_study(args.study)
     host, port = _udp_address(args.send, "--send")

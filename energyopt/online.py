@@ -349,7 +349,7 @@ def _injected(machine: Twin, inject: dict, P: dict) -> Twin:
     (``encoder = "stuck"``, applied to the measurements), or the payload's mass changed (``payload_kg``: a
     different mechanics, so a twin of the study with that payload takes over the machine's state)."""
     if "payload_kg" in inject:
-        from .model.study import load_study
+        from .study import load_study
         study = load_study(machine.study.path, {"robot.payload.mass_kg": inject["payload_kg"]})
         other = Twin(study, learn_frames=1)
         for attr in ("x", "xb", "setpoint", "last_time", "last_seq", "_profiles", "_toggle", "_velocity"):

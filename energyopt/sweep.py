@@ -135,7 +135,7 @@ def read_sweep(path: Path) -> dict[str, Any]:
 def _check_paths(path: Path, base: Path, params: list[dict]) -> None:
     """Every parameter names a field the study has: the base study with each path set alone to its first value
     must not be rejected for an unknown field (a value out of range is the case's own error: an invalid row)."""
-    from .model.study import load_study
+    from .study import load_study
     for k, p in enumerate(params):
         value = p["values"][0] if "values" in p else p["range"][0]
         try:
@@ -180,7 +180,7 @@ def case_ids(sweep: dict) -> list[str]:
         import copy
 
         from .model.schema import apply_override
-        from .model.study import override_items, read_with_base
+        from .study import override_items, read_with_base
         try:
             base, _ = read_with_base(sweep["study"], ())
         except EnergyoptError as exc:
@@ -204,7 +204,7 @@ def case_ids(sweep: dict) -> list[str]:
 
 def run_case(study_path: str, case: dict, action: str, options: dict) -> dict[str, Any]:
     """One case's row: status, message, fault, and the outputs (every scalar of the summary)."""
-    from .model.study import load_study
+    from .study import load_study
     try:
         study = load_study(study_path, case)
         if action == "simulate":
@@ -237,7 +237,7 @@ def _simulated_rows(study_path: str, cases: list[dict]) -> list[dict]:
     """Rows of simulate cases: the studies that share a compiled step simulated together (simulate_batch:
     the same numbers as one by one), a group that fails one by one, so each error is its own case's row."""
     from .sim.simulate import simulate, simulate_batch, step_key
-    from .model.study import load_study
+    from .study import load_study
     rows: list[dict | None] = [None] * len(cases)
     groups: dict[tuple, list[tuple[int, Any]]] = {}
     for k, case in enumerate(cases):

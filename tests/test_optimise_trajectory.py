@@ -16,7 +16,7 @@ from energyopt.errors import InputError
 from energyopt.optimise.core import cycle_energy
 from energyopt.optimise.trajectory import optimise_trajectory
 from energyopt.sim.simulate import axis_parameters
-from energyopt.model.study import initial_positions
+from energyopt.study import initial_positions
 from energyopt.optimise.trajectory_problem import minimum_energy_trajectory, shortest_duration
 
 NO_INVERTER_LOSS = {"igbt_threshold_voltage_v": 0.0, "diode_threshold_voltage_v": 0.0, "igbt_slope_resistance_ohm": 0.0,

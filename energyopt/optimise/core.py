@@ -15,7 +15,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..errors import InputError
-from ..model.study import Study, portable_document
+from ..study import Study, portable_document
 from ..sim.fast import MoveLimits
 from ..sim.result import SimulationResult
 from ..sim.simulate import simulate

@@ -25,7 +25,7 @@ from ..errors import InputError
 from ..sim.fast import FastEvaluator, MoveLimits, moves_with, reference_with, study_limits
 from ..motion.interpolator import interpolate, schedule
 from ..sim.simulate import max_samples, simulate
-from ..model.study import Study, initial_positions
+from ..study import Study, initial_positions
 from .core import (MAX_CANDIDATES_PER_GENERATION, MAX_VARIABLES, OBJECTIVES, OptimisationResult, check_options,
                    cycle_energy, peak_supply_current, reject_periodic, study_document)
 

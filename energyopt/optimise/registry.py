@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from ..errors import InputError
-from ..model.study import Study
+from ..study import Study
 from . import limits, sequence, timing, trajectory
 from .core import OBJECTIVES, OPTIONS, OptimisationResult, check_options as check_values
 

@@ -30,7 +30,7 @@ from ..sim.fast import periodic_link_totals, study_limits
 from .core import OptimisationResult, cycle_energy, peak_supply_current, study_document
 from ..motion.sequences import move_durations, returns_to_start, schedule_cell
 from ..sim.simulate import simulate
-from ..model.study import Study
+from ..study import Study
 
 #: above this many offset combinations on the bus grid the search is differential evolution, not exhaustive
 EXHAUSTIVE_LIMIT = 20_000

@@ -24,7 +24,7 @@ from ..sim.fast import study_limits
 from .core import (OptimisationResult, baseline_and_cycle, cycle_energy, move_budgets, peak_supply_current,
                    reject_periodic, study_document)
 from ..sim.simulate import simulate
-from ..model.study import Study, study_from_document
+from ..study import Study, study_from_document
 
 
 def _path_moves(study: Study) -> list[int]:

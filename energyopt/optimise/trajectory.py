@@ -29,7 +29,7 @@ from ..sim.fast import study_limits
 from .core import (OptimisationResult, baseline_and_cycle, cycle_energy, move_budgets, peak_supply_current,
                    reject_periodic, study_document)
 from ..sim.simulate import axis_parameters, simulate
-from ..model.study import Study, initial_positions, regeneration_credit_and_voltage
+from ..study import Study, initial_positions, regeneration_credit_and_voltage
 from .trajectory_problem import INTERVAL_S, _ruckig, minimum_energy_trajectory
 
 

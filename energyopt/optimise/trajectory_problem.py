@@ -166,7 +166,7 @@ def minimum_energy_trajectory(study, move_index: int, start: np.ndarray, duratio
     P / U_nominal at every node and midpoint, with a thousandth of the energy against ties) or "weighted"
     (E / E0 + weight * I / I0, both normalised by the warm start's values).
     Raises InputError for a duration no trajectory can meet, naming the shortest feasible one."""
-    from ..model.study import regeneration_credit_and_voltage
+    from ..study import regeneration_credit_and_voltage
 
     move = study.moves[move_index]
     names = study.axis_names

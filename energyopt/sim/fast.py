@@ -29,7 +29,7 @@ from .closed_loop import call_in_place, compiled
 from ..motion.interpolator import Move, Reference, plan
 from ..model.losses import NUMPY, drive_dc_power, motor_current
 from .simulate import axis_parameters, initial_bus_state, initial_state, max_samples
-from ..model.study import Study, bus_membership, initial_positions
+from ..study import Study, bus_membership, initial_positions
 
 #: samples per call of the compiled inverse dynamics
 _CHUNK = 4096

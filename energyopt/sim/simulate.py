@@ -27,7 +27,7 @@ from .lanes import LANES, compiled_runner
 from ..motion.interpolator import Reference, plan
 from ..model.losses import DERIVED_PARAMETERS, NUMPY, derived_parameters, inverter_loss, switching_voltage_factor
 from .result import SimulationResult
-from ..model.study import Study, bus_membership, initial_positions
+from ..study import Study, bus_membership, initial_positions
 from ..model.symbolic_dynamics import joint_axis_and_kind
 
 _STEP_CACHE: dict[tuple, object] = {}

@@ -16,16 +16,16 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError
-from .bus import Bus, read_buses
-from ..motion.interpolator import MAX_ACCELERATION, MAX_JERK, MIN_ACCELERATION, MIN_JERK, MIN_VELOCITY, Move
-from .mechanics import Mechanics, Payload, load_robot
-from .parameters import DriveTrain, check_gearbox_file, load_drive, load_gearbox, load_motor
-from ..paths import PUBLISHED_PREFIX, resolve
-from ..motion.path_moves import MAX_WAYPOINTS, TIMINGS, path_stream
-from ..motion.sequences import Sequence, schedule_cell
-from ..motion.setpoints import INTERPOLATIONS, read_stream
-from .schema import _MISSING, Table, _short, apply_override, check_depth, check_number, cut, read_toml
+from .errors import InputError
+from .model.bus import Bus, read_buses
+from .motion.interpolator import MAX_ACCELERATION, MAX_JERK, MIN_ACCELERATION, MIN_JERK, MIN_VELOCITY, Move
+from .model.mechanics import Mechanics, Payload, load_robot
+from .model.parameters import DriveTrain, check_gearbox_file, load_drive, load_gearbox, load_motor
+from .paths import PUBLISHED_PREFIX, resolve
+from .motion.path_moves import MAX_WAYPOINTS, TIMINGS, path_stream
+from .motion.sequences import Sequence, schedule_cell
+from .motion.setpoints import INTERPOLATIONS, read_stream
+from .model.schema import _MISSING, Table, _short, apply_override, check_depth, check_number, cut, read_toml
 
 
 @dataclass(frozen=True)
