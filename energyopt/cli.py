@@ -165,7 +165,10 @@ def cmd_simulate(args) -> int:
     result = simulate(study)
 
     def write(folder):
-        files = result.write(folder, plots=not args.no_plots)
+        files = result.write(folder)
+        if not args.no_plots:
+            from .report.plots import plot_result
+            files.extend(plot_result(result, folder))
         if args.report:
             from .report.html import simulation_page, write_report
             files.append(write_report(simulation_page(study, result), folder))

@@ -25,7 +25,7 @@ from .paths import PUBLISHED_PREFIX, resolve
 from .motion.path_moves import MAX_WAYPOINTS, TIMINGS, path_stream
 from .motion.sequences import Sequence, schedule_cell
 from .motion.setpoints import INTERPOLATIONS, read_stream
-from .model.schema import _MISSING, Table, _short, apply_override, check_depth, check_number, cut, read_toml
+from .model.schema import MISSING, Table, short_text, apply_override, check_depth, check_number, cut, read_toml
 
 
 @dataclass(frozen=True)
@@ -141,11 +141,11 @@ def read_with_base(path: Path, chain: tuple[Path, ...]) -> tuple[dict[str, Any],
         base_path = (path.parent / reference).resolve()
         exists = base_path.is_file()
     except (OSError, ValueError) as exc:
-        raise InputError(str(path), "extends", f"{_short(reference)} cannot be a file ({type(exc).__name__})") from None
+        raise InputError(str(path), "extends", f"{short_text(reference)} cannot be a file ({type(exc).__name__})") from None
     if base_path in chain or base_path == path.resolve():
-        raise InputError(str(path), "extends", f"{_short(reference)} leads back to this file (circular extends)")
+        raise InputError(str(path), "extends", f"{short_text(reference)} leads back to this file (circular extends)")
     if not exists:
-        raise InputError(str(path), "extends", f"base study {_short(reference)} ({base_path}) does not exist")
+        raise InputError(str(path), "extends", f"base study {short_text(reference)} ({base_path}) does not exist")
     merged, origins = read_with_base(base_path, chain + (path.resolve(),))
     if "bus" in document or "buses" in document:  # a variant's DC links replace the base's in either form
         for key in ("bus", "buses"):
@@ -193,11 +193,11 @@ class _StudyTable(Table):
     def base_of(self, name: str) -> Path:
         return Path(self.file_of(name)).parent
 
-    def table(self, name: str, default: Any = _MISSING) -> Table:
+    def table(self, name: str, default: Any = MISSING) -> Table:
         value = self._get(name, default)
         return Table(value, self.file_of(name), name)
 
-    def list_of_tables(self, name: str, default: Any = _MISSING) -> list[Table]:
+    def list_of_tables(self, name: str, default: Any = MISSING) -> list[Table]:
         value = self._get(name, default)
         if not isinstance(value, list):
             raise InputError(self.file_of(name), name, f"must be an array of tables, got {type(value).__name__}")
@@ -225,7 +225,7 @@ def data_file(table: Table, name: str, kind: str, base: Path) -> Path:
     """Resolve the data-file reference in field ``name`` and check that it exists; a message names the field."""
     reference = table.string(name)
     if not reference.strip() or len(reference) > 1000 or "\0" in reference:
-        raise table.error(name, f"is {_short(reference)}; allowed: a shipped {kind} name or a path to a file")
+        raise table.error(name, f"is {short_text(reference)}; allowed: a shipped {kind} name or a path to a file")
     try:
         local = kind in ("gearboxes", "setpoint stream")      # always a path, never a shipped name
         path = (base / reference) if local else resolve(reference, kind, base)
@@ -233,15 +233,15 @@ def data_file(table: Table, name: str, kind: str, base: Path) -> Path:
     except LookupError as exc:          # example-robot-data:<name> (paths.published_robot)
         raise table.error(name, str(exc)) from None
     except (OSError, ValueError) as exc:
-        raise table.error(name, f"{_short(reference)} cannot be a file name ({type(exc).__name__}); allowed: a shipped "
+        raise table.error(name, f"{short_text(reference)} cannot be a file name ({type(exc).__name__}); allowed: a shipped "
                           f"{kind} name or a path to a file") from None
     if not exists and local:
-        raise table.error(name, f"{_short(reference)} resolves to {path}, which does not exist; allowed: the path of "
+        raise table.error(name, f"{short_text(reference)} resolves to {path}, which does not exist; allowed: the path of "
                           f"a {kind} file, relative to the study")
     if not exists:
         shipped = "a folder of robots/" if kind == "robot" else ("a file of robots/supplies/" if kind in ("supply", "chopper")
                                                                   else "a file of robots/drives/")
-        raise table.error(name, f"{_short(reference)} resolves to {path}, which does not exist; allowed: a shipped "
+        raise table.error(name, f"{short_text(reference)} resolves to {path}, which does not exist; allowed: a shipped "
                           f"{kind} name ({shipped}) or a path to a file")
     return path
 
@@ -293,7 +293,7 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
     head = top.table("study", {})
     name = head.string("name", path.parent.name if path.stem == "study" else path.stem)
     if not name.strip() or len(name) > 200 or not name.isprintable():
-        raise head.error("name", f"is {_short(name)}; allowed: one line of at most 200 printable characters")
+        raise head.error("name", f"is {short_text(name)}; allowed: one line of at most 200 printable characters")
     description = head.string("description", "")
     head.finish()
 
@@ -472,7 +472,7 @@ def _read_sequences(top, axes: list[Axis], mechanics: Mechanics, simulation: Sim
         seq_axes = st.raw("axes")
         if not isinstance(seq_axes, list) or not seq_axes or any(a not in names for a in seq_axes) \
                 or len(set(seq_axes)) != len(seq_axes):
-            raise st.error("axes", f"is {_short(seq_axes)}; allowed: a list of distinct axis names ({', '.join(names)})")
+            raise st.error("axes", f"is {short_text(seq_axes)}; allowed: a list of distinct axis names ({', '.join(names)})")
         for a in seq_axes:
             if a in owner:
                 raise st.error("axes", f"axis {a} is already in sequence {owner[a]}; allowed: each axis in one sequence")
@@ -489,7 +489,7 @@ def _read_sequences(top, axes: list[Axis], mechanics: Mechanics, simulation: Sim
         names_here = [l[0] for l in links]
         if not isinstance(free_names, list) or len(free_names) == 1 or len(set(map(str, free_names))) != len(free_names) \
                 or any(not isinstance(f, str) or f not in names_here for f in free_names):
-            raise st.error("free_order", f"is {_short(free_names)}; allowed: two or more distinct names of this "
+            raise st.error("free_order", f"is {short_text(free_names)}; allowed: two or more distinct names of this "
                            f"sequence's moves ({', '.join(names_here)})")
         if any(f.isdigit() for f in free_names):
             raise st.error("free_order", "names a move by its index; allowed: moves with a name (name = \"...\", not "
@@ -519,12 +519,12 @@ def _read_sequences(top, axes: list[Axis], mechanics: Mechanics, simulation: Sim
             field = f"{st.field('moves')}[{i}].after"
             seq_part, _, move_part = text.partition(".")
             if seq_part not in all_t.keys():
-                raise InputError(st.file, field, f"is {_short(text)}: no sequence {seq_part!r}; allowed: "
+                raise InputError(st.file, field, f"is {short_text(text)}: no sequence {seq_part!r}; allowed: "
                                  f"\"<sequence>.<move index or name>\" of the sequences {', '.join(all_t.keys())}")
             if (seq_part, move_part) not in index:
-                raise InputError(st.file, field, f"is {_short(text)}: sequence {seq_part} has no move {move_part!r}")
+                raise InputError(st.file, field, f"is {short_text(text)}: sequence {seq_part} has no move {move_part!r}")
             if seq_part in free_sequences and move_part.isdigit():
-                raise InputError(st.file, field, f"is {_short(text)}: sequence {seq_part} has a free order, so its moves "
+                raise InputError(st.file, field, f"is {short_text(text)}: sequence {seq_part} has a free order, so its moves "
                                  "are named by name, not by index; allowed: \"<sequence>.<move name>\"")
             after.append((index[(seq_part, move_part)], delay))
         sequence = Sequence(seq_name, seq_axes, offset, flat, tuple(l[0] for l in links), tuple(after), free)
@@ -619,7 +619,7 @@ def _read_path_move(mt: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle
     pt = mt.table("path")
     moving = pt.raw("axes", names)
     if not isinstance(moving, list) or not moving or any(a not in names for a in moving) or len(set(moving)) != len(moving):
-        raise pt.error("axes", f"is {_short(moving)}; allowed: a list of distinct axis names ({', '.join(names)})")
+        raise pt.error("axes", f"is {short_text(moving)}; allowed: a list of distinct axis names ({', '.join(names)})")
     rows = pt.raw("waypoints_rad")
     if not isinstance(rows, list) or not 2 <= len(rows) <= MAX_WAYPOINTS:
         raise pt.error("waypoints_rad", f"allowed: a list of 2 to {MAX_WAYPOINTS} waypoints, each a list of "
@@ -640,7 +640,7 @@ def _read_path_move(mt: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle
 def _waypoint(pt: Table, k: int, row, moving: list[str], columns: list[int], mechanics: Mechanics) -> list[float]:
     field = f"{pt.field('waypoints_rad')}[{k}]"
     if not isinstance(row, list) or len(row) != len(moving):
-        raise InputError(pt.file, field, f"is {_short(row)}; allowed: {len(moving)} positions [rad] ({', '.join(moving)})")
+        raise InputError(pt.file, field, f"is {short_text(row)}; allowed: {len(moving)} positions [rad] ({', '.join(moving)})")
     out = []
     for c, value in enumerate(row):
         value = check_number(value, pt.file, f"{field}[{c}]")
@@ -670,9 +670,9 @@ def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle_s:
                 raise mt.error("after_delay_s", "goes with after = \"<sequence>.<move>\"")
             move_name = mt.string("name", str(k))
             if not move_name or len(move_name) > 100 or not move_name.isprintable() or "." in move_name:
-                raise mt.error("name", f"is {_short(move_name)}; allowed: up to 100 printable characters without '.'")
+                raise mt.error("name", f"is {short_text(move_name)}; allowed: up to 100 printable characters without '.'")
             if move_name in [f[0] for f in sequence_fields]:     # after = "<sequence>.<name>" would be ambiguous
-                raise mt.error("name", f"is {_short(move_name)}, the name (or index) of another move of this sequence; "
+                raise mt.error("name", f"is {short_text(move_name)}, the name (or index) of another move of this sequence; "
                                "allowed: a name no other move of the sequence has")
             sequence_fields.append((move_name, after, delay))
         if mt.has("setpoints") or mt.has("path"):

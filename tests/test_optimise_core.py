@@ -225,3 +225,23 @@ def test_solver_error_names_kind_move_solver_and_status_and_exits_1(tmp_path, ca
     assert err[-1].startswith("energyopt: error: --vary trajectory: the problem: closed loop failed") and \
         "Traceback" not in "".join(err)
     assert not (tmp_path / "out").exists()
+
+
+def test_layers_import_only_downwards_and_no_private_names_cross_modules():
+    """data files -> model -> motion -> study -> sim -> optimise / sweep / online -> report (DEVELOPERS.md)."""
+    order = ["model", "motion", "study", "sim", "optimise", "report"]
+    edges = _module_imports()
+
+    def layer(module: str) -> int | None:
+        part = module.split(".")[1] if module.count(".") >= 1 else None
+        return order.index(part) if part in order else None
+    for module, targets in edges.items():
+        here = layer(module)
+        for target in targets:
+            there = layer(target)
+            assert here is None or there is None or there <= here, f"{module} imports {target}"
+    for file in PACKAGE.rglob("*.py"):
+        for node in ast.walk(ast.parse(file.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level and node.module:
+                private = [a.name for a in node.names if a.name.startswith("_") and a.name != "__version__"]
+                assert not private, f"{file.relative_to(REPO)} imports {private} from {node.module}"

@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import InputError
-from .urdf import (MAX_INERTIA_KG_M2, MAX_MASS_KG, MAX_OFFSET_M, InertiaNote, UrdfInfo, UrdfJoint, _number,
+from .urdf import (MAX_INERTIA_KG_M2, MAX_MASS_KG, MAX_OFFSET_M, InertiaNote, UrdfInfo, UrdfJoint, decimal_number,
                    inertia_note, read_xml, warn_once)
 
 #: pinocchio's joint models of MJCF hinge and slide joints (any axis)
@@ -59,7 +59,7 @@ def _check_values(root: ET.Element, path: Path) -> None:
             parts = text.split()
             if len(parts) != count:
                 raise InputError(str(path), f"{where}: {attribute}", f"is {text!r}; allowed: {count} numbers")
-            values = [_number(p, path, where, attribute) for p in parts]
+            values = [decimal_number(p, path, where, attribute) for p in parts]
             if lowest is not None and min(values) < lowest:
                 raise InputError(str(path), f"{where}: {attribute}", f"is {text!r}; allowed: >= {lowest:g}")
             if tag == "inertial" and attribute == "mass" and values[0] > MAX_MASS_KG:

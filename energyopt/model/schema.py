@@ -18,7 +18,7 @@ from typing import Any
 from ..caches import remember
 from ..errors import InputError
 
-_MISSING = object()
+MISSING = object()
 
 
 #: a decimal number as data files write it: ASCII digits only, optional sign, fraction, exponent
@@ -104,7 +104,7 @@ def _describe_range(gt=None, ge=None, lt=None, le=None) -> str:
     return " and ".join(parts) if parts else "any finite number"
 
 
-def _short(value: Any, limit: int = 60) -> str:
+def short_text(value: Any, limit: int = 60) -> str:
     """repr of a value for a message, cut to ``limit`` characters."""
     return cut(repr(value), limit)
 
@@ -144,55 +144,55 @@ class Table:
         self._used.add(name)
         if name in self.data:
             return self.data[name]
-        if default is _MISSING:
+        if default is MISSING:
             raise self.error(name, "missing required field")
         return default
 
     # -- typed readers ---------------------------------------------------
-    def number(self, name: str, default: Any = _MISSING, *, gt=None, ge=None, lt=None, le=None) -> float:
+    def number(self, name: str, default: Any = MISSING, *, gt=None, ge=None, lt=None, le=None) -> float:
         value = self._get(name, default)
         return check_number(value, self.file, self.field(name), gt=gt, ge=ge, lt=lt, le=le)
 
-    def integer(self, name: str, default: Any = _MISSING, *, ge=None, le=None) -> int:
+    def integer(self, name: str, default: Any = MISSING, *, ge=None, le=None) -> int:
         value = self._get(name, default)
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(name, f"must be an integer, got {_short(value)}")
+            raise self.error(name, f"must be an integer, got {short_text(value)}")
         le = MAX_INTEGER if le is None else le
         if (ge is not None and value < ge) or value > le or value < -MAX_INTEGER:
-            raise self.error(name, f"is {_short(value)}; allowed: an integer {_describe_range(ge=ge, le=le)}")
+            raise self.error(name, f"is {short_text(value)}; allowed: an integer {_describe_range(ge=ge, le=le)}")
         return value
 
-    def string(self, name: str, default: Any = _MISSING, *, choices: tuple[str, ...] | None = None) -> str:
+    def string(self, name: str, default: Any = MISSING, *, choices: tuple[str, ...] | None = None) -> str:
         value = self._get(name, default)
         if not isinstance(value, str):
-            raise self.error(name, f"must be a string, got {_short(value)}")
+            raise self.error(name, f"must be a string, got {short_text(value)}")
         if choices is not None and value not in choices:
-            raise self.error(name, f"is {_short(value)}; allowed: {', '.join(repr(c) for c in choices)}")
+            raise self.error(name, f"is {short_text(value)}; allowed: {', '.join(repr(c) for c in choices)}")
         return value
 
-    def boolean(self, name: str, default: Any = _MISSING) -> bool:
+    def boolean(self, name: str, default: Any = MISSING) -> bool:
         value = self._get(name, default)
         if not isinstance(value, bool):
-            raise self.error(name, f"must be true or false, got {_short(value)}")
+            raise self.error(name, f"must be true or false, got {short_text(value)}")
         return value
 
-    def vector(self, name: str, length: int, default: Any = _MISSING, **limits) -> tuple[float, ...]:
+    def vector(self, name: str, length: int, default: Any = MISSING, **limits) -> tuple[float, ...]:
         value = self._get(name, default)
         if not isinstance(value, (list, tuple)) or len(value) != length:
-            raise self.error(name, f"must be a list of {length} numbers, got {_short(value)}")
+            raise self.error(name, f"must be a list of {length} numbers, got {short_text(value)}")
         return tuple(check_number(v, self.file, f"{self.field(name)}[{k}]", **limits) for k, v in enumerate(value))
 
-    def table(self, name: str, default: Any = _MISSING) -> "Table":
+    def table(self, name: str, default: Any = MISSING) -> "Table":
         value = self._get(name, default)
         return Table(value, self.file, self.field(name))
 
-    def list_of_tables(self, name: str, default: Any = _MISSING) -> list["Table"]:
+    def list_of_tables(self, name: str, default: Any = MISSING) -> list["Table"]:
         value = self._get(name, default)
         if not isinstance(value, list):
             raise self.error(name, f"must be an array of tables, got {type(value).__name__}")
         return [Table(item, self.file, f"{self.field(name)}[{k}]") for k, item in enumerate(value)]
 
-    def raw(self, name: str, default: Any = _MISSING) -> Any:
+    def raw(self, name: str, default: Any = MISSING) -> Any:
         return self._get(name, default)
 
     def finish(self) -> None:
@@ -207,7 +207,7 @@ def check_number(value: Any, file: str, field: str, *, gt=None, ge=None, lt=None
     """Validate one number (not bool, finite, in range) and return it as float."""
     allowed = _describe_range(gt, ge, lt, le)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputError(file, field, f"must be a number, got {_short(value)}")
+        raise InputError(file, field, f"must be a number, got {short_text(value)}")
     try:
         value = float(value)
     except OverflowError:   # an integer with hundreds of digits
@@ -243,7 +243,7 @@ class SourcedTable(Table):
         self.sources[name] = source
         return entry["value"]
 
-    def table(self, name: str, default: Any = _MISSING) -> "Table":  # pragma: no cover - not used on sourced tables
+    def table(self, name: str, default: Any = MISSING) -> "Table":  # pragma: no cover - not used on sourced tables
         raise TypeError("SourcedTable holds parameters only")
 
 
@@ -287,7 +287,7 @@ def apply_override(data: dict[str, Any], dotted: str, value_text: str) -> None:
 def _index(node: list, part: str, dotted: str) -> int:
     # ASCII digits only: str.isdigit() admits superscripts and other scripts' digits that int() rejects
     if not re.fullmatch("[0-9]{1,9}", part) or int(part) >= len(node):
-        raise InputError("--set", cut(dotted), f"index {_short(part)} is not in 0..{len(node) - 1}")
+        raise InputError("--set", cut(dotted), f"index {short_text(part)} is not in 0..{len(node) - 1}")
     return int(part)
 
 

@@ -114,7 +114,7 @@ def _where(path: Path, element: str, name: str) -> str:
     return f"{element} {name!r}"
 
 
-def _number(text: str | None, path: Path, where: str, attribute: str, *, default: float | None = None) -> float:
+def decimal_number(text: str | None, path: Path, where: str, attribute: str, *, default: float | None = None) -> float:
     if text is None:
         if default is None:
             raise InputError(str(path), f"{where}: {attribute}", "missing; allowed: a finite number")
@@ -135,7 +135,7 @@ def _vector(text: str | None, path: Path, where: str, attribute: str, default: t
     parts = text.split()
     if len(parts) != 3:
         raise InputError(str(path), f"{where}: {attribute}", f"is {text!r}; allowed: three numbers")
-    values = np.array([_number(p, path, where, attribute) for p in parts])
+    values = np.array([decimal_number(p, path, where, attribute) for p in parts])
     if np.any(np.abs(values) > bound):
         raise InputError(str(path), f"{where}: {attribute}", f"is {text!r}; allowed: each |value| <= {bound:g}")
     return values
@@ -159,7 +159,7 @@ def _check_inertial(link: ET.Element, path: Path) -> InertiaNote | None:
     mass_el = inertial.find("mass")
     if mass_el is None:
         raise InputError(str(path), f"{where}: inertial mass", "missing; an <inertial> needs <mass value=...>")
-    mass = _number(mass_el.get("value"), path, where, "mass value")
+    mass = decimal_number(mass_el.get("value"), path, where, "mass value")
     if not 0.0 <= mass <= MAX_MASS_KG:
         raise InputError(str(path), f"{where}: mass value", f"is {mass:g} kg; allowed: > 0 and <= {MAX_MASS_KG:g} kg, "
                          "or 0 (a frame)")
@@ -169,7 +169,7 @@ def _check_inertial(link: ET.Element, path: Path) -> InertiaNote | None:
             return None                          # <mass value="0"/> alone: a frame, as URDF writers mark them
         raise InputError(str(path), f"{where}: inertial inertia", "missing; an <inertial> needs <inertia ixx=... izz=...>")
     names = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
-    ixx, ixy, ixz, iyy, iyz, izz = (_number(inertia_el.get(n), path, where, f"inertia {n}") for n in names)
+    ixx, ixy, ixz, iyy, iyz, izz = (decimal_number(inertia_el.get(n), path, where, f"inertia {n}") for n in names)
     for n, value in zip(names, (ixx, ixy, ixz, iyy, iyz, izz)):
         if abs(value) > MAX_INERTIA_KG_M2:
             raise InputError(str(path), f"{where}: inertia {n}", f"is {value:g} kg m^2; allowed: |value| <= "
@@ -202,7 +202,7 @@ def _vector_n(text: str | None, path: Path, where: str, attribute: str, count: i
     if len(parts) != count:
         raise InputError(str(path), f"{where}: {attribute}", f"is {text!r}; allowed: {count} numbers")
     for part in parts:
-        _number(part, path, where, attribute)
+        decimal_number(part, path, where, attribute)
 
 
 def _check_geometry(link: ET.Element, path: Path) -> None:
@@ -258,31 +258,31 @@ def _check_joint(joint: ET.Element, path: Path, links: set[str]) -> UrdfJoint:
         if found is not None:
             for attribute in attributes:
                 if found.get(attribute) is not None:
-                    _number(found.get(attribute), path, where, f"{element} {attribute}")
+                    decimal_number(found.get(attribute), path, where, f"{element} {attribute}")
     if kind in ("revolute", "prismatic"):
         limit = joint.find("limit")
         if limit is None:
             raise InputError(str(path), f"{where}: limit", f"missing; a {kind} joint needs <limit lower upper effort "
                              "velocity>")
-        lower = _number(limit.get("lower"), path, where, "limit lower", default=0.0)
-        upper = _number(limit.get("upper"), path, where, "limit upper", default=0.0)
+        lower = decimal_number(limit.get("lower"), path, where, "limit lower", default=0.0)
+        upper = decimal_number(limit.get("upper"), path, where, "limit upper", default=0.0)
         if not lower <= upper:
             raise InputError(str(path), f"{where}: limit", f"lower = {lower:g} is above upper = {upper:g}; allowed: "
                              "lower <= upper")
     limit = joint.find("limit")
     if limit is not None:   # urdfdom parses a <limit> of any joint type, so every one is checked
         for attribute in ("lower", "upper"):
-            _number(limit.get(attribute), path, where, f"limit {attribute}", default=0.0)
+            decimal_number(limit.get(attribute), path, where, f"limit {attribute}", default=0.0)
         for attribute in ("effort", "velocity"):
-            value = _number(limit.get(attribute), path, where, f"limit {attribute}", default=0.0)
+            value = decimal_number(limit.get(attribute), path, where, f"limit {attribute}", default=0.0)
             if value < 0.0:
                 raise InputError(str(path), f"{where}: limit {attribute}", f"is {value:g}; allowed: >= 0 "
                                  "(0: no limit)")
     damping = friction = None
     dynamics = joint.find("dynamics")
     if dynamics is not None:
-        damping = _number(dynamics.get("damping"), path, where, "dynamics damping", default=0.0)
-        friction = _number(dynamics.get("friction"), path, where, "dynamics friction", default=0.0)
+        damping = decimal_number(dynamics.get("damping"), path, where, "dynamics damping", default=0.0)
+        friction = decimal_number(dynamics.get("friction"), path, where, "dynamics friction", default=0.0)
         for attribute, value in (("damping", damping), ("friction", friction)):
             if value < 0.0:
                 raise InputError(str(path), f"{where}: dynamics {attribute}", f"is {value:g}; allowed: >= 0")
@@ -292,8 +292,8 @@ def _check_joint(joint: ET.Element, path: Path, links: set[str]) -> UrdfJoint:
         leader = mimic_el.get("joint")
         if not leader:
             raise InputError(str(path), f"{where}: mimic joint", "missing; allowed: the name of the leading joint")
-        mimic = (leader, _number(mimic_el.get("multiplier"), path, where, "mimic multiplier", default=1.0),
-                 _number(mimic_el.get("offset"), path, where, "mimic offset", default=0.0))
+        mimic = (leader, decimal_number(mimic_el.get("multiplier"), path, where, "mimic multiplier", default=1.0),
+                 decimal_number(mimic_el.get("offset"), path, where, "mimic offset", default=0.0))
     return UrdfJoint(name, kind, ends["parent"], ends["child"], damping, friction, mimic)
 
 

@@ -30,7 +30,7 @@ from .core import (OptimisationResult, baseline_and_cycle, cycle_energy, move_bu
                    reject_periodic, study_document)
 from ..sim.simulate import axis_parameters, simulate
 from ..study import Study, initial_positions, regeneration_credit_and_voltage
-from .trajectory_problem import INTERVAL_S, _ruckig, minimum_energy_trajectory
+from .trajectory_problem import INTERVAL_S, ruckig_rest_to_rest, minimum_energy_trajectory
 
 
 def positioning_moves(study: Study, chosen: list[int] | None) -> list[int]:
@@ -121,7 +121,7 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
     profiles = {}
     for k in chosen:
         move, columns = study.moves[k], [names.index(a) for a in study.moves[k].targets]
-        profiles[k] = _ruckig(starts[k][columns], np.array([move.targets[names[c]] for c in columns]),
+        profiles[k] = ruckig_rest_to_rest(starts[k][columns], np.array([move.targets[names[c]] for c in columns]),
                               *(np.array([getattr(move, attr)[names[c]] for c in columns])
                                 for attr in ("max_velocity", "max_acceleration", "max_jerk")))
     solutions, streams, failed = {}, {}, {}

@@ -98,7 +98,7 @@ class TrajectorySolution:
         return Stream(self.axes, values, bus_cycle_s, "cubic", "trajectory optimiser")
 
 
-def _ruckig(start: np.ndarray, target: np.ndarray, v: np.ndarray, a: np.ndarray, j: np.ndarray) -> Trajectory:
+def ruckig_rest_to_rest(start: np.ndarray, target: np.ndarray, v: np.ndarray, a: np.ndarray, j: np.ndarray) -> Trajectory:
     """Synchronised jerk-limited rest-to-rest motion (the drive interpolator's own kind)."""
     n = len(start)
     inp = InputParameter(n)
@@ -117,7 +117,7 @@ def shortest_duration(start: np.ndarray, target: np.ndarray, axes) -> float:
     v = np.array([VELOCITY_SHARE * a.max_velocity for a in axes])
     acc = np.array([ACCELERATION_SHARE * a.max_acceleration for a in axes])
     jerk = np.array([a.max_jerk for a in axes])
-    return float(_ruckig(start, target, v, acc, jerk).duration)
+    return float(ruckig_rest_to_rest(start, target, v, acc, jerk).duration)
 
 
 def _power_function(study, params: dict, dc_voltage: list[float]) -> ca.Function:
@@ -260,7 +260,7 @@ def minimum_energy_trajectory(study, move_index: int, start: np.ndarray, duratio
     supply_current = sum(load[b, :] * (1.0 / link[b][1]) for b in range(len(study.buses)))   # [A] per point
     # warm start: the drive's own profile of the move, time-scaled into [shortest, duration_s]
     if warm_start is None:
-        warm_start = _ruckig(q0, q1, np.array([move.max_velocity[names[k]] for k in columns]),
+        warm_start = ruckig_rest_to_rest(q0, q1, np.array([move.max_velocity[names[k]] for k in columns]),
                              np.array([move.max_acceleration[names[k]] for k in columns]),
                              np.array([move.max_jerk[names[k]] for k in columns]))
     T0 = min(max(warm_start.duration, shortest), duration_s)

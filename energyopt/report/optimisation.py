@@ -8,19 +8,19 @@ from pathlib import Path
 import numpy as np
 
 from ..optimise.core import MOTION_BLOCK_UNITS, cycle_energy
-from .plots import _pyplot
+from .plots import pyplot
 
 
 def _save(fig, path: Path) -> Path:
     """Lay out, write at 110 dpi, close."""
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    _pyplot().close(fig)
+    pyplot().close(fig)
     return path
 
 
 def _before_after(result, out_dir: Path) -> Path:
-    plt = _pyplot()
+    plt = pyplot()
     base, opt = result.baseline, result.optimised
     names = base.axis_names
     fig, axes = plt.subplots(4, 1, figsize=(9.5, 10), sharex=True)
@@ -52,7 +52,7 @@ def _before_after(result, out_dir: Path) -> Path:
 def _pareto(result, out_dir: Path) -> Path | None:
     if not result.pareto:
         return None
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 5))
     pts = np.array([[p["cycle_energy_j"], p["peak_supply_current_a"], p["cycle_time_s"]] for p in result.pareto])
     sc = ax.scatter(pts[:, 0], pts[:, 1], c=pts[:, 2], cmap="viridis", s=40, label="front (closed loop)")
@@ -71,7 +71,7 @@ def _pareto(result, out_dir: Path) -> Path | None:
 def _trajectories(result, out_dir: Path) -> Path:
     """Joint paths (position over time and, with two or more moving axes, in joint space) and motor
     torques of the baseline (dashed) and the optimum."""
-    plt = _pyplot()
+    plt = pyplot()
     base, opt = result.baseline, result.optimised
     names = base.axis_names
     moving = [k for k in range(len(names)) if np.ptp(base.position[:, k]) > 1e-6 or np.ptp(opt.position[:, k]) > 1e-6]
@@ -99,7 +99,7 @@ def _trajectories(result, out_dir: Path) -> Path:
 def _gantt(result, out_dir: Path) -> Path:
     """The moves of every sequence over the cycle (bars) above the link's power: motoring and braking of
     the drives, what braking the others reused, and the chopper; baseline and optimum side by side."""
-    plt = _pyplot()
+    plt = pyplot()
     study = result.study
     fig, axes = plt.subplots(2, 2, figsize=(12, 7), sharex=True, gridspec_kw={"height_ratios": [1, 1.4]})
     for col, (r, label) in enumerate(((result.baseline, "baseline"), (result.optimised, "optimised"))):

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 
-def _pyplot():
+def pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
@@ -23,7 +23,7 @@ def _mark_moves(ax, result):
 
 def plot_result(result, out_dir: Path) -> list[Path]:
     """Overview (position, torque, energy per axis, like the seed's Fig. 3), current detail and power."""
-    plt = _pyplot()
+    plt = pyplot()
     out_dir = Path(out_dir)
     t = result.time_s
     n = len(result.axis_names)
@@ -85,7 +85,7 @@ def plot_result(result, out_dir: Path) -> list[Path]:
 
 def plot_bus(result, bus, out_dir: Path) -> Path:
     """DC link: voltage with chopper thresholds, supply and chopper power, stacked per-axis power."""
-    plt = _pyplot()
+    plt = pyplot()
     t = result.time_s
     fig, axes = plt.subplots(4, 1, figsize=(9, 9.5), sharex=True)
     axes[0].plot(t, bus.voltage_v, color="C0", label="DC-link voltage")

@@ -168,8 +168,8 @@ class SimulationResult:
             cols[f"{bus.name}.chopper_power_w"] = bus.chopper_power_w
         return cols
 
-    def write(self, out_dir: Path, plots: bool = True) -> list[Path]:
-        """Write summary.json, timeseries.csv and (optionally) PNG plots into ``out_dir``."""
+    def write(self, out_dir: Path) -> list[Path]:
+        """Write summary.json and timeseries.csv into ``out_dir`` (figures: energyopt.report.plots)."""
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
         written = []
@@ -181,9 +181,6 @@ class SimulationResult:
         np.savetxt(csv_path, np.column_stack(list(cols.values())), delimiter=",", header=",".join(cols),
                    comments="", fmt="%.10g")
         written.append(csv_path)
-        if plots:
-            from ..report.plots import plot_result
-            written.extend(plot_result(self, out_dir))
         return written
 
 
