@@ -20,6 +20,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -133,21 +134,52 @@ def read_sweep(path: Path) -> dict[str, Any]:
 
 
 def _check_paths(path: Path, base: Path, params: list[dict]) -> None:
-    """Every parameter names a field the study has: the base study with each path set alone to its first value
-    must not be rejected for an unknown field (a value out of range is the case's own error: an invalid row)."""
-    from .study import load_study
+    """Every parameter names a field the study has, tried on the base study before any case runs: the base
+    must load as it is (else ``sweep.study`` is no study), each path must name an axis, link or sequence the study
+    has (an override would create a new one) and a move index it has, and the base with each path set alone to
+    its first value must not be rejected for an unknown field (a value out of range is the case's own error:
+    an invalid row)."""
+    from .study import load_study, read_with_base
+    try:
+        load_study(base)
+        document, _ = read_with_base(base, ())
+    except InputError as exc:
+        raise InputError(str(path), "sweep.study", f"names {base.name}, which is not a study that loads "
+                         f"({str(exc)[:300]}); allowed: a study TOML file") from None
     for k, p in enumerate(params):
+        problem = _missing_entry(document, p["path"])
+        if problem:
+            raise InputError(str(path), f"parameters[{k}].path", f"is {p['path']!r}: {problem}")
         value = p["values"][0] if "values" in p else p["range"][0]
         try:
             load_study(base, {p["path"]: value})
         except InputError as exc:
-            if "unknown field" in str(exc) or "cannot set" in str(exc):
+            if exc.file == "--set" or "unknown field" in str(exc) or "cannot set" in str(exc):
                 raise InputError(str(path), f"parameters[{k}].path", f"is {p['path']!r}, which the study {base.name} "
                                  f"does not have ({str(exc)[:300]})") from None
 
 
+#: study tables whose keys are names the study defines (a path into them must name one it has)
+_NAMED = {"axes": "axis", "buses": "DC link", "sequences": "sequence"}
+
+
+def _missing_entry(document: dict, dotted: str) -> str | None:
+    """What the path names that the study does not have (a new axis, link or sequence), or None."""
+    parts = dotted.split(".")
+    if parts[0] in _NAMED and len(parts) > 1:
+        names = document.get(parts[0], {})
+        if isinstance(names, dict) and parts[1] not in names:
+            return (f"the study has no {_NAMED[parts[0]]} {parts[1]!r}; allowed: "
+                    f"{', '.join(map(str, names)) or 'none'}")
+    return None
+
+
 def _design(path: Path, design: str, params: list[dict], samples: int | None, seed: int) -> list[dict]:
     if design == "grid":
+        count = math.prod(len(p["values"]) for p in params)      # from the sizes, before anything is built
+        if count > MAX_CASES:
+            raise InputError(str(path), "parameters", f"give {count:.3g} cases on a grid (the product of "
+                             f"{' x '.join(str(len(p['values'])) for p in params)} values); allowed: at most {MAX_CASES}")
         return [dict(zip((p["path"] for p in params), combo))
                 for combo in itertools.product(*(p["values"] for p in params))]
     if design == "zip":

@@ -123,6 +123,11 @@ def test_a_dask_cluster_gives_the_same_table_as_the_local_pool(tmp_path):
     ('[[parameters]]\npath = "robot.payload.mass_kg"\nrange = [0.0, 2.0]\n', "count: missing"),
     ('[[parameters]]\npath = "robot.payload.mass_kg"\nvalues = []\n', "non-empty list"),
     ('', "parameters: missing"),
+    # issue 25: paths the base study does not have are errors before anything runs
+    ('[[parameters]]\npath = "axes.A9.max_velocity_rad_s"\nvalues = [1.0]\n', "parameters[0].path"),
+    ('[[parameters]]\npath = "moves.7.dwell_s"\nvalues = [0.2]\n', "parameters[0].path"),
+    ('[[parameters]]\npath = "moves.x.dwell_s"\nvalues = [0.2]\n', "parameters[0].path"),
+    ('[[parameters]]\npath = "buses.T.extra_capacitance_f"\nvalues = [0.001]\n', "parameters[0].path"),
 ])
 def test_bad_sweep_files_are_clear_errors_and_write_nothing(tmp_path, capsys, body, phrase):
     path = _sweep(tmp_path, body)
@@ -159,3 +164,29 @@ def test_batched_simulation_equals_one_at_a_time():
             assert np.max(np.abs(getattr(together, name) - getattr(alone, name))) <= 1e-9
         assert abs(together.summary()["total_grid_energy_j"] - alone.summary()["total_grid_energy_j"]) <= 1e-9
     assert len({r.duration_s for r in batch}) > 1                 # runs of different lengths in one batch
+
+
+@pytest.mark.parametrize("target", ["itself", "urdf", "csv"])
+def test_sweep_study_that_is_no_study_is_an_error_naming_the_field(tmp_path, capsys, target):
+    files = {"urdf": REPO / "robots" / "pendulum" / "robot.urdf", "csv": tmp_path / "data.csv"}
+    (tmp_path / "data.csv").write_text("a,b\n1,2\n")
+    path = tmp_path / "sweep.toml"
+    study = path if target == "itself" else files[target]
+    path.write_text(f'[sweep]\nstudy = "{study.as_posix()}"\n[[parameters]]\npath = "moves.0.dwell_s"\n'
+                    'values = [0.2]\n')
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "sweep.study" in err and "Traceback" not in err and not (tmp_path / "out").exists()
+
+
+def test_a_grid_too_large_is_refused_from_its_counts_before_it_is_built(tmp_path, capsys, monkeypatch):
+    import itertools
+
+    import energyopt.sweep as sweep_module
+    monkeypatch.setattr(sweep_module.itertools, "product", lambda *a: pytest.fail("the grid was built"))
+    path = _sweep(tmp_path, '[[parameters]]\npath = "robot.payload.mass_kg"\nrange = [0.0, 8.0]\ncount = 1000000\n'
+                            '[[parameters]]\npath = "bus.extra_capacitance_f"\nrange = [0.0, 0.01]\ncount = 1000000\n')
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "1e+12 cases" in err and "at most" in err and "Traceback" not in err
+    assert itertools.product is not None

@@ -155,34 +155,26 @@ def _bus_of(study, axis_name: str) -> int:
     raise InputError(str(study.path), "bus", f"axis {axis_name} is on no DC link")
 
 
-def minimum_energy_trajectory(study, move_index: int, start: np.ndarray, duration_s: float, params: dict,
-                              warm_start: Trajectory | None = None, interval_s: float = INTERVAL_S,
-                              objective: str = "energy", weight: float = 1.0) -> TrajectorySolution:
-    """The minimum-energy motion of ``study.moves[move_index]`` from ``start`` (every axis' position
-    [rad]) to its targets within ``duration_s`` [s]: the motion takes T <= duration_s (free) and the axes
-    then hold the target until duration_s, both counted. ``params``: simulate.axis_parameters(study);
-    ``interval_s``: the problem's interval [s] (the motion's intervals are T / ceil(duration_s / interval_s)).
-    ``objective``: "energy", "peak-current" (the peak of the links' summed supply current, estimated as
-    P / U_nominal at every node and midpoint, with a thousandth of the energy against ties) or "weighted"
-    (E / E0 + weight * I / I0, both normalised by the warm start's values).
-    Raises InputError for a duration no trajectory can meet, naming the shortest feasible one."""
-    from ..study import regeneration_credit_and_voltage
+@dataclass
+class _Problem:
+    """The optimal-control problem of one move while it is built: the Opti instance, its variables and the
+    expressions the objective, the warm start and the read-back use."""
 
-    move = study.moves[move_index]
-    names = study.axis_names
-    columns = [names.index(a) for a in move.targets]
-    axes = [study.axes[k] for k in columns]
-    m, n = len(columns), len(names)
-    q0, q1 = start[columns], np.array([move.targets[names[k]] for k in columns])
-    field = f"moves[{move_index}]"
-    shortest = shortest_duration(q0, q1, axes)
-    if duration_s < shortest - 1e-9:
-        raise InputError(str(study.path), field, f"has {duration_s:.4f} s for its trajectory; allowed: at least "
-                         f"{shortest:.4f} s, the shortest motion within the axes' limits")
-    link = [regeneration_credit_and_voltage(study.buses, bus.axes[0]) for bus in study.buses]
-    power = _power_function(study, params, [u for _, u in link])
-    intervals = max(int(math.ceil(duration_s / interval_s - 1e-9)), 10)
-    opti = ca.Opti()
+    opti: ca.Opti
+    axes: tuple[str, ...]
+    intervals: int
+    h: ca.MX
+    T: ca.MX
+    Q: ca.MX
+    V: ca.MX
+    A: ca.MX
+    J: ca.MX
+    energy: ca.MX = None
+    supply_current: ca.MX = None
+
+
+def _variables(opti: ca.Opti, m: int, intervals: int, shortest: float, duration_s: float, q0, q1) -> tuple:
+    """Step lengths, states and jerks, rest to rest from q0 to q1, the duration T within [shortest, duration_s]."""
     # the motion's duration T = N h; the rest of duration_s is spent holding. One step length per interval,
     # chained equal: every constraint then involves a few variables only (a single T in all of them makes
     # casadi's constraint Jacobian, with the braking budget's long sum, a hundred times slower)
@@ -197,16 +189,89 @@ def minimum_energy_trajectory(study, move_index: int, start: np.ndarray, duratio
     opti.subject_to(Q[:, -1] == q1)
     opti.subject_to(V[:, -1] == 0.0)
     opti.subject_to(A[:, -1] == 0.0)
+    return h, T, Q, V, A, J
 
-    def advance(q, v, a, j, dt):
-        return (q + dt * (v + dt * (a / 2.0 + dt * j / 6.0)), v + dt * (a + dt * j / 2.0), a + dt * j)
 
-    H = ca.repmat(h, m, 1)
-    q_next, v_next, a_next = advance(Q[:, :-1], V[:, :-1], A[:, :-1], J, H)
-    opti.subject_to(Q[:, 1:] == q_next)
-    opti.subject_to(V[:, 1:] == v_next)
-    opti.subject_to(A[:, 1:] == a_next)
-    q_mid, v_mid, a_mid = advance(Q[:, :-1], V[:, :-1], A[:, :-1], J, H / 2.0)
+def _advance(q, v, a, j, dt):
+    """The triple integrator over dt with constant jerk j (exact)."""
+    return (q + dt * (v + dt * (a / 2.0 + dt * j / 6.0)), v + dt * (a + dt * j / 2.0), a + dt * j)
+
+
+def _motion(p: _Problem, m: int) -> tuple:
+    """The exact integration between nodes (linear constraints) and the states at the interval midpoints."""
+    H = ca.repmat(p.h, m, 1)
+    q_next, v_next, a_next = _advance(p.Q[:, :-1], p.V[:, :-1], p.A[:, :-1], p.J, H)
+    p.opti.subject_to(p.Q[:, 1:] == q_next)
+    p.opti.subject_to(p.V[:, 1:] == v_next)
+    p.opti.subject_to(p.A[:, 1:] == a_next)
+    return _advance(p.Q[:, :-1], p.V[:, :-1], p.A[:, :-1], p.J, H / 2.0)
+
+
+def _link_energy(p: _Problem, study, load, hold_load, link, duration_s: float):
+    """The cycle energy of the move's DC links (module docstring: diode links credit braking within the
+    capacitor's storable energy, ideal and regenerative ones at their credit)."""
+    def simpson(P):
+        """Per-interval integrals (1, N) of a quantity at the nodes and midpoints (1, 2N+1): (P_k + 4 P_mid + P_k+1) h / 6."""
+        return p.h * (P[:, :p.intervals] + 4.0 * P[:, p.intervals + 1:] + P[:, 1:p.intervals + 1]) / 6.0
+
+    energy = 0
+    for b, bus in enumerate(study.buses):
+        P = load[b, :]
+        hold = (duration_s - p.T) * hold_load[b]
+        if bus.supply.type == "diode":
+            # the capacitor takes the braking energy and gives it back before the rectifier conducts (the
+            # cycle energy counts what is left in it): braking is credited in full while it fits between
+            # the nominal voltage and the chopper's threshold, which the move must respect (the braking
+            # energy summed interval by interval, a chain of short constraints)
+            energy = energy + ca.sum2(simpson(P)) + hold
+            braked = p.opti.variable(1, p.intervals + 1)
+            p.opti.subject_to(braked[0] == 0.0)
+            p.opti.subject_to(braked[1:] == braked[:-1] + simpson(_smooth_positive(-P)))
+            p.opti.subject_to(braked[-1] <= BRAKING_SHARE * storable_energy_j(bus))
+        else:                       # ideal: everything returns; regenerative: at its efficiency
+            credit = link[b][0]
+            energy = energy + ca.sum2(simpson(credit * P + (1.0 - credit) * _smooth_positive(P))) \
+                + (duration_s - p.T) * (credit * hold_load[b] + (1.0 - credit) * max(hold_load[b], 0.0))
+    return energy
+
+
+def _limits(p: _Problem, study, columns, mid, current, torque, voltage2, params: dict, link) -> None:
+    """The axes' range and v/a/j limits (at their shares) and the drives' torque, current and voltage limits."""
+    q_mid, v_mid, _ = mid
+    for k, axis in enumerate(study.axes[c] for c in columns):
+        lo, hi = study.mechanics.lower_limits[columns[k]], study.mechanics.upper_limits[columns[k]]
+        p.opti.subject_to(p.opti.bounded(lo, ca.horzcat(p.Q[k, :], q_mid[k, :]), hi))
+        p.opti.subject_to(p.opti.bounded(-VELOCITY_SHARE * axis.max_velocity, ca.horzcat(p.V[k, :], v_mid[k, :]),
+                                         VELOCITY_SHARE * axis.max_velocity))
+        p.opti.subject_to(p.opti.bounded(-ACCELERATION_SHARE * axis.max_acceleration, p.A[k, :],
+                                         ACCELERATION_SHARE * axis.max_acceleration))
+        p.opti.subject_to(p.opti.bounded(-axis.max_jerk, p.J[k, :], axis.max_jerk))
+    for k, axis in enumerate(study.axes):
+        dt_ = axis.drivetrain
+        p.opti.subject_to(p.opti.bounded(-TORQUE_SHARE * dt_.torque_limit_nm, torque[k, :],
+                                         TORQUE_SHARE * dt_.torque_limit_nm))
+        p.opti.subject_to(p.opti.bounded(-TORQUE_SHARE * dt_.current_limit_a, current[k, :],
+                                         TORQUE_SHARE * dt_.current_limit_a))
+        u_max = float(params["voltage_limit_per_volt"][k]) * link[_bus_of(study, axis.name)][1]
+        p.opti.subject_to(voltage2[k, :] <= (VOLTAGE_SHARE * u_max) ** 2)
+
+
+def _build(study, move_index: int, start: np.ndarray, duration_s: float, params: dict, interval_s: float,
+           columns: list[int], shortest: float) -> _Problem:
+    """The move's problem (module docstring): variables, motion, the DC power at every node and midpoint,
+    the energy and every limit."""
+    from ..study import regeneration_credit_and_voltage
+
+    move, names = study.moves[move_index], study.axis_names
+    m, n = len(columns), len(names)
+    q0, q1 = start[columns], np.array([move.targets[names[k]] for k in columns])
+    link = [regeneration_credit_and_voltage(study.buses, bus.axes[0]) for bus in study.buses]
+    power = _power_function(study, params, [u for _, u in link])
+    intervals = max(int(math.ceil(duration_s / interval_s - 1e-9)), 10)
+    opti = ca.Opti()
+    p = _Problem(opti, tuple(names[k] for k in columns), intervals,
+                 *_variables(opti, m, intervals, shortest, duration_s, q0, q1))
+    mid = _motion(p, m)
     # every axis at every evaluation point (nodes, then midpoints); the held axes stand at start
     select = np.zeros((n, m))
     select[columns, range(m)] = 1.0
@@ -214,99 +279,106 @@ def minimum_energy_trajectory(study, move_index: int, start: np.ndarray, duratio
     keep[columns] = 0.0
     S = ca.DM(select)
     held = ca.DM(np.tile((keep * start).reshape(-1, 1), (1, 2 * intervals + 1)))
-    q_all = held + ca.mtimes(S, ca.horzcat(Q, q_mid))
-    v_all = ca.mtimes(S, ca.horzcat(V, v_mid))
-    a_all = ca.mtimes(S, ca.horzcat(A, a_mid))
+    q_all = held + ca.mtimes(S, ca.horzcat(p.Q, mid[0]))
+    v_all = ca.mtimes(S, ca.horzcat(p.V, mid[1]))
+    a_all = ca.mtimes(S, ca.horzcat(p.A, mid[2]))
     load, current, torque, voltage2 = power.map(2 * intervals + 1)(q_all, v_all, a_all)
     end = start.copy()
     end[columns] = q1
     hold_load = np.array(power(end, np.zeros(n), np.zeros(n))[0]).ravel()     # per link, holding the target [W]
-    def simpson(P):
-        """Per-interval integrals (1, N) of a quantity at the nodes and midpoints (1, 2N+1): (P_k + 4 P_mid + P_k+1) h / 6."""
-        return h * (P[:, :intervals] + 4.0 * P[:, intervals + 1:] + P[:, 1:intervals + 1]) / 6.0
+    p.energy = _link_energy(p, study, load, hold_load, link, duration_s)
+    _limits(p, study, columns, mid, current, torque, voltage2, params, link)
+    p.supply_current = sum(load[b, :] * (1.0 / link[b][1]) for b in range(len(study.buses)))   # [A] per point
+    return p
 
-    energy = 0
-    for b, bus in enumerate(study.buses):
-        P = load[b, :]
-        hold = (duration_s - T) * hold_load[b]
-        if bus.supply.type == "diode":
-            # the capacitor takes the braking energy and gives it back before the rectifier conducts (the
-            # cycle energy counts what is left in it): braking is credited in full while it fits between
-            # the nominal voltage and the chopper's threshold, which the move must respect (the braking
-            # energy summed interval by interval, a chain of short constraints)
-            energy = energy + ca.sum2(simpson(P)) + hold
-            braked = opti.variable(1, intervals + 1)
-            opti.subject_to(braked[0] == 0.0)
-            opti.subject_to(braked[1:] == braked[:-1] + simpson(_smooth_positive(-P)))
-            opti.subject_to(braked[-1] <= BRAKING_SHARE * storable_energy_j(bus))
-        else:                       # ideal: everything returns; regenerative: at its efficiency
-            credit = link[b][0]
-            energy = energy + ca.sum2(simpson(credit * P + (1.0 - credit) * _smooth_positive(P))) \
-                + (duration_s - T) * (credit * hold_load[b] + (1.0 - credit) * max(hold_load[b], 0.0))
-    for k, axis in enumerate(axes):
-        lo, hi = study.mechanics.lower_limits[columns[k]], study.mechanics.upper_limits[columns[k]]
-        opti.subject_to(opti.bounded(lo, ca.horzcat(Q[k, :], q_mid[k, :]), hi))
-        opti.subject_to(opti.bounded(-VELOCITY_SHARE * axis.max_velocity, ca.horzcat(V[k, :], v_mid[k, :]),
-                                     VELOCITY_SHARE * axis.max_velocity))
-        opti.subject_to(opti.bounded(-ACCELERATION_SHARE * axis.max_acceleration, A[k, :],
-                                     ACCELERATION_SHARE * axis.max_acceleration))
-        opti.subject_to(opti.bounded(-axis.max_jerk, J[k, :], axis.max_jerk))
-    for k, axis in enumerate(study.axes):
-        dt_ = axis.drivetrain
-        opti.subject_to(opti.bounded(-TORQUE_SHARE * dt_.torque_limit_nm, torque[k, :], TORQUE_SHARE * dt_.torque_limit_nm))
-        opti.subject_to(opti.bounded(-TORQUE_SHARE * dt_.current_limit_a, current[k, :], TORQUE_SHARE * dt_.current_limit_a))
-        u_max = float(params["voltage_limit_per_volt"][k]) * link[_bus_of(study, axis.name)][1]
-        opti.subject_to(voltage2[k, :] <= (VOLTAGE_SHARE * u_max) ** 2)
-    supply_current = sum(load[b, :] * (1.0 / link[b][1]) for b in range(len(study.buses)))   # [A] per point
-    # warm start: the drive's own profile of the move, time-scaled into [shortest, duration_s]
-    if warm_start is None:
-        warm_start = ruckig_rest_to_rest(q0, q1, np.array([move.max_velocity[names[k]] for k in columns]),
-                             np.array([move.max_acceleration[names[k]] for k in columns]),
-                             np.array([move.max_jerk[names[k]] for k in columns]))
+
+def _warm_start(p: _Problem, warm_start: Trajectory, shortest: float, duration_s: float) -> tuple[float, float]:
+    """The drive's own profile of the move, time-scaled into [shortest, duration_s], as the initial guess;
+    returns its energy [J] and peak supply current [A] in the problem's terms."""
     T0 = min(max(warm_start.duration, shortest), duration_s)
     scale = warm_start.duration / T0
-    t_nodes = np.linspace(0.0, T0, intervals + 1)
+    t_nodes = np.linspace(0.0, T0, p.intervals + 1)
     state = np.array([warm_start.at_time(min(t * scale, warm_start.duration))[:3] for t in t_nodes])  # (N+1, 3, m)
-    guess = {Q: state[:, 0, :].T, V: state[:, 1, :].T * scale, A: state[:, 2, :].T * scale ** 2}
-    guess[J] = np.diff(guess[A], axis=1) / (T0 / intervals)
-    guess[h] = np.full((1, intervals), T0 / intervals)
+    guess = {p.Q: state[:, 0, :].T, p.V: state[:, 1, :].T * scale, p.A: state[:, 2, :].T * scale ** 2}
+    guess[p.J] = np.diff(guess[p.A], axis=1) / (T0 / p.intervals)
+    guess[p.h] = np.full((1, p.intervals), T0 / p.intervals)
     for var, value in guess.items():
-        opti.set_initial(var, value)
-    warm = ca.Function("warm", list(guess), [energy, ca.mmax(supply_current)], {"allow_free": True})(*guess.values())
-    warm_energy, warm_peak = float(warm[0]), float(warm[1])
+        p.opti.set_initial(var, value)
+    warm = ca.Function("warm", list(guess), [p.energy, ca.mmax(p.supply_current)],
+                       {"allow_free": True})(*guess.values())
+    return float(warm[0]), float(warm[1])
+
+
+def _objective(p: _Problem, objective: str, weight: float, warm_energy: float, warm_peak: float):
+    """Energy, peak supply current (with a thousandth of the energy against ties) or weighted, each normalised by
+    the warm start's value; returns the peak variable (None for energy)."""
     e0, i0 = max(abs(warm_energy), 1.0), max(abs(warm_peak), 1e-3)
     if objective == "energy":
-        opti.minimize(energy / e0)
-    elif objective in ("peak-current", "weighted"):
-        peak = opti.variable()                          # the peak as the bound of every point's current
-        opti.subject_to(peak >= supply_current)
-        opti.set_initial(peak, warm_peak)
-        opti.minimize(peak / i0 + 1e-3 * energy / e0 if objective == "peak-current"
-                      else energy / e0 + weight * peak / i0)
-    else:
+        p.opti.minimize(p.energy / e0)
+        return
+    if objective not in ("peak-current", "weighted"):
         raise InputError("--objective", "", f"is {objective!r}; allowed: energy, peak-current, weighted")
-    opti.solver("ipopt", {"expand": True, "print_time": False, "ipopt.print_level": int(os.environ.get("ENERGYOPT_IPOPT_PRINT", "0")),
-                          "ipopt.sb": "yes", "ipopt.max_iter": MAX_ITERATIONS, "ipopt.tol": 1e-8})
-    clock = time.perf_counter()
+    peak = p.opti.variable()                          # the peak as the bound of every point's current
+    p.opti.subject_to(peak >= p.supply_current)
+    p.opti.set_initial(peak, warm_peak)
+    p.opti.minimize(peak / i0 + 1e-3 * p.energy / e0 if objective == "peak-current"
+                    else p.energy / e0 + weight * peak / i0)
+
+
+def _solve(p: _Problem, study, move_index: int, duration_s: float, shortest: float):
+    """ipopt on the problem (expanded to SX: a third of the time); the solution's value function and stats.
+    Infeasible: the study's time is too short (InputError naming the move); not converged: SolverError."""
+    p.opti.solver("ipopt", {"expand": True, "print_time": False,
+                            "ipopt.print_level": int(os.environ.get("ENERGYOPT_IPOPT_PRINT", "0")),
+                            "ipopt.sb": "yes", "ipopt.max_iter": MAX_ITERATIONS, "ipopt.tol": 1e-8})
     try:
-        solution = opti.solve()
-        values = solution.value
-        stats = solution.stats()
+        solution = p.opti.solve()
+        return solution.value, solution.stats()
     except RuntimeError:
-        stats = opti.stats()
+        stats = p.opti.stats()
         status = stats.get("return_status", "failed")
         if "Infeasible" in status:
-            raise InputError(str(study.path), field, f"has no trajectory within the drives' torque, current and "
-                             f"voltage limits in {duration_s:.4f} s (ipopt: {status}); allowed: a longer duration "
-                             f"(the shortest within the axes' v/a/j limits is {shortest:.4f} s; the drives' "
+            raise InputError(str(study.path), f"moves[{move_index}]", f"has no trajectory within the drives' torque, "
+                             f"current and voltage limits in {duration_s:.4f} s (ipopt: {status}); allowed: a longer "
+                             f"duration (the shortest within the axes' v/a/j limits is {shortest:.4f} s; the drives' "
                              "limits may need more)") from None
         raise SolverError("trajectory", move_index, "ipopt", f"{status} after {stats.get('iter_count', 0)} "
                           "iterations", "the move keeps the drive's own profile; try a longer budget "
                           "(--max-cycle-time) or fewer moves (--moves)") from None
+
+
+def minimum_energy_trajectory(study, move_index: int, start: np.ndarray, duration_s: float, params: dict,
+                              warm_start: Trajectory | None = None, interval_s: float = INTERVAL_S,
+                              objective: str = "energy", weight: float = 1.0) -> TrajectorySolution:
+    """The minimum-energy motion of ``study.moves[move_index]`` from ``start`` (every axis' position
+    [rad]) to its targets within ``duration_s`` [s]: the motion takes T <= duration_s (free) and the axes
+    then hold the target until duration_s, both counted. ``params``: simulate.axis_parameters(study);
+    ``interval_s``: the problem's interval [s] (the motion's intervals are T / ceil(duration_s / interval_s)).
+    ``objective``: "energy", "peak-current" (the peak of the links' summed supply current, estimated as
+    P / U_nominal at every node and midpoint, with a thousandth of the energy against ties) or "weighted"
+    (E / E0 + weight * I / I0, both normalised by the warm start's values).
+    Raises InputError for a duration no trajectory can meet, naming the shortest feasible one; SolverError when
+    ipopt does not converge. Steps: build, warm start, objective, solve, read back."""
+    move, names = study.moves[move_index], study.axis_names
+    columns = [names.index(a) for a in move.targets]
+    q0, q1 = start[columns], np.array([move.targets[names[k]] for k in columns])
+    shortest = shortest_duration(q0, q1, [study.axes[k] for k in columns])
+    if duration_s < shortest - 1e-9:
+        raise InputError(str(study.path), f"moves[{move_index}]", f"has {duration_s:.4f} s for its trajectory; "
+                         f"allowed: at least {shortest:.4f} s, the shortest motion within the axes' limits")
+    p = _build(study, move_index, start, duration_s, params, interval_s, columns, shortest)
+    if warm_start is None:
+        warm_start = ruckig_rest_to_rest(q0, q1, *(np.array([getattr(move, f"max_{kind}")[names[k]] for k in columns])
+                                                   for kind in ("velocity", "acceleration", "jerk")))
+    warm_energy, warm_peak = _warm_start(p, warm_start, shortest, duration_s)
+    _objective(p, objective, weight, warm_energy, warm_peak)
+    clock = time.perf_counter()
+    values, stats = _solve(p, study, move_index, duration_s, shortest)
     solve_s = time.perf_counter() - clock
-    position, velocity, acceleration = (np.atleast_2d(values(X)).reshape(m, -1).T for X in (Q, V, A))
-    jerk = np.atleast_2d(values(J)).reshape(m, -1).T
-    return TrajectorySolution(tuple(names[k] for k in columns), np.linspace(0.0, float(values(T)), intervals + 1),
-                              position, velocity, acceleration, jerk, duration_s, float(values(energy)), warm_energy,
-                              float(np.max(values(supply_current))),
-                              str(stats["return_status"]), int(stats["iter_count"]), solve_s)
+    m = len(columns)
+    position, velocity, acceleration = (np.atleast_2d(values(X)).reshape(m, -1).T for X in (p.Q, p.V, p.A))
+    jerk = np.atleast_2d(values(p.J)).reshape(m, -1).T
+    return TrajectorySolution(p.axes, np.linspace(0.0, float(values(p.T)), p.intervals + 1), position, velocity,
+                              acceleration, jerk, duration_s, float(values(p.energy)), warm_energy,
+                              float(np.max(values(p.supply_current))), str(stats["return_status"]),
+                              int(stats["iter_count"]), solve_s)
