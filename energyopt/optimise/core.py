@@ -8,6 +8,7 @@ share, so that each is written once.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any, Callable
@@ -94,6 +95,31 @@ def cycle_energy(summary: dict) -> float:
 def peak_supply_current(result: SimulationResult) -> float:
     """Peak of the summed DC-side supply currents of all links [A]."""
     return float(np.max(np.abs(np.sum([b.supply_current_a for b in result.buses], axis=0))))
+
+
+def objective_value(objective: str, energy_j, current_a, norm: tuple[float, float], weight: float = 1.0):
+    """The objective of a cycle energy [J] and a peak supply current [A] (scalars or arrays), relative to the
+    baseline's ``norm`` = (E0, I0): energy E/E0, peak-current I/I0, weighted E/E0 + weight I/I0."""
+    e0, i0 = norm
+    if objective == "energy":
+        return energy_j / e0
+    if objective == "peak-current":
+        return current_a / i0
+    return energy_j / e0 + weight * current_a / i0
+
+
+def score(result: SimulationResult, objective: str, norm: tuple[float, float], weight: float = 1.0) -> float:
+    """The objective of a closed-loop run (:func:`objective_value` of its cycle energy and peak supply current)."""
+    return float(objective_value(objective, cycle_energy(result.summary()), peak_supply_current(result), norm,
+                                 weight))
+
+
+def stretched(move, factor: float):
+    """A positioning move slowed uniformly by ``factor`` (< 1: slower): velocity, acceleration and jerk limits
+    times factor, factor^2, factor^3, so the drive's profile keeps its shape and takes 1 / factor as long."""
+    return dataclasses.replace(move, max_velocity={a: v * factor for a, v in move.max_velocity.items()},
+                               max_acceleration={a: v * factor ** 2 for a, v in move.max_acceleration.items()},
+                               max_jerk={a: v * factor ** 3 for a, v in move.max_jerk.items()})
 
 
 def reject_periodic(study: Study, vary: str) -> None:

@@ -27,7 +27,7 @@ from ..motion.interpolator import interpolate, schedule
 from ..sim.simulate import max_samples, simulate
 from ..study import Study, initial_positions
 from .core import (MAX_CANDIDATES_PER_GENERATION, MAX_VARIABLES, OBJECTIVES, OptimisationResult, check_options,
-                   cycle_energy, peak_supply_current, reject_periodic, study_document)
+                   cycle_energy, objective_value, peak_supply_current, reject_periodic, study_document)
 
 
 #: constraint margins in the fast tier (the closed loop needs a little more than the reference)
@@ -158,12 +158,7 @@ class _Problem:
         self.evaluations = 0
 
     def score(self, energy, current):
-        e0, i0 = self.norm
-        if self.objective == "energy":
-            return energy / e0
-        if self.objective == "peak-current":
-            return current / i0
-        return energy / e0 + self.weight * current / i0
+        return objective_value(self.objective, energy, current, self.norm, self.weight)
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         X = np.atleast_2d(X.T).T if X.ndim == 1 else X

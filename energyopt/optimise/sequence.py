@@ -27,7 +27,8 @@ import numpy as np
 
 from ..errors import InputError
 from ..sim.fast import periodic_link_totals, study_limits
-from .core import OptimisationResult, cycle_energy, peak_supply_current, study_document
+from .core import (OptimisationResult, cycle_energy, objective_value, peak_supply_current, score, stretched,
+                   study_document)
 from ..motion.sequences import move_durations, returns_to_start, schedule_cell
 from ..sim.simulate import simulate
 from ..study import Study
@@ -193,14 +194,8 @@ def optimise_sequence(study: Study, *, objective: str = "energy", weight: float 
     runs = {"baseline": (0, list(base_starts), baseline)}
     for n_cand, (_, v, st) in enumerate(chosen):
         runs[f"candidate {n_cand + 1}"] = (v, list(st), simulate(_with_starts(variants[v][1], list(st))))
-    e0, i0 = norm
-
-    def score(result):
-        e, i = cycle_energy(result.summary()) / e0, peak_supply_current(result) / i0
-        return {"energy": e, "peak-current": i, "weighted": e + weight * i}[objective]
-
     valid = {name: run for name, run in runs.items() if not run[2].summary()["faults"]}
-    best = min(valid, key=lambda name: score(valid[name][2]))
+    best = min(valid, key=lambda name: score(valid[name][2], objective, norm, weight))
     v_best, starts, optimised = valid[best]
     figures = {}
     for name, (v, st, r) in runs.items():
@@ -297,10 +292,8 @@ class OffsetEvaluator:
         energy, peak, _ = periodic_link_totals(self.study, total, self.bus)
         violation = _precedence_violation(self.study, self.rel_starts, self.rel_ends, first_starts)
         self.evaluated += C
-        e0, i0 = self.norm
-        score = {"energy": energy / e0, "peak-current": peak / i0,
-                 "weighted": energy / e0 + self.weight * peak / i0}[self.objective]
-        return np.where(violation > 1e-9, 10.0 + violation, score), energy, peak, violation
+        value = objective_value(self.objective, energy, peak, self.norm, self.weight)
+        return np.where(violation > 1e-9, 10.0 + violation, value), energy, peak, violation
 
 
 def _starts(base_starts: np.ndarray, offsets: np.ndarray, T: float) -> np.ndarray:
@@ -337,9 +330,7 @@ def _stretched(study: Study, factors: dict[str, float]) -> Study:
         for m in seq.moves:
             move = moves[m]
             if move.stream is None:
-                moves[m] = dataclasses.replace(move, max_velocity={a: v * k for a, v in move.max_velocity.items()},
-                                               max_acceleration={a: v * k ** 2 for a, v in move.max_acceleration.items()},
-                                               max_jerk={a: v * k ** 3 for a, v in move.max_jerk.items()})
+                moves[m] = stretched(move, k)
     return dataclasses.replace(study, moves=tuple(moves))
 
 
@@ -362,14 +353,13 @@ def optimise_limits_and_sequence(study: Study, *, objective: str = "energy", wei
     t_start = _time.perf_counter()
     best = optimise_sequence(study, objective=objective, weight=weight, seed=seed)
     baseline = best.baseline                        # the study as it is (each variant's own is slowed)
-    e0, i0 = cycle_energy(baseline.summary()), peak_supply_current(baseline)
+    norm = (cycle_energy(baseline.summary()), peak_supply_current(baseline))
 
-    def score(result) -> float:
-        e, i = cycle_energy(result.summary()) / e0, peak_supply_current(result) / i0
-        return {"energy": e, "peak-current": i, "weighted": e + weight * i}[objective]
+    def score_of(result) -> float:
+        return score(result, objective, norm, weight)
 
     factors = {seq.name: 1.0 for seq in study.sequences}
-    best_score, tried = score(best.optimised), [{"factors": dict(factors), "score": score(best.optimised)}]
+    best_score, tried = score_of(best.optimised), [{"factors": dict(factors), "score": score_of(best.optimised)}]
     for seq in study.sequences:
         for k in STRETCH_FACTORS:
             trial = {**factors, seq.name: k}
@@ -377,7 +367,7 @@ def optimise_limits_and_sequence(study: Study, *, objective: str = "energy", wei
             if not _fits(variant):
                 continue
             result = optimise_sequence(variant, objective=objective, weight=weight, seed=seed)
-            s = score(result.optimised) if not result.optimised.summary()["faults"] else math.inf
+            s = score_of(result.optimised) if not result.optimised.summary()["faults"] else math.inf
             tried.append({"factors": trial, "score": s})
             if progress:
                 progress(f"{seq.name} at {k:g} x speed", s, len(tried), _time.perf_counter() - t_start)

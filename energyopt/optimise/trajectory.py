@@ -27,7 +27,7 @@ import numpy as np
 from ..errors import InputError, SolverError
 from ..sim.fast import study_limits
 from .core import (OptimisationResult, baseline_and_cycle, cycle_energy, move_budgets, peak_supply_current,
-                   reject_periodic, study_document)
+                   reject_periodic, score, stretched, study_document)
 from ..sim.simulate import axis_parameters, simulate
 from ..study import Study, initial_positions, regeneration_credit_and_voltage
 from .trajectory_problem import INTERVAL_S, ruckig_rest_to_rest, minimum_energy_trajectory
@@ -77,10 +77,7 @@ def link_energy(result, study: Study, t0: float, t1: float) -> float:
 def _uniform_stretch(study: Study, k: int, budget: float, present: float):
     """Move k with its limits scaled so that the drive's profile takes ``budget`` instead of ``present``."""
     move = study.moves[k]
-    factor = present / budget
-    return dataclasses.replace(move, max_velocity={a: v * factor for a, v in move.max_velocity.items()},
-                               max_acceleration={a: v * factor ** 2 for a, v in move.max_acceleration.items()},
-                               max_jerk={a: v * factor ** 3 for a, v in move.max_jerk.items()}, dwell_s=move.min_dwell_s)
+    return dataclasses.replace(stretched(move, present / budget), dwell_s=move.min_dwell_s)
 
 
 #: a problem that does not converge is tried once more on a grid this much coarser (fewer, longer intervals)
@@ -166,13 +163,8 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
     if not valid:
         raise SolverError("trajectory", None, "closed loop", "every candidate faulted or overran the cycle",
                           "the study's own motion faults at this cycle time; check it with energyopt simulate")
-    e0, i0 = cycle_energy(baseline.summary()), peak_supply_current(baseline)
-
-    def score(r):
-        e, i = cycle_energy(r.summary()) / e0, peak_supply_current(r) / i0
-        return {"energy": e, "peak-current": i, "weighted": e + weight * i}[objective]
-
-    chosen_name = min(valid, key=lambda name: score(valid[name]))
+    norm = (cycle_energy(baseline.summary()), peak_supply_current(baseline))
+    chosen_name = min(valid, key=lambda name: score(valid[name], objective, norm, weight))
     optimised = valid[chosen_name]
     figures = {name: {"cycle_energy_j": cycle_energy(r.summary()), "peak_supply_current_a": peak_supply_current(r),
                       "faults": r.summary()["faults"], "duration_s": r.duration_s} for name, r in candidates.items()}
