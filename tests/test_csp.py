@@ -155,3 +155,25 @@ def test_stream_moves_take_no_targets_and_the_limit_optimiser_says_why(tmp_path,
     assert main(["optimise", str(write_study(tmp_path, _csp_doc("stream.csv"), "s3.toml")),
                  "--out", str(tmp_path / "o3")]) == 2
     assert "setpoint stream (CSP)" in capsys.readouterr().err
+
+
+def test_a_stream_over_the_row_limit_is_refused_while_it_is_read(tmp_path, capsys, monkeypatch):
+    """The row limit is counted while the file is read (issue 25): the reader stops at the limit, it does not
+    hold a file of any size first. With the limit lowered to 100, a 100 000-row stream: refused, and the reader
+    never held more than the limit."""
+    from energyopt.motion import setpoints
+    monkeypatch.setattr(setpoints, "MAX_ROWS", 100)
+    held = []
+    real_reader = setpoints.csv.reader
+
+    def counting_reader(fh):
+        for k, row in enumerate(real_reader(fh)):
+            held.append(k)
+            yield row
+    monkeypatch.setattr(setpoints.csv, "reader", counting_reader)
+    _write_csv(tmp_path / "stream.csv", {"P": np.zeros(100_000)})
+    study = write_study(tmp_path, _csp_doc("stream.csv"))
+    assert main(["simulate", str(study), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "moves[0].setpoints" in err and "more than 100 rows" in err and "Traceback" not in err
+    assert max(held) <= 102                          # the header, 100 rows, and the one that broke the limit

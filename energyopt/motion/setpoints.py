@@ -104,11 +104,14 @@ def read_stream(path: Path, field: str, origin: str, axis_names: list[str], bus_
     path = Path(path)
     try:
         with path.open(newline="") as fh:
-            rows = list(csv.reader(fh))
+            rows = []
+            for row in csv.reader(fh):          # counted while read: a file over the limit is never held whole
+                if len(rows) > MAX_ROWS:
+                    raise InputError(origin, field, f"{path} has more than {MAX_ROWS} rows; allowed: at most "
+                                     f"{MAX_ROWS}")
+                rows.append(row)
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise InputError(origin, field, f"{path} cannot be read as CSV ({type(exc).__name__})") from None
-    if len(rows) > MAX_ROWS + 1:
-        raise InputError(origin, field, f"{path} has {len(rows) - 1} rows; allowed: at most {MAX_ROWS}")
     rows = [r for r in rows if any(c.strip() for c in r)]
     if len(rows) < 3:
         raise InputError(origin, field, f"{path}: allowed: a header and at least two setpoint rows")
