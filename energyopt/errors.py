@@ -31,6 +31,9 @@ class InputError(EnergyoptError, ValueError):
         where = f"{self.file}: {field}" if field else self.file
         super().__init__(f"{where}: {problem}")
 
+    def __reduce__(self):               # it travels back from a worker process whole (a pool would hang else)
+        return type(self), (self.file, self.field, self.problem)
+
 
 class SimulationError(EnergyoptError, RuntimeError):
     """The simulation could not be carried out (numerical failure, not a drive fault)."""
@@ -59,3 +62,6 @@ class SolverError(EnergyoptError, RuntimeError):
         self.kind, self.move, self.solver, self.status, self.hint = kind, move, solver, status, hint
         where = f"move {move}" if move is not None else "the problem"
         super().__init__(f"--vary {kind}: {where}: {solver} failed ({status}); {hint}")
+
+    def __reduce__(self):               # it travels back from a worker process whole
+        return SolverError, (self.kind, self.move, self.solver, self.status, self.hint)

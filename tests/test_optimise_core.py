@@ -245,3 +245,30 @@ def test_layers_import_only_downwards_and_no_private_names_cross_modules():
             if isinstance(node, ast.ImportFrom) and node.level and node.module:
                 private = [a.name for a in node.names if a.name.startswith("_") and a.name != "__version__"]
                 assert not private, f"{file.relative_to(REPO)} imports {private} from {node.module}"
+
+
+def test_trajectory_problems_solved_side_by_side_give_the_numbers_of_one_at_a_time(tmp_path, monkeypatch):
+    from energyopt.optimise import trajectory
+    study = energyopt.load_study(write_study(tmp_path, _pendulum("side_by_side")))
+    monkeypatch.setattr(trajectory, "WORKERS", 1)
+    alone = energyopt.optimise(study, vary="trajectory")
+    monkeypatch.setattr(trajectory, "WORKERS", 2)
+    pooled = energyopt.optimise(study, vary="trajectory")
+    assert [m["predicted_energy_j"] for m in pooled.stats["trajectory"]] == \
+        [m["predicted_energy_j"] for m in alone.stats["trajectory"]]
+    assert cycle_energy(pooled.optimised.summary()) == cycle_energy(alone.optimised.summary())
+
+
+def test_solver_error_survives_a_process_boundary():
+    import pickle
+
+    from energyopt.errors import SolverError
+    error = pickle.loads(pickle.dumps(SolverError("trajectory", 3, "ipopt", "Maximum_Iterations_Exceeded", "try")))
+    assert (error.kind, error.move, error.status) == ("trajectory", 3, "Maximum_Iterations_Exceeded")
+    assert str(error).startswith("--vary trajectory: move 3: ipopt failed")
+
+
+def test_input_error_survives_a_process_boundary():
+    import pickle
+    error = pickle.loads(pickle.dumps(InputError("study.toml", "moves[0]", "has 0.1 s; allowed: at least 0.2 s")))
+    assert (error.file, error.field) == ("study.toml", "moves[0]") and str(error).endswith("at least 0.2 s")

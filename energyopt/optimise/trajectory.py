@@ -20,6 +20,8 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import multiprocessing
+import os
 import time
 
 import numpy as np
@@ -84,15 +86,57 @@ def _uniform_stretch(study: Study, k: int, budget: float, present: float):
 COARSER_GRID = 2.0
 
 
-def _solve(study: Study, k: int, start, duration_s: float, params: dict, warm_start, objective: str, weight: float):
-    """Move k's minimum-energy trajectory; if ipopt does not converge, once more on a coarser grid (a smaller
-    problem that converges where the fine one stalls), raising that attempt's SolverError if it fails too."""
+#: processes that solve the moves' problems side by side (None: one per core); the problems are independent and
+#: each is solved exactly as alone, so the numbers do not depend on it
+WORKERS: int | None = None
+
+
+def _solve(study: Study, k: int, start, duration_s: float, params: dict, objective: str, weight: float):
+    """Move k's minimum-energy trajectory (warm-started from the drive's own profile); if ipopt does not converge,
+    once more on a coarser grid (a smaller problem that converges where the fine one stalls); (solution or the
+    SolverError of the second attempt, solve time [s])."""
+    clock = time.perf_counter()
     try:
-        return minimum_energy_trajectory(study, k, start, duration_s, params, warm_start, objective=objective,
-                                         weight=weight)
-    except SolverError:
-        return minimum_energy_trajectory(study, k, start, duration_s, params, warm_start,
-                                         interval_s=COARSER_GRID * INTERVAL_S, objective=objective, weight=weight)
+        try:
+            solution = minimum_energy_trajectory(study, k, start, duration_s, params, objective=objective,
+                                                 weight=weight)
+        except SolverError:
+            solution = minimum_energy_trajectory(study, k, start, duration_s, params,
+                                                 interval_s=COARSER_GRID * INTERVAL_S, objective=objective,
+                                                 weight=weight)
+    except SolverError as exc:                     # this move keeps its uniform stretch; the others go on
+        return exc, time.perf_counter() - clock
+    return solution, time.perf_counter() - clock
+
+
+def _solve_move(item: tuple[int, tuple]):
+    k, args = item
+    return (k, *_solve(*args))
+
+
+def _solve_all(problems: dict[int, tuple], progress) -> tuple[dict, dict]:
+    """Every move's problem, in a process pool when there are several moves and cores (each problem is one
+    process's work: the moves of kr10_six_axis take 10-100 s each); (solutions, SolverErrors) by move."""
+    workers = min(len(problems), WORKERS or os.cpu_count() or 1)
+    solutions, failed = {}, {}
+
+    def record(k, outcome, seconds):
+        (failed if isinstance(outcome, SolverError) else solutions)[k] = outcome
+        if progress:
+            note = f": {outcome.solver} {outcome.status}, keeps its uniform stretch" if k in failed else ""
+            energy = math.nan if k in failed else outcome.predicted_energy_j
+            progress(f"move {k} trajectory{note}", energy, len(solutions) + len(failed), seconds)
+    if workers <= 1:
+        for k, args in problems.items():
+            record(k, *_solve(*args))
+        return solutions, failed
+    # a pool's exit terminates its processes: on Ctrl-C or an error no problem is left running
+    # the largest problems first (moving axes x duration), so that the long ones run side by side
+    largest = sorted(problems.items(), key=lambda kv: -len(kv[1][0].moves[kv[0]].targets) * kv[1][3])
+    with multiprocessing.get_context("fork").Pool(workers) as pool:
+        for k, outcome, seconds in pool.imap_unordered(_solve_move, largest):
+            record(k, outcome, seconds)
+    return dict(sorted(solutions.items())), dict(sorted(failed.items()))
 
 
 def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_time_s: float | None = None,
@@ -121,22 +165,10 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
         profiles[k] = ruckig_rest_to_rest(starts[k][columns], np.array([move.targets[names[c]] for c in columns]),
                               *(np.array([getattr(move, attr)[names[c]] for c in columns])
                                 for attr in ("max_velocity", "max_acceleration", "max_jerk")))
-    solutions, streams, failed = {}, {}, {}
-    for k in chosen:
-        latency = 2 * sim.bus_cycle_s              # the stream's cubic fine interpolation (setpoints.py)
-        clock = time.perf_counter()
-        try:
-            solutions[k] = _solve(study, k, starts[k], budget[k] - latency, params, profiles[k], objective, weight)
-        except SolverError as exc:                 # this move keeps its uniform stretch; the others go on
-            failed[k] = exc
-            if progress:
-                progress(f"move {k} trajectory: {exc.solver} {exc.status}, keeps its uniform stretch", math.nan,
-                         len(solutions) + len(failed), time.perf_counter() - clock)
-            continue
-        streams[k] = solutions[k].stream(sim.bus_cycle_s)
-        if progress:
-            progress(f"move {k} trajectory", solutions[k].predicted_energy_j, len(solutions) + len(failed),
-                     time.perf_counter() - clock)
+    latency = 2 * sim.bus_cycle_s                  # the stream's cubic fine interpolation (setpoints.py)
+    problems = {k: (study, k, starts[k], budget[k] - latency, params, objective, weight) for k in chosen}
+    solutions, failed = _solve_all(problems, progress)
+    streams = {k: solution.stream(sim.bus_cycle_s) for k, solution in solutions.items()}
 
     def variant(replace) -> Study:
         new_moves = tuple(replace(k) if k in chosen else move for k, move in enumerate(study.moves))
