@@ -224,7 +224,7 @@ MJCF_BASE = """<mujoco model="arm"><compiler angle="radian"/><worldbody><body na
 @pytest.mark.parametrize("edit, phrase", [
     (lambda t: t.replace('type="hinge"', 'type="free"'), "joint 'j1': type"),
     (lambda t: t.replace('type="hinge"', 'type="ball"'), "joint 'j1': type"),
-    (lambda t: t.replace('<mujoco model="arm">', '<robot name="arm">').replace("</mujoco>", "</robot>"), "<mujoco>"),
+    (lambda t: t.replace('<mujoco model="arm">', '<model name="arm">').replace("</mujoco>", "</model>"), "<mujoco>"),
     (lambda t: t.replace("<worldbody>", "<worldbody"), "XML"),
     (lambda t: t.replace('mass="3"', 'mass="-3"'), "inertial: mass"),
     (lambda t: t.replace('mass="3"', 'mass="nan"'), "inertial: mass"),
@@ -278,3 +278,11 @@ def test_ruckig_boundary_profile_is_planned_just_below_the_limits():
     assert motion.duration == pytest.approx(0.2, abs=1e-6)           # 4 jerk phases of 0.05 s: the closed form
     assert position[-1] == pytest.approx(1.05, abs=1e-12)
     assert np.max(np.abs(acceleration)) <= 10.0 and np.max(np.abs(velocity)) <= 1.0
+
+
+def test_a_urdf_saved_as_xml_is_read_as_a_urdf(tmp_path):
+    urdf = published_robots()["panda"]
+    copy = tmp_path / "panda.urdf.xml"
+    copy.write_text(urdf.read_text())
+    model, _ = _load_quietly(copy)
+    assert model.nq == pin.buildModelFromUrdf(str(urdf)).nq

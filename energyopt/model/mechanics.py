@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,7 +50,7 @@ def load_robot(path: Path) -> tuple[pin.Model, UrdfInfo]:
     path = Path(path)
     if not path.is_file():
         raise InputError(str(path), "", "robot model file not found")
-    if path.suffix.lower() == ".xml":
+    if path.suffix.lower() == ".xml" and _root_tag(path) != "robot":      # a URDF saved as .xml stays a URDF
         return _separate_frame_names(*load_mjcf(path))
     info = check_urdf(path)
     try:
@@ -65,6 +66,16 @@ def load_robot(path: Path) -> tuple[pin.Model, UrdfInfo]:
         model.lowerPositionLimit[idx] = -np.inf
         model.upperPositionLimit[idx] = np.inf
     return _separate_frame_names(model, info)
+
+
+def _root_tag(path: Path) -> str | None:
+    """The root element's tag of an XML file, read from its first element only (None if it is no XML)."""
+    try:
+        for _, element in ET.iterparse(path, events=("start",)):
+            return element.tag
+    except (ET.ParseError, OSError, RecursionError, ValueError):
+        return None
+    return None
 
 
 #: the frame name of a link that has a joint's name (URDF and MJCF allow it; pinocchio's reduced model does not)
