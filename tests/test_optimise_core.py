@@ -170,6 +170,7 @@ def _travelling_study(tmp_path: Path, document: dict) -> Path:
 @pytest.mark.parametrize("vary", list(KINDS))
 def test_every_kind_writes_an_optimum_of_an_extends_study_elsewhere_that_re_simulates_exactly(vary, tmp_path,
                                                                                              monkeypatch):
+    """... and the library, the command line and a sweep file reach the kind with the same options."""
     make, options = CASES[vary]
     study_path = _travelling_study(tmp_path, make())
     elsewhere = tmp_path / "elsewhere"
@@ -187,6 +188,20 @@ def test_every_kind_writes_an_optimum_of_an_extends_study_elsewhere_that_re_simu
                  "--out", str(tmp_path / "cli")]) == 0
     written = json.loads((tmp_path / "cli" / "optimisation.json").read_text())
     assert written["optimised"]["cycle_energy_j"] == pytest.approx(cycle_energy(result.optimised.summary()), rel=1e-12)
+    # ... and so does a sweep file's [sweep.optimise] with the same options (one case: the study as it is)
+    import pyarrow.parquet as pq
+    sweep = tmp_path / "sweep.toml"
+    lines = "".join(f"{k} = {v}\n" for k, v in options.items())
+    sweep.write_text(f'[sweep]\nstudy = "variant/variant.toml"\naction = "optimise"\n[sweep.optimise]\nvary = "{vary}"\n'
+                     f'{lines}[[parameters]]\npath = "simulation.start_delay_s"\n'
+                     f'values = [{study.simulation.start_delay_s!r}]\n')
+    if vary == "limits":                         # the sweep's own smaller defaults are not what the others ran
+        assert "generations" in options and "population" in options
+    assert main(["sweep", str(sweep), "--out", str(tmp_path / "sweep_out"), "--workers", "1", "--quiet",
+                 "--no-report"]) == 0
+    row, = pq.read_table(tmp_path / "sweep_out" / "results.parquet").to_pylist()
+    assert row["status"] == "ok", row["message"]
+    assert row["cycle_energy_j"] == pytest.approx(cycle_energy(result.optimised.summary()), rel=1e-12)
 
 
 # --------------------------------------------------------------------------- solver failures
