@@ -283,20 +283,72 @@ def portable_document(study: Study) -> dict[str, Any]:
     return doc
 
 
+@dataclass(frozen=True)
+class _TimeGrid:
+    """The [simulation] table as read, before the drives set the default substeps."""
+
+    table: Table
+    step_s: float
+    substeps: int | None
+    bus_cycle_s: float
+    timing: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class _Robot:
+    """The [robot] table as read, with the parsed robot model."""
+
+    file: Path
+    gearboxes: Path
+    gravity: tuple[float, float, float]
+    strict_inertia: bool
+    locked: dict[str, float]
+    payload: Payload | None
+    model: Any
+    info: Any
+
+
 def study_from_document(document: dict[str, Any], path: Path, origins: dict[str, Path] | None = None) -> Study:
     """Validate a parsed study document (``path`` is used for messages and relative paths;
-    ``origins``: per top-level key the file that defined it, when ``extends`` merged several)."""
+    ``origins``: per top-level key the file that defined it, when ``extends`` merged several). Steps, in the
+    order their errors are reported: head, time grid, robot, axes, simulation settings, mechanics, DC links,
+    motion."""
     check_depth(document, str(path))
     document = copy.deepcopy(document)
-    file = str(path)
-    top = _StudyTable(document, file, origins or {})
+    top = _StudyTable(document, str(path), origins or {})
+    name, description = _read_head(top, path)
+    grid = _read_time_grid(top)
+    robot = _read_robot(top)
+    axes = _read_axes(top, robot)
+    simulation = _simulation_settings(grid, axes)
+    armature = {a.joint: a.drivetrain.motor.rotor_inertia_kg_m2 * a.drivetrain.gearbox.gear_ratio ** 2 for a in axes}
+    mechanics = Mechanics(robot.model, [a.joint for a in axes], robot.locked, armature, robot.payload,
+                          top.file_of("robot"), robot.gravity, robot.info.mimic, robot.info.inertia_notes,
+                          robot.strict_inertia, str(robot.file))
+    # keep axes in the model's joint order: the simulator's vectors follow it
+    order = {j: k for k, j in enumerate(mechanics.joint_names)}
+    axes.sort(key=lambda a: order[a.joint])
+    buses = read_buses(top, [a.name for a in axes], {a.name: a.drivetrain.inverter.dc_link_capacitance_f for a in axes},
+                       top.base_of("bus") if top.has("bus") else top.base_of("buses"), simulation.substep_s,
+                       lambda table, name, kind, base: data_file(table, name, kind, base))
+    moves, sequences = _read_motion(top, grid.table, axes, mechanics, simulation, buses, str(path))
+    top.finish()
+    return Study(path=path, name=name, description=description, mechanics=mechanics, axes=tuple(axes), moves=moves,
+                 simulation=simulation, buses=buses, document=document, sequences=sequences,
+                 origins={key: Path(p) for key, p in (origins or {}).items()})
+
+
+def _read_head(top: _StudyTable, path: Path) -> tuple[str, str]:
     head = top.table("study", {})
     name = head.string("name", path.parent.name if path.stem == "study" else path.stem)
     if not name.strip() or len(name) > 200 or not name.isprintable():
         raise head.error("name", f"is {short_text(name)}; allowed: one line of at most 200 printable characters")
     description = head.string("description", "")
     head.finish()
+    return name, description
 
+
+def _read_time_grid(top: _StudyTable) -> _TimeGrid:
     sim_t = top.table("simulation", {})
     step_s = sim_t.number("step_s", 1e-3, ge=1e-5, le=0.01)
     substeps = sim_t.integer("substeps", ge=1, le=64) if sim_t.has("substeps") else None
@@ -320,102 +372,111 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
         raise sim_t.error("enable_time_s", f"is {timing['enable_time_s']:g} s; allowed: <= start_delay_s "
                           f"({timing['start_delay_s']:g} s): the drives must be enabled before the first command")
     sim_t.finish()
+    return _TimeGrid(sim_t, step_s, substeps, bus_cycle_s, timing)
 
+
+def _read_robot(top: _StudyTable) -> _Robot:
     robot_t = top.table("robot")
     urdf = data_file(robot_t, "model", "robot", top.base_of("robot"))
     gear_path = urdf.parent / "gearboxes.toml"
     if robot_t.has("gearboxes"):  # a path relative to the study; default: beside the URDF
         gear_path = data_file(robot_t, "gearboxes", "gearboxes", top.base_of("robot"))
-
     gravity = robot_t.vector("gravity_m_s2", 3, (0.0, 0.0, -9.81), ge=-1e3, le=1e3)
     strict_inertia = robot_t.boolean("strict_inertia", False)
     locked_t = robot_t.table("locked_configuration", {})
     locked = {k: locked_t.number(k, ge=-1e3, le=1e3) for k in locked_t.keys()}
     locked_t.finish()
-    payload = None
-    if robot_t.has("payload"):
-        pt = robot_t.table("payload")
-        payload = Payload(frame=pt.string("frame"), mass_kg=pt.number("mass_kg", ge=0.0, le=1e4),
-                          center_of_mass_m=pt.vector("center_of_mass_m", 3, (0.0, 0.0, 0.0), ge=-100.0, le=100.0),
-                          inertia_kg_m2=pt.vector("inertia_kg_m2", 3, (0.0, 0.0, 0.0), ge=0.0, le=1e5))
-        moments = sorted(payload.inertia_kg_m2)
-        if moments[0] + moments[1] < moments[2] * (1 - 1e-9):
-            raise pt.error("inertia_kg_m2", f"is {list(payload.inertia_kg_m2)}; allowed: principal moments a rigid "
-                           "body can have (I1 + I2 >= I3)")
-        pt.finish()
+    payload = _read_payload(robot_t.table("payload")) if robot_t.has("payload") else None
     robot_t.finish()
     full_model, urdf_info = load_robot(urdf)
     if not robot_t.has("gearboxes") and not gear_path.is_file():
         raise robot_t.error("gearboxes", f"missing, and {urdf.name} has no gearboxes.toml beside it; allowed: the path "
                             "of a gearboxes file (gear ratio, efficiencies, friction per driven joint), relative to "
                             "the study")
+    return _Robot(urdf, gear_path, gravity, strict_inertia, locked, payload, full_model, urdf_info)
 
+
+def _read_payload(pt: Table) -> Payload:
+    payload = Payload(frame=pt.string("frame"), mass_kg=pt.number("mass_kg", ge=0.0, le=1e4),
+                      center_of_mass_m=pt.vector("center_of_mass_m", 3, (0.0, 0.0, 0.0), ge=-100.0, le=100.0),
+                      inertia_kg_m2=pt.vector("inertia_kg_m2", 3, (0.0, 0.0, 0.0), ge=0.0, le=1e5))
+    moments = sorted(payload.inertia_kg_m2)
+    if moments[0] + moments[1] < moments[2] * (1 - 1e-9):
+        raise pt.error("inertia_kg_m2", f"is {list(payload.inertia_kg_m2)}; allowed: principal moments a rigid "
+                       "body can have (I1 + I2 >= I3)")
+    pt.finish()
+    return payload
+
+
+def _read_axes(top: _StudyTable, robot: _Robot) -> list[Axis]:
     axes_t = top.table("axes")
     if not axes_t.keys():
         raise axes_t.error("", "at least one axis is required")
     if len(axes_t.keys()) > MAX_AXES:
         raise axes_t.error("", f"has {len(axes_t.keys())} axes; allowed: at most {MAX_AXES}")
-    check_gearbox_file(gear_path, [str(n) for n in list(full_model.names)[1:]])
+    check_gearbox_file(robot.gearboxes, [str(n) for n in list(robot.model.names)[1:]])
     axes: list[Axis] = []
-    base = top.base_of("axes")
     for axis_name in axes_t.keys():
         check_name(axes_t, axis_name, "axis")
-        at = axes_t.table(axis_name)
-        joint = at.string("joint")
-        if joint in locked:
-            raise at.error("joint", f"{joint!r} is also in robot.locked_configuration; an axis joint cannot be locked")
-        if joint in [a.joint for a in axes]:
-            raise at.error("joint", f"{joint!r} is already driven by another axis")
-        motor, s_motor = load_motor(data_file(at, "motor", "motor", base),
-                                    at.table("motor_overrides") if at.has("motor_overrides") else None)
-        inverter, controller, s_drive = load_drive(
-            data_file(at, "drive", "drive", base),
-            at.table("inverter_overrides") if at.has("inverter_overrides") else None,
-            at.table("controller_overrides") if at.has("controller_overrides") else None)
-        if joint not in list(full_model.names)[1:]:
-            raise at.error("joint", f"no such joint in {urdf.name}; its joints are: {', '.join(list(full_model.names)[1:])}")
-        urdf_joint = urdf_info.joints.get(joint)
-        friction = (urdf_joint.damping, urdf_joint.friction, urdf.name) if urdf_joint is not None else None
-        gearbox, s_gear = load_gearbox(gear_path, joint, at.table("gearbox_overrides") if at.has("gearbox_overrides") else None,
-                                       friction)
-        drivetrain = DriveTrain(motor, inverter, controller, gearbox, {**s_motor, **s_drive, **s_gear})
-        jid = full_model.getJointId(joint)
-        idx = full_model.joints[jid].idx_q
-        lo, hi = float(full_model.lowerPositionLimit[idx]), float(full_model.upperPositionLimit[idx])
-        v_joint_max = min(float(full_model.velocityLimit[idx]) or math.inf, motor.max_speed_rad_s / abs(gearbox.gear_ratio))
-        q0 = at.number("initial_position_rad")
-        if not lo <= q0 <= hi:
-            raise at.error("initial_position_rad", f"is {q0:g} rad; allowed: within the joint limits [{lo:g}, {hi:g}] rad")
-        vmax = at.number("max_velocity_rad_s", v_joint_max, ge=MIN_VELOCITY, le=v_joint_max)
-        amax = at.number("max_acceleration_rad_s2", 10.0, ge=MIN_ACCELERATION, le=MAX_ACCELERATION)
-        jmax = at.number("max_jerk_rad_s3", 100.0, ge=MIN_JERK, le=MAX_JERK)
-        at.finish()
-        axes.append(Axis(axis_name, joint, drivetrain, q0, vmax, amax, jmax, v_joint_max, drivetrain.sources))
+        axes.append(_read_axis(axes_t.table(axis_name), axis_name, robot, top.base_of("axes"), axes))
     axes_t.finish()
+    return axes
 
-    if substeps is None:  # the simulation's controller cycle is the drives' own
+
+def _read_axis(at: Table, axis_name: str, robot: _Robot, base: Path, earlier: list[Axis]) -> Axis:
+    joint = at.string("joint")
+    if joint in robot.locked:
+        raise at.error("joint", f"{joint!r} is also in robot.locked_configuration; an axis joint cannot be locked")
+    if joint in [a.joint for a in earlier]:
+        raise at.error("joint", f"{joint!r} is already driven by another axis")
+    motor, s_motor = load_motor(data_file(at, "motor", "motor", base),
+                                at.table("motor_overrides") if at.has("motor_overrides") else None)
+    inverter, controller, s_drive = load_drive(
+        data_file(at, "drive", "drive", base),
+        at.table("inverter_overrides") if at.has("inverter_overrides") else None,
+        at.table("controller_overrides") if at.has("controller_overrides") else None)
+    model, urdf = robot.model, robot.file
+    if joint not in list(model.names)[1:]:
+        raise at.error("joint", f"no such joint in {urdf.name}; its joints are: {', '.join(list(model.names)[1:])}")
+    urdf_joint = robot.info.joints.get(joint)
+    friction = (urdf_joint.damping, urdf_joint.friction, urdf.name) if urdf_joint is not None else None
+    gearbox, s_gear = load_gearbox(robot.gearboxes, joint,
+                                   at.table("gearbox_overrides") if at.has("gearbox_overrides") else None, friction)
+    drivetrain = DriveTrain(motor, inverter, controller, gearbox, {**s_motor, **s_drive, **s_gear})
+    idx = model.joints[model.getJointId(joint)].idx_q
+    lo, hi = float(model.lowerPositionLimit[idx]), float(model.upperPositionLimit[idx])
+    v_joint_max = min(float(model.velocityLimit[idx]) or math.inf, motor.max_speed_rad_s / abs(gearbox.gear_ratio))
+    q0 = at.number("initial_position_rad")
+    if not lo <= q0 <= hi:
+        raise at.error("initial_position_rad", f"is {q0:g} rad; allowed: within the joint limits [{lo:g}, {hi:g}] rad")
+    vmax = at.number("max_velocity_rad_s", v_joint_max, ge=MIN_VELOCITY, le=v_joint_max)
+    amax = at.number("max_acceleration_rad_s2", 10.0, ge=MIN_ACCELERATION, le=MAX_ACCELERATION)
+    jmax = at.number("max_jerk_rad_s3", 100.0, ge=MIN_JERK, le=MAX_JERK)
+    at.finish()
+    return Axis(axis_name, joint, drivetrain, q0, vmax, amax, jmax, v_joint_max, drivetrain.sources)
+
+
+def _simulation_settings(grid: _TimeGrid, axes: list[Axis]) -> SimulationSettings:
+    """The time grid; without ``substeps`` the simulation's controller cycle is the drives' own."""
+    substeps, sim_t = grid.substeps, grid.table
+    if substeps is None:
         cycles = {a.drivetrain.controller.control_cycle_s for a in axes}
         if len(cycles) > 1:
             raise sim_t.error("substeps", "the drives have different control_cycle_s; allowed: set substeps "
                               "explicitly (all drives of a study run one controller cycle)")
-        ratio = step_s / cycles.pop()
+        ratio = grid.step_s / cycles.pop()
         if abs(ratio - round(ratio)) > 1e-6 or not 1 <= round(ratio) <= 64:
-            raise sim_t.error("step_s", f"is {step_s:g} s; allowed: a whole multiple (1..64) of the drives' "
-                              f"control_cycle_s ({step_s / ratio:g} s), or set substeps explicitly")
+            raise sim_t.error("step_s", f"is {grid.step_s:g} s; allowed: a whole multiple (1..64) of the drives' "
+                              f"control_cycle_s ({grid.step_s / ratio:g} s), or set substeps explicitly")
         substeps = int(round(ratio))
-    simulation = SimulationSettings(step_s=step_s, substeps=substeps, bus_cycle_s=bus_cycle_s, **timing)
+    simulation = SimulationSettings(step_s=grid.step_s, substeps=substeps, bus_cycle_s=grid.bus_cycle_s, **grid.timing)
     _check_sampling(sim_t, axes, simulation)
+    return simulation
 
-    armature = {a.joint: a.drivetrain.motor.rotor_inertia_kg_m2 * a.drivetrain.gearbox.gear_ratio ** 2 for a in axes}
-    mechanics = Mechanics(full_model, [a.joint for a in axes], locked, armature, payload, top.file_of("robot"), gravity,
-                          urdf_info.mimic, urdf_info.inertia_notes, strict_inertia, str(urdf))
-    # keep axes in the model's joint order: the simulator's vectors follow it
-    order = {j: k for k, j in enumerate(mechanics.joint_names)}
-    axes.sort(key=lambda a: order[a.joint])
 
-    buses = read_buses(top, [a.name for a in axes], {a.name: a.drivetrain.inverter.dc_link_capacitance_f for a in axes},
-                       top.base_of("bus") if top.has("bus") else top.base_of("buses"), simulation.substep_s,
-                       lambda table, name, kind, base: data_file(table, name, kind, base))
+def _read_motion(top: _StudyTable, sim_t: Table, axes: list[Axis], mechanics: Mechanics,
+                 simulation: SimulationSettings, buses, file: str) -> tuple[tuple, tuple]:
+    """The move list, or the cell's sequences; a periodic move list is one sequence."""
     if top.has("sequences"):
         if top.has("moves"):
             raise top.error("moves", "a study has either one move list (moves) or parallel sequences (sequences); "
@@ -423,19 +484,15 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
         if simulation.cycle_time_s is None:
             raise sim_t.error("cycle_time_s", "missing; a study with sequences runs periodically and needs the cell "
                               "cycle time [s]")
-        moves, sequences = _read_sequences(top, axes, mechanics, simulation, buses)
-    else:
-        moves = tuple(_read_moves(top, axes, mechanics, simulation.bus_cycle_s, buses))
-        sequences = ()
-        if simulation.cycle_time_s is not None:      # periodic operation of a plain move list: one sequence
-            sequences = (Sequence("moves", tuple(a.name for a in axes), simulation.start_delay_s,
-                                  tuple(range(len(moves))), tuple(str(k) for k in range(len(moves))),
-                                  (None,) * len(moves)),)
-            _check_periodic(top.file_of("moves") if top.has("moves") else file, "moves", sequences[0], moves, axes)
-    top.finish()
-    return Study(path=path, name=name, description=description, mechanics=mechanics, axes=tuple(axes), moves=moves,
-                 simulation=simulation, buses=buses, document=document, sequences=sequences,
-                 origins={key: Path(p) for key, p in (origins or {}).items()})
+        return _read_sequences(top, axes, mechanics, simulation, buses)
+    moves = tuple(_read_moves(top, axes, mechanics, simulation.bus_cycle_s, buses))
+    sequences = ()
+    if simulation.cycle_time_s is not None:      # periodic operation of a plain move list: one sequence
+        sequences = (Sequence("moves", tuple(a.name for a in axes), simulation.start_delay_s,
+                              tuple(range(len(moves))), tuple(str(k) for k in range(len(moves))),
+                              (None,) * len(moves)),)
+        _check_periodic(top.file_of("moves") if top.has("moves") else file, "moves", sequences[0], moves, axes)
+    return moves, sequences
 
 
 class _SequenceTable(Table):
