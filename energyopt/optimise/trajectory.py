@@ -104,7 +104,7 @@ def _solve(study: Study, k: int, start, duration_s: float, params: dict, objecti
             solution = minimum_energy_trajectory(study, k, start, duration_s, params,
                                                  interval_s=COARSER_GRID * INTERVAL_S, objective=objective,
                                                  weight=weight)
-    except SolverError as exc:                     # this move keeps its uniform stretch; the others go on
+    except (SolverError, InputError) as exc:       # a SolverError: this move keeps its uniform stretch
         return exc, time.perf_counter() - clock
     return solution, time.perf_counter() - clock
 
@@ -120,7 +120,12 @@ def _solve_all(problems: dict[int, tuple], progress) -> tuple[dict, dict]:
     workers = min(len(problems), WORKERS or os.cpu_count() or 1)
     solutions, failed = {}, {}
 
+    refused = {}                                   # InputErrors: the study's time is too short for the move
+
     def record(k, outcome, seconds):
+        if isinstance(outcome, InputError):
+            refused[k] = outcome
+            return
         (failed if isinstance(outcome, SolverError) else solutions)[k] = outcome
         if progress:
             note = f": {outcome.solver} {outcome.status}, keeps its uniform stretch" if k in failed else ""
@@ -129,6 +134,8 @@ def _solve_all(problems: dict[int, tuple], progress) -> tuple[dict, dict]:
     if workers <= 1:
         for k, args in problems.items():
             record(k, *_solve(*args))
+            if refused:
+                raise refused[k]
         return solutions, failed
     # a pool's exit terminates its processes: on Ctrl-C or an error no problem is left running
     # the largest problems first (moving axes x duration), so that the long ones run side by side
@@ -136,6 +143,8 @@ def _solve_all(problems: dict[int, tuple], progress) -> tuple[dict, dict]:
     with multiprocessing.get_context("fork").Pool(workers) as pool:
         for k, outcome, seconds in pool.imap_unordered(_solve_move, largest):
             record(k, outcome, seconds)
+    if refused:                                    # the first move's, whatever order the pool finished in
+        raise refused[min(refused)]
     return dict(sorted(solutions.items())), dict(sorted(failed.items()))
 
 
