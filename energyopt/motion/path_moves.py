@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -62,51 +63,23 @@ def path_stream(origin: str, field: str, axis_names: list[str], columns: list[in
     model of its solution, by term [J]; the stream is that solution, unsmoothed, docs/model.md).
 
     ``columns``: the moving axes' indices in the study's axis order; ``start``: every axis' position when
-    the move starts (the others are held there); ``waypoints`` (W, len(columns)) [rad]."""
-    import toppra as ta
-    import toppra.algorithm as algo
-    import toppra.constraint as constraint
-
+    the move starts (the others are held there); ``waypoints`` (W, len(columns)) [rad]. Steps: the path,
+    TOPP-RA's time-optimal timing, the chosen timing, the sampled and smoothed stream."""
     names = [axis_names[k] for k in columns]
-    if not np.allclose(waypoints[0], start[columns], atol=1e-6):
-        raise InputError(origin, f"{field}.waypoints_rad[0]", f"is {np.round(waypoints[0], 6).tolist()} rad, but the "
-                         f"axes {', '.join(names)} are at {np.round(start[columns], 6).tolist()} rad when the move "
-                         "starts; allowed: a path that starts where its axes are")
-    steps = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)
-    if np.any(steps <= 1e-9):
-        raise InputError(origin, f"{field}.waypoints_rad[{int(np.argmin(steps)) + 1}]", "repeats the waypoint before "
-                         "it; allowed: distinct consecutive waypoints")
-    knots = np.concatenate(([0.0], np.cumsum(steps))) / np.sum(steps)
-    path = ta.SplineInterpolator(knots, waypoints)
+    path = _path(origin, field, names, columns, start, waypoints)
     selected = [axes[k] for k in columns]
-    v_lim = VELOCITY_SHARE * np.array([[-a.max_velocity, a.max_velocity] for a in selected])
-    a_lim = ACCELERATION_SHARE * np.array([[-a.max_acceleration, a.max_acceleration] for a in selected])
-    tau = np.array([TORQUE_SHARE * abs(a.drivetrain.gearbox.gear_ratio) * a.drivetrain.gearbox.efficiency_forward
-                    * a.drivetrain.torque_limit_nm for a in selected])
+    limits = _PathLimits.of(selected)
 
     def inverse_dynamics(q, qd, qdd):
         full_q, full_v, full_a = start.copy(), np.zeros(len(start)), np.zeros(len(start))
         full_q[columns], full_v[columns], full_a[columns] = q, qd, qdd
         return mechanics.inverse_dynamics(full_q, full_v, full_a)[0][columns]
 
-    constraints = [constraint.JointVelocityConstraint(v_lim), constraint.JointAccelerationConstraint(a_lim),
-                   constraint.JointTorqueConstraint(inverse_dynamics, np.column_stack([-tau, tau]), np.zeros(len(columns)))]
     grid = np.linspace(0.0, 1.0, GRID_POINTS + 1)
     info = {}
-    clock = time.perf_counter()
-    try:
-        _, sd, _ = algo.TOPPRA(constraints, path, gridpoints=grid).compute_parameterization(0.0, 0.0)[:3]
-        info["toppra_solve_s"] = time.perf_counter() - clock
-    except Exception as exc:    # toppra raises for solver failures
-        raise InputError(origin, field, f"TOPP-RA cannot time this path ({type(exc).__name__}: {str(exc)[:120]})") from None
-    if sd is None or not np.all(np.isfinite(sd)):
-        raise InputError(origin, field, "TOPP-RA finds no feasible timing: the torque limits cannot hold the path "
-                         "(the drives cannot stand still somewhere on it, or follow it at any speed)")
-    # s(t) with constant path acceleration between grid points (TOPP-RA's own model of the timing)
-    sd = np.maximum(sd, 0.0)
+    sd = _toppra_sd(origin, field, path, grid, inverse_dynamics, limits, len(columns), info)
     ds = np.diff(grid)
-    dt = 2.0 * ds / np.maximum(sd[:-1] + sd[1:], 1e-12)
-    t_grid = np.concatenate(([0.0], np.cumsum(dt)))
+    dt, t_grid = _times(ds, sd)
     optimal = float(t_grid[-1])
     info["time_optimal_s"] = optimal
     # the jerk smoothing lengthens a stream by its window: duration_s is the streamed length of every timing
@@ -125,22 +98,93 @@ def path_stream(origin: str, field: str, axis_names: list[str], columns: list[in
         clock = time.perf_counter()
         predicted = {}
         build_up_s = smoothing_samples(selected, bus_cycle_s) * bus_cycle_s
-        sd = energy_optimal_sd(origin, field, path, grid, duration_s, inverse_dynamics, selected, v_lim[:, 1],
-                               a_lim[:, 1], tau, credit, start_sd=sd / stretch, dc_voltage=dc_voltage, report=predicted,
-                               torque_rate_max=tau / build_up_s)
+        sd = energy_optimal_sd(origin, field, path, grid, duration_s, inverse_dynamics, selected, limits.velocity[:, 1],
+                               limits.acceleration[:, 1], limits.torque, credit, start_sd=sd / stretch,
+                               dc_voltage=dc_voltage, report=predicted, torque_rate_max=limits.torque / build_up_s)
         info["predicted"] = predicted
         info["energy_solve_s"] = time.perf_counter() - clock
         # the solver meets the duration to its tolerance: a timing a hair longer is sped up onto it (s' scaled
         # by the ratio), so that the stream does not grow by a bus cycle
         overshoot = float(np.sum(2.0 * ds / np.maximum(sd[:-1] + sd[1:], 1e-12))) / duration_s
         sd = sd * max(1.0, overshoot)
-        dt = 2.0 * ds / np.maximum(sd[:-1] + sd[1:], 1e-12)
-        t_grid = np.concatenate(([0.0], np.cumsum(dt)))
+        dt, t_grid = _times(ds, sd)
         optimal, stretch = float(t_grid[-1]), 1.0
     info["s_grid"], info["sd"] = grid, sd / stretch      # the timing before smoothing: s' over s
     # an energy-optimal timing may finish before duration_s (under gravity, holding still costs copper by the
     # second): the stream then holds its last setpoint, so the move takes duration_s like the other timings
     span = max(duration_s, optimal) if timing == "energy-optimal" else optimal * stretch
+    values = _sampled(path, grid, sd, dt, t_grid, optimal, stretch, span, window, bus_cycle_s)
+    values[0], values[-1] = waypoints[0], waypoints[-1]
+    return Stream(tuple(names), values, bus_cycle_s, "cubic", origin), info
+
+
+def _path(origin: str, field: str, names: list[str], columns: list[int], start: np.ndarray, waypoints: np.ndarray):
+    """The path through the waypoints (a spline over the normalised arc length s in [0, 1]), checked to start
+    where its axes are and to have distinct consecutive waypoints."""
+    import toppra as ta
+
+    if not np.allclose(waypoints[0], start[columns], atol=1e-6):
+        raise InputError(origin, f"{field}.waypoints_rad[0]", f"is {np.round(waypoints[0], 6).tolist()} rad, but the "
+                         f"axes {', '.join(names)} are at {np.round(start[columns], 6).tolist()} rad when the move "
+                         "starts; allowed: a path that starts where its axes are")
+    steps = np.linalg.norm(np.diff(waypoints, axis=0), axis=1)
+    if np.any(steps <= 1e-9):
+        raise InputError(origin, f"{field}.waypoints_rad[{int(np.argmin(steps)) + 1}]", "repeats the waypoint before "
+                         "it; allowed: distinct consecutive waypoints")
+    knots = np.concatenate(([0.0], np.cumsum(steps))) / np.sum(steps)
+    return ta.SplineInterpolator(knots, waypoints)
+
+
+@dataclass(frozen=True)
+class _PathLimits:
+    """The moving axes' limits at the shares a path timing uses: velocity and acceleration bounds (m, 2) [rad/s,
+    rad/s^2] and the joint torque each drive can give (m,) [N m]."""
+
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    torque: np.ndarray
+
+    @classmethod
+    def of(cls, selected) -> "_PathLimits":
+        return cls(VELOCITY_SHARE * np.array([[-a.max_velocity, a.max_velocity] for a in selected]),
+                   ACCELERATION_SHARE * np.array([[-a.max_acceleration, a.max_acceleration] for a in selected]),
+                   np.array([TORQUE_SHARE * abs(a.drivetrain.gearbox.gear_ratio) * a.drivetrain.gearbox.efficiency_forward
+                             * a.drivetrain.torque_limit_nm for a in selected]))
+
+
+def _toppra_sd(origin: str, field: str, path, grid: np.ndarray, inverse_dynamics, limits: _PathLimits, m: int,
+               info: dict) -> np.ndarray:
+    """TOPP-RA's time-optimal s' over the grid (>= 0), within the velocity, acceleration and torque limits."""
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+
+    constraints = [constraint.JointVelocityConstraint(limits.velocity),
+                   constraint.JointAccelerationConstraint(limits.acceleration),
+                   constraint.JointTorqueConstraint(inverse_dynamics, np.column_stack([-limits.torque, limits.torque]),
+                                                    np.zeros(m))]
+    clock = time.perf_counter()
+    try:
+        _, sd, _ = algo.TOPPRA(constraints, path, gridpoints=grid).compute_parameterization(0.0, 0.0)[:3]
+        info["toppra_solve_s"] = time.perf_counter() - clock
+    except Exception as exc:    # toppra raises for solver failures
+        raise InputError(origin, field, f"TOPP-RA cannot time this path ({type(exc).__name__}: {str(exc)[:120]})") from None
+    if sd is None or not np.all(np.isfinite(sd)):
+        raise InputError(origin, field, "TOPP-RA finds no feasible timing: the torque limits cannot hold the path "
+                         "(the drives cannot stand still somewhere on it, or follow it at any speed)")
+    return np.maximum(sd, 0.0)
+
+
+def _times(ds: np.ndarray, sd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """s(t) with constant path acceleration between grid points (TOPP-RA's own model of the timing): the
+    intervals' durations and the grid points' times [s]."""
+    dt = 2.0 * ds / np.maximum(sd[:-1] + sd[1:], 1e-12)
+    return dt, np.concatenate(([0.0], np.cumsum(dt)))
+
+
+def _sampled(path, grid, sd, dt, t_grid, optimal: float, stretch: float, span: float, window: int,
+             bus_cycle_s: float) -> np.ndarray:
+    """The path's positions at every bus cycle of ``span`` [s] along the timing slowed by ``stretch``, smoothed
+    by a moving average of s over ``window`` samples (the acceleration build-up of the axes' jerk limits)."""
     samples = int(math.ceil(span / bus_cycle_s)) + 1
     t = np.minimum(np.arange(samples) * bus_cycle_s / stretch, optimal)
     i = np.clip(np.searchsorted(t_grid, t, side="right") - 1, 0, len(dt) - 1)
@@ -148,14 +192,10 @@ def path_stream(origin: str, field: str, axis_names: list[str], columns: list[in
     sdd = (sd[i + 1] - sd[i]) / dt[i]
     s_t = np.minimum(grid[i] + sd[i] * tau_in + 0.5 * sdd * tau_in * tau_in, 1.0)
     s_t[-1] = 1.0
-    # jerk smoothing: a moving average of s over the acceleration build-up time of the axes' jerk limits (the
-    # energy-optimal timing is smooth by its torque-rate limits)
     if window > 1:
         padded = np.concatenate((np.zeros(window - 1), s_t, np.ones(window - 1)))
         s_t = np.convolve(padded, np.ones(window) / window, mode="valid")
-    values = path(np.clip(s_t, 0.0, 1.0))
-    values[0], values[-1] = waypoints[0], waypoints[-1]
-    return Stream(tuple(names), values, bus_cycle_s, "cubic", origin), info
+    return path(np.clip(s_t, 0.0, 1.0))
 
 
 def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_s: float, inverse_dynamics,
