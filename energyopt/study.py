@@ -414,7 +414,8 @@ def _read_axes(top: _StudyTable, robot: _Robot) -> list[Axis]:
         raise axes_t.error("", "at least one axis is required")
     if len(axes_t.keys()) > MAX_AXES:
         raise axes_t.error("", f"has {len(axes_t.keys())} axes; allowed: at most {MAX_AXES}")
-    check_gearbox_file(robot.gearboxes, [str(n) for n in list(robot.model.names)[1:]])
+    check_gearbox_file(robot.gearboxes, [str(n) for n in list(robot.model.names)[1:]],
+                       {name: j.type for name, j in robot.info.joints.items()}, str(robot.file))
     axes: list[Axis] = []
     for axis_name in axes_t.keys():
         check_name(axes_t, axis_name, "axis")
@@ -437,7 +438,11 @@ def _read_axis(at: Table, axis_name: str, robot: _Robot, base: Path, earlier: li
         at.table("controller_overrides") if at.has("controller_overrides") else None)
     model, urdf = robot.model, robot.file
     if joint not in list(model.names)[1:]:
-        raise at.error("joint", f"no such joint in {urdf.name}; its joints are: {', '.join(list(model.names)[1:])}")
+        described, movable = robot.info.joints.get(joint), ", ".join(list(model.names)[1:])
+        if described is not None:
+            raise at.error("joint", f"{joint!r} is a {described.type} joint in {urdf}, which has no drive; allowed: "
+                           f"its movable joints: {movable}")
+        raise at.error("joint", f"no such joint in {urdf}; its joints are: {movable}")
     urdf_joint = robot.info.joints.get(joint)
     friction = (urdf_joint.damping, urdf_joint.friction, urdf.name) if urdf_joint is not None else None
     gearbox, s_gear = load_gearbox(robot.gearboxes, joint,
@@ -448,7 +453,8 @@ def _read_axis(at: Table, axis_name: str, robot: _Robot, base: Path, earlier: li
     v_joint_max = min(float(model.velocityLimit[idx]) or math.inf, motor.max_speed_rad_s / abs(gearbox.gear_ratio))
     q0 = at.number("initial_position_rad")
     if not lo <= q0 <= hi:
-        raise at.error("initial_position_rad", f"is {q0:g} rad; allowed: within the joint limits [{lo:g}, {hi:g}] rad")
+        raise at.error("initial_position_rad", f"is {q0:g} rad; allowed: within the joint limits [{lo:g}, {hi:g}] rad "
+                       f"(<limit> of {joint!r} in {urdf})")
     vmax = at.number("max_velocity_rad_s", v_joint_max, ge=MIN_VELOCITY, le=v_joint_max)
     amax = at.number("max_acceleration_rad_s2", 10.0, ge=MIN_ACCELERATION, le=MAX_ACCELERATION)
     jmax = at.number("max_jerk_rad_s3", 100.0, ge=MIN_JERK, le=MAX_JERK)

@@ -357,3 +357,34 @@ def test_unreadable_replay_file_is_a_clear_error(tmp_path, capsys, name, content
     replay.write_bytes(content)
     _rejects(["online", str(REFERENCE_STUDY), "--replay", str(replay)], capsys, tmp_path / "out", str(replay),
              "replay file")
+
+
+@pytest.mark.parametrize("case", ["fixed_driven", "fixed_in_gearboxes", "equal_limits"])
+def test_urdf_derived_errors_name_the_urdf(tmp_path, capsys, case):
+    """A change in the URDF that breaks the study is reported with the URDF named (issue 25), whichever file's
+    field the message is about."""
+    def fix_joint_3(text):
+        block = re.search(r'<joint name="joint_3".*?</joint>', text, re.S).group(0)
+        return text.replace(block, block.replace('type="revolute"', 'type="fixed"'))
+
+    def equal_limits(text):
+        j2 = _joint_2(text)
+        m = re.search(r'lower="([^"]+)" upper="([^"]+)"', j2)
+        return text.replace(j2, j2.replace(m.group(0), 'lower="0" upper="0"'))
+    edit = equal_limits if case == "equal_limits" else fix_joint_3
+    urdf = _kr10_copy(tmp_path, edit)
+    if case == "fixed_in_gearboxes":          # joint_3 no longer driven, but still in the gearboxes file
+        import tomllib
+        doc = tomllib.loads(REFERENCE_STUDY.read_text())
+        del doc["axes"]["A3"]
+        doc["bus"]["axes"] = ["A2"]
+        for move in doc["moves"]:
+            move["targets_rad"].pop("A3")
+        doc["robot"]["model"] = str(urdf)
+        study = write_study(tmp_path, doc, "two.toml")
+        _rejects(["simulate", str(study)], capsys, tmp_path / "out", "gearboxes.toml", "joint_3",
+                 f"is a fixed joint in {urdf}")
+        return
+    phrase = "joint_3' is a fixed joint in" if case == "fixed_driven" else "<limit> of 'joint_2' in"
+    _rejects(["simulate", str(REFERENCE_STUDY), "--set", f"robot.model={urdf}"], capsys, tmp_path / "out",
+             str(urdf), phrase)

@@ -167,11 +167,11 @@ class Mechanics:
         mimic = dict(mimic or {})
         for follower, (leader, _, _) in mimic.items():
             if follower in actuated_joints:
-                raise InputError(origin, follower, f"this joint mimics {leader!r} in the URDF and cannot have a drive "
-                                 f"of its own; allowed: drive {leader!r}, which it follows")
+                raise InputError(origin, follower, f"this joint mimics {leader!r} in {robot_file or 'the URDF'} and "
+                                 f"cannot have a drive of its own; allowed: drive {leader!r}, which it follows")
             if follower in locked_positions:
-                raise InputError(origin, f"robot.locked_configuration.{follower}", f"this joint mimics {leader!r}: its "
-                                 f"position follows {leader!r}'s; allowed: leave it out")
+                raise InputError(origin, f"robot.locked_configuration.{follower}", f"this joint mimics {leader!r} in "
+                                 f"{robot_file or 'the URDF'}: its position follows {leader!r}'s; allowed: leave it out")
             if leader in mimic:
                 raise InputError(origin, follower, f"mimics {leader!r}, which mimics {mimic[leader][0]!r} itself; "
                                  "allowed: a leader that is not a mimic joint")

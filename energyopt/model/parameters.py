@@ -271,13 +271,17 @@ def load_drive(path: Path, inverter_overrides: Table | None = None,
     return inverter, controller, {**s1, **s2}
 
 
-def check_gearbox_file(path: Path, joints: list[str]) -> None:
+def check_gearbox_file(path: Path, joints: list[str], types: dict[str, str] | None = None, robot_file: str = "") -> None:
     """Validate every entry of a gearboxes file, driven joint or not: a bad value for a joint that
-    has no axis today is still a bad value, and it would surface the day an axis is added."""
+    has no axis today is still a bad value, and it would surface the day an axis is added. ``types``: the robot
+    file's joint types, so that an entry for a joint the robot file made fixed says so."""
     doc = read_toml(path, "robot.gearboxes")
     for joint, entry in doc.items():
         if joint not in joints:
-            raise InputError(str(path), joint, f"no such joint in the robot; its joints are: {', '.join(joints)}")
+            kind = (types or {}).get(joint)
+            what = (f"{joint!r} is a {kind} joint in {robot_file}, which has no gear" if kind else
+                    f"no such joint in the robot{' ' + robot_file if robot_file else ''}")
+            raise InputError(str(path), joint, f"{what}; its movable joints are: {', '.join(joints)}")
         _read_sourced(entry, Gearbox, str(path), joint, None)
 
 
