@@ -23,21 +23,11 @@ from ..sim.simulate import simulate
 
 
 OBJECTIVES = ("energy", "peak-current", "weighted")
-
-
 #: documented bounds of the search (docs/cli.md): options, decision variables, candidates per generation
 MAX_GENERATIONS = 10_000
-
-
 MAX_POPULATION = 1_000
-
-
 MAX_VARIABLES = 600
-
-
 MAX_CANDIDATES_PER_GENERATION = 20_000
-
-
 MAX_CYCLE_TIME_S = 3600.0
 
 
@@ -55,16 +45,16 @@ def _integer(low: int, high: int) -> Callable[[Any], bool]:
     return lambda v: not isinstance(v, bool) and isinstance(v, int) and low <= v <= high
 
 
-def decimal_number(low: float, high: float, low_open: bool = False) -> Callable[[Any], bool]:
+def _number_in(low: float, high: float, low_open: bool = False) -> Callable[[Any], bool]:
     return lambda v: (not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
                       and (low < v if low_open else low <= v) and v <= high)
 
 
 #: every option of every kind, with its documented range (docs/cli.md); registry.KINDS says which kind takes which
 OPTIONS = {o.name: o for o in (
-    Option("max_cycle_time_s", "--max-cycle-time", lambda v: v is None or decimal_number(0.0, MAX_CYCLE_TIME_S, True)(v),
+    Option("max_cycle_time_s", "--max-cycle-time", lambda v: v is None or _number_in(0.0, MAX_CYCLE_TIME_S, True)(v),
            f"a cycle time > 0 and <= {MAX_CYCLE_TIME_S:g} s"),
-    Option("weight", "--weight", decimal_number(0.0, 1e6), "a finite number >= 0 and <= 1e6"),
+    Option("weight", "--weight", _number_in(0.0, 1e6), "a finite number >= 0 and <= 1e6"),
     Option("seed", "--seed", _integer(0, 2 ** 32 - 1), f"an integer from 0 to {2 ** 32 - 1}"),
     Option("population", "--population", _integer(1, MAX_POPULATION), f"an integer from 1 to {MAX_POPULATION}"),
     Option("generations", "--generations", _integer(1, MAX_GENERATIONS), f"an integer from 1 to {MAX_GENERATIONS}"),
