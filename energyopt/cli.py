@@ -34,7 +34,8 @@ def _parser() -> argparse.ArgumentParser:
     opt.add_argument("study", help="study TOML file")
     from .optimise.registry import KINDS
     opt.add_argument("--vary", default="limits", metavar="KIND",
-                     help=f"what to optimise, one of {', '.join(KINDS)}: " + "; ".join(f"{k.name}: {k.summary}" for k in KINDS.values()))
+                     help=f"what to optimise, one of {', '.join(KINDS)}: "
+                          + "; ".join(f"{k.name}: {k.summary}" for k in KINDS.values()))
     opt.add_argument("--moves", default=None, metavar="K,K,...",
                      help="--vary trajectory: the moves to shape, by index from 0 (default: every positioning move)")
     opt.add_argument("--objective", choices=("energy", "peak-current", "weighted"), default="energy",
@@ -207,10 +208,10 @@ def cmd_optimise(args) -> int:
     out = Path(args.out) if args.out else Path("out") / f"{safe_file_name(study.name)}_optimised"
     print(f"optimising {study.name} for {args.objective} ({entry.name}) ...", file=sys.stderr)
     from .progress import optimiser_progress
-    generations = options.get("generations", inspect.signature(entry.function).parameters.get("generations"))
-    if isinstance(generations, inspect.Parameter):
-        generations = generations.default
-    progress = optimiser_progress(generations if entry.name == "limits" and not args.pareto else None, args.quiet)
+    bar = None                                     # a bar over the generations of the limit search, else lines
+    if entry.name == "limits" and not args.pareto:
+        bar = options.get("generations", inspect.signature(entry.function).parameters["generations"].default)
+    progress = optimiser_progress(bar, args.quiet)
     result = optimise(study, vary=entry.name, objective=args.objective, progress=progress, **options)
     progress.close()
     from .report.optimisation import write_result

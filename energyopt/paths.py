@@ -31,6 +31,11 @@ def studies_dir() -> Path:
     return _data_dir("energyopt.studies", "studies", "pick_and_place")
 
 
+def is_shipped_name(reference: str) -> bool:
+    """A bare name (no ``/``, ``\\`` or ``.``): a shipped data file, not a path."""
+    return "/" not in reference and "\\" not in reference and "." not in reference
+
+
 def resolve(reference: str, kind: str, base: Path) -> Path:
     """Resolve a data-file reference from a study.
 
@@ -42,7 +47,7 @@ def resolve(reference: str, kind: str, base: Path) -> Path:
     """
     if kind == "robot" and reference.startswith(PUBLISHED_PREFIX):
         return published_robot(reference)
-    if "/" not in reference and "\\" not in reference and "." not in reference:
+    if is_shipped_name(reference):
         if kind == "robot":
             return robots_dir() / reference / "robot.urdf"
         folder = "supplies" if kind in ("supply", "chopper") else "drives"

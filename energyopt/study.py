@@ -21,7 +21,7 @@ from .model.bus import Bus, read_buses
 from .motion.interpolator import MAX_ACCELERATION, MAX_JERK, MIN_ACCELERATION, MIN_JERK, MIN_VELOCITY, Move
 from .model.mechanics import Mechanics, Payload, load_robot
 from .model.parameters import DriveTrain, check_gearbox_file, load_drive, load_gearbox, load_motor
-from .paths import PUBLISHED_PREFIX, resolve
+from .paths import PUBLISHED_PREFIX, is_shipped_name, resolve
 from .motion.path_moves import MAX_WAYPOINTS, TIMINGS, path_stream
 from .motion.sequences import Sequence, schedule_cell
 from .motion.setpoints import INTERPOLATIONS, read_stream
@@ -250,7 +250,7 @@ def _is_path(reference: Any, kind: str) -> bool:
     """A data-file reference that is a path (not a shipped name nor a published robot's name)."""
     if not isinstance(reference, str) or (kind == "robot" and reference.startswith(PUBLISHED_PREFIX)):
         return False
-    return kind in ("gearboxes", "setpoint stream") or "/" in reference or "\\" in reference or "." in reference
+    return kind in ("gearboxes", "setpoint stream") or not is_shipped_name(reference)
 
 
 def portable_document(study: Study) -> dict[str, Any]:

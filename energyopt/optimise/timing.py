@@ -61,7 +61,7 @@ def optimise_timing(study: Study, *, objective: str = "energy", max_cycle_time_s
         for k in moves:
             document["moves"][k].update(timing=timing, duration_s=budget[k], dwell_s=study.moves[k].min_dwell_s)
         document.setdefault("simulation", {})["min_duration_s"] = sim.start_delay_s + cycle
-        return document, study_from_document(document, study.path, getattr(study, "origins", None))
+        return document, study_from_document(document, study.path, study.origins)
 
     candidates = {}
     padded_doc = copy.deepcopy(study.document)
@@ -92,7 +92,7 @@ def optimise_timing(study: Study, *, objective: str = "energy", max_cycle_time_s
     limits = study_limits(study)
     # the chosen document as a study file: data-file paths made absolute, the path moves as chosen
     written = study_document(dataclasses.replace(study, document=document), limits, cycle, keep_moves=True)
-    optimised_study = study_from_document(document, study.path, getattr(study, "origins", None))
+    optimised_study = study_from_document(document, study.path, study.origins)
     streams = {f"move_{k}_setpoints.csv": optimised_study.moves[k].stream.to_csv() for k in moves}
     return OptimisationResult(study=study, objective=objective, weight=0.0, cycle_time_s=cycle, baseline=baseline,
                               optimised=optimised, baseline_limits=limits, limits=limits, optimised_study=written,

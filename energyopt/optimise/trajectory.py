@@ -119,7 +119,6 @@ def _solve_all(problems: dict[int, tuple], progress) -> tuple[dict, dict]:
     process's work: the moves of kr10_six_axis take 10-100 s each); (solutions, SolverErrors) by move."""
     workers = min(len(problems), WORKERS or os.cpu_count() or 1)
     solutions, failed = {}, {}
-
     refused = {}                                   # InputErrors: the study's time is too short for the move
 
     def record(k, outcome, seconds):
@@ -230,23 +229,19 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
     limits = study_limits(study)
     written = study_document(study, limits, cycle, keep_moves=True)
     extra = {}
-    if chosen_name == "trajectory":
-        for k in [k for k in chosen if k in failed]:
-            move = uniform_move(k)
-            written["moves"][k].update(max_velocity_rad_s=dict(move.max_velocity),
-                                       max_acceleration_rad_s2=dict(move.max_acceleration),
-                                       max_jerk_rad_s3=dict(move.max_jerk), dwell_s=move.dwell_s)
-        for k in [k for k in chosen if k in solutions]:
-            name = f"move_{k}_setpoints.csv"
-            written["moves"][k] = {"setpoints": name, "dwell_s": study.moves[k].min_dwell_s,
-                                   "min_dwell_s": study.moves[k].min_dwell_s}
-            extra[name] = streams[k].to_csv()
-    elif chosen_name == "uniform":
-        for k in chosen:
-            move = _uniform_stretch(study, k, profiles[k].duration + budget[k] - present[k], profiles[k].duration)
-            written["moves"][k].update(max_velocity_rad_s=dict(move.max_velocity),
-                                       max_acceleration_rad_s2=dict(move.max_acceleration),
-                                       max_jerk_rad_s3=dict(move.max_jerk), dwell_s=move.dwell_s)
+    # the written study: each move as the chosen candidate runs it (a stream, or the uniform stretch's limits)
+    streamed = [k for k in chosen if k in solutions] if chosen_name == "trajectory" else []
+    stretched_moves = [k for k in chosen if k not in streamed] if chosen_name != "baseline" else []
+    for k in stretched_moves:
+        move = uniform_move(k)
+        written["moves"][k].update(max_velocity_rad_s=dict(move.max_velocity),
+                                   max_acceleration_rad_s2=dict(move.max_acceleration),
+                                   max_jerk_rad_s3=dict(move.max_jerk), dwell_s=move.dwell_s)
+    for k in streamed:
+        name = f"move_{k}_setpoints.csv"
+        written["moves"][k] = {"setpoints": name, "dwell_s": study.moves[k].min_dwell_s,
+                               "min_dwell_s": study.moves[k].min_dwell_s}
+        extra[name] = streams[k].to_csv()
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=cycle, baseline=baseline,
                               optimised=optimised, baseline_limits=limits, limits=limits,
                               optimised_study=copy.deepcopy(written), stats=stats, vary="trajectory",
