@@ -223,7 +223,6 @@ def test_compiled_by_key_skips_the_build_only_for_the_same_key(tmp_path, monkeyp
 def test_model_fingerprint_sees_an_unaligned_axis(tmp_path):
     """Two robots that differ only in the direction of an unaligned joint axis get different compiled steps."""
     import shutil
-    from energyopt.sim.simulate import _fingerprint_of
     prints = []
     for k, axis_xyz in enumerate(("0 0.6 0.8", "0 0.8 0.6")):
         folder = tmp_path / f"r{k}"
@@ -231,5 +230,5 @@ def test_model_fingerprint_sees_an_unaligned_axis(tmp_path):
         urdf = folder / "robot.urdf"
         urdf.write_text(urdf.read_text().replace('<axis xyz="0 1 0"/>', f'<axis xyz="{axis_xyz}"/>'))
         doc = single_axis_document(str(urdf), "hinge", 0.0, [])
-        prints.append(_fingerprint_of(energyopt.load_study(write_study(folder, doc))))
+        prints.append(energyopt.load_study(write_study(folder, doc)).mechanics.fingerprint)
     assert prints[0] != prints[1]

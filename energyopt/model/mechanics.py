@@ -8,6 +8,8 @@ reflected through the gear (J_rotor * N**2) is carried as pinocchio ``armature``
 from __future__ import annotations
 
 import dataclasses
+import functools
+import hashlib
 import warnings
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -250,6 +252,25 @@ class Mechanics:
     def n(self) -> int:
         """Number of driven coordinates (axes)."""
         return len(self.joint_names)
+
+    @functools.cached_property
+    def fingerprint(self) -> str:
+        """A hash of everything the dynamics depend on (tree, joint kinds and axes, placements, inertias,
+        armature, gravity, the mimic coupling): two mechanics with equal fingerprints move alike."""
+        from .symbolic_dynamics import joint_axis_and_kind
+
+        model = self.model
+        parts = [repr(model.nq), repr(list(model.names)), repr(np.array(model.armature).tolist()),
+                 repr(np.array(model.gravity.linear).tolist()), repr(self.selection.tolist()),
+                 repr(self.offset.tolist()), repr(list(model.parents))]
+        for jid in range(1, model.njoints):
+            parts.append(model.joints[jid].shortname())
+            axis, kind = joint_axis_and_kind(model.joints[jid])     # an unaligned joint's axis is not in its name
+            parts.append(repr((kind, np.asarray(axis, dtype=float).round(15).tolist())))
+            parts.append(repr(np.array(model.jointPlacements[jid].homogeneous).round(15).tolist()))
+            inertia = model.inertias[jid]
+            parts.append(repr([inertia.mass, np.array(inertia.lever).tolist(), np.array(inertia.inertia).tolist()]))
+        return hashlib.sha256("|".join(parts).encode()).hexdigest()
 
     def symbolic(self):
         """The casadi dynamics of these mechanics (driven coordinates, mimic joints following)."""

@@ -9,7 +9,6 @@ a few chunked ``mapaccum`` calls, the same numbers) and returns a :class:`Simula
 
 from __future__ import annotations
 
-import hashlib
 import math
 import os
 import weakref
@@ -28,34 +27,9 @@ from ..motion.interpolator import Reference, plan
 from ..model.losses import DERIVED_PARAMETERS, NUMPY, derived_parameters, inverter_loss, switching_voltage_factor
 from .result import SimulationResult
 from ..study import Study, bus_membership, initial_positions
-from ..model.symbolic_dynamics import joint_axis_and_kind
 
 _STEP_CACHE: dict[tuple, object] = {}
 
-
-
-def _model_fingerprint(study: Study) -> str:
-    cached = getattr(study.mechanics, "_fingerprint", None)   # the mechanics object does not change
-    if cached is None:
-        cached = _fingerprint_of(study)
-        study.mechanics._fingerprint = cached
-    return cached
-
-
-def _fingerprint_of(study: Study) -> str:
-    model = study.mechanics.model
-    parts = [repr(model.nq), repr(list(model.names)), repr(np.array(model.armature).tolist()),
-             repr(np.array(model.gravity.linear).tolist()), repr(study.mechanics.selection.tolist()),
-             repr(study.mechanics.offset.tolist())]
-    parts.append(repr(list(model.parents)))
-    for jid in range(1, model.njoints):
-        parts.append(model.joints[jid].shortname())
-        axis, kind = joint_axis_and_kind(model.joints[jid])     # an unaligned joint's axis is not in its name
-        parts.append(repr((kind, np.asarray(axis, dtype=float).round(15).tolist())))
-        parts.append(repr(np.array(model.jointPlacements[jid].homogeneous).round(15).tolist()))
-        inertia = model.inertias[jid]
-        parts.append(repr([inertia.mass, np.array(inertia.lever).tolist(), np.array(inertia.inertia).tolist()]))
-    return hashlib.sha256("|".join(parts).encode()).hexdigest()
 
 
 class StepKey(NamedTuple):
@@ -71,7 +45,7 @@ class StepKey(NamedTuple):
 def step_key(study: Study) -> StepKey:
     """The study's :class:`StepKey`."""
     supply_types = tuple(bus.supply.type for bus in study.buses)
-    return StepKey(_model_fingerprint(study), study.simulation.substeps, supply_types, study.simulation.integrator)
+    return StepKey(study.mechanics.fingerprint, study.simulation.substeps, supply_types, study.simulation.integrator)
 
 
 def step_function(study: Study):
@@ -354,14 +328,15 @@ def simulate_batch(studies: list[Study]) -> list[SimulationResult]:
         return _simulate_periodic_batch(studies, runner)
     refs = [reference_for(st) for st in studies]
     lengths = [_run_steps_of(st, r) for r, st in zip(refs, studies)]
-    N, S = max(lengths), len(studies)
+    N = max(lengths)
     setups = [study_setup(st) for st in studies]
     sim = studies[0].simulation
     runner = lane_runner(studies[0])
     if runner is not None:      # one stream of vector instructions for a block of scenarios (energyopt.sim.lanes)
-        runs = runner.simulate([s[2] for s in setups], [s[3] for s in setups],
-                               [_reference_channels(st, r, N) for st, r in zip(studies, refs)], [s[1] for s in setups],
-                               [s[4] for s in setups], setups[0][5], sim.substep_s, N)
+        runs = runner.simulate([s.initial_state for s in setups], [s.initial_bus_state for s in setups],
+                               [_reference_channels(st, r, N) for st, r in zip(studies, refs)],
+                               [s.parameter_matrix for s in setups], [s.bus_parameters for s in setups],
+                               setups[0].membership, sim.substep_s, N)
     else:                       # no C compiler: casadi's map of the step over the scenarios
         runs = _mapped_run(studies[0], setups, [_reference_matrix(st, r, N) for st, r in zip(studies, refs)], N)
     n, nb = len(studies[0].axes), len(studies[0].buses)
@@ -402,9 +377,9 @@ def _mapped_run(study: Study, setups: list, ref_matrices: list[np.ndarray], N: i
         remember(_MAPPED, key, step.map(f"energyopt_batch{S}", "serial", S, [5, 6], []))
     # per step, the scenarios' inputs side by side: (n, N, S, cols) -> (n, N * S * cols)
     refs = np.stack([r.reshape(n, N, cols) for r in ref_matrices], axis=2).reshape(n, N * S * cols)
-    stack = [np.hstack([s[k] for s in setups]) for k in (2, 3, 1, 4)]      # x0, xb0, pm, pbm side by side
-    x_all, xb_all, y_all = run_steps(_MAPPED[key], stack[0], stack[1], refs, stack[2], stack[3], setups[0][5],
-                                     sim.substep_s, N)
+    x0, xb0, pm, pbm = (np.hstack([getattr(s, name) for s in setups]) for name in     # side by side
+                        ("initial_state", "initial_bus_state", "parameter_matrix", "bus_parameters"))
+    x_all, xb_all, y_all = run_steps(_MAPPED[key], x0, xb0, refs, pm, pbm, setups[0].membership, sim.substep_s, N)
     nb, ny = len(study.buses), y_all.shape[0]
     x4, xb4, y3 = x_all.reshape(n, N, S, len(STATE)), xb_all.reshape(nb, N, S, len(BUS_STATE)), y_all.reshape(ny, N, S)
     return ([x4[:, :, k].reshape(n, -1) for k in range(S)], [xb4[:, :, k].reshape(nb, -1) for k in range(S)],
@@ -498,7 +473,8 @@ def _simulate_periodic_batch(studies: list[Study], runner) -> list[SimulationRes
             _cycle_start(runs[k][2], runs[k][3])
         refs = [_reference_channels(studies[k], runs[k][0], N) for k in active]
         outs = runner.simulate([runs[k][2] for k in active], [runs[k][3] for k in active], refs,
-                               [setups[k][1] for k in active], [setups[k][4] for k in active], setups[0][5], h, N)
+                               [setups[k].parameter_matrix for k in active],
+                               [setups[k].bus_parameters for k in active], setups[0].membership, h, N)
         still = []
         for j, k in enumerate(active):
             study, (ref, n_steps, x, xb) = studies[k], runs[k]
