@@ -22,7 +22,7 @@ from .motion.interpolator import MAX_ACCELERATION, MAX_JERK, MIN_ACCELERATION, M
 from .model.mechanics import Mechanics, Payload, load_robot
 from .model.parameters import DriveTrain, check_gearbox_file, load_drive, load_gearbox, load_motor
 from .paths import PUBLISHED_PREFIX, is_shipped_name, resolve
-from .motion.path_moves import MAX_WAYPOINTS, TIMINGS, path_stream
+from .motion.path_moves import MAX_WAYPOINTS, TIMINGS, PathPlan
 from .motion.sequences import Sequence, schedule_cell
 from .motion.setpoints import INTERPOLATIONS, read_stream
 from .model.schema import MISSING, Table, short_text, apply_override, check_depth, check_number, cut, read_toml
@@ -642,19 +642,19 @@ def _read_stream_move(mt: Table, axes: list[Axis], mechanics: Mechanics, bus_cyc
     for a in axes:
         k = mechanics.joint_names.index(a.joint)
         limits[a.name] = (mechanics.lower_limits[k], mechanics.upper_limits[k], a.velocity_limit)
-    return _stream_move(mt, read_stream(path, mt.field("setpoints"), mt.file, list(by_name), bus_cycle_s,
-                                        interpolation, limits), axes)
+    stream = read_stream(path, mt.field("setpoints"), mt.file, list(by_name), bus_cycle_s, interpolation, limits)
+    return _move_of(mt, {name: stream.final(c) for c, name in enumerate(stream.axes)}, axes, stream=stream)
 
 
-def _stream_move(mt: Table, stream, axes: list[Axis]) -> Move:
-    """The move that streams ``stream``: its targets are the last setpoints, its limits (unused) the axes'."""
+def _move_of(mt: Table, targets: dict[str, float], axes: list[Axis], **motion) -> Move:
+    """The move of ``mt`` that streams (``stream`` or ``path`` in ``motion``) to ``targets``: its limits
+    (unused) the axes'."""
     by_name = {a.name: a for a in axes}
-    targets = {name: stream.final(c) for c, name in enumerate(stream.axes)}
     defaults = {attr: {name: getattr(by_name[name], attr) for name in targets}
                 for attr in ("max_velocity", "max_acceleration", "max_jerk")}
     dwell = mt.number("dwell_s", 0.0, ge=0.0, le=3600.0)
     move = Move(targets=targets, dwell_s=dwell, min_dwell_s=mt.number("min_dwell_s", dwell, ge=0.0, le=dwell),
-                stream=stream, **defaults)
+                **defaults, **motion)
     mt.finish()
     return move
 
@@ -692,12 +692,14 @@ def _read_path_move(mt: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle
     pt.finish()
     timing = mt.string("timing", "time-optimal", choices=TIMINGS)
     duration = mt.number("duration_s", ge=1e-3, le=3600.0) if mt.has("duration_s") else None
+    if duration is None and timing != "time-optimal":
+        raise mt.error("duration_s", f"missing; a {timing} timing needs the duration [s]")
     if duration is not None and timing == "time-optimal":
         raise mt.error("duration_s", "only a uniform or energy-optimal timing takes a duration; this move's timing is "
                        "'time-optimal'")
-    stream, _ = path_stream(mt.file, mt.field("path"), names, columns, start, waypoints, timing, duration, mechanics,
-                            axes, bus_cycle_s, *regeneration_credit_and_voltage(buses, moving[0]))
-    return _stream_move(mt, stream, axes)
+    plan = PathPlan(mt.file, mt.field("path"), tuple(names), tuple(columns), np.array(start, dtype=float), waypoints,
+                    timing, duration, mechanics, tuple(axes), bus_cycle_s, *regeneration_credit_and_voltage(buses, moving[0]))
+    return _move_of(mt, dict(zip(moving, waypoints[-1].tolist())), axes, path=plan)
 
 
 def _waypoint(pt: Table, k: int, row, moving: list[str], columns: list[int], mechanics: Mechanics) -> list[float]:

@@ -67,7 +67,7 @@ def test_uniform_timing_takes_its_duration_and_costs_no_more_peak_current(tmp_pa
     optimal_move = fast.move_ends_s[0] - fast.move_starts_s[0]
     slow_study = energyopt.load_study(_path_study(tmp_path, "uniform", "duration_s = 2.0\n"))
     slow = energyopt.simulate(slow_study)
-    stream = slow_study.moves[0].stream
+    stream = slow_study.moves[0].setpoints()
     # duration_s is the streamed length (stretched timing plus the jerk smoothing); the drive adds its latency
     assert slow.move_ends_s[0] - slow.move_starts_s[0] == pytest.approx(stream.duration)
     assert stream.duration - stream.latency_s == pytest.approx(2.0, abs=slow_study.simulation.bus_cycle_s)
@@ -163,3 +163,26 @@ def test_the_convex_programs_predicted_energy_is_within_3_percent_of_the_closed_
                           *regeneration_credit_and_voltage(study.buses, "A1"))
     assert regeneration_credit_and_voltage(study.buses, "A1")[0] == 0.0 and info["predicted"]["regeneration_lost_j"] > 5.0
     assert info["predicted"]["energy_j"] == pytest.approx(_clipped_grid_energy(result), rel=0.03)
+
+
+def test_loading_a_study_plans_no_path_and_equal_paths_are_planned_once(tmp_path, monkeypatch):
+    """load_study reads and checks a path move but solves nothing; the stream is planned when a run needs
+    it, once per content: a second study with the same path move (another file) reuses it, a changed
+    waypoint does not."""
+    import energyopt.motion.path_moves as path_moves
+    calls = []
+    real = path_moves.path_stream
+    monkeypatch.setattr(path_moves, "_PLANNED", {})
+    monkeypatch.setattr(path_moves, "path_stream", lambda *a, **k: calls.append(a[5].copy()) or real(*a, **k))
+    first = energyopt.load_study(_path_study(tmp_path))
+    again = energyopt.load_study(_path_study(tmp_path))
+    assert calls == []
+    stream = first.moves[0].setpoints()
+    assert len(calls) == 1 and again.moves[0].setpoints() is stream
+    assert np.allclose(stream.values[-1], WAYPOINTS[-1], atol=1e-12)
+    assert first.moves[0].targets == dict(zip(("A1", "A2", "A3"), WAYPOINTS[-1]))
+    other = tmp_path / "other"
+    other.mkdir()
+    changed = WAYPOINTS[:-1] + [[0.8, -0.7, 1.45]]
+    energyopt.load_study(_path_study(other, waypoints=changed)).moves[0].setpoints()
+    assert len(calls) == 2 and np.allclose(calls[1][-1], changed[-1])

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
@@ -49,6 +50,18 @@ class Move:
     #: cyclic synchronous position: the command side streams these setpoints instead of a target
     #: (``targets`` are then the stream's last setpoints; the limits are not used)
     stream: Stream | None = None
+    #: a path move: its stream is planned from this when first needed (an energyopt.motion.path_moves.PathPlan;
+    #: ``targets`` are the path's last waypoint)
+    path: Any = None
+
+    @property
+    def streamed(self) -> bool:
+        """Whether the move streams setpoints (CSP or a path move) rather than being a positioning command."""
+        return self.stream is not None or self.path is not None
+
+    def setpoints(self) -> Stream | None:
+        """The setpoints the move streams (a path move's planned now, if not yet); None for a positioning move."""
+        return self.path.stream() if self.path is not None else self.stream
 
 
 @dataclass(frozen=True)
@@ -141,8 +154,8 @@ def interpolate(axes: list[str], initial: np.ndarray, moves: list[Move], origin:
     state = np.array(initial, dtype=float)
     out = []
     for m_idx, move in enumerate(moves):
-        if move.stream is not None:
-            stream = move.stream
+        if move.streamed:
+            stream = move.setpoints()
             dofs = [index[a] for a in stream.axes]
             for column, k in enumerate(dofs):
                 if abs(stream.values[0, column] - state[k]) > 1e-6:

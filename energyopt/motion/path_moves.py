@@ -30,9 +30,11 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from ..caches import remember
 from ..errors import InputError
 from .setpoints import Stream
 
@@ -52,6 +54,58 @@ def smoothing_samples(axes, bus_cycle_s: float) -> int:
     """Bus cycles of the jerk smoothing window: max(a_max / j_max) of the axes, at least one (no smoothing).
     The smoothed stream is ``smoothing_samples - 1`` bus cycles longer than its timing."""
     return max(int(round(max(a.max_acceleration / a.max_jerk for a in axes) / bus_cycle_s)), 1)
+
+
+#: planned streams by content (PathPlan.key): a sweep or an optimiser loads the same path move many times
+_PLANNED: dict[tuple, Stream] = {}
+
+
+@dataclass(frozen=True, eq=False)
+class PathPlan:
+    """What a path move's stream is planned from (the arguments of :func:`path_stream`). Loading a study
+    checks the path (it starts where its axes are, its waypoints are distinct) but solves nothing: the
+    timing (TOPP-RA, and clarabel for the energy-optimal one) is planned when a run first needs the stream,
+    and kept by content, so equal moves of other studies (a sweep's cases, an optimiser's candidates) share it."""
+
+    origin: str
+    field: str
+    axis_names: tuple[str, ...]
+    columns: tuple[int, ...]
+    start: np.ndarray
+    waypoints: np.ndarray
+    timing: str
+    duration_s: float | None
+    mechanics: Any
+    axes: tuple
+    bus_cycle_s: float
+    credit: float = 0.0
+    dc_voltage: float = 540.0
+
+    def __post_init__(self):
+        _path(self.origin, self.field, list(self.moving), list(self.columns), self.start, self.waypoints)
+
+    @property
+    def moving(self) -> tuple[str, ...]:
+        """The names of the axes the path moves, in its waypoints' column order."""
+        return tuple(self.axis_names[k] for k in self.columns)
+
+    def key(self) -> tuple:
+        """Everything the stream depends on, by value."""
+        axes = repr([(a.max_velocity, a.max_acceleration, a.max_jerk, a.drivetrain)
+                     for a in (self.axes[k] for k in self.columns)])
+        return (self.origin, self.field, self.axis_names, self.columns, self.start.tobytes(), self.waypoints.shape,
+                self.waypoints.tobytes(), self.timing, self.duration_s, self.mechanics.fingerprint, axes,
+                self.bus_cycle_s, self.credit, self.dc_voltage)
+
+    def stream(self) -> Stream:
+        """The planned stream (an :class:`InputError` naming the move's field if it cannot be timed)."""
+        key = self.key()
+        if key not in _PLANNED:
+            stream, _ = path_stream(self.origin, self.field, list(self.axis_names), list(self.columns), self.start,
+                                    self.waypoints, self.timing, self.duration_s, self.mechanics, list(self.axes),
+                                    self.bus_cycle_s, self.credit, self.dc_voltage)
+            remember(_PLANNED, key, stream)
+        return _PLANNED[key]
 
 
 def path_stream(origin: str, field: str, axis_names: list[str], columns: list[int], start: np.ndarray,

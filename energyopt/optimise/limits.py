@@ -256,7 +256,7 @@ def optimise(study: Study, *, objective: str = "energy", max_cycle_time_s: float
                   weight=weight)
     if not study.moves:
         raise InputError(str(study.path), "moves", "the study has no moves to optimise")
-    streamed = [k for k, move in enumerate(study.moves) if move.stream is not None]
+    streamed = [k for k, move in enumerate(study.moves) if move.streamed]
     if streamed:
         raise InputError(str(study.path), f"moves[{streamed[0]}]", "the limit optimiser chooses the limits of "
                          "positioning moves; this move is a setpoint stream (CSP) or a path; allowed: a study whose "

@@ -329,7 +329,7 @@ def _stretched(study: Study, factors: dict[str, float]) -> Study:
             continue
         for m in seq.moves:
             move = moves[m]
-            if move.stream is None:
+            if not move.streamed:
                 moves[m] = stretched(move, k)
     return dataclasses.replace(study, moves=tuple(moves))
 

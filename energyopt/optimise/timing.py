@@ -36,7 +36,7 @@ def _timing_duration(study: Study, k: int) -> float:
     move = study.document["moves"][k]
     if move.get("timing", "time-optimal") != "time-optimal":
         return float(move["duration_s"])
-    stream = study.moves[k].stream
+    stream = study.moves[k].setpoints()
     return stream.duration - stream.latency_s
 
 
@@ -93,7 +93,7 @@ def optimise_timing(study: Study, *, objective: str = "energy", max_cycle_time_s
     # the chosen document as a study file: data-file paths made absolute, the path moves as chosen
     written = study_document(dataclasses.replace(study, document=document), limits, cycle, keep_moves=True)
     optimised_study = study_from_document(document, study.path, study.origins)
-    streams = {f"move_{k}_setpoints.csv": optimised_study.moves[k].stream.to_csv() for k in moves}
+    streams = {f"move_{k}_setpoints.csv": optimised_study.moves[k].setpoints().to_csv() for k in moves}
     return OptimisationResult(study=study, objective=objective, weight=0.0, cycle_time_s=cycle, baseline=baseline,
                               optimised=optimised, baseline_limits=limits, limits=limits, optimised_study=written,
                               stats=stats, vary="timing", extra_files=streams)

@@ -37,7 +37,7 @@ from .trajectory_problem import INTERVAL_S, ruckig_rest_to_rest, minimum_energy_
 
 def positioning_moves(study: Study, chosen: list[int] | None) -> list[int]:
     """The moves to optimise: ``chosen`` (checked) or every positioning move."""
-    positioning = [k for k, move in enumerate(study.moves) if move.stream is None]
+    positioning = [k for k, move in enumerate(study.moves) if not move.streamed]
     if chosen is None:
         if not positioning:
             raise InputError(str(study.path), "moves", "--vary trajectory shapes positioning moves (moves with "
