@@ -297,155 +297,16 @@ def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_
     ``report``, when given, receives the model's energy of the solution by term [J], every term evaluated
     exactly as modelled. Returns s' on the grid (sqrt(b))."""
     import clarabel
-    import scipy.sparse as sparse
 
-    n, m = len(grid) - 1, len(selected)
-    ds = np.diff(grid)
-    mid = 0.5 * (grid[:-1] + grid[1:])
-    q_mid, dq_mid, ddq_mid = path(mid), path(mid, 1), path(mid, 2)
-    dq_grid = path(grid, 1)
-    q_grid = path(grid)
-    gravity = np.array([inverse_dynamics(q, np.zeros(m), np.zeros(m)) for q in q_mid])
-    m_coef = np.array([inverse_dynamics(q, np.zeros(m), d) for q, d in zip(q_mid, dq_mid)]) - gravity
-    c_coef = np.array([inverse_dynamics(q, d, dd) for q, d, dd in zip(q_mid, dq_mid, ddq_mid)]) - gravity
-    dq_int = np.diff(q_grid, axis=0)                                          # joint travel per interval
-    # direction of each axis' motion per interval (0: it stands, its torque is transmitted without loss)
-    direction = np.where(np.abs(dq_int) > 1e-9 * np.max(np.abs(dq_int), initial=1e-12), np.sign(dq_int), 0.0)
-    copper, eta_f, eta_b, linear, joint_c, joint_f, drag_c, drag_f = (np.empty(m) for _ in range(8))
-    standby = 0.0
-    for j, axis in enumerate(selected):
-        dt_ = axis.drivetrain
-        mo, g, inv = dt_.motor, dt_.gearbox, dt_.inverter
-        ratio = abs(g.gear_ratio)
-        conduction_r = (6.0 / 8.0) * (inv.igbt_slope_resistance_ohm + inv.diode_slope_resistance_ohm)
-        # per (N m of motor torque in joint units, u)^2 and per u: i = u / (K_T N)
-        copper[j] = (3.0 * mo.phase_resistance_ohm + 2.0 * conduction_r) / (mo.torque_constant_nm_per_a * ratio) ** 2
-        joint_c[j], joint_f[j] = g.coulomb_friction_nm, g.viscous_friction_nm_s_per_rad
-        drag_c[j] = ratio * (mo.coulomb_friction_nm + mo.iron_hysteresis_coefficient_nm)
-        drag_f[j] = ratio ** 2 * (mo.viscous_friction_nm_s_per_rad + mo.iron_eddy_coefficient_nm_s_per_rad)
-        eta_f[j], eta_b[j] = g.efficiency_forward, g.efficiency_backward
-        # the inverter's losses proportional to |i| (conduction V0, switching at the reference DC voltage):
-        # sqrt(2) (6 (V0_T + V0_D) / (2 pi) + 6 f_sw E_sw / (pi I_ref)) |i|
-        switching = (6.0 / math.pi) * inv.switching_frequency_hz * (inv.switching_energy_j + inv.recovery_energy_j) \
-            / inv.switching_reference_current_a * (dc_voltage / inv.switching_reference_voltage_v) \
-            ** inv.switching_voltage_exponent
-        conduction_v0 = (6.0 / (2.0 * math.pi)) * (inv.igbt_threshold_voltage_v + inv.diode_threshold_voltage_v)
-        linear[j] = math.sqrt(2.0) * (conduction_v0 + switching) / (mo.torque_constant_nm_per_a * ratio)
-        standby += inv.standby_power_w
-    speed = np.abs(dq_mid) / 2.0     # |q'| per unit of d_i and of d_i+1 (|q'| = |dq/ds| w, w = (d_i + d_i+1) / 2)
-    travel = np.abs(dq_int)
-    # variable layout
-    offsets = {}
-    size = 0
-    for name, count in (("b", n + 1), ("a", n), ("d", n + 1), ("t", n), ("tau", n * m), ("u", n * m), ("e", n * m),
-                        ("W", n * m), ("z", n)):
-        offsets[name], size = size, size + count
-
-    def var(name, i, j=None):
-        return offsets[name] + (i if j is None else i * m + j)
-
-    rows, cols, vals, rhs, cones = [], [], [], [], []
-    row = [0]
-
-    def add(terms: dict, constant: float = 0.0, into=None):
-        """One row of s = b - A x, with the row's value sum(coef * x) + constant."""
-        r_, c_, v_, b_ = into or (rows, cols, vals, rhs)
-        for col, coef in terms.items():
-            r_.append(row[0])
-            c_.append(col)
-            v_.append(-coef)
-        b_.append(constant)
-        row[0] += 1
-
-    # equalities: rest to rest, b' = 2a, the dynamics
-    start_eq = row[0]
-    add({var("b", 0): 1.0})
-    add({var("b", n): 1.0})
-    for i in range(n):
-        add({var("b", i + 1): 1.0, var("b", i): -1.0, var("a", i): -2.0 * ds[i]})
-        for j in range(m):   # (torques in units of the axis' limit: all variables of order one for the solver)
-            scale = tau_max[j]
-            add({var("tau", i, j): 1.0, var("a", i): -m_coef[i, j] / scale, var("b", i): -0.5 * c_coef[i, j] / scale,
-                 var("b", i + 1): -0.5 * c_coef[i, j] / scale}, -gravity[i, j] / scale)
-    cones.append(clarabel.ZeroConeT(row[0] - start_eq))
-    # inequalities (value >= 0)
-    start_nn = row[0]
-    for i in range(n + 1):
-        add({var("b", i): 1.0})
-        add({var("d", i): 1.0})
-        for j in range(m):
-            if dq_grid[i, j] ** 2 > 1e-12:
-                add({var("b", i): -dq_grid[i, j] ** 2}, v_max[j] ** 2)
-    add({var("t", i): -1.0 for i in range(n)}, duration_s)
-    for i in range(n):
-        acc = {var("a", i): dq_mid[i], var("b", i): 0.5 * ddq_mid[i], var("b", i + 1): 0.5 * ddq_mid[i]}
-        for j in range(m):
-            terms = {k: v[j] for k, v in acc.items()}
-            add({k: -v for k, v in terms.items()}, a_max[j])
-            add(terms, a_max[j])
-            # the drive's torque limit is on the motor: u <= tau_max / eta_f (tau_max: the joint torque it gives
-            # forward through the gear)
-            add({var("u", i, j): -1.0}, 1.0 / eta_f[j])
-            sigma, scale = direction[i, j], tau_max[j]
-            if not sigma:                      # standing: u >= |tau|, no work
-                add({var("u", i, j): 1.0, var("tau", i, j): -1.0})
-                add({var("u", i, j): 1.0, var("tau", i, j): 1.0})
-                add({var("W", i, j): 1.0})
-                continue
-            # x and D in units of the torque limit, affine: (terms, constant)
-            x = ({var("tau", i, j): sigma, var("d", i): joint_f[j] * speed[i, j] / scale,
-                  var("d", i + 1): joint_f[j] * speed[i, j] / scale}, joint_c[j] / scale)
-            drag = ({var("d", i): drag_f[j] * speed[i, j] / scale, var("d", i + 1): drag_f[j] * speed[i, j] / scale},
-                    drag_c[j] / scale)
-            for gain, sign in ((1.0 / eta_f[j], 1.0), (eta_b[j], 1.0), (eta_b[j], -1.0)):   # u >= +-(gain x + D)
-                terms = {var("u", i, j): 1.0}
-                for k, v in x[0].items():
-                    terms[k] = terms.get(k, 0.0) - sign * gain * v
-                for k, v in drag[0].items():
-                    terms[k] = terms.get(k, 0.0) - sign * v
-                add(terms, -sign * (gain * x[1] + drag[1]))
-            for gain in (1.0 / eta_f[j], eta_b[j]):                                # W >= gain x |dq| [J]
-                add({var("W", i, j): 1.0, **{k: -gain * v * travel[i, j] * scale for k, v in x[0].items()}},
-                    -gain * x[1] * travel[i, j] * scale)
-    # torque-rate limits: rows value = rate * dt_ref + base -/+ (torque step) >= 0, their right-hand side set
-    # per iteration from the timing of the iterate (rate_rows: row, axis, midpoint pair or boundary, base)
-    rate_rows = []
-    if torque_rate_max is not None:
-        standing = [inverse_dynamics(q, np.zeros(m), np.zeros(m)) / tau_max for q in path(np.array([0.0, 1.0]))]
-        for j in range(m):
-            for i in range(n - 1):
-                for sign in (1.0, -1.0):
-                    rate_rows.append((row[0], j, i, 0.0))
-                    add({var("tau", i + 1, j): -sign, var("tau", i, j): sign})
-            for i, at in ((0, 0), (n - 1, 1)):       # from standing at the start, to standing at the end
-                for sign in (1.0, -1.0):
-                    rate_rows.append((row[0], j, -1 - at, sign * standing[at][j]))
-                    add({var("tau", i, j): -sign})
-    cones.append(clarabel.NonnegativeConeT(row[0] - start_nn))
-    # cones, with w_i = (d_i + d_i+1) / 2 and d^2 <= b at the grid points (d = sqrt(b) at the optimum, so that
-    # ds / w is the exact time 2 ds / (sqrt(b_i) + sqrt(b_i+1)) of an interval with constant s''):
-    # d^2 <= b, t w >= ds, e w >= u^2
-    for i in range(n + 1):
-        add({var("b", i): 1.0}, 1.0)
-        add({var("d", i): 2.0})
-        add({var("b", i): 1.0}, -1.0)
-        cones.append(clarabel.SecondOrderConeT(3))
-    for i in range(n):
-        w_plus = {var("d", i): 0.5, var("d", i + 1): 0.5}
-        w_minus = {k: -v for k, v in w_plus.items()}
-        add({var("t", i): 1.0, **w_plus})
-        add({}, 2.0 * math.sqrt(ds[i]))
-        add({var("t", i): 1.0, **w_minus})
-        cones.append(clarabel.SecondOrderConeT(3))
-        for j in range(m):
-            add({var("e", i, j): 1.0, **w_plus})
-            add({var("u", i, j): 2.0})
-            add({var("e", i, j): 1.0, **w_minus})
-            cones.append(clarabel.SecondOrderConeT(3))
-    static_rows = row[0]
-    cones.append(clarabel.NonnegativeConeT(2 * n))      # the interval energies z, rebuilt each iteration
-    objective = np.zeros(size)
-    objective[offsets["z"]:offsets["z"] + n] = 1.0
+    m = len(selected)
+    along = _PathSamples.of(path, grid, inverse_dynamics, m)
+    losses = _Losses.of(selected, dc_voltage)
+    layout = _Layout(len(grid) - 1, m)
+    limits = _TimingLimits(duration_s, v_max, a_max, tau_max, torque_rate_max)
+    standing = [inverse_dynamics(q, np.zeros(m), np.zeros(m)) for q in path(np.array([0.0, 1.0]))]
+    program = _static_program(along, losses, layout, limits, standing)
+    hold_power = float(np.sum(losses.copper * standing[1] ** 2 + losses.linear * np.abs(standing[1]))) + losses.standby
+    b_ref, tau_ref, u_ref = _warm_start(along, losses, start_sd, duration_s)
     settings = clarabel.DefaultSettings()
     settings.verbose = False
     settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-7   # (default 1e-8: digits no timing uses)
@@ -454,88 +315,21 @@ def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_
     # about 35 interior-point iterations without them, same solution to the tolerance)
     settings.equilibrate_enable = False
     settings.iterative_refinement_enable = False
-    end_torque = inverse_dynamics(path(np.array([1.0]))[0], np.zeros(m), np.zeros(m))
-    hold_power = float(np.sum(copper * end_torque ** 2 + linear * np.abs(end_torque))) + standby
-
-    def motor_torque(tau, dt):
-        """u [N m, joint units] of joint torques tau (n, m) over intervals of duration dt (n,) [s]."""
-        q_speed = travel / dt[:, None]
-        x = tau * direction + joint_c + joint_f * q_speed
-        drag = drag_c + drag_f * q_speed
-        return np.where(direction != 0, np.maximum(x / eta_f + drag, np.abs(x * eta_b + drag)), np.abs(tau))
-
-    def modelled_energy(tau, b) -> dict:
-        """The program's model evaluated exactly at a timing, by term [J]."""
-        root = np.sqrt(b)
-        dt = 2.0 * ds / np.maximum(root[:-1] + root[1:], 1e-12)
-        q_speed = travel / dt[:, None]
-        u = motor_torque(tau, dt)
-        x = tau * direction + joint_c + joint_f * q_speed
-        terms = {"copper_j": copper * u ** 2 * dt[:, None], "inverter_linear_j": linear * u * dt[:, None],
-                 "shaft_work_j": (np.maximum(x / eta_f, x * eta_b) + drag_c + drag_f * q_speed) * travel,
-                 "standby_j": np.outer(dt, np.full(m, standby / m))}
-        per_interval = {k: v.sum(axis=1) for k, v in terms.items()}
-        net = sum(per_interval.values())
-        out = {k: float(np.sum(v)) for k, v in per_interval.items()}
-        out["regeneration_lost_j"] = float(np.sum(np.maximum(net, credit * net) - net))
-        out["hold_j"] = max(duration_s - float(np.sum(dt)), 0.0) * hold_power
-        out["energy_j"] = float(np.sum(np.maximum(net, credit * net))) + out["hold_j"]
-        return out
-    P = sparse.csc_matrix((size, size))
-    b_ref = None if start_sd is None else np.asarray(start_sd, dtype=float) ** 2
-    if b_ref is not None:   # the torques of the starting timing, for the |i| terms' first majoriser
-        a_ref = np.diff(b_ref) / (2.0 * ds)
-        tau_ref = m_coef * a_ref[:, None] + c_coef * (0.5 * (b_ref[:-1] + b_ref[1:]))[:, None] + gravity
-        root = np.sqrt(np.maximum(b_ref, 0.0))
-        u_ref = motor_torque(tau_ref, 2.0 * ds / np.maximum(root[:-1] + root[1:], 1e-12))
-    else:
-        tau_ref = gravity.copy()
-        u_ref = motor_torque(tau_ref, np.full(n, duration_s / n))
     b = None
     for _ in range(max(iterations, 1)):
-        q = objective.copy()
-        # the interval energies: z_i >= E_i and z_i >= credit E_i, E_i = work + losses, with the |i| losses
-        # h u / w <= (h / 2)(u^2 / (r w) + r / w) majorised at r = u of the current timing (tight there)
-        r = np.maximum(u_ref, 1e-3 * tau_max)
-        z_rows = ([], [], [], [])
-        row[0] = static_rows
-        for i in range(n):
-            drag_work = float(np.sum(drag_f * speed[i] * travel[i]))     # D |dq|: its speed part, per d
-            energy = {var("d", i): drag_work, var("d", i + 1): drag_work,
-                      var("t", i): 0.5 * float(np.sum(linear * r[i])) + standby}
-            for j in range(m):
-                energy[var("W", i, j)] = 1.0
-                energy[var("e", i, j)] = (copper[j] + 0.5 * linear[j] / r[i, j]) * tau_max[j] ** 2 * ds[i]
-            constant = float(np.sum(drag_c * travel[i]))
-            for share in (1.0, credit):
-                add({var("z", i): 1.0, **{k: -share * v for k, v in energy.items()}}, -share * constant, into=z_rows)
+        q = np.zeros(layout.size)
+        q[layout.offsets["z"]:layout.offsets["z"] + layout.n] = 1.0
         if b_ref is not None and hold_power > 0:
-            # + P_end * (-dT/db) . b: the end-hold energy, linearised (interior grid points; b = 0 at the ends)
-            root = np.sqrt(np.maximum(b_ref, 1e-12))
-            pair = (root[:-1] + root[1:]) ** 2
-            slope = np.zeros(n + 1)
-            slope[:-1] += ds / pair / root[:-1]
-            slope[1:] += ds / pair / root[1:]
-            slope[[0, n]] = 0.0
-            q[offsets["b"]:offsets["b"] + n + 1] += hold_power * slope
-        if rate_rows:
-            root = np.sqrt(np.maximum(b_ref if b_ref is not None else np.full(n + 1, (1.0 / duration_s) ** 2), 0.0))
-            dt_ref = 2.0 * ds / np.maximum(root[:-1] + root[1:], 1e-12)
-            for at, j, pair, base in rate_rows:
-                dt_pair = 0.5 * dt_ref[0] if pair == -1 else 0.5 * dt_ref[-1] if pair == -2 else \
-                    0.5 * (dt_ref[pair] + dt_ref[pair + 1])
-                rhs[at] = base + torque_rate_max[j] / tau_max[j] * dt_pair
-        A = sparse.csc_matrix((vals + z_rows[2], (rows + z_rows[0], cols + z_rows[1])), shape=(static_rows + 2 * n, size))
-        solution = clarabel.DefaultSolver(P, q, A, np.array(rhs + z_rows[3]), cones, settings).solve()
+            q[layout.offsets["b"]:layout.offsets["b"] + layout.n + 1] += hold_power * _hold_slope(along.ds, b_ref)
+        energy = _energy_rows(along, losses, layout, u_ref, tau_max, credit, program.rows.count)
+        rhs = program.rate_rhs(along.ds, b_ref, duration_s, limits)
+        solution = clarabel.DefaultSolver(*program.matrices(energy, rhs, q), settings).solve()
         if str(solution.status) not in ("Solved", "AlmostSolved"):
             if b is not None:
                 break                     # keep the last solved iterate
             raise InputError(origin, field, f"the energy-optimal timing has no solution (clarabel: {solution.status}); "
                              "allowed: a duration the path's limits allow")
-        x = np.asarray(solution.x)
-        b_new = np.maximum(x[offsets["b"]:offsets["b"] + n + 1], 0.0)
-        tau_ref = x[offsets["tau"]:offsets["tau"] + n * m].reshape(n, m) * tau_max
-        u_ref = x[offsets["u"]:offsets["u"] + n * m].reshape(n, m) * tau_max
+        b_new, tau_ref, u_ref = layout.read_back(np.asarray(solution.x), tau_max)
         # converged when the timing moves by less than 0.1 % of its largest s'^2 (far below what the stream,
         # sampled at the bus cycle, resolves)
         converged = b is not None and np.max(np.abs(b_new - b)) <= 1e-3 * max(np.max(b_new), 1e-12)
@@ -543,6 +337,368 @@ def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_
         if converged:
             break
     if report is not None:
-        report.update(modelled_energy(tau_ref, b))
+        report.update(_modelled_energy(along, losses, tau_ref, b, credit, duration_s, hold_power))
     return np.sqrt(b)
 
+
+@dataclass(frozen=True)
+class _TimingLimits:
+    """The energy-optimal timing's bounds: its duration [s] and per axis the velocity, acceleration and joint
+    torque limits [rad/s, rad/s^2, N m] and the torque rate [N m/s] (None: no rate limit)."""
+
+    duration_s: float
+    v_max: np.ndarray
+    a_max: np.ndarray
+    tau_max: np.ndarray
+    torque_rate_max: np.ndarray | None
+
+
+@dataclass(frozen=True)
+class _PathSamples:
+    """The path and its dynamics sampled for the program: per interval its length ds, the derivatives at
+    its midpoint dq/ds and d2q/ds2, the inverse dynamics' parts (tau = m a + c b + g), the joint travel, each
+    axis' direction (0: it stands) and |q'| per unit of d; dq/ds at the grid points."""
+
+    ds: np.ndarray
+    dq_mid: np.ndarray
+    ddq_mid: np.ndarray
+    dq_grid: np.ndarray
+    gravity: np.ndarray
+    m_coef: np.ndarray
+    c_coef: np.ndarray
+    travel: np.ndarray
+    direction: np.ndarray
+    speed: np.ndarray
+
+    @classmethod
+    def of(cls, path, grid: np.ndarray, inverse_dynamics, m: int) -> "_PathSamples":
+        mid = 0.5 * (grid[:-1] + grid[1:])
+        q_mid, dq_mid, ddq_mid = path(mid), path(mid, 1), path(mid, 2)
+        gravity = np.array([inverse_dynamics(q, np.zeros(m), np.zeros(m)) for q in q_mid])
+        m_coef = np.array([inverse_dynamics(q, np.zeros(m), d) for q, d in zip(q_mid, dq_mid)]) - gravity
+        c_coef = np.array([inverse_dynamics(q, d, dd) for q, d, dd in zip(q_mid, dq_mid, ddq_mid)]) - gravity
+        dq_int = np.diff(path(grid), axis=0)                                      # joint travel per interval
+        # direction of each axis' motion per interval (0: it stands, its torque is transmitted without loss)
+        direction = np.where(np.abs(dq_int) > 1e-9 * np.max(np.abs(dq_int), initial=1e-12), np.sign(dq_int), 0.0)
+        # |q'| per unit of d_i and of d_i+1 (|q'| = |dq/ds| w, w = (d_i + d_i+1) / 2)
+        return cls(np.diff(grid), dq_mid, ddq_mid, path(grid, 1), gravity, m_coef, c_coef, np.abs(dq_int), direction,
+                   np.abs(dq_mid) / 2.0)
+
+
+@dataclass(frozen=True)
+class _Losses:
+    """The loss model's coefficients per axis, in joint units: copper and i^2 conduction per u^2, the |i|
+    losses per u, the gear's and the motor's friction, the gear's efficiencies; the drives' standby power [W]."""
+
+    copper: np.ndarray
+    linear: np.ndarray
+    eta_f: np.ndarray
+    eta_b: np.ndarray
+    joint_c: np.ndarray
+    joint_f: np.ndarray
+    drag_c: np.ndarray
+    drag_f: np.ndarray
+    standby: float
+
+    @classmethod
+    def of(cls, selected, dc_voltage: float) -> "_Losses":
+        columns = {name: np.empty(len(selected)) for name in
+                   ("copper", "linear", "eta_f", "eta_b", "joint_c", "joint_f", "drag_c", "drag_f")}
+        standby = 0.0
+        for j, axis in enumerate(selected):
+            mo, g, inv = axis.drivetrain.motor, axis.drivetrain.gearbox, axis.drivetrain.inverter
+            ratio = abs(g.gear_ratio)
+            conduction_r = (6.0 / 8.0) * (inv.igbt_slope_resistance_ohm + inv.diode_slope_resistance_ohm)
+            # per (N m of motor torque in joint units, u)^2 and per u: i = u / (K_T N)
+            columns["copper"][j] = (3.0 * mo.phase_resistance_ohm + 2.0 * conduction_r) / (mo.torque_constant_nm_per_a
+                                                                                          * ratio) ** 2
+            columns["joint_c"][j], columns["joint_f"][j] = g.coulomb_friction_nm, g.viscous_friction_nm_s_per_rad
+            columns["drag_c"][j] = ratio * (mo.coulomb_friction_nm + mo.iron_hysteresis_coefficient_nm)
+            columns["drag_f"][j] = ratio ** 2 * (mo.viscous_friction_nm_s_per_rad + mo.iron_eddy_coefficient_nm_s_per_rad)
+            columns["eta_f"][j], columns["eta_b"][j] = g.efficiency_forward, g.efficiency_backward
+            # the inverter's losses proportional to |i| (conduction V0, switching at the reference DC voltage):
+            # sqrt(2) (6 (V0_T + V0_D) / (2 pi) + 6 f_sw E_sw / (pi I_ref)) |i|
+            switching = (6.0 / math.pi) * inv.switching_frequency_hz * (inv.switching_energy_j + inv.recovery_energy_j) \
+                / inv.switching_reference_current_a * (dc_voltage / inv.switching_reference_voltage_v) \
+                ** inv.switching_voltage_exponent
+            conduction_v0 = (6.0 / (2.0 * math.pi)) * (inv.igbt_threshold_voltage_v + inv.diode_threshold_voltage_v)
+            columns["linear"][j] = math.sqrt(2.0) * (conduction_v0 + switching) / (mo.torque_constant_nm_per_a * ratio)
+            standby += inv.standby_power_w
+        return cls(standby=standby, **columns)
+
+    def motor_torque(self, along: _PathSamples, tau: np.ndarray, dt: np.ndarray) -> np.ndarray:
+        """u [N m, joint units] of joint torques tau (n, m) over intervals of duration dt (n,) [s]."""
+        q_speed = along.travel / dt[:, None]
+        x = tau * along.direction + self.joint_c + self.joint_f * q_speed
+        drag = self.drag_c + self.drag_f * q_speed
+        return np.where(along.direction != 0, np.maximum(x / self.eta_f + drag, np.abs(x * self.eta_b + drag)),
+                        np.abs(tau))
+
+
+def _interval_times(ds: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Each interval's duration [s] at constant s'' between grid points of s'^2 = b."""
+    root = np.sqrt(np.maximum(b, 0.0))
+    return 2.0 * ds / np.maximum(root[:-1] + root[1:], 1e-12)
+
+
+def _modelled_energy(along: _PathSamples, losses: _Losses, tau: np.ndarray, b: np.ndarray, credit: float,
+                     duration_s: float, hold_power: float) -> dict:
+    """The program's model evaluated exactly at a timing, by term [J]."""
+    dt = _interval_times(along.ds, b)
+    q_speed = along.travel / dt[:, None]
+    u = losses.motor_torque(along, tau, dt)
+    x = tau * along.direction + losses.joint_c + losses.joint_f * q_speed
+    m = tau.shape[1]
+    terms = {"copper_j": losses.copper * u ** 2 * dt[:, None], "inverter_linear_j": losses.linear * u * dt[:, None],
+             "shaft_work_j": (np.maximum(x / losses.eta_f, x * losses.eta_b) + losses.drag_c + losses.drag_f * q_speed)
+             * along.travel, "standby_j": np.outer(dt, np.full(m, losses.standby / m))}
+    per_interval = {k: v.sum(axis=1) for k, v in terms.items()}
+    net = sum(per_interval.values())
+    out = {k: float(np.sum(v)) for k, v in per_interval.items()}
+    out["regeneration_lost_j"] = float(np.sum(np.maximum(net, credit * net) - net))
+    out["hold_j"] = max(duration_s - float(np.sum(dt)), 0.0) * hold_power
+    out["energy_j"] = float(np.sum(np.maximum(net, credit * net))) + out["hold_j"]
+    return out
+
+
+def _warm_start(along: _PathSamples, losses: _Losses, start_sd: np.ndarray | None, duration_s: float):
+    """The starting timing's s'^2 (None without one), joint torques and motor torques, for the first
+    iteration's |i| majoriser (without a starting timing: the gravity torques over equal intervals)."""
+    if start_sd is None:
+        tau_ref = along.gravity.copy()
+        return None, tau_ref, losses.motor_torque(along, tau_ref, np.full(len(along.ds), duration_s / len(along.ds)))
+    b_ref = np.asarray(start_sd, dtype=float) ** 2
+    a_ref = np.diff(b_ref) / (2.0 * along.ds)
+    tau_ref = along.m_coef * a_ref[:, None] + along.c_coef * (0.5 * (b_ref[:-1] + b_ref[1:]))[:, None] + along.gravity
+    return b_ref, tau_ref, losses.motor_torque(along, tau_ref, _interval_times(along.ds, b_ref))
+
+
+def _hold_slope(ds: np.ndarray, b_ref: np.ndarray) -> np.ndarray:
+    """-dT/db at b_ref (interior grid points; b = 0 at the ends): the end-hold energy's linearisation per W."""
+    n = len(ds)
+    root = np.sqrt(np.maximum(b_ref, 1e-12))
+    pair = (root[:-1] + root[1:]) ** 2
+    slope = np.zeros(n + 1)
+    slope[:-1] += ds / pair / root[:-1]
+    slope[1:] += ds / pair / root[1:]
+    slope[[0, n]] = 0.0
+    return slope
+
+
+class _Layout:
+    """Where each variable sits in the program's vector x: b, d (n + 1), a, t, z (n), tau, u, e, W (n x m)."""
+
+    def __init__(self, n: int, m: int):
+        self.n, self.m, self.offsets, self.size = n, m, {}, 0
+        for name, count in (("b", n + 1), ("a", n), ("d", n + 1), ("t", n), ("tau", n * m), ("u", n * m),
+                            ("e", n * m), ("W", n * m), ("z", n)):
+            self.offsets[name], self.size = self.size, self.size + count
+
+    def var(self, name: str, i: int, j: int | None = None) -> int:
+        return self.offsets[name] + (i if j is None else i * self.m + j)
+
+    def read_back(self, x: np.ndarray, tau_max: np.ndarray):
+        """From a solution: s'^2 on the grid, the joint and motor torques per interval [N m]."""
+        n, m, o = self.n, self.m, self.offsets
+        return (np.maximum(x[o["b"]:o["b"] + n + 1], 0.0), x[o["tau"]:o["tau"] + n * m].reshape(n, m) * tau_max,
+                x[o["u"]:o["u"] + n * m].reshape(n, m) * tau_max)
+
+
+class _Rows:
+    """Rows of clarabel's s = b - A x, each added with its value sum(coef * x) + constant, numbered from ``start``."""
+
+    def __init__(self, start: int = 0):
+        self.start, self.count = start, start
+        self.rows, self.cols, self.vals, self.rhs = [], [], [], []
+
+    def add(self, terms: dict, constant: float = 0.0) -> int:
+        """Add one row; returns its number."""
+        for col, coef in terms.items():
+            self.rows.append(self.count)
+            self.cols.append(col)
+            self.vals.append(-coef)
+        self.rhs.append(constant)
+        self.count += 1
+        return self.count - 1
+
+
+@dataclass
+class _StaticProgram:
+    """The rows that do not change between iterations, their cones, and the torque-rate rows whose right-hand
+    side follows the iterate's timing (row, axis, midpoint pair or boundary -1/-2, base)."""
+
+    rows: _Rows
+    cones: list
+    rate_rows: list
+    size: int
+
+    def rate_rhs(self, ds: np.ndarray, b_ref: np.ndarray | None, duration_s: float, limits: _TimingLimits) -> list:
+        """The right-hand sides with the torque-rate rows at rate * dt of the current timing (b_ref, or equal
+        intervals without one)."""
+        rhs = self.rows.rhs
+        if self.rate_rows:
+            dt_ref = _interval_times(ds, b_ref if b_ref is not None else np.full(len(ds) + 1, (1.0 / duration_s) ** 2))
+            for at, j, pair, base in self.rate_rows:
+                dt_pair = 0.5 * dt_ref[0] if pair == -1 else 0.5 * dt_ref[-1] if pair == -2 else \
+                    0.5 * (dt_ref[pair] + dt_ref[pair + 1])
+                rhs[at] = base + limits.torque_rate_max[j] / limits.tau_max[j] * dt_pair
+        return rhs
+
+    def matrices(self, energy: _Rows, rhs: list, q: np.ndarray):
+        """clarabel's P, q, A, b and cones with this iteration's energy rows appended."""
+        import clarabel
+        import scipy.sparse as sparse
+
+        rows = self.rows
+        A = sparse.csc_matrix((rows.vals + energy.vals, (rows.rows + energy.rows, rows.cols + energy.cols)),
+                              shape=(energy.count, self.size))
+        cones = self.cones + [clarabel.NonnegativeConeT(energy.count - energy.start)]
+        return sparse.csc_matrix((self.size, self.size)), q, A, np.array(rhs + energy.rhs), cones
+
+
+def _static_program(along: _PathSamples, losses: _Losses, layout: _Layout, limits: _TimingLimits,
+                    standing: list) -> _StaticProgram:
+    """The equalities (rest to rest, b' = 2a, the dynamics), the inequalities (limits, the loss model's affine
+    pieces, the torque rates) and the cones (d^2 <= b, t w >= ds, e w >= u^2) of the program."""
+    import clarabel
+
+    rows, cones = _Rows(), []
+    _equalities(rows, along, layout, limits.tau_max)
+    cones.append(clarabel.ZeroConeT(rows.count))
+    start = rows.count
+    _limit_rows(rows, along, layout, limits)
+    _loss_rows(rows, along, losses, layout, limits)
+    rate_rows = _rate_rows(rows, layout, limits, standing) if limits.torque_rate_max is not None else []
+    cones.append(clarabel.NonnegativeConeT(rows.count - start))
+    _cone_rows(rows, cones, along, layout)
+    return _StaticProgram(rows, cones, rate_rows, layout.size)
+
+
+def _equalities(rows: _Rows, along: _PathSamples, layout: _Layout, tau_max: np.ndarray) -> None:
+    """Rest to rest, b' = 2a, and the dynamics (torques in units of the axis' limit: all variables of order one
+    for the solver)."""
+    var, n = layout.var, layout.n
+    rows.add({var("b", 0): 1.0})
+    rows.add({var("b", n): 1.0})
+    for i in range(n):
+        rows.add({var("b", i + 1): 1.0, var("b", i): -1.0, var("a", i): -2.0 * along.ds[i]})
+        for j in range(layout.m):
+            scale = tau_max[j]
+            rows.add({var("tau", i, j): 1.0, var("a", i): -along.m_coef[i, j] / scale,
+                      var("b", i): -0.5 * along.c_coef[i, j] / scale, var("b", i + 1): -0.5 * along.c_coef[i, j] / scale},
+                     -along.gravity[i, j] / scale)
+
+
+def _limit_rows(rows: _Rows, along: _PathSamples, layout: _Layout, limits: _TimingLimits) -> None:
+    """b >= 0, d >= 0, the velocity limits at the grid points and the duration (values >= 0)."""
+    var, n = layout.var, layout.n
+    for i in range(n + 1):
+        rows.add({var("b", i): 1.0})
+        rows.add({var("d", i): 1.0})
+        for j in range(layout.m):
+            if along.dq_grid[i, j] ** 2 > 1e-12:
+                rows.add({var("b", i): -along.dq_grid[i, j] ** 2}, limits.v_max[j] ** 2)
+    rows.add({var("t", i): -1.0 for i in range(n)}, limits.duration_s)
+
+
+def _loss_rows(rows: _Rows, along: _PathSamples, losses: _Losses, layout: _Layout, limits: _TimingLimits) -> None:
+    """Per interval and axis: the acceleration limits, the drive's torque limit on the motor (u <= tau_max /
+    eta_f, tau_max being the joint torque it gives forward through the gear), u >= the gear model's three
+    affine pieces (|tau| where the axis stands) and W >= the gear's work."""
+    var = layout.var
+    for i in range(layout.n):
+        acc = {var("a", i): along.dq_mid[i], var("b", i): 0.5 * along.ddq_mid[i], var("b", i + 1): 0.5 * along.ddq_mid[i]}
+        for j in range(layout.m):
+            terms = {k: v[j] for k, v in acc.items()}
+            rows.add({k: -v for k, v in terms.items()}, limits.a_max[j])
+            rows.add(terms, limits.a_max[j])
+            rows.add({var("u", i, j): -1.0}, 1.0 / losses.eta_f[j])
+            sigma, scale = along.direction[i, j], limits.tau_max[j]
+            if not sigma:                      # standing: u >= |tau|, no work
+                rows.add({var("u", i, j): 1.0, var("tau", i, j): -1.0})
+                rows.add({var("u", i, j): 1.0, var("tau", i, j): 1.0})
+                rows.add({var("W", i, j): 1.0})
+                continue
+            _gear_rows(rows, layout, losses, along, i, j, sigma, scale)
+
+
+def _gear_rows(rows: _Rows, layout: _Layout, losses: _Losses, along: _PathSamples, i: int, j: int, sigma: float,
+               scale: float) -> None:
+    """u >= +-(gain x + D) and W >= gain x |dq| for a moving axis, x and D affine in units of the torque limit."""
+    var, speed, travel = layout.var, along.speed[i, j], along.travel[i, j]
+    x = ({var("tau", i, j): sigma, var("d", i): losses.joint_f[j] * speed / scale,
+          var("d", i + 1): losses.joint_f[j] * speed / scale}, losses.joint_c[j] / scale)
+    drag = ({var("d", i): losses.drag_f[j] * speed / scale, var("d", i + 1): losses.drag_f[j] * speed / scale},
+            losses.drag_c[j] / scale)
+    for gain, sign in ((1.0 / losses.eta_f[j], 1.0), (losses.eta_b[j], 1.0), (losses.eta_b[j], -1.0)):
+        terms = {var("u", i, j): 1.0}
+        for k, v in x[0].items():
+            terms[k] = terms.get(k, 0.0) - sign * gain * v
+        for k, v in drag[0].items():
+            terms[k] = terms.get(k, 0.0) - sign * v
+        rows.add(terms, -sign * (gain * x[1] + drag[1]))
+    for gain in (1.0 / losses.eta_f[j], losses.eta_b[j]):                                # [J]
+        rows.add({var("W", i, j): 1.0, **{k: -gain * v * travel * scale for k, v in x[0].items()}},
+                 -gain * x[1] * travel * scale)
+
+
+def _rate_rows(rows: _Rows, layout: _Layout, limits: _TimingLimits, standing: list) -> list:
+    """Torque-rate rows, value = rate * dt_ref + base -/+ (torque step) >= 0, between neighbouring midpoints and
+    from the standing torque at the start and to the one at the end; their right-hand sides are set per
+    iteration (:meth:`_StaticProgram.rate_rhs`)."""
+    var, n = layout.var, layout.n
+    standing = [tau / limits.tau_max for tau in standing]
+    out = []
+    for j in range(layout.m):
+        for i in range(n - 1):
+            for sign in (1.0, -1.0):
+                out.append((rows.add({var("tau", i + 1, j): -sign, var("tau", i, j): sign}), j, i, 0.0))
+        for i, at in ((0, 0), (n - 1, 1)):
+            for sign in (1.0, -1.0):
+                out.append((rows.add({var("tau", i, j): -sign}), j, -1 - at, sign * standing[at][j]))
+    return out
+
+
+def _cone_rows(rows: _Rows, cones: list, along: _PathSamples, layout: _Layout) -> None:
+    """With w_i = (d_i + d_i+1) / 2 and d^2 <= b at the grid points (d = sqrt(b) at the optimum, so that ds / w
+    is the exact time 2 ds / (sqrt(b_i) + sqrt(b_i+1)) of an interval with constant s''): d^2 <= b, t w >= ds,
+    e w >= u^2, each a second-order cone of three rows."""
+    import clarabel
+
+    var = layout.var
+    for i in range(layout.n + 1):
+        rows.add({var("b", i): 1.0}, 1.0)
+        rows.add({var("d", i): 2.0})
+        rows.add({var("b", i): 1.0}, -1.0)
+        cones.append(clarabel.SecondOrderConeT(3))
+    for i in range(layout.n):
+        w_plus = {var("d", i): 0.5, var("d", i + 1): 0.5}
+        w_minus = {k: -v for k, v in w_plus.items()}
+        rows.add({var("t", i): 1.0, **w_plus})
+        rows.add({}, 2.0 * math.sqrt(along.ds[i]))
+        rows.add({var("t", i): 1.0, **w_minus})
+        cones.append(clarabel.SecondOrderConeT(3))
+        for j in range(layout.m):
+            rows.add({var("e", i, j): 1.0, **w_plus})
+            rows.add({var("u", i, j): 2.0})
+            rows.add({var("e", i, j): 1.0, **w_minus})
+            cones.append(clarabel.SecondOrderConeT(3))
+
+
+def _energy_rows(along: _PathSamples, losses: _Losses, layout: _Layout, u_ref: np.ndarray, tau_max: np.ndarray,
+                 credit: float, start: int) -> _Rows:
+    """The interval energies: z_i >= E_i and z_i >= credit E_i, E_i = work + losses, with the |i| losses
+    h u / w <= (h / 2)(u^2 / (r w) + r / w) majorised at r = u of the current timing (tight there)."""
+    var, rows = layout.var, _Rows(start)
+    r = np.maximum(u_ref, 1e-3 * tau_max)
+    for i in range(layout.n):
+        drag_work = float(np.sum(losses.drag_f * along.speed[i] * along.travel[i]))   # D |dq|: its speed part, per d
+        energy = {var("d", i): drag_work, var("d", i + 1): drag_work,
+                  var("t", i): 0.5 * float(np.sum(losses.linear * r[i])) + losses.standby}
+        for j in range(layout.m):
+            energy[var("W", i, j)] = 1.0
+            energy[var("e", i, j)] = (losses.copper[j] + 0.5 * losses.linear[j] / r[i, j]) * tau_max[j] ** 2 * along.ds[i]
+        constant = float(np.sum(losses.drag_c * along.travel[i]))
+        for share in (1.0, credit):
+            rows.add({var("z", i): 1.0, **{k: -share * v for k, v in energy.items()}}, -share * constant)
+    return rows
