@@ -200,7 +200,7 @@ class StepBuilder:
         plant integrated over the cycle with the held voltage. Compiled once and called ``substeps``
         times per step: the unrolled step was ~400 kB of machine code for six axes, run straight
         through once per step, and spent much of its time fetching instructions."""
-        n, ns, nb = self.n, self.substeps, self.n_buses
+        n, nb = self.n, self.n_buses
         x = ca.SX.sym("x", n, len(STATE))
         xb = ca.SX.sym("xb", nb, len(BUS_STATE))
         ref = ca.SX.sym("ref", n, REF_CHANNELS)        # this cycle's reference channels
@@ -211,94 +211,127 @@ class StepBuilder:
         m_inv0, m_inv1 = ca.SX.sym("m_inv0", n, n), ca.SX.sym("m_inv1", n, n)
         b0, b_mid, b1 = ca.SX.sym("b0", n), ca.SX.sym("b_mid", n), ca.SX.sym("b1", n)
         s = ca.SX.sym("s")                  # index of this cycle in the step, 0 .. substeps-1
-        inertia = (m_inv0, m_inv1, b0, b_mid, b1)
         p = _pdict(pm)
         b = {name: pbm[BP[name], :].T for name in BUS_PARAMS}
-        col = {name: x[:, S[name]] for name in STATE}
-        bcol = {name: xb[:, BS[name]] for name in BUS_STATE}
-        z = ca.vertcat(col["q"], col["v"], col["i"], bcol["voltage"])
-        energy = ca.horzcat(*[col[name] for name in ENERGY_STATES])
-        bus_energy = ca.horzcat(*[bcol[name] for name in BUS_ENERGY_STATES])
-        vi, ci = col["vel_integral"], col["cur_integral"]
-        mload, iload = col["motor_load"], col["inverter_load"]
-        dstate, fcode, ramp, hold = col["drive_state"], col["fault_code"], col["ramp_velocity"], col["hold_position"]
-        chopper, v_min, v_max = bcol["chopper_state"], bcol["min_voltage"], bcol["max_voltage"]
+        st = {name: x[:, S[name]] for name in STATE} | {name: xb[:, BS[name]] for name in BUS_STATE}
+        st["u_bus"] = st["voltage"]
+        u_axes = ca.mtimes(membership.T, st["u_bus"])      # each drive sees its own bus
+        q_ref, v_ref, a_ref, track, enable = (ref[:, k] for k in range(REF_CHANNELS))
         # holding torque (used when a drive is enabled with torque pre-control; the joints are braked
         # while disabled, so v = 0 and the bias b0 at the step's start is the gravity torque)
-        gravity_shaft = b0 / p["gear_ratio"]
+        self._enable_and_chopper(st, enable, b0 / p["gear_ratio"], b)
+        following_error, disabled, operational = self._faults(st, track, q_ref, p, b, membership)
+        u_q = self._cascade(st, following_error, disabled, operational, v_ref, a_ref, u_axes, p, h)
+        z, energy, bus_energy = self._integrate(st, x, xb, u_q, u_axes, disabled, p, b, membership, h, s,
+                                                (m_inv0, m_inv1, b0, b_mid, b1))
+        qn, vn, i_n, u_bus = z[0:n], z[n:2 * n], z[2 * n:3 * n], z[3 * n:]
+        xn = ca.horzcat(qn, vn, i_n, st["vel_integral"], st["cur_integral"], st["motor_load"], st["inverter_load"],
+                        st["drive_state"], st["fault_code"], st["ramp_velocity"], st["hold_position"], energy)
+        xbn = ca.horzcat(u_bus, st["chopper_state"], ca.fmin(st["min_voltage"], u_bus),
+                         ca.fmax(st["max_voltage"], u_bus), bus_energy)
+        y = ca.vertcat(p["torque_constant"] * i_n, u_q)
+        xn, xbn, y = ca.cse([xn, xbn, y])   # common subexpressions of the RK stages
+        return ca.Function("energyopt_cycle", [x, xb, ref, pm, pbm, membership, h, m_inv0, m_inv1, b0, b_mid, b1, s],
+                           [xn, xbn, y])
 
-        def rhs(zz, u_q, u_axes, vf, chopper, braked, theta):
-            dz, power, p_dc = self._axes_rhs(zz[:3 * n], u_q, u_axes, vf, p, braked, inertia, theta)
-            dv, bpower = self._bus_rhs(zz[3 * n:], p_dc, chopper, membership, b)
-            return ca.vertcat(dz, dv), power, bpower
+    @staticmethod
+    def _enable_and_chopper(st: dict, enable, gravity_shaft, b: dict) -> None:
+        """Disabled -> ready on the enable command (power stage on, position held, velocity integrator preset
+        with the holding torque: torque pre-control; brake released); the brake chopper with hysteresis and the
+        links' voltage extremes, sampled like the drives."""
+        enabling = ca.logic_and(st["drive_state"] == DISABLED, enable > 0.5)
+        st["hold_position"] = ca.if_else(enabling, st["q"], st["hold_position"])
+        st["vel_integral"] = ca.if_else(enabling, gravity_shaft, st["vel_integral"])
+        st["drive_state"] = ca.if_else(enabling, READY, st["drive_state"])
+        u_bus = st["u_bus"]
+        st["chopper_state"] = ca.if_else(u_bus > b["chopper_on"], 1.0, ca.if_else(u_bus < b["chopper_off"], 0.0,
+                                                                                  st["chopper_state"]))
+        st["min_voltage"], st["max_voltage"] = ca.fmin(st["min_voltage"], u_bus), ca.fmax(st["max_voltage"], u_bus)
 
-        q, v, i, u_bus = z[0:n], z[n:2 * n], z[2 * n:3 * n], z[3 * n:]
-        u_axes = ca.mtimes(membership.T, u_bus)      # each drive sees its own bus
-        q_ref, v_ref, a_ref, track, enable = (ref[:, k] for k in range(REF_CHANNELS))
-        N = p["gear_ratio"]
-        w = N * v
-        # -- disabled -> ready on the enable command: power stage on, position held, velocity integrator
-        #    preset with the holding torque (torque pre-control), brake released
-        enabling = ca.logic_and(dstate == DISABLED, enable > 0.5)
-        hold = ca.if_else(enabling, q, hold)
-        vi = ca.if_else(enabling, gravity_shaft, vi)
-        dstate = ca.if_else(enabling, READY, dstate)
+    @staticmethod
+    def _faults(st: dict, track, q_ref, p: dict, b: dict, membership):
+        """The state machine: ready -> operational on the start trigger, any -> fault on an error (the axis'
+        own, or a fault elsewhere: code 8), the fault's velocity captured for the error reaction's ramp.
+        Returns the following error and whether each drive was disabled and operational before this cycle's
+        fault (what the cascade and the brake act on)."""
+        q, i, dstate = st["q"], st["i"], st["drive_state"]
         disabled = dstate == DISABLED
-        # -- brake chopper with hysteresis, sampled like the drives
-        chopper = ca.if_else(u_bus > b["chopper_on"], 1.0, ca.if_else(u_bus < b["chopper_off"], 0.0, chopper))
-        v_min, v_max = ca.fmin(v_min, u_bus), ca.fmax(v_max, u_bus)
-        # -- state machine: ready -> operational on the start trigger, any -> fault on an error
         dstate = ca.if_else(ca.logic_and(dstate == READY, track > 0.5), OPERATIONAL, dstate)
         operational = dstate == OPERATIONAL
-        target = ca.if_else(operational, q_ref, hold)
+        target = ca.if_else(operational, q_ref, st["hold_position"])
         following_error = target - q
+        u_bus, w = st["u_bus"], p["gear_ratio"] * st["v"]
         under = ca.mtimes(membership.T, ca.if_else(u_bus < b["undervoltage"], 1, 0))
         over = ca.mtimes(membership.T, ca.if_else(u_bus > b["overvoltage"], 1, 0))
         own = ca.if_else(disabled, 0, ca.if_else(ca.fabs(following_error) > p["following_error_limit"], 1,
               ca.if_else(ca.fabs(i) > p["overcurrent_limit"], 2,
-              ca.if_else(ca.fmax(mload, iload) > 1.0, 3,
+              ca.if_else(ca.fmax(st["motor_load"], st["inverter_load"]) > 1.0, 3,
               ca.if_else(ca.fabs(w) > p["overspeed_limit"], 4,
               ca.if_else(ca.logic_or(q < p["lower_limit"], q > p["upper_limit"]), 5,
               ca.if_else(under > 0, 6, ca.if_else(over > 0, 7, 0))))))))
         any_fault = ca.mmax(ca.fmax(own, ca.if_else(dstate == FAULT, 1, 0)))
         entering = ca.logic_and(dstate != FAULT, any_fault > 0)
-        fcode = ca.if_else(entering, ca.if_else(own > 0, own, 8), fcode)
-        ramp = ca.if_else(entering, v, ramp)
-        dstate = ca.if_else(entering, FAULT, dstate)
-        faulted = dstate == FAULT
-        # -- error reaction: velocity ramp to standstill at the fault deceleration
+        st["fault_code"] = ca.if_else(entering, ca.if_else(own > 0, own, 8), st["fault_code"])
+        st["ramp_velocity"] = ca.if_else(entering, st["v"], st["ramp_velocity"])
+        st["drive_state"] = ca.if_else(entering, FAULT, dstate)
+        return following_error, disabled, operational
+
+    @staticmethod
+    def _cascade(st: dict, following_error, disabled, operational, v_ref, a_ref, u_axes, p: dict, h):
+        """The error reaction's ramp, the position loop (joint side, velocity feed-forward), the velocity PI
+        (motor side, acceleration feed-forward, conditional integration), the current PI (q axis, back-EMF
+        decoupling, limited by the DC-link voltage) and the I2t monitors. Returns the q voltage."""
+        ramp, i = st["ramp_velocity"], st["i"]
+        faulted = st["drive_state"] == FAULT
+        N = p["gear_ratio"]
+        w = N * st["v"]
         ramp_next = ca.sign(ramp) * ca.fmax(ca.fabs(ramp) - p["fault_deceleration"] * h, 0.0)
-        # -- position loop (joint side) with velocity feed-forward
         v_cmd = ca.if_else(faulted, ramp_next,
                            ca.if_else(operational, p["ff_velocity"] * v_ref, 0.0) + p["kv_position"] * following_error)
         a_ff = ca.if_else(faulted, (ramp_next - ramp) * (1.0 / h), ca.if_else(operational, a_ref, 0.0))
-        ramp = ramp_next
-        # -- velocity PI (motor side) with acceleration feed-forward, conditional integration
+        st["ramp_velocity"] = ramp_next
         e_w = N * v_cmd - w
+        vi = st["vel_integral"]
         tau_raw = p["kp_velocity"] * e_w + vi + p["ff_inertia"] * N * a_ff
         tau_cmd = _clamp(tau_raw, p["torque_limit"])
         vel_free = ca.logic_or(ca.fabs(tau_raw) < p["torque_limit"], e_w * tau_raw < 0)
-        vi = ca.if_else(disabled, 0.0, ca.if_else(vel_free, vi + p["ki_velocity"] * h * e_w, vi))
+        st["vel_integral"] = ca.if_else(disabled, 0.0, ca.if_else(vel_free, vi + p["ki_velocity"] * h * e_w, vi))
         i_cmd = _clamp(tau_cmd * p["inverse_torque_constant"], p["current_limit"])
-        # -- current PI (q axis) with back-EMF decoupling, limited by the DC-link voltage
         e_i = i_cmd - i
+        ci = st["cur_integral"]
         u_raw = p["kp_current"] * e_i + ci + p["back_emf"] * w
         u_d = -(p["pole_pairs"] * p["inductance"]) * (w * i)
         u_max = voltage_limit(CASADI, u_axes, p)
         u_q_max = ca.sqrt(ca.fmax(u_max * u_max - u_d * u_d, 0.0))
         u_q = ca.if_else(disabled, 0.0, _clamp(u_raw, u_q_max))   # power stage off: no voltage
         cur_free = ca.logic_or(ca.fabs(u_raw) < u_q_max, e_i * u_raw < 0)
-        ci = ca.if_else(disabled, 0.0, ca.if_else(cur_free, ci + p["ki_current"] * h * e_i, ci))
-        # -- I2t monitors (first-order thermal models, explicit update)
-        mload = mload + (h * p["inverse_motor_thermal_tau"]) * ((i * p["inverse_motor_continuous_current"]) ** 2 - mload)
-        iload = iload + (h * p["inverse_inverter_overload_tau"]) * (
+        st["cur_integral"] = ca.if_else(disabled, 0.0, ca.if_else(cur_free, ci + p["ki_current"] * h * e_i, ci))
+        # I2t monitors (first-order thermal models, explicit update)
+        mload, iload = st["motor_load"], st["inverter_load"]
+        st["motor_load"] = mload + (h * p["inverse_motor_thermal_tau"]) * (
+            (i * p["inverse_motor_continuous_current"]) ** 2 - mload)
+        st["inverter_load"] = iload + (h * p["inverse_inverter_overload_tau"]) * (
             (i * p["inverse_inverter_continuous_current"]) ** 2 - iload)
-        # -- plant + DC links: Runge-Kutta over one controller cycle, energy counters as quadrature states
-        #    (the inverter-loss voltage terms use the sampled DC voltage of the cycle)
+        return u_q
+
+    def _integrate(self, st: dict, x, xb, u_q, u_axes, disabled, p: dict, b: dict, membership, h, s, inertia):
+        """Plant and DC links over one controller cycle: explicit Runge-Kutta stages (Butcher tableau) with the
+        held voltage (the inverter-loss voltage terms use the sampled DC voltage of the cycle); the energy
+        counters integrated as quadrature states with the same weights from the same stage values, so the
+        books close exactly. Returns [q, v, i, U_dc] and the axes' and links' energy counters at the end."""
+        n, ns = self.n, self.substeps
+        z = ca.vertcat(x[:, S["q"]], x[:, S["v"]], x[:, S["i"]], xb[:, BS["voltage"]])
+        energy = ca.horzcat(*[x[:, S[name]] for name in ENERGY_STATES])
+        bus_energy = ca.horzcat(*[xb[:, BS[name]] for name in BUS_ENERGY_STATES])
         vf = switching_voltage_factor(CASADI, u_axes, p)
         braked = ca.if_else(disabled, 1.0, 0.0)
-        # explicit Runge-Kutta stages (Butcher tableau); the energy counters are integrated with the
-        # same weights from the same stage values, so the books close exactly
+        chopper = st["chopper_state"]
+
+        def rhs(zz, theta):
+            dz, power, p_dc = self._axes_rhs(zz[:3 * n], u_q, u_axes, vf, p, braked, inertia, theta)
+            dv, bpower = self._bus_rhs(zz[3 * n:], p_dc, chopper, membership, b)
+            return ca.vertcat(dz, dv), power, bpower
+
         a_rows, weights, nodes = self.tableau
         slopes = []
         for a_row, node in zip(a_rows, nodes):
@@ -306,17 +339,11 @@ class StepBuilder:
             for a_kj, (kj, _, _) in zip(a_row, slopes):
                 if a_kj:
                     zk = zk + (a_kj * h) * kj
-            slopes.append(rhs(zk, u_q, u_axes, vf, chopper, braked, (s + node) / ns))
+            slopes.append(rhs(zk, (s + node) / ns))
         z = z + _weighted(weights, [k for k, _, _ in slopes], h)
         energy = energy + _weighted(weights, [e for _, e, _ in slopes], h)
         bus_energy = bus_energy + _weighted(weights, [f for _, _, f in slopes], h)
-        qn, vn, i_n, u_bus = z[0:n], z[n:2 * n], z[2 * n:3 * n], z[3 * n:]
-        xn = ca.horzcat(qn, vn, i_n, vi, ci, mload, iload, dstate, fcode, ramp, hold, energy)
-        xbn = ca.horzcat(u_bus, chopper, ca.fmin(v_min, u_bus), ca.fmax(v_max, u_bus), bus_energy)
-        y = ca.vertcat(p["torque_constant"] * i_n, u_q)
-        xn, xbn, y = ca.cse([xn, xbn, y])   # common subexpressions of the RK stages
-        return ca.Function("energyopt_cycle", [x, xb, ref, pm, pbm, membership, h, m_inv0, m_inv1, b0, b_mid, b1, s],
-                           [xn, xbn, y])
+        return z, energy, bus_energy
 
     def build(self) -> ca.Function:
         """The step: the mechanics once, then ``substeps`` controller cycles (one function, called in turn)."""
