@@ -129,6 +129,27 @@ def test_long_runs_rejected_before_allocation(tmp_path, capsys, monkeypatch, ove
     assert allocated == []
 
 
+def test_a_cells_cycle_is_bounded_before_its_reference_is_built(tmp_path):
+    """A cell whose cycle time is an hour: refused for its length, naming simulation.cycle_time_s and the
+    longest cycle allowed, in a process whose peak memory stays far below what the cycle would take (4 GB)."""
+    import subprocess
+    import sys
+    script = ("import resource, sys\nfrom energyopt.cli import main\n"
+              f"rc = main(['simulate', {str(REPO / 'studies' / 'cell_sequencing' / 'study.toml')!r}, '--no-plots', "
+              f"'--set', 'simulation.cycle_time_s=3600', '--out', {str(tmp_path / 'out')!r}])\n"
+              "print('maxrss_kb', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stderr)\n"
+              "sys.exit(rc)\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stderr
+    error = [line for line in done.stderr.splitlines() if line.startswith("energyopt: error:")]
+    assert len(error) == 1 and "simulation.cycle_time_s" in error[0] and "allowed: at most" in error[0]
+    assert "Traceback" not in done.stderr and not (tmp_path / "out").exists()
+    longest = float(re.search(r"at most ([0-9.e+]+) s", error[0]).group(1))
+    assert 2.8 < longest < 3600.0               # the shipped 2.8 s cycle is inside the bound
+    peak_mib = int(done.stderr.split("maxrss_kb")[1].split()[0]) / 1024
+    assert peak_mib < 1024, peak_mib
+
+
 @pytest.mark.parametrize("args, phrase", [
     (["--set", "simulation.step_s=1e-9", "--set", "simulation.substeps=1"], "simulation.step_s"),
     (["--set", "simulation.step_s=5e-324"], "simulation.step_s"),
@@ -388,3 +409,26 @@ def test_urdf_derived_errors_name_the_urdf(tmp_path, capsys, case):
     phrase = "joint_3' is a fixed joint in" if case == "fixed_driven" else "<limit> of 'joint_2' in"
     _rejects(["simulate", str(REFERENCE_STUDY), "--set", f"robot.model={urdf}"], capsys, tmp_path / "out",
              str(urdf), phrase)
+
+
+def test_velocity_integral_time_below_the_stable_range_is_refused(tmp_path, capsys, monkeypatch):
+    """Tn < 2 / w_c (twice the Routh-Hurwitz edge of the velocity PI on a first-order current loop) is refused,
+    naming the override; the edge is real: allowed past the check, w_c Tn = 0.75 oscillates at the current limit
+    (many times the energy), w_c Tn = 2.5 runs as the shipped tuning does."""
+    import math
+    import energyopt
+    from energyopt.model import parameters
+    _rejects(["simulate", str(REFERENCE_STUDY), "--no-plots", "--set",
+              "axes.A2.controller_overrides.velocity_integral_time_s=1.5e-5"], capsys, tmp_path / "out",
+             "axes.A2.controller_overrides.velocity_integral_time_s", "allowed: at least")
+    shipped = energyopt.load_study(REFERENCE_STUDY)
+    w_c = {a.name: 2 * math.pi * a.drivetrain.controller.current_loop_bandwidth_hz for a in shipped.axes}
+    monkeypatch.setattr(parameters, "STABLE_INTEGRAL_MARGIN", 0.5)
+
+    def energy(product):
+        study = energyopt.load_study(REFERENCE_STUDY, [f"axes.{name}.controller_overrides.velocity_integral_time_s="
+                                                       f"{product / w!r}" for name, w in w_c.items()])
+        return energyopt.simulate(study).summary()["total_energy_j"]
+    normal = energyopt.simulate(shipped).summary()["total_energy_j"]
+    assert energy(2.5) == pytest.approx(normal, rel=0.01)
+    assert energy(0.75) > 3 * normal

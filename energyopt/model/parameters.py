@@ -134,6 +134,10 @@ class Inverter:
             raise InputError(self.origin, "peak_current_a", "must be >= continuous_current_a")
 
 
+#: the velocity PI's integral time must be at least this many current-loop time constants (Controller)
+STABLE_INTEGRAL_MARGIN = 2.0
+
+
 @dataclass(frozen=True)
 class Controller:
     """Firmware settings of the cascaded position / velocity / current control."""
@@ -160,6 +164,16 @@ class Controller:
             "following_error_limit_rad": {"gt": 0.0, "le": 1e3}, "overspeed_factor": {"ge": 1.0, "le": 2.0},
             "overcurrent_factor": {"ge": 1.0, "le": 3.0}, "fault_deceleration_rad_s2": {"gt": 0.0, "le": 1e6},
         })
+        # the velocity PI on the inertia with a first-order current loop: s^3 + w_c s^2 + w_c w_v s + w_c w_v / Tn,
+        # stable (Routh-Hurwitz) only for w_c Tn > 1, whatever the inertia and the velocity gain; the sampled
+        # loop's delay moves the edge up (measured on the reference study: a limit cycle at the current limit
+        # up to w_c Tn = 1.0, none from 1.5), so twice the edge is required
+        shortest = STABLE_INTEGRAL_MARGIN / (2.0 * math.pi * self.current_loop_bandwidth_hz)
+        if self.velocity_integral_time_s < shortest:
+            raise InputError(self.origin, "velocity_integral_time_s", f"is {self.velocity_integral_time_s:g} s; allowed: at "
+                             f"least {shortest:.4g} s = {STABLE_INTEGRAL_MARGIN:g} / (2 pi current_loop_bandwidth_hz): "
+                             "a shorter integral time makes the velocity loop unstable on the current loop (it would "
+                             "oscillate at the current limit)")
 
 
 @dataclass(frozen=True)
@@ -234,6 +248,7 @@ def _read_sourced(table_data: Any, cls: type, file: str, section: str, overrides
     sourced.finish()
     sources = {f"{section}.{k}": v for k, v in sourced.sources.items()}
     origin = f"{file} [{section}]"
+    as_filed = dict(values)
     if overrides is not None:
         for name in overrides.keys():
             if name not in names or name == "name":
@@ -250,7 +265,20 @@ def _read_sourced(table_data: Any, cls: type, file: str, section: str, overrides
         # a bad value that came from the study's override table is reported there
         if overrides is not None and exc.field in overrides.keys():
             raise overrides.error(exc.field, exc.problem) from None
+        if overrides is not None and overrides.keys() and _builds(cls, as_filed, origin):
+            # a rule between fields that only the overridden values break: the override is what changed
+            changed = list(overrides.keys())
+            raise overrides.error(changed[0], f"with the overrides of {', '.join(changed)}, {section}."
+                                  f"{exc.field} of {file} breaks a rule: {exc.problem}") from None
         raise
+
+
+def _builds(cls: type, values: dict, origin: str) -> bool:
+    try:
+        cls(**values, origin=origin)
+    except InputError:
+        return False
+    return True
 
 
 def load_motor(path: Path, overrides: Table | None = None) -> tuple[Motor, dict]:

@@ -398,17 +398,33 @@ def _result(study, ref, params, x0, xb0, pbm, x_all, xb_all, y_all, n_steps, cyc
     return result
 
 
+#: the most axis steps one cycle of a periodic run may have (the run holds a few cycles' states at once)
+MAX_CYCLE_AXIS_STEPS = 10_000_000
+
+
+def check_cycle_length(study: Study) -> None:
+    """A periodic study's cycle within the run limits, from its length alone, before its reference is built:
+    at most :data:`MAX_CYCLE_AXIS_STEPS` axis steps, and its reference at the controller cycle within the
+    memory limit of one run (:func:`max_samples`); else an InputError naming simulation.cycle_time_s."""
+    sim = study.simulation
+    n = len(study.axes)
+    longest = min(MAX_CYCLE_AXIS_STEPS / n * sim.step_s, max_samples(study, sim.substep_s) * sim.substep_s)
+    if sim.cycle_time_s > longest + 1e-9:
+        raise InputError(str(study.origins.get("simulation", study.path)), "simulation.cycle_time_s",
+                         f"is {sim.cycle_time_s:g} s = {int(round(sim.cycle_time_s / sim.substep_s))} controller cycles of {sim.substep_s * 1e6:g} us "
+                         f"for {n} axes; allowed: at most {longest:.6g} s for this study (10^7 axis steps per cycle "
+                         "and the memory limit of one run, docs/study-format.md)")
+
+
 def _periodic_setup(study: Study, reference: Reference | None):
     """What every cycle of a periodic run uses: (reference, steps per cycle, the first cycle's axis and link
     states). The first cycle starts where the reference starts (a sequence may be moving there);
     the cycles that follow settle what this start does not match (controller integrators, link voltage)."""
     from ..motion.sequences import plan_cycle
     sim = study.simulation
-    ref = reference if reference is not None else plan_cycle(study)
     n_steps = int(round(sim.cycle_time_s / sim.step_s))
-    if n_steps * len(study.axes) > 10_000_000:
-        raise InputError(str(study.path), "simulation.cycle_time_s", f"is {sim.cycle_time_s:g} s; allowed: up to 10^7 "
-                         "axis steps per cycle")
+    check_cycle_length(study)
+    ref = reference if reference is not None else plan_cycle(study)
     params, _, x0, xb0, _, _ = study_setup(study)
     x = initial_state(study, params, ref.position[0], ref.velocity[0]) if sim.enable_time_s == 0 else x0.copy()
     return ref, n_steps, x, xb0.copy()
