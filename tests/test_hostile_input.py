@@ -84,6 +84,9 @@ URDF_CASES = {
                            "semi-definite"),
     "limits_reversed": (_reverse_limits, "joint 'joint_2': limit", "lower <= upper"),
     "zero_axis": (_zero_axis, "joint 'joint_2': axis xyz", "non-zero"),
+    # joint_2 hung below link_3, whose joint hangs below link_2: a loop the root does not reach
+    "loop": (lambda t: t.replace(_joint_2(t), _joint_2(t).replace('<parent link="link_1"', '<parent link="link_3"')),
+             "joint 'joint_2'", "closes a kinematic loop"),
 }
 
 

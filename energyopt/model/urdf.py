@@ -362,8 +362,7 @@ def check_urdf(path: Path) -> UrdfInfo:
                 reached.add(child)
                 frontier.append(child)
     if reached != links:
-        raise InputError(str(path), f"link {sorted(links - reached)[0]!r}", f"is not reachable from the root link "
-                         f"{roots[0]!r} (the joints form a loop); allowed: a tree")
+        _raise_loop(path, joints, sorted(links - reached)[0], roots[0])
     for name, joint in list(joints.items()):
         if joint.mimic is None:
             continue
@@ -378,6 +377,29 @@ def check_urdf(path: Path) -> UrdfInfo:
         warn_once(path, "transmission", "<transmission> elements are ignored: gear ratios, efficiencies and joint "
                   "friction come from the gearboxes file (docs/study-format.md)")
     return UrdfInfo(path, joints, root, notes)
+
+
+def _raise_loop(path: Path, joints: dict[str, UrdfJoint], unreached: str, root: str) -> None:
+    """The links the root does not reach hang in a loop (each link has one parent joint): walk up from
+    ``unreached`` until a link repeats and name the loop's joints and the one that closes it."""
+    parent_joint = {joint.child: joint for joint in joints.values()}
+    seen: list[str] = []
+    link = unreached
+    while link not in seen:
+        seen.append(link)
+        link = parent_joint[link].parent
+    loop = seen[seen.index(link):]                  # the links of the loop, each the child of the next one's joint
+    names = [parent_joint[child].name for child in loop]
+    # the joint that closes it: one whose parent link hangs from a joint the file lists later (files list
+    # joints from the root outwards; around a loop the file order must fall somewhere)
+    order = {name: k for k, name in enumerate(joints)}
+    closing = next(parent_joint[child] for child in loop
+                   if order[parent_joint[parent_joint[child].parent].name] > order[parent_joint[child].name])
+    raise InputError(str(path), _where(path, "joint", closing.name), f"closes a kinematic loop: its child link "
+                     f"{closing.child!r} is an ancestor of its parent link {closing.parent!r} (the joints "
+                     f"{', '.join(repr(n) for n in reversed(names))} form a loop the root link {root!r} does not reach); "
+                     "allowed: a tree (a closed chain is not supported: remove the joint that closes it or make the "
+                     "loop's last link a link of its own)")
 
 
 _WARNED: set[tuple[str, str]] = set()
