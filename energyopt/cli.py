@@ -273,7 +273,8 @@ def cmd_sweep(args) -> int:
     import json
 
     from .progress import Progress
-    from .sweep import figures, read_sweep, run_sweep, summarise
+    from .stopping import Stopped, stop_reason
+    from .sweep import case_ids, figures, finished_case_ids, read_sweep, run_sweep, summarise
 
     if not 1 <= args.workers <= 1024:
         raise InputError("--workers", "", f"is {args.workers}; allowed: 1 to 1024")
@@ -289,9 +290,17 @@ def cmd_sweep(args) -> int:
     print(f"sweeping {len(sweep['cases'])} cases of {sweep['study'].name} ({sweep['design']}, {sweep['action']}) "
           f"{'on ' + args.scheduler if args.scheduler else f'with {args.workers} workers'} ...", file=sys.stderr)
     progress = Progress(len(sweep["cases"]), "case", args.quiet)
-    results = run_sweep(sweep, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                        progress=lambda n: progress.step("cases", f"{n} more done",
-                                                         to=progress.bar.n + n if progress.bar else None))
+    try:
+        results = run_sweep(sweep, out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                            progress=lambda n: progress.step("cases", f"{n} more done",
+                                                             to=progress.bar.n + n if progress.bar else None))
+    except (KeyboardInterrupt, Stopped) as exc:
+        progress.close()
+        name, status = stop_reason(exc)
+        kept = len(finished_case_ids(out) & set(case_ids(sweep)))
+        print(f"energyopt: stopped by {name}: {kept} of {len(sweep['cases'])} cases are kept in {out / 'parts'}; "
+              "the same command with --resume runs the rest", file=sys.stderr)
+        return status
     progress.close()
     summary = summarise(sweep, results)
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
@@ -447,19 +456,10 @@ def _main(argv: list[str] | None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse already printed usage; its status 2 is ours too
         return int(exc.code or 0)
+    from .stopping import Stopped, stop_on_signals, stop_reason
     try:
-        if args.command == "simulate":
-            return cmd_simulate(args)
-        if args.command == "optimise":
-            return cmd_optimise(args)
-        if args.command == "validate":
-            return cmd_validate(args)
-        if args.command == "sweep":
-            return cmd_sweep(args)
-        if args.command == "online":
-            return cmd_online(args)
-        if args.command == "emulate":
-            return cmd_emulate(args)
+        with stop_on_signals():
+            return _command(args)
     except InputError as exc:
         print(f"energyopt: error: {_one_line(str(exc))}", file=sys.stderr)
         return 2
@@ -473,10 +473,19 @@ def _main(argv: list[str] | None) -> int:
     except EnergyoptError as exc:
         print(f"energyopt: error: {_one_line(str(exc))}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        print("energyopt: interrupted", file=sys.stderr)
-        return 130
-    return 2
+    except (KeyboardInterrupt, Stopped) as exc:
+        name, status = stop_reason(exc)
+        print(f"energyopt: stopped by {name}", file=sys.stderr)
+        return status
+
+
+_COMMANDS = {"simulate": cmd_simulate, "optimise": cmd_optimise, "validate": cmd_validate, "sweep": cmd_sweep,
+             "online": cmd_online, "emulate": cmd_emulate}
+
+
+def _command(args) -> int:
+    """Run the parsed command."""
+    return _COMMANDS[args.command](args)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -493,9 +493,18 @@ def read_replay(path, study) -> list[bytes]:
         def get(key):
             value = r.get(key, math.nan)
             return math.nan if value is None else float(value)
-        frames.append(encode(Frame(int(get("sequence")) if math.isfinite(get("sequence")) else k, get("time_s"),
-                                   np.array([int(get(f"{a}.mode")) if math.isfinite(get(f"{a}.mode")) else CSP
-                                             for a in names]),
+
+        def code(key, default, allowed):
+            """An integer field of the frame: a missing or NaN cell is ``default``, else one of ``allowed``."""
+            value = get(key)
+            if not math.isfinite(value):
+                return default
+            if value != int(value) or not allowed[0] <= value <= allowed[1]:
+                raise InputError(str(path), f"row {k + 1}: {key}", f"is {value:g}; allowed: an integer from "
+                                 f"{allowed[0]} to {allowed[1]} (docs/online.md)")
+            return int(value)
+        frames.append(encode(Frame(code("sequence", k % 2 ** 32, (0, 2 ** 32 - 1)), get("time_s"),
+                                   np.array([code(f"{a}.mode", CSP, (HOLD, CSP)) for a in names]),
                                    np.zeros(len(names), dtype=int),
                                    np.array([[get(f"{a}.setpoint_rad"), math.nan, math.nan, math.nan] for a in names]),
                                    np.array([[get(f"{a}.position_rad"), get(f"{a}.velocity_rad_s"), get(f"{a}.current_a")]

@@ -253,33 +253,33 @@ def _is_path(reference: Any, kind: str) -> bool:
     return kind in ("gearboxes", "setpoint stream") or not is_shipped_name(reference)
 
 
+def data_file_fields(document: dict[str, Any]):
+    """Every data-file reference of a (merged) study document that is a path, as (table, key, kind, top-level
+    key): the robot's model and gearboxes, the axes' motor and drive files, the links' supply and chopper files,
+    the moves' setpoint streams. Shipped names and ``example-robot-data:`` names are not paths."""
+    robot = document.get("robot", {})
+    tables = [(robot, "model", "robot", "robot"), (robot, "gearboxes", "gearboxes", "robot")]
+    for axis in document.get("axes", {}).values():
+        tables += [(axis, key, key, "axes") for key in ("motor", "drive")]
+    for top, buses in (("bus", [document.get("bus", {})]), ("buses", list(document.get("buses", {}).values()))):
+        tables += [(bus, key, key, top) for bus in buses for key in ("supply", "chopper")]
+    tables += [(move, "setpoints", "setpoint stream", "moves") for move in document.get("moves", [])]
+    for sequence in document.get("sequences", {}).values():
+        tables += [(move, "setpoints", "setpoint stream", "sequences")
+                   for move in (sequence.get("moves", []) if isinstance(sequence, dict) else [])]
+    return [(table, key, kind, top) for table, key, kind, top in tables
+            if isinstance(table, dict) and _is_path(table.get(key), kind)]
+
+
 def portable_document(study: Study) -> dict[str, Any]:
     """A copy of the study's document whose data-file references are absolute paths, each resolved against the
     folder of the file that wrote it (``extends`` chains across folders): a study written anywhere from it loads
     the same files. Shipped names (``kr10_r1100_2``, ``msk050b_0600``) and ``example-robot-data:`` names stay."""
     doc = copy.deepcopy(study.document)
-
-    def absolute(table: dict, key: str, kind: str, top: str) -> None:
-        if _is_path(table.get(key), kind):
-            base = study.origins.get(top, study.path).parent
-            table[key] = str((base / table[key]).resolve() if kind in ("gearboxes", "setpoint stream")
-                             else resolve(table[key], kind, base).resolve())
-
-    robot = doc.get("robot", {})
-    absolute(robot, "model", "robot", "robot")
-    absolute(robot, "gearboxes", "gearboxes", "robot")
-    for axis in doc.get("axes", {}).values():
-        for key in ("motor", "drive"):
-            absolute(axis, key, key, "axes")
-    for top, buses in (("bus", [doc.get("bus", {})]), ("buses", list(doc.get("buses", {}).values()))):
-        for bus in buses:
-            for key in ("supply", "chopper"):
-                absolute(bus, key, key, top)
-    for move in doc.get("moves", []):
-        absolute(move, "setpoints", "setpoint stream", "moves")
-    for sequence in doc.get("sequences", {}).values():
-        for move in sequence.get("moves", []) if isinstance(sequence, dict) else []:
-            absolute(move, "setpoints", "setpoint stream", "sequences")
+    for table, key, kind, top in data_file_fields(doc):
+        base = study.origins.get(top, study.path).parent
+        table[key] = str((base / table[key]).resolve() if kind in ("gearboxes", "setpoint stream")
+                         else resolve(table[key], kind, base).resolve())
     return doc
 
 

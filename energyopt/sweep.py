@@ -21,8 +21,10 @@ import hashlib
 import itertools
 import json
 import math
+import multiprocessing
 import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +33,7 @@ import numpy as np
 from ._version import __version__
 from .errors import EnergyoptError, InputError
 from .model.schema import Table, check_depth, read_toml
+from .stopping import Stopped, worker_initializer
 
 DESIGNS = ("grid", "zip", "sobol", "lhs")
 ACTIONS = ("simulate", "optimise")
@@ -304,6 +307,16 @@ def _scalars(summary: dict, prefix: str = "") -> dict[str, float]:
     return out
 
 
+def finished_case_ids(out: Path) -> set[str]:
+    """The identities of the cases whose rows are in the parts of the sweep in ``out``."""
+    import pyarrow.parquet as pq
+
+    done = set()
+    for part in sorted((Path(out) / "parts").glob("part-*.parquet")):
+        done.update(pq.read_table(part, columns=["case_id"]).column("case_id").to_pylist())
+    return done
+
+
 def run_chunk(study_path: str, chunk: list[tuple[int, str, dict]], action: str, options: dict) -> list[dict]:
     """Rows of a chunk of (index, id, case): run where the pool or the cluster put it."""
     outputs = (_simulated_rows(study_path, [case for _, _, case in chunk]) if action == "simulate"
@@ -312,6 +325,15 @@ def run_chunk(study_path: str, chunk: list[tuple[int, str, dict]], action: str, 
     for (index, cid, case), output in zip(chunk, outputs):
         rows.append({"case": index, "case_id": cid, **{f"parameter.{k}": _cell(v) for k, v in case.items()}, **output})
     return rows
+
+
+def run_packed_chunk(packed, chunk: list[tuple[int, str, dict]], action: str, options: dict) -> list[dict]:
+    """Rows of a chunk run from a packed study (energyopt.shipped: on a cluster's worker, which need not see the
+    client's files): the rows the local pool gives, messages naming the client's files."""
+    from .shipped import unpack
+
+    study = unpack(packed)
+    return packed.messages_as_sent(run_chunk(str(study), chunk, action, options), study.parent)
 
 
 def _cell(value):
@@ -330,9 +352,7 @@ def run_sweep(sweep: dict, out: Path, *, workers: int = 1, scheduler: str | None
         raise InputError("--out", str(out), "holds results of a sweep already; allowed: --resume to continue it, or "
                          "another --out")
     parts.mkdir(parents=True, exist_ok=True)
-    done = set()
-    for part in sorted(parts.glob("part-*.parquet")):
-        done.update(pq.read_table(part, columns=["case_id"]).column("case_id").to_pylist())
+    done = finished_case_ids(out)
     todo = [(index, cid, case) for index, (cid, case) in enumerate(zip(case_ids(sweep), sweep["cases"]))
             if cid not in done]
     chunks = [todo[k:k + CHUNK_CASES] for k in range(0, len(todo), CHUNK_CASES)]
@@ -341,26 +361,84 @@ def run_sweep(sweep: dict, out: Path, *, workers: int = 1, scheduler: str | None
     def store(rows: list[dict]) -> None:
         name = hashlib.sha256("".join(r["case_id"] for r in rows).encode()).hexdigest()[:16]
         tmp = parts / f".tmp-{name}-{os.getpid()}.parquet"
-        pq.write_table(_table(rows), tmp)
-        os.replace(tmp, parts / f"part-{name}.parquet")          # whole or absent, whenever the sweep stops
+        try:
+            pq.write_table(_table(rows), tmp)
+            os.replace(tmp, parts / f"part-{name}.parquet")      # whole or absent, whenever the sweep stops
+        finally:
+            tmp.unlink(missing_ok=True)
         if progress:
             progress(len(rows))
 
     if scheduler:
-        from distributed import Client, as_completed as dask_completed
-        with Client(scheduler, timeout="20s") as client:
-            futures = [client.submit(run_chunk, args[0], chunk, args[1], args[2], pure=False) for chunk in chunks]
-            for future in dask_completed(futures):
-                store(future.result())
+        _run_on_cluster(scheduler, chunks, args, store)
     elif workers > 1 and len(chunks) > 1:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = [pool.submit(run_chunk, args[0], chunk, args[1], args[2]) for chunk in chunks]
-            for future in as_completed(futures):
-                store(future.result())
+        _run_in_pool(workers, chunks, args, store)
     else:
         for chunk in chunks:
             store(run_chunk(args[0], chunk, args[1], args[2]))
     return merge(sweep, out)
+
+
+def _run_in_pool(workers: int, chunks: list, args: tuple, store) -> None:
+    """The chunks on a local process pool, each finished chunk stored as it arrives. Stopped (SIGINT,
+    SIGTERM: :mod:`energyopt.stopping`), the chunks that finished are stored, the running ones abandoned
+    (``--resume`` runs them) and the workers ended before the stop goes on. A worker that dies (killed,
+    out of memory) ends the sweep with an error; what finished is kept."""
+    before = set(multiprocessing.active_children())         # a planning script's own processes stay
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("fork"),
+                               initializer=worker_initializer)
+    futures = [pool.submit(run_chunk, args[0], chunk, *args[1:]) for chunk in chunks]
+    stored = set()
+    try:
+        for future in as_completed(futures):
+            store(future.result())
+            stored.add(future)
+    except BrokenProcessPool:
+        _abandon(pool, before)
+        raise EnergyoptError("a sweep worker process died (killed, or out of memory); the finished cases are kept "
+                             "in the parts: --resume continues") from None
+    except BaseException:                           # stopped (SIGINT, SIGTERM) or a failure: keep what finished
+        for future in futures:
+            if future not in stored and future.done() and not future.cancelled() and future.exception() is None:
+                store(future.result())
+        _abandon(pool, before)
+        raise
+    pool.shutdown()
+
+
+def _abandon(pool: ProcessPoolExecutor, before: set) -> None:
+    """Cancel the pool's waiting chunks and end its workers (the running chunks are abandoned)."""
+    pool.shutdown(wait=False, cancel_futures=True)
+    workers_left = set(multiprocessing.active_children()) - before
+    for process in workers_left:
+        process.terminate()
+    for process in workers_left:
+        process.join(5.0)
+
+
+def _run_on_cluster(scheduler: str, chunks: list, args: tuple, store) -> None:
+    """The chunks on a Dask cluster, each sent the packed study (its document and data files by content,
+    energyopt.shipped) rather than a path, stored as they finish; stopped, the finished ones are stored and
+    the others cancelled."""
+    from distributed import Client, as_completed as dask_completed
+
+    from .shipped import pack
+    packed = pack(args[0])              # the workers need not see this machine's files (energyopt.shipped)
+    with Client(scheduler, timeout="20s") as client:
+        [sent] = client.scatter([packed], broadcast=False, hash=False)
+        futures = [client.submit(run_packed_chunk, sent, chunk, args[1], args[2], pure=False) for chunk in chunks]
+        stored = set()
+        try:
+            for future in dask_completed(futures):
+                store(future.result())
+                stored.add(future.key)
+        except (KeyboardInterrupt, Stopped):
+            for future in futures:
+                if future.key not in stored and future.status == "finished":
+                    store(future.result())
+            raise
+        finally:
+            client.cancel([f for f in futures if f.key not in stored])
 
 
 def _table(rows: list[dict]):

@@ -81,6 +81,22 @@ def _seed_files(kind: str, folder: Path) -> Path:
             (folder / "stream.csv").write_text("time_s,P\n" + "".join(f"{float(a)!r},{float(b)!r}\n"
                                                                      for a, b in zip(t, ramp)))
             document["moves"][0] = {"setpoints": "stream.csv", "interpolation": "cubic", "dwell_s": 0.1}
+    elif kind == "cell":                  # a two-axis cell: two sequences, one waits for the other
+        shutil.copytree(robots / "planar_2link", folder / "robot")
+        axis = {"motor": "motor.toml", "drive": "drive.toml", "max_velocity_rad_s": 2.0,
+                "max_acceleration_rad_s2": 8.0, "max_jerk_rad_s3": 80.0}
+        document = {"study": {"name": "cell_fuzz"}, "robot": {"model": "robot/robot.urdf"},
+                    "axes": {"S": {**axis, "joint": "shoulder", "initial_position_rad": 0.0},
+                             "E": {**axis, "joint": "elbow", "initial_position_rad": 0.0}},
+                    "simulation": {"start_delay_s": 0.02, "cycle_time_s": 2.0},
+                    "bus": {"axes": ["S", "E"], "supply": "supply.toml", "chopper": "chopper.toml"},
+                    "sequences": {
+                        "arm": {"axes": ["S"], "offset_s": 0.0, "moves": [
+                            {"name": "out", "targets_rad": {"S": 0.4}, "dwell_s": 0.1},
+                            {"name": "back", "targets_rad": {"S": 0.0}, "dwell_s": 0.05}]},
+                        "hand": {"axes": ["E"], "offset_s": 0.1, "moves": [
+                            {"name": "open", "targets_rad": {"E": 0.3}, "after": "arm.out", "after_delay_s": 0.02},
+                            {"name": "close", "targets_rad": {"E": 0.0}, "dwell_s": 0.05}]}}}
     else:
         with (REPO / "studies" / "pick_and_place" / "study.toml").open("rb") as fh:
             document = tomllib.load(fh)
@@ -101,6 +117,63 @@ def _seed_files(kind: str, folder: Path) -> Path:
     path = folder / "study.toml"
     path.write_text(tomli_w.dumps(document))
     return path
+
+
+#: a sweep case whose (mutated) file is accepted with more cases than this is checked as accepted, not run:
+#: a valid sweep of thousands of cases is a long run, not a defect
+SWEEP_RUN_CASES = 12
+SWEEP_SEED = {"sweep": {"study": "study.toml", "design": "grid"},
+              "parameters": [{"path": "moves.0.dwell_s", "values": [0.05, 0.1]},
+                             {"path": "bus.extra_capacitance_f", "range": [0.0, 0.002], "count": 2}]}
+SAMPLED_SWEEP = {"sweep": {"study": "study.toml", "design": "sobol", "samples": 4, "seed": 3},
+                 "parameters": [{"path": "axes.P.max_velocity_rad_s", "range": [1.0, 2.0]}]}
+
+
+def _sweep_case(study: Path, folder: Path, rng: random.Random, what: list[str]) -> tuple[list[str], str]:
+    """A sweep file beside the study, mutated; run with one worker."""
+    document = copy.deepcopy(rng.choice([SWEEP_SEED, SAMPLED_SWEEP]))
+    if rng.random() < 0.8:
+        what += _mutate_document(document, rng)
+    path = folder / "sweep.toml"
+    path.write_text(_toml_text(document))
+    return ["sweep", str(path), "--workers", "1", "--quiet", "--no-report", "--out", str(folder / "out")], "; ".join(what)
+
+
+def _replay_case(study: Path, folder: Path, rng: random.Random, what: list[str]) -> tuple[list[str], str]:
+    """A replay file of the twin (written as `emulate --replay-file` writes it), mutated as a CSV or turned
+    into a Parquet file that is broken, empty or short of columns."""
+    import csv
+
+    import energyopt
+    from energyopt.online import emulated_frames, replay_rows
+    rows = replay_rows(emulated_frames(energyopt.load_study(study), seed=rng.randrange(1000)), energyopt.load_study(study))
+    path = folder / "replay.csv"
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    if rng.random() < 0.75:
+        what += _mutate_csv(path, rng)
+    else:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+        parquet = folder / "replay.parquet"
+        columns = {k: [r[k] for r in rows] for k in rows[0]}
+        choice = rng.choice(["whole", "garbage", "empty", "no time", "truncated"])
+        if choice == "garbage":
+            parquet.write_bytes(bytes(rng.randrange(256) for _ in range(rng.choice([0, 4, 100, 5000]))))
+        elif choice == "truncated":
+            pq.write_table(pa.table(columns), parquet)
+            parquet.write_bytes(parquet.read_bytes()[:rng.randrange(8, 400)])
+        else:
+            if choice == "empty":
+                columns = {k: v[:0] for k, v in columns.items()}
+            elif choice == "no time":
+                columns.pop(next(iter(columns)))
+            pq.write_table(pa.table(columns), parquet)
+        path = parquet
+        what.append(f"a Parquet replay file: {choice}")
+    return ["online", str(study), "--replay", str(path), "--out", str(folder / "out")], "; ".join(what)
 
 
 # --------------------------------------------------------------------------- hostile values
@@ -318,15 +391,21 @@ def _measured_file(folder: Path, rng: random.Random) -> Path:
 def make_case(seed: int, index: int, folder: Path) -> tuple[list[str], str]:
     """Write case ``index`` of campaign ``seed`` into ``folder``; returns (CLI arguments, description)."""
     rng = random.Random(f"{seed}:{index}")
-    kind = rng.choices(["pendulum", "kr10", "pendulum_csp", "kr10_path"], weights=[3, 2, 1, 1])[0]
+    kind = rng.choices(["pendulum", "kr10", "pendulum_csp", "kr10_path", "cell"], weights=[3, 2, 1, 1, 1])[0]
     study = _seed_files(kind, folder)
     out = folder / "out"
     targets, weights = ["study", "data", "urdf", "set", "options", "measured"], [30, 20, 20, 20, 6, 4]
     if kind == "pendulum_csp":
         targets, weights = targets + ["stream"], weights + [40]
+    if kind in ("pendulum", "pendulum_csp"):        # the twin's replay files and the sweep files, on a cheap study
+        targets, weights = targets + ["replay", "sweep"], weights + [15, 15]
     target = rng.choices(targets, weights=weights)[0]
     what: list[str] = [f"seed study {kind}", f"mutate {target}"]
     args = ["simulate", str(study), "--no-plots", "--no-report"]
+    if target == "replay":
+        return _replay_case(study, folder, rng, what)
+    if target == "sweep":
+        return _sweep_case(study, folder, rng, what)
     if target in ("study", "data"):
         path = study if target == "study" else folder / rng.choice(["motor.toml", "drive.toml", "supply.toml",
                                                                       "chopper.toml", "robot/gearboxes.toml"])
@@ -400,6 +479,10 @@ def check_outcome(args: list[str], status: int | None, stdout: str, stderr: str,
     if status == 0:
         if args[0] == "validate":
             return "ok", "validated"
+        if args[0] == "sweep":
+            return _sweep_outcome(out)
+        if args[0] == "online":
+            return _online_outcome(out)
         summary_path = out / ("summary.json" if args[0] == "simulate" else "optimisation.json")
         if not summary_path.is_file():
             return "defect", "exit 0 without its result file"
@@ -444,6 +527,35 @@ def check_outcome(args: list[str], status: int | None, stdout: str, stderr: str,
     return "defect", f"exit status {status}: " + stderr[-600:]
 
 
+def _sweep_outcome(out: Path) -> tuple[str, str]:
+    """A sweep that ran: one row per case, each ok, fault or invalid with a message, the numbers finite."""
+    import pyarrow.parquet as pq
+    summary_path, results = out / "summary.json", out / "results.parquet"
+    if not summary_path.is_file() or not results.is_file():
+        return "defect", "sweep exit 0 without results.parquet and summary.json"
+    rows = pq.read_table(results).to_pylist()
+    summary = json.loads(summary_path.read_text())
+    if len(rows) != summary["cases"] or [r["case"] for r in rows] != list(range(len(rows))):
+        return "defect", f"{len(rows)} rows for {summary['cases']} cases"
+    for row in rows:
+        if row["status"] not in ("ok", "fault", "invalid") or (row["status"] == "invalid" and not row["message"]):
+            return "defect", f"case {row['case']}: status {row['status']!r} with message {row.get('message')!r}"
+        if row["status"] == "ok" and not all(math.isfinite(v) for k, v in row.items()
+                                             if k.endswith("_j") and isinstance(v, float)):
+            return "defect", f"case {row['case']}: an ok row with a non-finite energy"
+    return "ok", f"swept {len(rows)} cases"
+
+
+def _online_outcome(out: Path) -> tuple[str, str]:
+    """A replay the twin took: online.json written, its numbers finite."""
+    path = out / "online.json"
+    if not path.is_file():
+        return "defect", "online exit 0 without online.json"
+    if not all(math.isfinite(x) for x in _walk_numbers(json.loads(path.read_text()))):
+        return "defect", "online exit 0 with a non-finite number in online.json"
+    return "ok", "replayed"
+
+
 class _Timeout(Exception):
     pass
 
@@ -459,9 +571,13 @@ def run_case(seed: int, index: int, keep: Path | None = None) -> dict[str, Any]:
         except Exception as exc:     # the fuzzer's own failure: reported as such, and the test fails on it
             return {"index": index, "description": "(case could not be made)", "args": [], "outcome": "harness",
                     "detail": "".join(traceback.format_exception(exc))[-800:], "seconds": 0.0}
+        started = time.perf_counter()
+        large = _large_sweep(args)
+        if large:
+            return {"index": index, "description": description, "args": [a[:200] for a in args], "outcome": "ok",
+                    "detail": f"a sweep of {large} cases accepted (not run)", "seconds": 0.0}
         stdout, stderr = io.StringIO(), io.StringIO()
         crash, status = None, None
-        started = time.perf_counter()
 
         def on_alarm(signum, frame):
             raise _Timeout()
@@ -504,6 +620,28 @@ def run_case(seed: int, index: int, keep: Path | None = None) -> dict[str, Any]:
         if keep is None:
             shutil.rmtree(folder, ignore_errors=True)
         _trim_caches()
+
+
+def _large_sweep(args: list[str]) -> int:
+    """The number of cases of a sweep file energyopt accepts with more than SWEEP_RUN_CASES of them, else 0."""
+    if args[0] != "sweep":
+        return 0
+    from energyopt.errors import InputError
+    from energyopt.sweep import read_sweep
+    try:
+        with warnings_ignored():
+            cases = len(read_sweep(Path(args[1]))["cases"])
+    except InputError:
+        return 0
+    return cases if cases > SWEEP_RUN_CASES else 0
+
+
+@contextlib.contextmanager
+def warnings_ignored():
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        yield
 
 
 def _trim_caches() -> None:

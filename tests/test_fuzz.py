@@ -37,6 +37,11 @@ def test_fuzz_campaign_finds_no_defect(tmp_path):
     counts = report["counts"]
     assert counts.get("ok", 0) >= 0.05 * CASES and counts.get("rejected", 0) >= 0.5 * CASES, counts
     assert report["peak_rss_mb"] < fuzzing.MEMORY_LIMIT_BYTES / 1024 ** 2
+    # each family of inputs (issue 25: cells, setpoint streams, the twin's replay files, sweep files) is
+    # reached on both sides: some mutations are refused, some still run
+    for family in ("seed study cell", "mutate stream", "mutate replay", "mutate sweep"):
+        outcomes = {r["outcome"] for r in report["results"] if family in r["description"]}
+        assert {"ok", "rejected"} <= outcomes, (family, outcomes)
 
 
 def _checked(tmp_path: Path, status, stderr, crash=None, summary=None, write_out=False):

@@ -90,6 +90,64 @@ count = 24
     assert sorted(ids) == sorted(r["case_id"] for r in whole)
 
 
+def _children(pid: int) -> list[int]:
+    """The processes whose parent is ``pid``, from /proc (the process table, not the sweep's own records)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_sweep_stopped_by_a_signal_keeps_whole_parts_and_leaves_no_worker(tmp_path, signum):
+    """A batch scheduler's cancel (SIGTERM) or a Ctrl-C (SIGINT) mid-sweep, sent to the sweep's process: it
+    exits with 128 + the signal's number within seconds, its pool workers are gone from the process table,
+    every part is a whole Parquet file, and --resume gives the rows of an uninterrupted sweep."""
+    import pyarrow.parquet as pq
+    body = 'design = "grid"\n[[parameters]]\npath = "robot.payload.mass_kg"\nrange = [0.0, 10.0]\ncount = 40\n'
+    path = _sweep(tmp_path, body)
+    out = tmp_path / "stopped"
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen([sys.executable, "-m", "energyopt", "sweep", str(path), "--out", str(out), "--workers", "2",
+                             "--quiet", "--no-report"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not list((out / "parts").glob("part-*.parquet")):
+        time.sleep(0.05)
+    workers = _children(proc.pid)
+    assert len(workers) == 2
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=20)
+    assert proc.returncode == 128 + signum, err
+    assert f"stopped by {signal.Signals(signum).name}" in err and "--resume" in err and "Traceback" not in err
+    deadline = time.time() + 5
+    while time.time() < deadline and any(_alive(pid) for pid in workers):
+        time.sleep(0.05)
+    assert not any(_alive(pid) for pid in workers), "a worker outlived the sweep"
+    kept = [i for part in (out / "parts").glob("part-*.parquet") for i in pq.read_table(part).column("case_id").to_pylist()]
+    assert 8 <= len(kept) < 40 and f"{len(kept)} of 40 cases are kept" in err
+    assert not list((out / "parts").glob(".tmp-*")) and not (out / "results.parquet").exists()
+    if signum == signal.SIGTERM:           # the rest, resumed, completes the table
+        assert main(["sweep", str(path), "--out", str(out), "--workers", "2", "--resume", "--quiet", "--no-report"]) == 0
+        rows = _rows(out / "results.parquet")
+        assert [r["case"] for r in rows] == list(range(40)) and all(r["status"] == "ok" for r in rows)
+        energies = [r["cycle_energy_j"] for r in rows]
+        assert energies == sorted(energies)                 # more payload, more energy: one consistent table
+
+
 def test_a_changed_sweep_file_recomputes_only_the_new_cases(tmp_path):
     first = _sweep(tmp_path, 'design = "zip"\n[[parameters]]\npath = "robot.payload.mass_kg"\nvalues = [1.0, 2.0]\n')
     out = tmp_path / "out"
@@ -113,6 +171,48 @@ def test_a_dask_cluster_gives_the_same_table_as_the_local_pool(tmp_path):
         assert main(["sweep", str(path), "--out", str(tmp_path / "dask"), "--scheduler", cluster.scheduler_address,
                      "--quiet", "--no-report"]) == 0
     assert _rows(tmp_path / "dask" / "results.parquet") == _rows(tmp_path / "local" / "results.parquet")
+
+
+def test_cluster_workers_need_none_of_the_clients_files(tmp_path):
+    """A user's study that extends a base in another folder and names its URDF, gearboxes and motor file by
+    relative paths: packed on the client, then every one of those files moved away, a Dask cluster's workers
+    give the rows the local pool gave (an invalid case's message naming the client's files as before)."""
+    import shutil
+
+    import tomli_w
+    distributed = pytest.importorskip("distributed", reason="Dask is the optional extra energyopt[dask]")
+    from conftest import pendulum_document
+    from energyopt.shipped import pack
+    from energyopt.sweep import case_ids, read_sweep, run_packed_chunk
+    files = tmp_path / "files"
+    (files / "base").mkdir(parents=True)
+    (files / "user").mkdir()
+    shutil.copytree(REPO / "robots" / "pendulum", files / "base" / "robot")
+    base = pendulum_document("packed_base")
+    base["robot"]["model"] = "robot/robot.urdf"                     # its gearboxes.toml beside it, by default
+    (files / "base" / "base.toml").write_text(tomli_w.dumps(base))
+    shutil.copy(REPO / "robots" / "drives" / "msk050b_0600.toml", files / "user" / "my_motor.toml")
+    axes = {"axes": {"P": {**base["axes"]["P"], "motor": "my_motor.toml"}}}     # extends replaces whole tables
+    (files / "user" / "study.toml").write_text('extends = "../base/base.toml"\n' + tomli_w.dumps(axes))
+    sweep_file = tmp_path / "sweeps" / "sweep.toml"
+    sweep_file.parent.mkdir()
+    sweep_file.write_text('[sweep]\nstudy = "../files/user/study.toml"\ndesign = "zip"\n[[parameters]]\n'
+                          'path = "robot.payload.mass_kg"\nvalues = [0.0, 1.5, 1.0]\n'
+                          '[[parameters]]\npath = "robot.payload.frame"\nvalues = ["tip", "tip", "tip"]\n'
+                          '[[parameters]]\npath = "axes.P.initial_position_rad"\nvalues = [0.0, 0.0, 9.0]\n')
+    assert main(["sweep", str(sweep_file), "--out", str(tmp_path / "local"), "--quiet", "--no-report"]) == 0
+    local = _rows(tmp_path / "local" / "results.parquet")
+    assert [r["status"] for r in local] == ["ok", "ok", "invalid"]
+    assert str(files / "base" / "robot" / "robot.urdf") in local[2]["message"]      # the URDF's <limit>
+    sweep = read_sweep(sweep_file)
+    chunk = [(k, cid, case) for k, (cid, case) in enumerate(zip(case_ids(sweep), sweep["cases"]))]
+    packed = pack(sweep["study"])
+    shutil.move(files, tmp_path / "gone")                           # the client's copies are away
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        with distributed.Client(cluster.scheduler_address) as client:
+            rows = client.submit(run_packed_chunk, packed, chunk, "simulate", {}, pure=False).result()
+    assert [{k: v for k, v in r.items() if v is not None} for r in rows] == \
+        [{k: v for k, v in r.items() if v is not None} for r in local]
 
 
 @pytest.mark.parametrize("body, phrase", [

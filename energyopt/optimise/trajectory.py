@@ -31,6 +31,7 @@ from ..sim.fast import study_limits
 from .core import (OptimisationResult, baseline_and_cycle, cycle_energy, move_budgets, peak_supply_current,
                    reject_periodic, score, stretched, study_document)
 from ..sim.simulate import axis_parameters, simulate
+from ..stopping import worker_initializer
 from ..study import Study, initial_positions, regeneration_credit_and_voltage
 from .trajectory_problem import INTERVAL_S, ruckig_rest_to_rest, minimum_energy_trajectory
 
@@ -118,6 +119,8 @@ def _solve_all(problems: dict[int, tuple], progress) -> tuple[dict, dict]:
     """Every move's problem, in a process pool when there are several moves and cores (each problem is one
     process's work: the moves of kr10_six_axis take 10-100 s each); (solutions, SolverErrors) by move."""
     workers = min(len(problems), WORKERS or os.cpu_count() or 1)
+    if multiprocessing.current_process().daemon:   # inside a pool's worker (a sweep's case): no children allowed
+        workers = 1
     solutions, failed = {}, {}
     refused = {}                                   # InputErrors: the study's time is too short for the move
 
@@ -136,10 +139,11 @@ def _solve_all(problems: dict[int, tuple], progress) -> tuple[dict, dict]:
             if refused:
                 raise refused[k]
         return solutions, failed
-    # a pool's exit terminates its processes: on Ctrl-C or an error no problem is left running
+    # a pool's exit terminates its processes: stopped (Ctrl-C, SIGTERM: energyopt.stopping) or on an error, no
+    # problem is left running
     # the largest problems first (moving axes x duration), so that the long ones run side by side
     largest = sorted(problems.items(), key=lambda kv: -len(kv[1][0].moves[kv[0]].targets) * kv[1][3])
-    with multiprocessing.get_context("fork").Pool(workers) as pool:
+    with multiprocessing.get_context("fork").Pool(workers, initializer=worker_initializer) as pool:
         for k, outcome, seconds in pool.imap_unordered(_solve_move, largest):
             record(k, outcome, seconds)
     if refused:                                    # the first move's, whatever order the pool finished in

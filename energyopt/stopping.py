@@ -1,0 +1,63 @@
+"""Stopping long runs cleanly.
+
+SIGINT (Ctrl-C) raises KeyboardInterrupt in the main thread; :func:`stop_on_signals` makes SIGTERM (a batch
+scheduler's cancel, ``systemctl stop``, ``kill``) raise :class:`Stopped` there too, so that a sweep or an
+optimiser unwinds the same way for both: it keeps what finished, ends its worker processes and exits
+with 128 + the signal's number. Pool workers leave stopping to their parent (:func:`worker_initializer`):
+Ctrl-C reaches every process of the terminal's foreground group, and the parent ends its workers with
+SIGTERM, which must then kill them rather than raise.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from contextlib import contextmanager
+
+
+class Stopped(BaseException):
+    """The run was asked to stop by a signal (a BaseException: ``except Exception`` does not swallow it)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+    @property
+    def name(self) -> str:
+        return signal.Signals(self.signum).name
+
+    @property
+    def exit_status(self) -> int:
+        return 128 + self.signum
+
+
+def _raise_stopped(signum, frame):
+    raise Stopped(signum)
+
+
+@contextmanager
+def stop_on_signals():
+    """While the block runs, SIGTERM raises :class:`Stopped` in the main thread (outside the main thread,
+    or where signals cannot be set, nothing changes); the previous handler is restored afterwards."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _raise_stopped)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def stop_reason(exc: BaseException) -> tuple[str, int]:
+    """The signal's name and the exit status for a KeyboardInterrupt or a :class:`Stopped`."""
+    if isinstance(exc, Stopped):
+        return exc.name, exc.exit_status
+    return "SIGINT", 128 + signal.SIGINT
+
+
+def worker_initializer() -> None:
+    """For pool workers: ignore SIGINT (the parent decides what a Ctrl-C ends) and die on SIGTERM (how the
+    parent ends them)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
