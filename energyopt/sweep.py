@@ -32,7 +32,7 @@ import numpy as np
 
 from ._version import __version__
 from .errors import EnergyoptError, InputError
-from .model.schema import Table, check_depth, read_toml
+from .model.schema import Table, check_depth, read_toml, short_text
 from .stopping import Stopped, worker_initializer
 
 DESIGNS = ("grid", "zip", "sobol", "lhs")
@@ -106,6 +106,7 @@ def read_sweep(path: Path) -> dict[str, Any]:
             values = pt.raw("values")
             if not isinstance(values, list) or not values:
                 raise pt.error("values", "allowed: a non-empty list of values")
+            _check_one_kind(pt, values)
             params.append({"path": name, "values": values})
         else:
             low, high = pt.vector("range", 2)
@@ -305,6 +306,24 @@ def _scalars(summary: dict, prefix: str = "") -> dict[str, float]:
         elif isinstance(value, (int, float)) and not isinstance(value, bool):
             out[f"{prefix}{key}"] = float(value)
     return out
+
+
+def _value_kind(value: Any) -> str:
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, (int, float)):
+        return "a number"
+    return "a string" if isinstance(value, str) else "a table or list"
+
+
+def _check_one_kind(pt: Table, values: list) -> None:
+    """A parameter's values are of one kind (numbers, strings, booleans, or tables/lists): each is a cell of one
+    column of the results table."""
+    first = _value_kind(values[0])
+    for j, value in enumerate(values):
+        if _value_kind(value) != first:
+            raise pt.error("values", f"[{j}] is {_value_kind(value)} ({short_text(value)}) but values[0] is {first}; "
+                           "allowed: values of one kind (they make one column of the results)")
 
 
 def finished_case_ids(out: Path) -> set[str]:

@@ -87,6 +87,9 @@ URDF_CASES = {
     # joint_2 hung below link_3, whose joint hangs below link_2: a loop the root does not reach
     "loop": (lambda t: t.replace(_joint_2(t), _joint_2(t).replace('<parent link="link_1"', '<parent link="link_3"')),
              "joint 'joint_2'", "closes a kinematic loop"),
+    # found by the fuzz campaign: a joint whose child is its own parent link
+    "self_loop": (lambda t: t.replace(_joint_2(t), _joint_2(t).replace('<parent link="link_1"', '<parent link="link_2"')),
+                  "joint 'joint_2'", "its parent and child are one link"),
 }
 
 

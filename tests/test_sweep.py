@@ -228,6 +228,8 @@ def test_cluster_workers_need_none_of_the_clients_files(tmp_path):
     ('[[parameters]]\npath = "moves.7.dwell_s"\nvalues = [0.2]\n', "parameters[0].path"),
     ('[[parameters]]\npath = "moves.x.dwell_s"\nvalues = [0.2]\n', "parameters[0].path"),
     ('[[parameters]]\npath = "buses.T.extra_capacitance_f"\nvalues = [0.001]\n', "parameters[0].path"),
+    # found by the fuzz campaign: values of two kinds made one results column pyarrow cannot hold
+    ('[[parameters]]\npath = "robot.payload.mass_kg"\nvalues = [1.0, "1.0"]\n', "values of one kind"),
 ])
 def test_bad_sweep_files_are_clear_errors_and_write_nothing(tmp_path, capsys, body, phrase):
     path = _sweep(tmp_path, body)

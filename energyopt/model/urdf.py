@@ -390,13 +390,14 @@ def _raise_loop(path: Path, joints: dict[str, UrdfJoint], unreached: str, root: 
         link = parent_joint[link].parent
     loop = seen[seen.index(link):]                  # the links of the loop, each the child of the next one's joint
     names = [parent_joint[child].name for child in loop]
-    # the joint that closes it: one whose parent link hangs from a joint the file lists later (files list
-    # joints from the root outwards; around a loop the file order must fall somewhere)
+    # the joint that closes it: one whose parent link hangs from a joint the file lists later or is itself (files
+    # list joints from the root outwards; around a loop the file order must fall somewhere)
     order = {name: k for k, name in enumerate(joints)}
-    closing = next(parent_joint[child] for child in loop
-                   if order[parent_joint[parent_joint[child].parent].name] > order[parent_joint[child].name])
-    raise InputError(str(path), _where(path, "joint", closing.name), f"closes a kinematic loop: its child link "
-                     f"{closing.child!r} is an ancestor of its parent link {closing.parent!r} (the joints "
+    closing = next(parent_joint[child] for child in loop      # (a joint that is its own parent's: a loop of one)
+                   if order[parent_joint[parent_joint[child].parent].name] >= order[parent_joint[child].name])
+    how = (f"its parent and child are one link, {closing.child!r}" if closing.child == closing.parent else
+           f"its child link {closing.child!r} is an ancestor of its parent link {closing.parent!r}")
+    raise InputError(str(path), _where(path, "joint", closing.name), f"closes a kinematic loop: {how} (the joints "
                      f"{', '.join(repr(n) for n in reversed(names))} form a loop the root link {root!r} does not reach); "
                      "allowed: a tree (a closed chain is not supported: remove the joint that closes it or make the "
                      "loop's last link a link of its own)")
