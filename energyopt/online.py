@@ -488,6 +488,7 @@ def read_replay(path, study) -> list[bytes]:
     if not rows or missing:
         raise InputError(str(path), missing[0] if missing else "rows", "missing; a replay file has the columns of "
                          "docs/online.md, one row per frame")
+    _check_replay_times(path, rows)
     frames = []
     for k, r in enumerate(rows):
         def get(key):
@@ -512,6 +513,22 @@ def read_replay(path, study) -> list[bytes]:
                                    np.array([[get(f"{b}.voltage_v"), get(f"{b}.supply_current_a")] for b in buses])
                                    .reshape(len(buses), 2))))
     return frames
+
+
+def _check_replay_times(path, rows: list[dict]) -> None:
+    """A replay file's time_s: finite in every row and never going back (equal times are duplicates, which the
+    twin counts; a log across a restart of the machine is two files)."""
+    previous = -math.inf
+    for k, r in enumerate(rows):
+        value = r.get("time_s")
+        value = math.nan if value is None else float(value)
+        if not math.isfinite(value):
+            raise InputError(str(path), f"row {k + 1}: time_s", f"is {value}; allowed: a finite controller time [s]")
+        if value < previous:
+            raise InputError(str(path), f"row {k + 1}: time_s", f"is {value:.9g} s, before the row above it "
+                             f"({previous:.9g} s); allowed: a time that never goes back (a log across a restart of the "
+                             "machine: one file per run)")
+        previous = value
 
 
 def replay_rows(frames: list[bytes], study) -> list[dict]:

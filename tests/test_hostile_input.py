@@ -378,12 +378,15 @@ def test_two_moves_of_a_sequence_with_one_name_are_refused(tmp_path, capsys):
 
 @pytest.mark.parametrize("name, content", [("empty.parquet", b""), ("garbage.parquet", b"PAR1 not really parquet"),
                                            ("text.csv", b"time_s,A2.setpoint_rad\nabc,def\n"),
-                                           ("binary.csv", b"\xff\xfe\x00garbage")])
+                                           ("binary.csv", b"\xff\xfe\x00garbage"),
+                                           ("nan_time.csv", b"time_s,A2.setpoint_rad,A3.setpoint_rad\n0,0,0\nnan,0,0\n"),
+                                           ("time_back.csv", b"time_s,A2.setpoint_rad,A3.setpoint_rad\n0.004,0,0\n0.002,0,0\n"),
+                                           ("mode.csv", b"time_s,A2.setpoint_rad,A3.setpoint_rad,A2.mode\n0,0,0,2000\n")])
 def test_unreadable_replay_file_is_a_clear_error(tmp_path, capsys, name, content):
     replay = tmp_path / name
     replay.write_bytes(content)
     _rejects(["online", str(REFERENCE_STUDY), "--replay", str(replay)], capsys, tmp_path / "out", str(replay),
-             "replay file")
+             *(("row 2: time_s",) if "time" in name else ("row 1: A2.mode",) if name == "mode.csv" else ("replay file",)))
 
 
 @pytest.mark.parametrize("case", ["fixed_driven", "fixed_in_gearboxes", "equal_limits"])
