@@ -287,3 +287,50 @@ def test_input_error_survives_a_process_boundary():
     import pickle
     error = pickle.loads(pickle.dumps(InputError("study.toml", "moves[0]", "has 0.1 s; allowed: at least 0.2 s")))
     assert (error.file, error.field) == ("study.toml", "moves[0]") and str(error).endswith("at least 0.2 s")
+
+
+def test_sigterm_ends_a_trajectory_optimisation_and_its_pool(tmp_path):
+    """A batch scheduler's cancel while --vary trajectory solves its moves side by side: exit 143 within
+    seconds, 'stopped by SIGTERM', nothing written, and the pool's workers (forked copies of the process, read
+    from /proc) gone."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    def forked_children(pid: int) -> list[int]:
+        mine = Path(f"/proc/{pid}/cmdline").read_bytes()
+        out = []
+        for stat in Path("/proc").glob("[0-9]*/stat"):
+            try:
+                if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid and \
+                        (stat.parent / "cmdline").read_bytes() == mine:
+                    out.append(int(stat.parent.name))
+            except (OSError, ValueError):
+                continue
+        return out
+
+    def alive(pid: int) -> bool:
+        try:
+            return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+        except OSError:
+            return False
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    proc = subprocess.Popen([sys.executable, "-m", "energyopt", "optimise", str(REPO / "studies" / "kr10_six_axis" /
+                             "study.toml"), "--vary", "trajectory", "--quiet", "--out", str(tmp_path / "out")],
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    deadline, workers = time.time() + 120, []
+    while time.time() < deadline and len(workers) < 2 and proc.poll() is None:
+        workers = forked_children(proc.pid)
+        time.sleep(0.05)
+    assert len(workers) >= 2, "the pool never started"
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=20)
+    assert proc.returncode == 143 and "stopped by SIGTERM" in err and "Traceback" not in err, err
+    deadline = time.time() + 5
+    while time.time() < deadline and any(alive(pid) for pid in workers):
+        time.sleep(0.05)
+    assert not any(alive(pid) for pid in workers)
+    assert not (tmp_path / "out").exists()
