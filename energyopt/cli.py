@@ -77,7 +77,8 @@ def _parser() -> argparse.ArgumentParser:
     onl.add_argument("--out", default=None, help="output folder (default: out/<study>_online)")
     onl.add_argument("--mode", choices=("tracking", "free"), default="tracking",
                      help="tracking: pull the twin toward the measured positions; free: commands only")
-    onl.add_argument("--learn-frames", type=int, default=500, help="normal frames the anomaly threshold learns on")
+    onl.add_argument("--learn-frames", type=int, default=None,
+                     help="normal frames the residual baseline learns on (default: two of the study's cycles)")
     onl.add_argument("--threshold", type=float, default=6.0, help="anomaly flag above this score")
     onl.add_argument("--idle", type=float, default=2.0, metavar="S", help="stop after this long without a frame [s]")
     onl.add_argument("--quiet", action="store_true", help="no live status on stderr")
@@ -334,7 +335,7 @@ def cmd_online(args) -> int:
     from .study import load_study
 
     study = load_study(args.study)
-    if not 1 <= args.learn_frames <= 10_000_000:
+    if args.learn_frames is not None and not 1 <= args.learn_frames <= 10_000_000:
         raise InputError("--learn-frames", "", f"is {args.learn_frames}; allowed: 1 to 10^7")
     address = _udp_address(args.listen, "--listen") if args.listen else None
     frames = read_replay(args.replay, study) if args.replay else None

@@ -39,10 +39,25 @@ BUS = struct.Struct("<2d")
 #: the per-axis block as a numpy record (decode reads all axes at once)
 AXIS_DTYPE = np.dtype([("mode", "u1"), ("toggle", "u1"), ("pad", "V6"), ("values", "<f8", (7,))])
 HOLD, POSITIONING, CSP = 0, 1, 2
-#: share of the gap between measured and twin joint state closed per frame in tracking mode
-OBSERVER_GAIN = 0.2
-#: EWMA factor of the residual per frame (time constant 1 / factor frames: 0.1 s at 2 ms)
-SCORE_SMOOTHING = 0.02
+#: tracking mode: the share of the gap between the encoder's offset estimate and (measured - command) taken per
+#: frame while the command stands still (a time constant of 50 frames: 0.1 s at 2 ms), and what standing still is
+OFFSET_SMOOTHING = 0.02
+#: tracking mode: the share of the gap between the machine's measured position and the twin's added to the twin's
+#: reference per frame (an integrating outer loop of 25 1/s at 2 ms, below the position loops it acts through)
+TRACKING_GAIN = 0.05
+STILL_RAD = 1e-9
+STILL_RAD_S = 1e-3
+#: EWMA factors of the residual per frame: a slow one (time constant 50 frames, 0.1 s at 2 ms) for small steady
+#: changes, a fast one (4 frames) for large sudden ones; the score is the larger of the two in units of its spread
+SMOOTHINGS = np.array([0.02, 0.25])
+#: the residual baseline learns on this many of the study's cycles by default, on at least MIN_LEARN_FRAMES frames
+LEARN_CYCLES = 2
+MIN_LEARN_FRAMES = 500
+#: the normal residual's features (ResidualBaseline), the velocity scale of its friction term [rad/s] and the
+#: least spread of the residual, as a share of the axis' rms current on the learning frames
+BASELINE_FEATURES = ("constant", "current", "current_rate", "velocity", "friction_sign", "acceleration")
+V_FRICTION = 0.01
+SPREAD_FLOOR_SHARE = 0.01
 #: a gap in controller time beyond which the twin resynchronises instead of running through it [s]
 MAX_GAP_S = 1.0
 BAD_KINDS = ("magic", "length", "axis_count", "not_finite", "out_of_order", "duplicate", "gap", "missing")
@@ -115,13 +130,92 @@ def decode(data: bytes, n_axes: int, n_buses: int) -> Frame:
     return Frame(seq, t, mode, axes["toggle"].astype(int), values[:, :4].copy(), values[:, 4:7].copy(), bus.copy())
 
 
+def default_learn_frames(study) -> int:
+    """LEARN_CYCLES of the study's cycle (a cell's cycle time, else its planned run) in frames, at least
+    MIN_LEARN_FRAMES: the baseline sees the whole motion it will judge."""
+    sim = study.simulation
+    if sim.cycle_time_s is not None:
+        cycle = sim.cycle_time_s
+    else:
+        from .sim.simulate import reference_for
+        cycle = reference_for(study).duration_s
+    return max(MIN_LEARN_FRAMES, int(math.ceil(LEARN_CYCLES * cycle / sim.bus_cycle_s)))
+
+
+def smoothed(ewma: np.ndarray, value: np.ndarray) -> np.ndarray:
+    """The residual's EWMAs (one row per factor of SMOOTHINGS) after one more frame's ``value``."""
+    return (1 - SMOOTHINGS[:, None]) * ewma + SMOOTHINGS[:, None] * value[None, :]
+
+
+class ResidualBaseline:
+    """The normal residual (measured - predicted current) of each axis as a function of the motion, learnt on
+    the first ``frames`` frames in two halves. The first half fits it by least squares on the twin's own current
+    i, its rate di/dt, velocity v, tanh(v / V_FRICTION) and acceleration dv/dt and a constant, which takes up a
+    steady model mismatch (a gain, a time shift, friction, inertia), so that only a change of it is an anomaly;
+    the fit is accumulated as sums (memory does not grow with ``frames``). The second half measures the score's
+    own statistics, the EWMAs (SMOOTHINGS) of the residual less the fit: ``spread`` (one row per EWMA) is their
+    rms there (the structure the fit leaves is not white noise, so the white-noise rule sigma sqrt(a / (2 - a))
+    would underrate it), at least SPREAD_FLOOR_SHARE of the axis' rms current times that rule."""
+
+    def __init__(self, n: int, frames: int):
+        self.n, self.frames, self.seen = n, max(int(frames), 2), 0
+        m = len(BASELINE_FEATURES)
+        self.xtx, self.xty = np.zeros((n, m, m)), np.zeros((n, m))
+        self.current2 = np.zeros(n)
+        self.coefficients, self.spread = np.zeros((n, m)), None
+        self._ewma, self._ewma2, self._calibrated = np.zeros((len(SMOOTHINGS), n)), np.zeros((len(SMOOTHINGS), n)), 0
+        self._last: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def learning(self) -> bool:
+        return self.seen < self.frames
+
+    def features(self, current: np.ndarray, velocity: np.ndarray, dt: float) -> np.ndarray:
+        """(n, m) features of this frame (the rates from the frame before; zero at the first)."""
+        last_i, last_v = self._last if self._last is not None else (current, velocity)
+        self._last = (current.copy(), velocity.copy())
+        return np.column_stack([np.ones(self.n), current, (current - last_i) / dt, velocity,
+                                np.tanh(velocity / V_FRICTION), (velocity - last_v) / dt])
+
+    def learn(self, features: np.ndarray, residual: np.ndarray) -> None:
+        ok = np.isfinite(residual) & np.all(np.isfinite(features), axis=1)
+        f, r = np.where(ok[:, None], features, 0.0), np.where(ok, residual, 0.0)
+        self.seen += 1
+        self.current2 += f[:, 1] ** 2
+        if self.seen <= self.frames // 2:
+            self.xtx += f[:, :, None] * f[:, None, :]
+            self.xty += f * r[:, None]
+            if self.seen == self.frames // 2:
+                self._fit()
+        else:
+            self._ewma = smoothed(self._ewma, np.where(ok, r - self.expected(f), 0.0))
+            self._ewma2 += self._ewma ** 2
+            self._calibrated += 1
+        if not self.learning:
+            white = np.sqrt(SMOOTHINGS / (2 - SMOOTHINGS))[:, None]
+            floor = SPREAD_FLOOR_SHARE * np.sqrt(self.current2 / self.seen)[None, :] * white
+            self.spread = np.maximum(np.maximum(np.sqrt(self._ewma2 / max(self._calibrated, 1)), floor), 1e-5)
+
+    def _fit(self) -> None:
+        m = self.xtx.shape[1]
+        for k in range(self.n):
+            scale = np.sqrt(np.maximum(np.diag(self.xtx[k]), 1e-30))       # columns of unit size, lightly ridged
+            a = self.xtx[k] / np.outer(scale, scale) + 1e-9 * np.eye(m)
+            self.coefficients[k] = np.linalg.solve(a, self.xty[k] / scale) / scale
+
+    def expected(self, features: np.ndarray) -> np.ndarray:
+        """The normal residual of each axis for this frame's motion [A]."""
+        return np.einsum("km,km->k", self.coefficients, features)
+
+
 @dataclass
 class Twin:
     """The study's closed loop advanced frame by frame (module docstring)."""
 
     study: object
     mode: str = "free"
-    learn_frames: int = 500
+    #: normal frames the residual baseline learns on; None: LEARN_CYCLES of the study's cycle (default_learn_frames)
+    learn_frames: int | None = None
     threshold: float = 6.0
     counts: dict = field(default_factory=lambda: {k: 0 for k in ("frames",) + BAD_KINDS})
     #: what happened when: (controller time of the last good frame [s], kind), the first MAX_EVENTS
@@ -143,9 +237,10 @@ class Twin:
         self.n, self.nb = len(self.study.axes), len(self.study.buses)
         self.setpoint = self.x[:, S["q"]].copy()
         self.last_time, self.last_seq = None, None
-        self.residuals: list[np.ndarray] = []
-        self.spread = self.bias = None
-        self.smoothed = np.zeros(self.n)
+        if self.learn_frames is None:
+            self.learn_frames = default_learn_frames(self.study)
+        self.baseline = ResidualBaseline(self.n, self.learn_frames)
+        self.smoothed = np.zeros((len(SMOOTHINGS), self.n))
         self.score = np.zeros(self.n)
         self.substeps, self.h = sim.substeps, sim.substep_s
         self._templates: dict[int, tuple] = {}
@@ -155,7 +250,9 @@ class Twin:
         self._toggle = np.full(self.n, -1)
         self._velocity = np.zeros(self.n)
         self._runners: dict[int, object] = {}
-        self._tracked = [S["q"], S["v"]]
+        self._offset: np.ndarray | None = None      # tracking: the encoders' estimated offsets [rad]
+        self._command = self.setpoint.copy()
+        self._correction = np.zeros(self.n)         # tracking: the reference's correction [rad]
         self._keys = [tuple(f"{a}.{k}" for k in ("current_a", "torque_nm", "dc_power_w", "energy_j", "residual_a", "score",
                                                 "anomaly", "winding_temperature_c")
                             + tuple(f"{loss}_loss_j" for loss in LOSSES)) for a in self.study.axis_names]
@@ -164,6 +261,40 @@ class Twin:
         self._membership_np = np.array([[1.0 if a in b.axes else 0.0 for a in self.study.axis_names]
                                         for b in self.study.buses])
         self._standby = np.array([b.supply.standby_power_w for b in self.study.buses])
+
+    def _tracked_reference(self, frame: Frame, command: np.ndarray) -> np.ndarray:
+        """Tracking mode's reference: the command plus a correction that leads the twin's joints onto the
+        machine's measured path (module docstring: an observer that acts through the twin's own drives, so the
+        energy books stay the model's). The encoder offset is estimated first: the gap between measured position
+        and command at the first frame, followed (an EWMA) while the command stands still, where a drive with an
+        integrating velocity loop has no following error left."""
+        measured = frame.measured[:, 0]
+        gap = measured - command
+        known = np.isfinite(gap)
+        if self._offset is None:
+            self._offset = np.where(known, gap, 0.0)
+            self._start_at(measured - self._offset)
+        else:
+            speed = frame.measured[:, 1]
+            still = known & (np.abs(command - self._command) <= STILL_RAD) & ~(np.abs(speed) > STILL_RAD_S)
+            self._offset[still] += OFFSET_SMOOTHING * (gap[still] - self._offset[still])
+        self._command = command.copy()
+        return command + self._correction
+
+    def _correct(self, frame: Frame) -> None:
+        """After the frame's steps: the correction moves by TRACKING_GAIN of the gap between the machine's
+        measured position (less its offset) and the twin's (where measured)."""
+        gap = frame.measured[:, 0] - self._offset - self.x[:, S["q"]]
+        known = np.isfinite(gap)
+        self._correction[known] += TRACKING_GAIN * gap[known]
+
+    def _start_at(self, measured: np.ndarray) -> None:
+        """Place the twin's joints, their held positions and setpoints at the first frame's measured positions
+        (where measured): the state the twin starts from, before any energy is counted."""
+        known = np.isfinite(measured)
+        for column in (S["q"], S["hold_position"]):
+            self.x[known, column] = measured[known]
+        self.setpoint = np.where(known, measured, self.setpoint)
 
     def _positioning(self, k: int, frame: Frame, dt: float) -> float:
         """Axis k's positioning setpoint at the frame's end: its profile, new when the toggle changed."""
@@ -242,30 +373,27 @@ class Twin:
             for k, m in enumerate(modes):
                 if m == POSITIONING:
                     target[k] = self._positioning(k, frame, steps * step_s)
+        if self.mode == "tracking":                  # follow the machine: its measured position is the reference
+            target = self._tracked_reference(frame, target)
         energy0 = self.x[:, S["e_consumed"]] - self.x[:, S["e_recovered"]]
         x_all, xb_all, y_all = self._run(steps)(target)
         self.x = np.array(x_all[:, -self.x.shape[1]:])
         self.xb = np.array(xb_all[:, -self.xb.shape[1]:])
         self.setpoint = target
-        if self.mode == "tracking":                  # (positions and velocities at once; NaN: not measured)
-            gap = frame.measured[:, :2] - self.x[:, self._tracked]
-            self.x[:, self._tracked] += OBSERVER_GAIN * np.where(np.isfinite(gap), gap, 0.0)
+        if self.mode == "tracking":
+            self._correct(frame)
         self.last_time, self.last_seq = frame.time_s, frame.sequence
         current = self.x[:, S["i"]]
         energy1 = self.x[:, S["e_consumed"]] - self.x[:, S["e_recovered"]]
         residual = frame.measured[:, 2] - current
         flags = np.zeros(self.n, dtype=bool)
-        if len(self.residuals) < self.learn_frames:
-            self.residuals.append(np.where(np.isfinite(residual), residual, 0.0))
-            if len(self.residuals) == self.learn_frames:
-                learnt = np.array(self.residuals)
-                self.bias = learnt.mean(axis=0)
-                # the spread of the residual's EWMA under the normal frames' noise: sigma sqrt(a / (2 - a))
-                self.spread = np.maximum(learnt.std(axis=0), 1e-4) * math.sqrt(SCORE_SMOOTHING / (2 - SCORE_SMOOTHING))
+        features = self.baseline.features(current, self.x[:, S["v"]], steps * step_s)
+        if self.baseline.learning:
+            self.baseline.learn(features, residual)
         else:
-            r = np.where(np.isfinite(residual), residual - self.bias, 0.0)
-            self.smoothed = (1 - SCORE_SMOOTHING) * self.smoothed + SCORE_SMOOTHING * r
-            self.score = np.abs(self.smoothed) / self.spread
+            r = residual - self.baseline.expected(features)
+            self.smoothed = smoothed(self.smoothed, np.where(np.isfinite(r), r, 0.0))
+            self.score = np.max(np.abs(self.smoothed) / self.baseline.spread, axis=0)
             flags = self.score > self.threshold
         row = {"time_s": frame.time_s, "sequence": frame.sequence}
         drive_power = (energy1 - energy0) / (steps * step_s)

@@ -24,7 +24,7 @@ def study():
 def test_on_100_normal_noisy_cycles_the_twin_keeps_each_cycles_energy_within_half_a_percent_and_never_alarms(study):
     machine_energy: list[float] = []
     frames = emulated_frames(study, noise_a=0.01, seed=1, cycles=100, energy_out=machine_energy)
-    twin = Twin(study, mode="tracking", learn_frames=500)
+    twin = Twin(study, mode="tracking")
     rows = run_frames(twin, frames)
     assert len(rows) == len(frames) and twin.counts["frames"] == len(frames)
     per_cycle = len(frames) // 100
@@ -39,7 +39,7 @@ def test_on_100_normal_noisy_cycles_the_twin_keeps_each_cycles_energy_within_hal
 
 def test_friction_up_30_percent_on_one_axis_is_flagged_on_that_axis_within_half_a_second(study):
     frames = emulated_frames(study, noise_a=0.01, seed=2, cycles=6, inject={"axis": "A2", "friction": 1.3, "from_s": 6.0})
-    rows = run_frames(Twin(study, learn_frames=500), frames)
+    rows = run_frames(Twin(study), frames)
     first = next(r["time_s"] for r in rows if r["A2.anomaly"])
     assert 6.0 <= first <= 6.5
     assert not any(r["A3.anomaly"] for r in rows)
@@ -174,11 +174,11 @@ def test_positioning_commands_are_interpolated_by_the_twins_drives_like_the_simu
     """Mode 1: the study's moves sent as positioning commands (target, limits, start toggle); the twin's
     drives plan each profile themselves. One run costs what the closed-loop simulation of the same study
     costs (its interpolator at the controller cycle, the twin's sampled per frame), within 2 %."""
-    frames = emulated_frames(study, noise_a=0.01, seed=4, cycles=2, command="positioning")
-    twin = Twin(study, learn_frames=300)
+    frames = emulated_frames(study, noise_a=0.01, seed=4, cycles=3, command="positioning")
+    twin = Twin(study)                       # learns on two cycles, judges the third
     rows = run_frames(twin, frames)
     assert twin.counts["not_finite"] == 0 and not any(r["A2.anomaly"] or r["A3.anomaly"] for r in rows)
-    per_run = len(rows) // 2
+    per_run = len(rows) // 3
     energy = sum(rows[per_run - 1][f"{a}.energy_j"] for a in study.axis_names)
     assert energy == pytest.approx(energyopt.simulate(study).summary()["total_energy_j"], rel=0.02)
     assert twin.x[:, 0] == pytest.approx([a.initial_position for a in study.axes], abs=1e-3)
@@ -189,9 +189,69 @@ def test_positioning_commands_are_interpolated_by_the_twins_drives_like_the_simu
 def test_a_payload_change_and_a_stuck_encoder_are_flagged_within_half_a_second(study, inject, axes):
     """A heavier part (5 kg -> 8 kg: both axes carry it) and A2's measured position frozen (the tracking
     twin is pulled off and its currents leave the machine's)."""
-    rows = run_frames(Twin(study, mode="tracking", learn_frames=500),
+    rows = run_frames(Twin(study, mode="tracking"),
                       emulated_frames(study, noise_a=0.01, seed=5, cycles=5, inject=inject))
     first = {a: next((r["time_s"] for r in rows if r[f"{a}.anomaly"]), None) for a in study.axis_names}
     assert all(t is None or t >= 6.0 for t in first.values())
     for a in axes:
         assert first[a] is not None and first[a] <= 6.5
+
+
+def _frames_from_simulation(result, study, *, offset=0.0, delay=0, current_factor=None):
+    """A machine's stream made from a closed-loop simulation, encoded from docs/online.md's frame table alone (not
+    energyopt's encoder): CSP setpoints (the simulator's interpolator output), measured position, velocity and
+    current, one frame per bus cycle; ``offset`` added to every encoder [rad], the measurements ``delay`` frames
+    late, ``current_factor = (axis index, factor, from_s)`` scaling one axis' measured current."""
+    bus = study.simulation.bus_cycle_s
+    rows = [int(round(t / result.step_s)) for t in np.arange(bus, result.time_s[-1] + 1e-9, bus)]
+    frames = []
+    for k, i in enumerate(rows):
+        j = rows[max(k - delay, 0)]
+        t = k * bus + bus
+        data = struct.pack("<4sIdHHI", b"EOF1", k, t, len(study.axes), 0, 0)
+        for a in range(len(study.axes)):
+            current = result.current_a[j, a]
+            if current_factor and a == current_factor[0] and t >= current_factor[2]:
+                current *= current_factor[1]
+            data += struct.pack("<BB6x7d", 2, 0, result.position_command[i, a], math.nan, math.nan, math.nan,
+                                result.position[j, a] + offset, result.velocity[j, a], current)
+        data += b"".join(struct.pack("<2d", math.nan, math.nan) for _ in study.buses)
+        frames.append(data)
+    return frames
+
+
+@pytest.fixture(scope="module")
+def four_cycles(study):
+    """The study's move list run four times over, simulated: a clean stream of four cycles."""
+    import dataclasses
+    repeated = dataclasses.replace(study, moves=tuple(study.moves) * 4)
+    return repeated, energyopt.simulate(repeated)
+
+
+@pytest.mark.parametrize("change", [{}, {"offset": 0.01}, {"offset": 1e-4}, {"delay": 1}])
+def test_tracking_keeps_the_energy_books_with_encoder_offsets_and_late_measurements(study, four_cycles, change):
+    """Tracking follows the machine through the twin's own drives, so it adds no energy: on a clean stream from
+    the simulator, with a 0.01 rad or 1e-4 rad encoder offset or measurements one bus cycle late, each axis'
+    energy equals the free-running twin's and the simulation's within 1 %, and no frame is flagged (the baseline
+    learns on the first two cycles and judges the other two)."""
+    repeated, result = four_cycles
+    frames = _frames_from_simulation(result, repeated, **change)
+    simulated = {a: result.energy_j[-1, k] for k, a in enumerate(study.axis_names)}
+    for mode in ("free", "tracking"):
+        rows = run_frames(Twin(study, mode=mode), frames)
+        for a in study.axis_names:
+            assert rows[-1][f"{a}.energy_j"] == pytest.approx(simulated[a], rel=0.01), (mode, a)
+        assert not any(r[f"{a}.anomaly"] for r in rows for a in study.axis_names), mode
+
+
+def test_a_current_twenty_percent_up_is_flagged_on_its_axis_within_eight_milliseconds(study, four_cycles):
+    """A fault in the last cycle, while A3 draws current (its largest there, 10 ms before): the z-score sees
+    the jump within a few frames, on that axis only."""
+    repeated, result = four_cycles
+    last = result.time_s >= 0.75 * result.time_s[-1]
+    start = round(float(result.time_s[last][np.argmax(np.abs(result.current_a[last, 1]))]) - 0.01, 3)
+    rows = run_frames(Twin(study, mode="tracking"), _frames_from_simulation(result, repeated,
+                                                                            current_factor=(1, 1.2, start)))
+    first = {a: next((r["time_s"] for r in rows if r[f"{a}.anomaly"]), None) for a in study.axis_names}
+    assert first[study.axis_names[0]] is None
+    assert first[study.axis_names[1]] is not None and start + 0.002 - 1e-9 <= first[study.axis_names[1]] <= start + 0.008
