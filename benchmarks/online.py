@@ -1,22 +1,32 @@
 """Speed of the online twin: its compute per 2 ms frame as a share of the frame period.
 
-    python benchmarks/online.py
+    python benchmarks/online.py                  # compute per frame
+    python benchmarks/online.py --memory 1000000 # resident memory over a million frames
 
 For the reference study and the six-axis KR10 study: frames of an emulated machine (a repeated run of the
 study, CSP setpoints, noisy currents) fed to a tracking twin, one frame at a time as the listener does; prints
 the median and the 99th percentile of the wall time per frame divided by the frame period (bus cycle), all
 measured in this process. Target of issue 12: <= 10 % for the reference study; goal <= 10 % for six axes.
+
+``--memory N``: the reference study's twin, N frames (one emulated cycle sent over and over, its sequence
+numbers and times running on) through the same path as ``energyopt online`` (the twin, its rows into the
+rotating Parquet log); prints the resident memory after 100 000 frames and after N, from /proc/self/statm.
+Target of issue 20: growth <= 20 MiB over 10^6 frames.
 """
 
 from __future__ import annotations
 
+import os
+import struct
+import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
 import energyopt
-from energyopt.online import Twin, decode, emulated_frames
+from energyopt.online import ParquetLog, Twin, decode, emulated_frames, run_frames
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -37,7 +47,37 @@ def share(study_path: Path, cycles: int) -> None:
           f"period (median), {np.percentile(t, 99):.1f} % (99th percentile)   [target <= 10 %]")
 
 
+def resident_mib() -> float:
+    return int(Path("/proc/self/statm").read_text().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1024 ** 2
+
+
+def memory(total: int) -> None:
+    study = energyopt.load_study(REPO / "studies" / "pick_and_place" / "study.toml")
+    cycle = emulated_frames(study, noise_a=0.01, cycles=1)
+    period, run_s = study.simulation.bus_cycle_s, len(cycle) * study.simulation.bus_cycle_s
+    twin = Twin(study, mode="tracking")
+    marks = {}
+    with tempfile.TemporaryDirectory() as folder:
+        log = ParquetLog(Path(folder) / "log")
+        clock = time.perf_counter()
+        for k in range(total):
+            data = bytearray(cycle[k % len(cycle)])
+            struct.pack_into("<Id", data, 4, k % 2 ** 32, (k // len(cycle)) * run_s + (k % len(cycle) + 1) * period)
+            for row in run_frames(twin, [bytes(data)]):
+                log.add(row)
+            if k + 1 in (100_000, total):
+                marks[k + 1] = resident_mib()
+        log.flush()
+        seconds = time.perf_counter() - clock
+    first = marks[min(marks)]
+    print(f"{total} frames in {seconds:.0f} s: resident {first:.1f} MiB after {min(marks)} frames, "
+          f"{marks[total]:.1f} MiB after {total}: growth {marks[total] - first:+.1f} MiB   [target <= 20 MiB]")
+
+
 def main() -> None:
+    if "--memory" in sys.argv:
+        memory(int(sys.argv[sys.argv.index("--memory") + 1]))
+        return
     share(REPO / "studies" / "pick_and_place" / "study.toml", 3)
     share(REPO / "studies" / "kr10_six_axis" / "study.toml", 2)
 

@@ -80,7 +80,8 @@ def _parser() -> argparse.ArgumentParser:
     onl.add_argument("--learn-frames", type=int, default=None,
                      help="normal frames the residual baseline learns on (default: two of the study's cycles)")
     onl.add_argument("--threshold", type=float, default=6.0, help="anomaly flag above this score")
-    onl.add_argument("--idle", type=float, default=2.0, metavar="S", help="stop after this long without a frame [s]")
+    onl.add_argument("--idle", type=float, default=None, metavar="S",
+                     help="for batch use: stop after this long without a frame [s] (default: run until stopped)")
     onl.add_argument("--quiet", action="store_true", help="no live status on stderr")
     onl.add_argument("--publish", default=None, metavar="udp://HOST:PORT", help="send a result frame per frame there")
     onl.add_argument("--opcua", default=None, metavar="opc.tcp://HOST:PORT/PATH",
@@ -328,15 +329,40 @@ def _udp_address(text: str, option: str) -> tuple[str, int]:
     return match.group(1), int(match.group(2))
 
 
+def _check_online_options(args) -> None:
+    """The online command's options, each against its range (exit 2 naming the option)."""
+    import math
+    if args.learn_frames is not None and not 1 <= args.learn_frames <= 10_000_000:
+        raise InputError("--learn-frames", "", f"is {args.learn_frames}; allowed: 1 to 10^7")
+    if not (math.isfinite(args.threshold) and 0 < args.threshold <= 1e6):
+        raise InputError("--threshold", "", f"is {args.threshold}; allowed: a score above 0 and at most 10^6")
+    if args.idle is not None and not (math.isfinite(args.idle) and 0 < args.idle <= 1e6):
+        raise InputError("--idle", "", f"is {args.idle}; allowed: a time above 0 and at most 10^6 s (or leave it "
+                         "out: the twin then runs until it is stopped)")
+    if args.opcua is not None:
+        _opcua_address(args.opcua)
+
+
+def _opcua_address(text: str) -> tuple[str, int, str]:
+    """HOST, PORT and PATH of opc.tcp://HOST:PORT[/PATH], the host and the port explicit (no silent bind to every
+    interface or to a random port)."""
+    import re
+    match = re.fullmatch(r"opc\.tcp://([A-Za-z0-9.\-]+|\[[0-9A-Fa-f:.]+\]):(\d{1,5})(/[A-Za-z0-9._~/\-]*)?", text or "")
+    if not match or not 1 <= int(match.group(2)) <= 65535:
+        raise InputError("--opcua", "", f"is {str(text)[:60]!r}; allowed: opc.tcp://HOST:PORT[/PATH] with the address "
+                         "to bind (e.g. 127.0.0.1, or 0.0.0.0 for every interface, said explicitly) and a port 1-65535")
+    return match.group(1), int(match.group(2)), match.group(3) or ""
+
+
 def cmd_online(args) -> int:
     import json
 
     from .online import ParquetLog, Twin, listen_udp, read_replay, run_frames
+    from .stopping import Stopped, signals_held, stop_reason
     from .study import load_study
 
+    _check_online_options(args)
     study = load_study(args.study)
-    if args.learn_frames is not None and not 1 <= args.learn_frames <= 10_000_000:
-        raise InputError("--learn-frames", "", f"is {args.learn_frames}; allowed: 1 to 10^7")
     address = _udp_address(args.listen, "--listen") if args.listen else None
     frames = read_replay(args.replay, study) if args.replay else None
     out = Path(args.out) if args.out else Path("out") / f"{safe_file_name(study.name)}_online"
@@ -346,8 +372,6 @@ def cmd_online(args) -> int:
         from .online import UdpPublisher
         publishers.append(UdpPublisher(*_udp_address(args.publish, "--publish"), twin))
     if args.opcua:
-        if not args.opcua.startswith("opc.tcp://"):
-            raise InputError("--opcua", "", f"is {args.opcua[:60]!r}; allowed: opc.tcp://HOST:PORT[/PATH]")
         import importlib.util
         if importlib.util.find_spec("asyncua") is None:
             raise InputError("--opcua", "", "needs asyncua: pip install 'energyopt[online]'")
@@ -367,18 +391,26 @@ def cmd_online(args) -> int:
                     print(f"anomaly on {a} at {row['time_s']:.3f} s (score {row[f'{a}.score']:.1f})", file=sys.stderr)
         if not args.quiet and sys.stderr.isatty() and twin.counts["frames"] % 500 == 0:
             print(f"\r{twin.counts['frames']} frames, t = {row['time_s']:.2f} s", end="", file=sys.stderr)
-    if frames is not None:
-        for row in run_frames(twin, frames):
-            on_row(row)
-    else:
-        print(f"listening on udp://{address[0]}:{address[1]} ...", file=sys.stderr)
-        listen_udp(twin, *address, idle_s=args.idle, on_row=on_row)
-    log.flush()
-    for publisher in publishers:
-        publisher.close()
-    summary = {"frames": twin.counts, "anomalies_first_s": flagged, "log_files": [str(p) for p in log.files],
-               "events": [{"after_s": t, "kind": kind, "count": c} for t, kind, c in twin.events]}
-    (out / "online.json").write_text(json.dumps(summary, indent=2) + "\n")
+    stopped_by = None
+    try:
+        if frames is not None:
+            for row in run_frames(twin, frames):
+                on_row(row)
+        else:
+            print(f"listening on udp://{address[0]}:{address[1]} "
+                  f"({'until stopped' if args.idle is None else f'until {args.idle:g} s without a frame'}) ...",
+                  file=sys.stderr)
+            listen_udp(twin, *address, idle_s=args.idle, on_row=on_row)
+    except (KeyboardInterrupt, Stopped) as exc:        # a service's stop: keep everything, end normally
+        stopped_by = stop_reason(exc)[0]
+    with signals_held():
+        log.flush()
+        for publisher in publishers:
+            publisher.close()
+        summary = {"frames": twin.counts, "anomalies_first_s": flagged, "log_files": [str(p) for p in log.files],
+                   "stopped_by": stopped_by,
+                   "events": [{"after_s": t, "kind": kind, "count": c} for t, kind, c in twin.events]}
+        (out / "online.json").write_text(json.dumps(summary, indent=2) + "\n")
     bad = {k: v for k, v in twin.counts.items() if k != "frames" and v}
     print(f"{twin.counts['frames']} frames, bad: {bad or 'none'}; anomalies: "
           + (", ".join(f"{a} from {t:.3f} s" for a, t in flagged.items()) or "none"))

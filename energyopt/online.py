@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .sim.closed_loop import REF_CHANNELS, S
+from .caches import remember
 from .errors import InputError
 from .motion.interpolator import ruckig_trajectory
 
@@ -50,6 +51,8 @@ STILL_RAD_S = 1e-3
 #: EWMA factors of the residual per frame: a slow one (time constant 50 frames, 0.1 s at 2 ms) for small steady
 #: changes, a fast one (4 frames) for large sudden ones; the score is the larger of the two in units of its spread
 SMOOTHINGS = np.array([0.02, 0.25])
+#: frame lengths (in steps) whose chained runners a twin keeps: jittery frame times must not grow it
+RUNNER_LIMIT = 16
 #: the residual baseline learns on this many of the study's cycles by default, on at least MIN_LEARN_FRAMES frames
 LEARN_CYCLES = 2
 MIN_LEARN_FRAMES = 500
@@ -329,8 +332,9 @@ class Twin:
             from .sim.closed_loop import call_in_place
             from .sim.simulate import step_runner
             runner, h = step_runner(self.step, steps), np.array([[self.h]])
-            run = self._runners[steps] = lambda target: call_in_place(
-                runner, [self.x, self.xb, self._reference(target, steps), self.pm, self.pbm, self.membership, h])
+            run = remember(self._runners, steps, lambda target: call_in_place(
+                runner, [self.x, self.xb, self._reference(target, steps), self.pm, self.pbm, self.membership, h]),
+                RUNNER_LIMIT)
         return run
 
     def _reference(self, target: np.ndarray, steps: int) -> np.ndarray:
@@ -343,7 +347,7 @@ class Twin:
             ref = np.zeros((self.n, steps, REF_CHANNELS, ns))
             ref[:, :, 3:5, :] = 1.0
             ramp = (np.arange(1, steps * ns + 1) / (steps * ns)).reshape(steps, ns)
-            template = self._templates[steps] = (ref, ramp)
+            template = remember(self._templates, steps, (ref, ramp), RUNNER_LIMIT)
         ref, ramp = template
         delta = target - self.setpoint
         ref[:, :, 0, :] = self.setpoint[:, None, None] + delta[:, None, None] * ramp[None]
@@ -510,11 +514,13 @@ def run_frames(twin: Twin, frames) -> list[dict]:
     return rows
 
 
-def listen_udp(twin: Twin, host: str, port: int, *, idle_s: float = 2.0, first_s: float = 120.0,
-               max_frames: int | None = None, on_row=None, ready=None) -> list[dict]:
-    """Receive frames on host:port until none came for ``idle_s`` once the stream has begun (``first_s`` for
-    the first frame), or ``max_frames``: the twin's rows. ``ready`` is called once the socket listens."""
-    rows = []
+def listen_udp(twin: Twin, host: str, port: int, *, idle_s: float | None = None, first_s: float | None = None,
+               max_frames: int | None = None, on_row=None, ready=None) -> None:
+    """Receive frames on host:port and give each row to ``on_row``: until stopped (a signal: the exception
+    propagates to the caller, which keeps what it was given), or, for batch use, until no frame came for
+    ``idle_s`` once the stream has begun (``first_s`` for the first frame), or ``max_frames``. A pause is not
+    an end: without ``idle_s`` the twin waits, and the next frame's time gap is counted (Twin.advance).
+    ``ready`` is called once the socket listens. Nothing is kept here: memory does not grow with the frames."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 * 1024 * 1024)
         sock.bind((host, port))
@@ -527,12 +533,9 @@ def listen_udp(twin: Twin, host: str, port: int, *, idle_s: float = 2.0, first_s
             except socket.timeout:
                 break
             sock.settimeout(idle_s)
-            new = run_frames(twin, [data])
-            rows += new
-            if on_row:
-                for row in new:
+            for row in run_frames(twin, [data]):
+                if on_row:
                     on_row(row)
-    return rows
 
 
 def send_udp(frames: list[bytes], host: str, port: int, realtime_period_s: float | None = None) -> None:
@@ -550,17 +553,26 @@ def send_udp(frames: list[bytes], host: str, port: int, realtime_period_s: float
 
 class ParquetLog:
     """The twin's rows written as they come, one Parquet file per ``rows_per_file`` rows (log-00000.parquet,
-    ...), so that a day of frames never sits in memory; each file written whole under a temporary name."""
+    ...), each written whole under a temporary name. The rows wait in one preallocated array per column (8 bytes
+    a value, not a dict per row), so memory stays flat however long the twin runs."""
 
-    def __init__(self, folder, rows_per_file: int = 50_000):
+    def __init__(self, folder, rows_per_file: int = 20_000):
         from pathlib import Path
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
-        self.rows_per_file, self.rows, self.files = rows_per_file, [], []
+        self.rows_per_file, self.files = rows_per_file, []
+        self.columns: dict[str, np.ndarray] | None = None
+        self.count = 0
 
     def add(self, row: dict) -> None:
-        self.rows.append(row)
-        if len(self.rows) >= self.rows_per_file:
+        if self.columns is None:
+            self.columns = {key: np.empty(self.rows_per_file, dtype=bool if isinstance(value, (bool, np.bool_))
+                                          else np.int64 if isinstance(value, int) else np.float64)
+                            for key, value in row.items()}
+        for key, column in self.columns.items():
+            column[self.count] = row[key]
+        self.count += 1
+        if self.count == self.rows_per_file:
             self.flush()
 
     def flush(self) -> None:
@@ -568,14 +580,14 @@ class ParquetLog:
 
         import pyarrow as pa
         import pyarrow.parquet as pq
-        if not self.rows:
+        if not self.count:
             return
         path = self.folder / f"log-{len(self.files):05d}.parquet"
         tmp = path.with_suffix(".tmp")
-        pq.write_table(pa.Table.from_pylist(self.rows), tmp)
+        pq.write_table(pa.table({key: column[:self.count] for key, column in self.columns.items()}), tmp)
         os.replace(tmp, path)
         self.files.append(path)
-        self.rows = []
+        self.count = 0
 
 
 def _first_line(exc: Exception) -> str:

@@ -56,6 +56,21 @@ def stop_reason(exc: BaseException) -> tuple[str, int]:
     return "SIGINT", 128 + signal.SIGINT
 
 
+@contextmanager
+def signals_held():
+    """While the block runs (a stopping process writing what it has), SIGINT and SIGTERM are ignored, so a
+    second Ctrl-C cannot cut the write short; the previous handlers are restored afterwards."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def worker_initializer() -> None:
     """For pool workers: ignore SIGINT (the parent decides what a Ctrl-C ends) and die on SIGTERM (how the
     parent ends them)."""

@@ -3,7 +3,9 @@ found on its axis, bad frames survived and counted, the same log live over UDP a
 
 from __future__ import annotations
 
+import json
 import math
+import signal
 import struct
 import threading
 
@@ -94,7 +96,9 @@ def test_the_live_stream_over_udp_and_its_replay_file_give_the_same_log(study, t
     result = {}
 
     def listen():
-        result["rows"] = listen_udp(live_twin, "127.0.0.1", 15099, idle_s=2.0, first_s=30.0, ready=listening.set)
+        result["rows"] = []
+        listen_udp(live_twin, "127.0.0.1", 15099, idle_s=2.0, first_s=30.0, ready=listening.set,
+                   on_row=result["rows"].append)
 
     thread = threading.Thread(target=listen)
     thread.start()
@@ -255,3 +259,40 @@ def test_a_current_twenty_percent_up_is_flagged_on_its_axis_within_eight_millise
     first = {a: next((r["time_s"] for r in rows if r[f"{a}.anomaly"]), None) for a in study.axis_names}
     assert first[study.axis_names[0]] is None
     assert first[study.axis_names[1]] is not None and start + 0.002 - 1e-9 <= first[study.axis_names[1]] <= start + 0.008
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_the_twin_is_a_service_a_pause_holds_it_and_a_signal_keeps_every_frame(study, four_cycles, tmp_path, signum):
+    """`energyopt online --listen` as a plant runs it: a stream from a sender other than emulate, a pause of 3 s
+    in it (longer than the old idle exit), then the rest, then SIGTERM (a service manager's stop) or SIGINT:
+    exit 0 within 5 s, online.json written saying so, and every frame the twin took on disk in the log."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    import pyarrow.parquet as pq
+    from conftest import REPO
+    repeated, result = four_cycles
+    frames = _frames_from_simulation(result, repeated)[:3000]
+    out, port = tmp_path / "twin", 15000 + signum * 7
+    proc = subprocess.Popen([sys.executable, "-m", "energyopt", "online", str(REFERENCE_STUDY), "--listen",
+                             f"udp://127.0.0.1:{port}", "--out", str(out), "--quiet"],
+                            env={**os.environ, "PYTHONPATH": str(REPO)}, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and "listening on" not in proc.stderr.readline():
+        pass                                          # the twin loads and listens
+    send_udp(frames[:1500], "127.0.0.1", port)
+    time.sleep(3.0)                                   # the machine pauses
+    send_udp(frames[1500:], "127.0.0.1", port)
+    time.sleep(2.0)
+    assert proc.poll() is None, "the twin ended on a pause"
+    clock = time.perf_counter()
+    proc.send_signal(signum)
+    stdout, stderr = proc.communicate(timeout=10)
+    assert proc.returncode == 0 and time.perf_counter() - clock < 5.0, stderr
+    summary = json.loads((out / "online.json").read_text())
+    assert summary["stopped_by"] == signal.Signals(signum).name and "Traceback" not in stderr
+    logged = sum(pq.read_metadata(path).num_rows for path in summary["log_files"])
+    assert summary["frames"]["frames"] == len(frames) and logged == len(frames)
