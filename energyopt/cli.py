@@ -404,6 +404,7 @@ def cmd_online(args) -> int:
     except (KeyboardInterrupt, Stopped) as exc:        # a service's stop: keep everything, end normally
         stopped_by = stop_reason(exc)[0]
     with signals_held():
+        twin.finish()
         log.flush()
         for publisher in publishers:
             publisher.close()

@@ -63,7 +63,16 @@ V_FRICTION = 0.01
 SPREAD_FLOOR_SHARE = 0.01
 #: a gap in controller time beyond which the twin resynchronises instead of running through it [s]
 MAX_GAP_S = 1.0
-BAD_KINDS = ("magic", "length", "axis_count", "not_finite", "out_of_order", "duplicate", "gap", "missing")
+BAD_KINDS = ("magic", "length", "axis_count", "not_finite", "duplicate", "out_of_order", "gap", "missing",
+             "implausible", "resync")
+#: a replay file's command columns per axis: the frame's setpoint or target and the positioning limits
+COMMAND_COLUMNS = ("setpoint_rad", "max_velocity_rad_s", "max_acceleration_rad_s2", "max_jerk_rad_s3")
+#: sequence numbers are uint32 and wrap around
+SEQUENCE_MODULUS = 2 ** 32
+#: a measured value beyond this factor of the study's limits (speed: the overspeed limit, current: the overcurrent
+#: limit, DC-link voltage: the supply's nominal voltage; positions: the joint range widened by this factor of
+#: itself) is not a measurement: the frame is "implausible"
+IMPLAUSIBLE_FACTOR = 4.0
 #: the most events (bad frames, with the controller time of the last good frame) kept for online.json
 MAX_EVENTS = 10_000
 #: the winding-temperature virtual sensor: ambient [degC] and the winding's rise at continuous current [K]
@@ -75,7 +84,7 @@ RATED_RISE_K = 100.0
 RESULT_MAGIC = b"EOR1"
 RESULT_HEADER = struct.Struct("<4sIdHH")
 RESULT_AXIS = struct.Struct("<7dB7x")
-RESULT_COUNTS = struct.Struct("<9I")
+RESULT_COUNTS = struct.Struct("<11I")
 LOSSES = ("copper", "iron", "friction", "gear", "inverter")
 
 
@@ -91,9 +100,12 @@ class Frame:
 
 
 class FrameError(Exception):
-    def __init__(self, kind: str):
+    """A datagram that is not a usable frame: its kind (BAD_KINDS) and, where its header could be read, its
+    sequence number."""
+
+    def __init__(self, kind: str, sequence: int | None = None):
         super().__init__(kind)
-        self.kind = kind
+        self.kind, self.sequence = kind, sequence
 
 
 def frame_size(n_axes: int, n_buses: int) -> int:
@@ -125,11 +137,11 @@ def decode(data: bytes, n_axes: int, n_buses: int) -> Frame:
     values = axes["values"]
     # (checked in plain Python: for a handful of axes, numpy's reductions cost more than the loop)
     if not math.isfinite(t):
-        raise FrameError("not_finite")
+        raise FrameError("not_finite", seq)
     for m, row in zip(mode.tolist(), values.tolist()):
         if m > CSP or (m == CSP and not math.isfinite(row[0])) or (m == POSITIONING and not (
                 all(math.isfinite(v) for v in row[:4]) and min(row[1:4]) > 0)):
-            raise FrameError("not_finite")
+            raise FrameError("not_finite", seq)
     return Frame(seq, t, mode, axes["toggle"].astype(int), values[:, :4].copy(), values[:, 4:7].copy(), bus.copy())
 
 
@@ -240,6 +252,15 @@ class Twin:
         self.n, self.nb = len(self.study.axes), len(self.study.buses)
         self.setpoint = self.x[:, S["q"]].copy()
         self.last_time, self.last_seq = None, None
+        self._held: Frame | None = None             # a frame off the line, judged by the next one
+        self._bad_seqs: set[int] = set()            # sequence numbers received but refused since the last frame
+        lower, upper = self.params["lower_limit"], self.params["upper_limit"]
+        span = np.where(np.isfinite(upper - lower), upper - lower, np.inf)
+        self._limits = (IMPLAUSIBLE_FACTOR * self.params["overspeed_limit"] / np.abs(self.params["gear_ratio"]),
+                        IMPLAUSIBLE_FACTOR * self.params["overcurrent_limit"],
+                        lower - IMPLAUSIBLE_FACTOR * span, upper + IMPLAUSIBLE_FACTOR * span,
+                        np.maximum(np.abs(lower), np.abs(upper)) + IMPLAUSIBLE_FACTOR * span)
+        self._bus_limit = IMPLAUSIBLE_FACTOR * np.array([b.supply.nominal_voltage_v for b in self.study.buses])
         if self.learn_frames is None:
             self.learn_frames = default_learn_frames(self.study)
         self.baseline = ResidualBaseline(self.n, self.learn_frames)
@@ -354,22 +375,89 @@ class Twin:
         ref[:, :, 1, :] = (delta / (steps * ns * self.h))[:, None, None]
         return ref.reshape(self.n, steps * REF_CHANNELS * ns)
 
-    def advance(self, frame: Frame) -> dict | None:
-        """Advance by the frame; its row of predictions, residuals and flags (None for a frame not used)."""
+    def advance(self, frame: Frame) -> list[dict]:
+        """Take one decoded frame: the rows it gives (none for a frame not used; two when it confirms a
+        resynchronisation, the frame held before it and itself). Order comes from the sequence numbers
+        (wrap-around included), each frame's time only advances the model (module docstring)."""
         self.counts["frames"] += 1
-        if self.last_seq is not None and frame.sequence == self.last_seq:
-            self.note("duplicate")
-            return None
-        if self.last_time is not None and frame.time_s <= self.last_time:
-            self.note("out_of_order")
-            return None
-        if self.last_seq is not None and frame.sequence > self.last_seq + 1:
-            self.note("missing", frame.sequence - self.last_seq - 1)     # lost on the way: the command held
-        step_s = self.study.simulation.step_s
-        dt = self.study.simulation.bus_cycle_s if self.last_time is None else frame.time_s - self.last_time
-        if dt > MAX_GAP_S:                           # resynchronise: the machine was away; hold, do not run through
+        if not self._plausible(frame):
+            self._reject(frame, "implausible")
+            return []
+        if self.last_seq is None:
+            return [self._step(frame, self.study.simulation.bus_cycle_s)]
+        ahead = (frame.sequence - self.last_seq) % SEQUENCE_MODULUS
+        if ahead == 0:
+            self._reject(frame, "duplicate")
+            return []
+        if self._follows(frame, self.last_seq, self.last_time):
+            if self._held is not None:              # the frame held before this one was off the line
+                self._reject(self._held, "out_of_order")
+                self._held = None
+            return [self._on_line(frame, ahead)]
+        if self._held is not None and self._follows(frame, self._held.sequence, self._held.time_s):
+            held, self._held = self._held, None     # two frames on a new line: the machine restarted or jumped
+            self.note("resync")
+            self._bad_seqs.clear()
+            return [self._step(held, self.study.simulation.bus_cycle_s),
+                    self._step(frame, frame.time_s - held.time_s)]
+        if self._held is not None:
+            self._reject(self._held, "out_of_order")
+        self._held = frame                          # off the line: judged by the frame after it
+        return []
+
+    def finish(self) -> None:
+        """The stream ended (or the twin stops): a frame still held off the line is counted out of order."""
+        if self._held is not None:
+            self._reject(self._held, "out_of_order")
+            self._held = None
+
+    def _follows(self, frame: Frame, sequence: int, time_s: float) -> bool:
+        """Whether ``frame`` continues the line of a frame (sequence, time): a later sequence number (less than
+        half the modulus ahead) and a later time, at most MAX_GAP_S beyond what its sequence step takes."""
+        ahead = (frame.sequence - sequence) % SEQUENCE_MODULUS
+        dt = frame.time_s - time_s
+        return 0 < ahead < SEQUENCE_MODULUS // 2 and 0 < dt <= MAX_GAP_S + 2 * ahead * self.study.simulation.bus_cycle_s
+
+    def _on_line(self, frame: Frame, ahead: int) -> dict:
+        """A frame on the line: frames lost before it counted (not those received and refused), a long pause
+        (the machine away, its sequence running on) held through instead of run through."""
+        lost = ahead - 1 - sum(1 for s in self._bad_seqs if 0 < (s - self.last_seq) % SEQUENCE_MODULUS < ahead)
+        self._bad_seqs.clear()
+        dt = frame.time_s - self.last_time
+        if dt > MAX_GAP_S:
             self.note("gap")
-            dt = self.study.simulation.bus_cycle_s
+            return self._step(frame, self.study.simulation.bus_cycle_s)
+        if lost > 0:
+            self.note("missing", lost)              # lost on the way: the command held over them
+        return self._step(frame, dt)
+
+    def _reject(self, frame: Frame, kind: str) -> None:
+        """A received frame not used, counted once in ``kind``; its sequence number is not counted missing."""
+        self.note(kind)
+        if len(self._bad_seqs) < MAX_EVENTS:
+            self._bad_seqs.add(frame.sequence)
+
+    def note_refused(self, kind: str, sequence: int | None) -> None:
+        """A datagram refused before it became a frame (decode), counted once; its sequence number, where its
+        header could be read, is not counted missing."""
+        self.counts["frames"] += 1
+        self.note(kind)
+        if sequence is not None and len(self._bad_seqs) < MAX_EVENTS:
+            self._bad_seqs.add(sequence)
+
+    def _plausible(self, frame: Frame) -> bool:
+        """Measured values within IMPLAUSIBLE_FACTOR of the study's limits (positions: within the joint range
+        widened by that factor of itself; NaN, not measured, passes)."""
+        with np.errstate(invalid="ignore"):
+            return not (np.any(np.abs(frame.measured[:, 1]) > self._limits[0])
+                        or np.any(np.abs(frame.measured[:, 2]) > self._limits[1])
+                        or np.any(frame.measured[:, 0] < self._limits[2]) or np.any(frame.measured[:, 0] > self._limits[3])
+                        or np.any(np.abs(frame.command[:, 0]) > self._limits[4])
+                        or np.any(np.abs(frame.bus[:, 0]) > self._bus_limit))
+
+    def _step(self, frame: Frame, dt: float) -> dict:
+        """Advance the model by ``dt`` with the frame's commands; the frame's row."""
+        step_s = self.study.simulation.step_s
         steps = max(int(round(dt / step_s)), 1)
         target = np.where(frame.mode == CSP, frame.command[:, 0], self.setpoint)
         modes = frame.mode.tolist()
@@ -505,12 +593,9 @@ def run_frames(twin: Twin, frames) -> list[dict]:
         try:
             frame = decode(data, twin.n, twin.nb)
         except FrameError as exc:
-            twin.counts["frames"] += 1
-            twin.note(exc.kind)
+            twin.note_refused(exc.kind, exc.sequence)
             continue
-        row = twin.advance(frame)
-        if row is not None:
-            rows.append(row)
+        rows += twin.advance(frame)
     return rows
 
 
@@ -597,7 +682,8 @@ def _first_line(exc: Exception) -> str:
 
 def read_replay(path, study) -> list[bytes]:
     """A replay file (Parquet or CSV with the frame's fields as columns: time_s, sequence, <axis>.mode,
-    <axis>.setpoint_rad, <axis>.position_rad, <axis>.velocity_rad_s, <axis>.current_a, <bus>.voltage_v,
+    <axis>.toggle, <axis>.setpoint_rad, <axis>.max_velocity_rad_s, <axis>.max_acceleration_rad_s2,
+    <axis>.max_jerk_rad_s3, <axis>.position_rad, <axis>.velocity_rad_s, <axis>.current_a, <bus>.voltage_v,
     <bus>.supply_current_a) as the datagrams it stands for."""
     import csv
     from pathlib import Path
@@ -646,8 +732,8 @@ def read_replay(path, study) -> list[bytes]:
             return int(value)
         frames.append(encode(Frame(code("sequence", k % 2 ** 32, (0, 2 ** 32 - 1)), get("time_s"),
                                    np.array([code(f"{a}.mode", CSP, (HOLD, CSP)) for a in names]),
-                                   np.zeros(len(names), dtype=int),
-                                   np.array([[get(f"{a}.setpoint_rad"), math.nan, math.nan, math.nan] for a in names]),
+                                   np.array([code(f"{a}.toggle", 0, (0, 255)) for a in names]),
+                                   np.array([[get(f"{a}.{key}") for key in COMMAND_COLUMNS] for a in names]),
                                    np.array([[get(f"{a}.position_rad"), get(f"{a}.velocity_rad_s"), get(f"{a}.current_a")]
                                              for a in names]),
                                    np.array([[get(f"{b}.voltage_v"), get(f"{b}.supply_current_a")] for b in buses])
@@ -678,8 +764,9 @@ def replay_rows(frames: list[bytes], study) -> list[dict]:
         f = decode(data, len(study.axes), len(study.buses))
         row = {"time_s": f.time_s, "sequence": f.sequence}
         for k, a in enumerate(study.axis_names):
-            row.update({f"{a}.mode": int(f.mode[k]), f"{a}.setpoint_rad": f.command[k, 0],
-                        f"{a}.position_rad": f.measured[k, 0], f"{a}.velocity_rad_s": f.measured[k, 1],
+            row.update({f"{a}.mode": int(f.mode[k]), f"{a}.toggle": int(f.toggle[k])})
+            row.update({f"{a}.{key}": f.command[k, c] for c, key in enumerate(COMMAND_COLUMNS)})
+            row.update({f"{a}.position_rad": f.measured[k, 0], f"{a}.velocity_rad_s": f.measured[k, 1],
                         f"{a}.current_a": f.measured[k, 2]})
         for b, bus in enumerate(study.buses):
             row.update({f"{bus.name}.voltage_v": f.bus[b, 0], f"{bus.name}.supply_current_a": f.bus[b, 1]})

@@ -76,6 +76,7 @@ def test_ten_thousand_bad_frames_are_survived_and_counted_exactly(study):
             bad_total += 1
     twin = Twin(study, learn_frames=200)
     rows = run_frames(twin, stream)
+    twin.finish()                                    # the stream's end: a frame still held off the line counts
     assert bad_total >= 10_000
     assert len(rows) == len(good)                    # every good frame used, none of the bad ones
     assert twin.counts["frames"] == len(stream)
@@ -296,3 +297,112 @@ def test_the_twin_is_a_service_a_pause_holds_it_and_a_signal_keeps_every_frame(s
     assert summary["stopped_by"] == signal.Signals(signum).name and "Traceback" not in stderr
     logged = sum(pq.read_metadata(path).num_rows for path in summary["log_files"])
     assert summary["frames"]["frames"] == len(frames) and logged == len(frames)
+
+
+def _with_header(data: bytes, sequence: int | None = None, time_s: float | None = None) -> bytes:
+    """A frame with its header's sequence number or time replaced (docs/online.md: <4sIdHHI)."""
+    magic, seq, t, n, flags, reserved = struct.unpack_from("<4sIdHHI", data)
+    return struct.pack("<4sIdHHI", magic, seq if sequence is None else sequence, t if time_s is None else time_s,
+                       n, flags, reserved) + data[24:]
+
+
+def _with_axis_value(data: bytes, axis: int, field: int, value: float) -> bytes:
+    """A frame with one float of an axis block replaced (docs/online.md: <BB6x7d, field 0 = setpoint ... 6 =
+    measured current)."""
+    out = bytearray(data)
+    struct.pack_into("<d", out, 24 + 64 * axis + 8 + 8 * field, value)
+    return bytes(out)
+
+
+def test_one_wild_frame_neither_blinds_nor_poisons_the_twin(study, four_cycles):
+    """A frame 1e308 s or 5 s ahead, a NaN frame, 1e308 in a measured velocity and, while the baseline learns, in
+    a current: each counted once in one kind, every other frame used, predictions finite, and a later current
+    fault still flagged."""
+    repeated, result = four_cycles
+    clean = _frames_from_simulation(result, repeated)
+    last = result.time_s >= 0.75 * result.time_s[-1]
+    start = round(float(result.time_s[last][np.argmax(np.abs(result.current_a[last, 1]))]) - 0.01, 3)
+    faulty = _frames_from_simulation(result, repeated, current_factor=(1, 1.2, start))
+    stream = list(faulty)
+    t_of = lambda k: struct.unpack_from("<d", clean[k], 8)[0]
+    stream[100] = _with_header(clean[100], time_s=1e308)
+    stream[300] = _with_header(clean[300], time_s=t_of(300) + 5.0)
+    stream[400] = _with_axis_value(clean[400], 0, 5, 1e308)        # measured velocity
+    stream[500] = _with_axis_value(clean[500], 1, 6, 1e308)        # measured current, while learning
+    stream[700] = _with_header(clean[700], time_s=math.nan)
+    twin = Twin(study, mode="tracking")
+    rows = run_frames(twin, stream)
+    twin.finish()
+    bad = {k: v for k, v in twin.counts.items() if k != "frames" and v}
+    assert bad == {"out_of_order": 2, "implausible": 2, "not_finite": 1}, bad
+    assert len(rows) == len(stream) - 5
+    assert all(math.isfinite(r[f"{a}.current_a"]) for r in rows for a in study.axis_names)
+    first = next(r["time_s"] for r in rows if r["A3.anomaly"])
+    assert start < first <= start + 0.02 and not any(r["A2.anomaly"] for r in rows)
+
+
+def test_a_machine_restart_and_sequence_wrap_around_keep_the_twin_running(study, four_cycles):
+    """The sequence counter wrapping past 2^32 - 1 is no gap; a machine that restarts (sequence and time back
+    to the start) is one resynchronisation, after which every frame is used."""
+    repeated, result = four_cycles
+    clean = _frames_from_simulation(result, repeated)[:1200]
+    wrapped = [_with_header(data, sequence=(2 ** 32 - 600 + k) % 2 ** 32) for k, data in enumerate(clean)]
+    twin = Twin(study)
+    assert len(run_frames(twin, wrapped)) == len(wrapped)
+    assert all(v == 0 for k, v in twin.counts.items() if k != "frames")
+    restart = clean[:800] + clean[:400]
+    twin = Twin(study)
+    rows = run_frames(twin, restart)
+    twin.finish()
+    assert len(rows) == len(restart) and twin.counts["resync"] == 1
+    assert sum(v for k, v in twin.counts.items() if k not in ("frames", "resync")) == 0
+
+
+def test_the_result_datagram_has_the_counts_in_the_order_the_docs_give(study):
+    """The result frame decoded by docs/online.md's own words: the header, the axis blocks, then the frames
+    received and the bad-frame counts in the order the docs list them."""
+    import re
+    import socket
+
+    from conftest import REPO
+    from energyopt.online import UdpPublisher
+    text = (REPO / "docs" / "online.md").read_text()
+    order = re.findall(r"`(\w+)`", re.search(r"bad-frame counts in this order: (.*?)\.", text, re.S).group(1))
+    frames = emulated_frames(study, cycles=1)[:300]
+    stream = frames[:100] + [frames[99], b"XXXX" + frames[100][4:], frames[100][:30]] + frames[100:200] + frames[210:]
+    twin = Twin(study, learn_frames=50)
+    rows = run_frames(twin, stream)
+    receiver = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    receiver.bind(("127.0.0.1", 0))
+    receiver.settimeout(5)
+    udp = UdpPublisher("127.0.0.1", receiver.getsockname()[1], twin)
+    udp.publish(rows[-1])
+    data, _ = receiver.recvfrom(4096)
+    udp.close()
+    receiver.close()
+    counts = struct.unpack_from(f"<{1 + len(order)}I", data, 20 + 64 * len(study.axes))
+    assert len(data) == 20 + 64 * len(study.axes) + 4 * (1 + len(order))
+    decoded = dict(zip(["frames"] + order, counts))
+    assert decoded == twin.counts
+    assert decoded["duplicate"] == 1 and decoded["magic"] == 1 and decoded["length"] == 1 and decoded["missing"] == 10
+
+
+@pytest.mark.parametrize("command", ["csp", "positioning"])
+def test_a_replay_file_of_either_command_mode_gives_the_rows_of_the_live_stream(study, tmp_path, command):
+    """What `emulate --replay-file` writes, replayed, is the stream it sent: mode 1's targets, limits and start
+    toggles included (the positioning replay used to come back all not_finite)."""
+    import csv
+    frames = emulated_frames(study, noise_a=0.01, seed=9, cycles=1, command=command)
+    path = tmp_path / "replay.csv"
+    rows = replay_rows(frames, study)
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    live = run_frames(Twin(study), frames)
+    replayed_twin = Twin(study)
+    replayed = run_frames(replayed_twin, read_replay(path, study))
+    assert all(v == 0 for k, v in replayed_twin.counts.items() if k != "frames")
+    assert len(replayed) == len(live) == len(frames)
+    for a in study.axis_names:
+        assert [r[f"{a}.energy_j"] for r in replayed] == pytest.approx([r[f"{a}.energy_j"] for r in live], rel=1e-12)
