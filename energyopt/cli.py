@@ -80,6 +80,11 @@ def _parser() -> argparse.ArgumentParser:
     onl.add_argument("--learn-frames", type=int, default=None,
                      help="normal frames the residual baseline learns on (default: two of the study's cycles)")
     onl.add_argument("--threshold", type=float, default=6.0, help="anomaly flag above this score")
+    onl.add_argument("--opcua-certificate", default=None, metavar="FILE",
+                     help="secure OPC UA: the server's certificate (DER or PEM); with --opcua-key and --opcua-users")
+    onl.add_argument("--opcua-key", default=None, metavar="FILE", help="secure OPC UA: the server's private key (PEM)")
+    onl.add_argument("--opcua-users", default=None, metavar="FILE",
+                     help="secure OPC UA: who may connect (TOML [users], name = password hash; docs/online.md)")
     onl.add_argument("--idle", type=float, default=None, metavar="S",
                      help="for batch use: stop after this long without a frame [s] (default: run until stopped)")
     onl.add_argument("--quiet", action="store_true", help="no live status on stderr")
@@ -341,6 +346,32 @@ def _check_online_options(args) -> None:
                          "out: the twin then runs until it is stopped)")
     if args.opcua is not None:
         _opcua_address(args.opcua)
+        import importlib.util
+        if importlib.util.find_spec("asyncua") is None:
+            raise InputError("--opcua", "", "needs asyncua: pip install 'energyopt[online]'")
+        _opcua_security(args)
+    elif args.opcua_certificate or args.opcua_key or args.opcua_users:
+        raise InputError("--opcua-certificate" if args.opcua_certificate else "--opcua-key" if args.opcua_key
+                         else "--opcua-users", "", "goes with --opcua opc.tcp://HOST:PORT")
+
+
+def _opcua_security(args):
+    """The OPC UA server's secure mode from the options (None: the plain mode), its files checked."""
+    given = [bool(args.opcua_certificate), bool(args.opcua_key)]
+    if not any(given) and not args.opcua_users:
+        return None
+    if not all(given):
+        missing = "--opcua-key" if given[0] else "--opcua-certificate"
+        raise InputError(missing, "", "missing; the secure mode needs the server's certificate and its private key")
+    if not args.opcua_users:
+        raise InputError("--opcua-users", "", "missing; a secure server takes no anonymous session: a users file "
+                         "(docs/online.md) names who may connect")
+    from .opcua import OpcUaSecurity, read_users
+    for option, path in (("--opcua-certificate", args.opcua_certificate), ("--opcua-key", args.opcua_key),
+                         ("--opcua-users", args.opcua_users)):
+        if not Path(path).is_file():
+            raise InputError(option, str(path), "no such file")
+    return OpcUaSecurity(Path(args.opcua_certificate), Path(args.opcua_key), read_users(Path(args.opcua_users)))
 
 
 def _opcua_address(text: str) -> tuple[str, int, str]:
@@ -372,11 +403,8 @@ def cmd_online(args) -> int:
         from .online import UdpPublisher
         publishers.append(UdpPublisher(*_udp_address(args.publish, "--publish"), twin))
     if args.opcua:
-        import importlib.util
-        if importlib.util.find_spec("asyncua") is None:
-            raise InputError("--opcua", "", "needs asyncua: pip install 'energyopt[online]'")
-        from .online import OpcUaPublisher
-        publishers.append(OpcUaPublisher(args.opcua, twin))
+        from .opcua import OpcUaPublisher
+        publishers.append(OpcUaPublisher(args.opcua, twin, _opcua_security(args)))
     log = ParquetLog(out / "log")
     flagged: dict[str, float] = {}
 

@@ -133,7 +133,7 @@ def test_results_are_published_over_udp_and_an_opc_ua_client_reads_the_energy(st
     import socket
     import struct as st
 
-    from energyopt.online import RESULT_AXIS, RESULT_HEADER, OpcUaPublisher, UdpPublisher
+    from energyopt.online import RESULT_AXIS, RESULT_HEADER, UdpPublisher
     twin = Twin(study, learn_frames=50)
     rows = run_frames(twin, emulated_frames(study, cycles=1)[:120])
     receiver = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -151,9 +151,12 @@ def test_results_are_published_over_udp_and_an_opc_ua_client_reads_the_energy(st
     receiver.close()
     pytest.importorskip("asyncua", reason="the OPC UA server is the optional extra energyopt[online]")
     from asyncua.sync import Client
-    server = OpcUaPublisher("opc.tcp://127.0.0.1:48431/energyopt/", twin, every=1)
+
+    from energyopt.opcua import OpcUaPublisher
+    server = OpcUaPublisher("opc.tcp://127.0.0.1:48431/energyopt/", twin)
     try:
         server.publish(rows[-1])
+        server.flush()
         with Client("opc.tcp://127.0.0.1:48431/energyopt/") as client:
             ns = client.get_namespace_index("urn:energyopt:online")
             node = client.nodes.objects.get_child([f"{ns}:energyopt", f"{ns}:A2", f"{ns}:Energy_J"])
@@ -406,3 +409,53 @@ def test_a_replay_file_of_either_command_mode_gives_the_rows_of_the_live_stream(
     assert len(replayed) == len(live) == len(frames)
     for a in study.axis_names:
         assert [r[f"{a}.energy_j"] for r in replayed] == pytest.approx([r[f"{a}.energy_j"] for r in live], rel=1e-12)
+
+
+def test_the_secure_opc_ua_server_takes_only_encrypted_sessions_of_its_users(study, tmp_path):
+    """Secure mode: a certificate made with the cryptography package, a users file of password hashes. A client
+    with its own certificate, Basic256Sha256 SignAndEncrypt and a listed user's password reads the energy; the
+    same without a password, with a wrong one, or without security at all is refused; the server offers no
+    policy None endpoint and no anonymous token."""
+    pytest.importorskip("asyncua", reason="the OPC UA server is the optional extra energyopt[online]")
+    from asyncua import ua
+    from asyncua.crypto.security_policies import SecurityPolicyBasic256Sha256
+    from asyncua.sync import Client
+
+    from energyopt.opcua import OpcUaPublisher, OpcUaSecurity, make_certificate, password_hash, read_users
+    certificate, key = make_certificate(tmp_path / "server", "127.0.0.1")
+    client_certificate, client_key = make_certificate(tmp_path / "client", "127.0.0.1")
+    users = tmp_path / "users.toml"
+    users.write_text(f'[users]\noperator = "{password_hash("s3cret-pass", iterations=10_000)}"\n')
+    twin = Twin(study, learn_frames=50)
+    rows = run_frames(twin, emulated_frames(study, cycles=1)[:120])
+    url = "opc.tcp://127.0.0.1:48433/energyopt/"
+    server = OpcUaPublisher(url, twin, OpcUaSecurity(certificate, key, read_users(users)))
+
+    def session(user=None, password=None, secure=True):
+        client = Client(url, timeout=5)
+        if secure:
+            client.set_security(SecurityPolicyBasic256Sha256, str(client_certificate), str(client_key),
+                                server_certificate=str(certificate), mode=ua.MessageSecurityMode.SignAndEncrypt)
+        if user:
+            client.set_user(user)
+            client.set_password(password)
+        return client
+    try:
+        server.publish(rows[-1])
+        server.flush()
+        with session("operator", "s3cret-pass") as client:
+            ns = client.get_namespace_index("urn:energyopt:online")
+            node = client.nodes.objects.get_child([f"{ns}:energyopt", f"{ns}:A2", f"{ns}:Energy_J"])
+            assert node.read_value() == pytest.approx(rows[-1]["A2.energy_j"])
+            endpoints = client.get_endpoints()
+        assert {e.SecurityPolicyUri.rsplit("#", 1)[-1] for e in endpoints} == {"Basic256Sha256"}
+        tokens = {t.TokenType for e in endpoints for t in e.UserIdentityTokens}
+        assert tokens == {ua.UserTokenType.UserName}
+        for user, password, secure in (("operator", "wrong", True), (None, None, True), ("operator", "s3cret-pass", False)):
+            with pytest.raises(Exception) as refused:
+                with session(user, password, secure) as client:
+                    client.nodes.objects.get_child([f"{ns}:energyopt"]).read_browse_name()
+            reason = f"{type(refused.value).__name__} {refused.value}"     # refused by the server, not by chance
+            assert ("Bad" in reason) if secure else ("No matching endpoints" in reason), reason
+    finally:
+        server.close()
