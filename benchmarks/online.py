@@ -6,7 +6,8 @@
 For the reference study and the six-axis KR10 study: frames of an emulated machine (a repeated run of the
 study, CSP setpoints, noisy currents) fed to a tracking twin, one frame at a time as the listener does; prints
 the median and the 99th percentile of the wall time per frame divided by the frame period (bus cycle), all
-measured in this process. Target of issue 12: <= 10 % for the reference study; goal <= 10 % for six axes.
+measured in this process, and the reference study again with the OPC UA server publishing every row.
+Targets of issue 20: <= 10 % at the median and <= 25 % at the 99th percentile, for both studies.
 
 ``--memory N``: the reference study's twin, N frames (one emulated cycle sent over and over, its sequence
 numbers and times running on) through the same path as ``energyopt online`` (the twin, its rows into the
@@ -31,20 +32,33 @@ from energyopt.online import ParquetLog, Twin, decode, emulated_frames, run_fram
 REPO = Path(__file__).resolve().parent.parent
 
 
-def share(study_path: Path, cycles: int) -> None:
+def share(study_path: Path, cycles: int, opcua: bool = False) -> None:
+    """Compute per frame as a share of the frame period; ``opcua``: with the OPC UA server publishing each row
+    (energyopt.opcua: its own writer thread), to show the frame loop does not wait for it."""
     study = energyopt.load_study(study_path)
     frames = emulated_frames(study, noise_a=0.01, cycles=cycles)
     twin = Twin(study, mode="tracking", learn_frames=200)
+    server = None
+    if opcua:
+        from energyopt.opcua import OpcUaPublisher
+        server = OpcUaPublisher("opc.tcp://127.0.0.1:48499/energyopt/", twin)
     times = []
-    for data in frames:
-        t0 = time.perf_counter()
-        frame = decode(data, twin.n, twin.nb)
-        twin.advance(frame)
-        times.append(time.perf_counter() - t0)
+    try:
+        for data in frames:
+            t0 = time.perf_counter()
+            frame = decode(data, twin.n, twin.nb)
+            for row in twin.advance(frame):
+                if server is not None:
+                    server.publish(row)
+            times.append(time.perf_counter() - t0)
+    finally:
+        if server is not None:
+            server.close()
     period = study.simulation.bus_cycle_s
     t = np.array(times[50:]) / period * 100
-    print(f"{study.name:>18}: {len(frames)} frames, compute per frame {np.median(t):.1f} % of the {period * 1e3:g} ms "
-          f"period (median), {np.percentile(t, 99):.1f} % (99th percentile)   [target <= 10 %]")
+    print(f"{study.name:>18}{' + OPC UA' if opcua else '':9}: {len(frames)} frames, compute per frame "
+          f"{np.median(t):.1f} % of the {period * 1e3:g} ms period (median), {np.percentile(t, 99):.1f} % (99th "
+          "percentile)   [target <= 10 % / 25 %]")
 
 
 def resident_mib() -> float:
@@ -79,6 +93,7 @@ def main() -> None:
         memory(int(sys.argv[sys.argv.index("--memory") + 1]))
         return
     share(REPO / "studies" / "pick_and_place" / "study.toml", 3)
+    share(REPO / "studies" / "pick_and_place" / "study.toml", 3, opcua=True)
     share(REPO / "studies" / "kr10_six_axis" / "study.toml", 2)
 
 

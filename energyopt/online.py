@@ -10,12 +10,13 @@ A value the machine does not have is NaN.
 
 The twin (:class:`Twin`) advances by each frame's time in whole simulation steps, the frame's setpoints
 interpolated linearly over it (position, and the velocity feed-forward as the setpoint's rate), with the study's
-own parameters; ``tracking`` also pulls the twin's joint positions and velocities toward the measured ones
-(OBSERVER_GAIN of the difference per frame), so residuals stay meaningful over hours. Per frame it gives the
-predicted current, torque and DC power per axis, the residual against the measured current and an anomaly score:
-the residual's moving average (EWMA, SCORE_SMOOTHING) in units of its spread on the first ``learn_frames``
-normal frames; an axis is flagged above ``threshold``. Frames that cannot be used are counted by kind and never
-stop the twin: a late or missing frame holds the last command, a gap longer than MAX_GAP_S resynchronises.
+own parameters; ``tracking`` also leads the twin's reference onto the machine's measured path through a slow
+outer loop (TRACKING_GAIN), encoder offsets estimated at standstill, so the energy books stay the model's
+(docs/model.md). Per frame it gives the predicted current, torque and DC power per axis, the residual against the
+measured current and an anomaly score against the residual's normal baseline for the motion
+(:class:`ResidualBaseline`); an axis is flagged above ``threshold``. Frames are ordered by sequence number; a frame
+off the line is held and judged by the next (out of order, or a resynchronisation after a restart); frames that
+cannot be used are counted once by kind and never stop the twin (docs/online.md).
 """
 
 from __future__ import annotations
@@ -157,9 +158,12 @@ def default_learn_frames(study) -> int:
     return max(MIN_LEARN_FRAMES, int(math.ceil(LEARN_CYCLES * cycle / sim.bus_cycle_s)))
 
 
+_KEEP, _TAKE = (1 - SMOOTHINGS)[:, None], SMOOTHINGS[:, None]
+
+
 def smoothed(ewma: np.ndarray, value: np.ndarray) -> np.ndarray:
     """The residual's EWMAs (one row per factor of SMOOTHINGS) after one more frame's ``value``."""
-    return (1 - SMOOTHINGS[:, None]) * ewma + SMOOTHINGS[:, None] * value[None, :]
+    return _KEEP * ewma + _TAKE * value
 
 
 class ResidualBaseline:
@@ -180,6 +184,7 @@ class ResidualBaseline:
         self.coefficients, self.spread = np.zeros((n, m)), None
         self._ewma, self._ewma2, self._calibrated = np.zeros((len(SMOOTHINGS), n)), np.zeros((len(SMOOTHINGS), n)), 0
         self._last: tuple[np.ndarray, np.ndarray] | None = None
+        self._features = np.ones((n, m))         # filled in place each frame (column 0: the constant)
 
     @property
     def learning(self) -> bool:
@@ -189,8 +194,12 @@ class ResidualBaseline:
         """(n, m) features of this frame (the rates from the frame before; zero at the first)."""
         last_i, last_v = self._last if self._last is not None else (current, velocity)
         self._last = (current.copy(), velocity.copy())
-        return np.column_stack([np.ones(self.n), current, (current - last_i) / dt, velocity,
-                                np.tanh(velocity / V_FRICTION), (velocity - last_v) / dt])
+        out = self._features
+        out[:, 1], out[:, 3] = current, velocity
+        out[:, 2] = (current - last_i) / dt
+        out[:, 4] = np.tanh(velocity / V_FRICTION)
+        out[:, 5] = (velocity - last_v) / dt
+        return out
 
     def learn(self, features: np.ndarray, residual: np.ndarray) -> None:
         ok = np.isfinite(residual) & np.all(np.isfinite(features), axis=1)
@@ -220,7 +229,7 @@ class ResidualBaseline:
 
     def expected(self, features: np.ndarray) -> np.ndarray:
         """The normal residual of each axis for this frame's motion [A]."""
-        return np.einsum("km,km->k", self.coefficients, features)
+        return (self.coefficients * features).sum(axis=1)
 
 
 @dataclass
@@ -256,11 +265,11 @@ class Twin:
         self._bad_seqs: set[int] = set()            # sequence numbers received but refused since the last frame
         lower, upper = self.params["lower_limit"], self.params["upper_limit"]
         span = np.where(np.isfinite(upper - lower), upper - lower, np.inf)
-        self._limits = (IMPLAUSIBLE_FACTOR * self.params["overspeed_limit"] / np.abs(self.params["gear_ratio"]),
-                        IMPLAUSIBLE_FACTOR * self.params["overcurrent_limit"],
-                        lower - IMPLAUSIBLE_FACTOR * span, upper + IMPLAUSIBLE_FACTOR * span,
-                        np.maximum(np.abs(lower), np.abs(upper)) + IMPLAUSIBLE_FACTOR * span)
-        self._bus_limit = IMPLAUSIBLE_FACTOR * np.array([b.supply.nominal_voltage_v for b in self.study.buses])
+        self._limits = tuple(np.asarray(limit, dtype=float).tolist() for limit in (
+            IMPLAUSIBLE_FACTOR * self.params["overspeed_limit"] / np.abs(self.params["gear_ratio"]),
+            IMPLAUSIBLE_FACTOR * self.params["overcurrent_limit"], lower - IMPLAUSIBLE_FACTOR * span,
+            upper + IMPLAUSIBLE_FACTOR * span, np.maximum(np.abs(lower), np.abs(upper)) + IMPLAUSIBLE_FACTOR * span))
+        self._bus_limit = [IMPLAUSIBLE_FACTOR * b.supply.nominal_voltage_v for b in self.study.buses]
         if self.learn_frames is None:
             self.learn_frames = default_learn_frames(self.study)
         self.baseline = ResidualBaseline(self.n, self.learn_frames)
@@ -294,23 +303,22 @@ class Twin:
         integrating velocity loop has no following error left."""
         measured = frame.measured[:, 0]
         gap = measured - command
-        known = np.isfinite(gap)
         if self._offset is None:
-            self._offset = np.where(known, gap, 0.0)
+            self._offset = np.where(np.isfinite(gap), gap, 0.0)
             self._start_at(measured - self._offset)
         else:
-            speed = frame.measured[:, 1]
-            still = known & (np.abs(command - self._command) <= STILL_RAD) & ~(np.abs(speed) > STILL_RAD_S)
-            self._offset[still] += OFFSET_SMOOTHING * (gap[still] - self._offset[still])
-        self._command = command.copy()
+            still = (np.abs(gap) < np.inf) & (np.abs(command - self._command) <= STILL_RAD) \
+                & ~(np.abs(frame.measured[:, 1]) > STILL_RAD_S)
+            if still.any():
+                self._offset[still] += OFFSET_SMOOTHING * (gap[still] - self._offset[still])
+        self._command = command
         return command + self._correction
 
     def _correct(self, frame: Frame) -> None:
         """After the frame's steps: the correction moves by TRACKING_GAIN of the gap between the machine's
         measured position (less its offset) and the twin's (where measured)."""
         gap = frame.measured[:, 0] - self._offset - self.x[:, S["q"]]
-        known = np.isfinite(gap)
-        self._correction[known] += TRACKING_GAIN * gap[known]
+        self._correction += TRACKING_GAIN * np.where(np.abs(gap) < np.inf, gap, 0.0)      # (NaN: not measured)
 
     def _start_at(self, measured: np.ndarray) -> None:
         """Place the twin's joints, their held positions and setpoints at the first frame's measured positions
@@ -447,13 +455,14 @@ class Twin:
 
     def _plausible(self, frame: Frame) -> bool:
         """Measured values within IMPLAUSIBLE_FACTOR of the study's limits (positions: within the joint range
-        widened by that factor of itself; NaN, not measured, passes)."""
-        with np.errstate(invalid="ignore"):
-            return not (np.any(np.abs(frame.measured[:, 1]) > self._limits[0])
-                        or np.any(np.abs(frame.measured[:, 2]) > self._limits[1])
-                        or np.any(frame.measured[:, 0] < self._limits[2]) or np.any(frame.measured[:, 0] > self._limits[3])
-                        or np.any(np.abs(frame.command[:, 0]) > self._limits[4])
-                        or np.any(np.abs(frame.bus[:, 0]) > self._bus_limit))
+        widened by that factor of itself; NaN, not measured, passes). Plain Python: for a handful of axes numpy's
+        reductions cost more than the loop."""
+        speed, current, low, high, setpoint = self._limits
+        for k, ((position, velocity, i), command) in enumerate(zip(frame.measured.tolist(), frame.command.tolist())):
+            if abs(velocity) > speed[k] or abs(i) > current[k] or position < low[k] or position > high[k] \
+                    or abs(command[0]) > setpoint[k]:
+                return False
+        return all(not abs(u) > limit for (u, _), limit in zip(frame.bus.tolist(), self._bus_limit))
 
     def _step(self, frame: Frame, dt: float) -> dict:
         """Advance the model by ``dt`` with the frame's commands; the frame's row."""
