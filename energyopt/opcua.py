@@ -6,9 +6,10 @@ only the Basic256Sha256 policies, Sign and SignAndEncrypt, with the server's cer
 from files, and sessions only for the users of a users file (``--opcua-users``), their passwords sent over the
 encrypted channel and checked against PBKDF2-SHA256 hashes; no anonymous session.
 
-The frame loop never waits for the server: :meth:`OpcUaPublisher.publish` keeps the latest row, and a thread
-of the publisher's own writes it into the address space every ``period_s`` (asyncua's synchronous node writes
-are round trips to its event loop thread; made from the frame loop they doubled its 99th percentile).
+The frame loop never waits for the server, and does not share an interpreter with it: the server runs in a
+process of its own, :meth:`OpcUaPublisher.publish` writes the row's values into shared memory, and the server
+process copies the latest into its address space every ``period_s`` (asyncua's node writes made from the frame
+loop doubled its 99th percentile; a thread of the same process still competed for the interpreter's lock).
 """
 
 from __future__ import annotations
@@ -16,7 +17,6 @@ from __future__ import annotations
 import hashlib
 import hmac
 import secrets
-import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -85,68 +85,104 @@ class _Users:
         return User(role=UserRole.User)
 
 
+def _serve(endpoint: str, axes: list[str], security: OpcUaSecurity | None, period_s: float, shared, stop,
+           started, failure) -> None:
+    """The server process: builds the address space, then every ``period_s`` copies the latest values from
+    ``shared`` (a sequence lock: an even counter before and after the values means a whole row) into it."""
+    import signal
+
+    from asyncua import ua
+    from asyncua.sync import Server
+    import logging
+    signal.signal(signal.SIGINT, signal.SIG_IGN)      # the twin decides when its server stops
+    logging.getLogger("asyncua").setLevel(logging.CRITICAL)   # its failures reach the twin's message instead
+    server = Server()
+    server.set_endpoint(endpoint)
+    server.set_server_name("energyopt online twin")
+    server.set_application_uri(APPLICATION_URI)
+    if security is None:
+        server.set_security_policy([ua.SecurityPolicyType.NoSecurity])
+        server.set_identity_tokens([ua.AnonymousIdentityToken])
+    else:
+        server.set_security_policy([ua.SecurityPolicyType.Basic256Sha256_SignAndEncrypt,
+                                    ua.SecurityPolicyType.Basic256Sha256_Sign])
+        server.load_certificate(str(security.certificate))
+        server.load_private_key(str(security.private_key))
+        server.set_identity_tokens([ua.UserNameIdentityToken])
+        server.aio_obj.iserver.set_user_manager(_Users(security.users))
+    ns = server.register_namespace("urn:energyopt:online")
+    root = server.nodes.objects.add_object(ns, "energyopt")
+    nodes = []
+    for a in axes:
+        obj = root.add_object(ns, a)
+        nodes += [(obj.add_variable(ns, name, False if key == "anomaly" else 0.0), key == "anomaly")
+                  for name, key in FIELDS]
+    frames = root.add_variable(ns, "Frames", 0)
+    try:
+        server.start()
+    except Exception as exc:                          # the address or the port: said by the parent, no traceback
+        failure.value = (f"{type(exc).__name__}: {exc}".splitlines() or [""])[0][:250].encode()
+        return
+    started.set()
+    written = 0
+    try:
+        while not stop.wait(period_s):
+            counter = shared[0]
+            values = list(shared[1:])
+            if counter % 2 or shared[0] != counter or counter == written:
+                continue                              # being written, or nothing new
+            for (node, flag), value in zip(nodes, values):
+                node.write_value(bool(value) if flag else float(value))
+            frames.write_value(int(values[-1]))
+            written = counter
+    finally:
+        server.stop()
+
+
 class OpcUaPublisher:
     """An OPC UA server with one object per axis (FIELDS) and ``Frames``, fed by the twin's rows (module
-    docstring); ``security`` None serves the plain mode."""
+    docstring), in a process of its own: :meth:`publish` writes the row's values into shared memory (a few
+    microseconds), the server process takes the latest every ``period_s``. ``security`` None serves the plain
+    mode."""
 
     def __init__(self, endpoint: str, twin, security: OpcUaSecurity | None = None, period_s: float = 0.1):
-        from asyncua import ua
-        from asyncua.sync import Server
-        self.server = Server()
-        self.server.set_endpoint(endpoint)
-        self.server.set_server_name("energyopt online twin")
-        self.server.set_application_uri(APPLICATION_URI)
-        if security is None:
-            self.server.set_security_policy([ua.SecurityPolicyType.NoSecurity])
-            self.server.set_identity_tokens([ua.AnonymousIdentityToken])
-        else:
-            self.server.set_security_policy([ua.SecurityPolicyType.Basic256Sha256_SignAndEncrypt,
-                                             ua.SecurityPolicyType.Basic256Sha256_Sign])
-            self.server.load_certificate(str(security.certificate))
-            self.server.load_private_key(str(security.private_key))
-            self.server.set_identity_tokens([ua.UserNameIdentityToken])
-            self.server.aio_obj.iserver.set_user_manager(_Users(security.users))
-        ns = self.server.register_namespace("urn:energyopt:online")
-        root = self.server.nodes.objects.add_object(ns, "energyopt")
-        self.nodes = {}
-        for a in twin.study.axis_names:
-            obj = root.add_object(ns, a)
-            for name, key in FIELDS:
-                self.nodes[(a, key)] = obj.add_variable(ns, name, False if key == "anomaly" else 0.0)
-        self.frames = root.add_variable(ns, "Frames", 0)
+        import multiprocessing
+        context = multiprocessing.get_context("spawn")    # a fresh interpreter: no copy of the twin, no threads
         self.twin, self.period_s = twin, period_s
-        self._latest: dict | None = None
-        self._stop = threading.Event()
-        self.server.start()
-        self._writer = threading.Thread(target=self._write_loop, name="energyopt-opcua", daemon=True)
-        self._writer.start()
+        self._keys = [f"{a}.{key}" for a in twin.study.axis_names for _, key in FIELDS]
+        self._shared = context.Array("d", 2 + len(self._keys), lock=False)
+        self._stop, started, failure = context.Event(), context.Event(), context.Array("c", 256)
+        self._process = context.Process(target=_serve, name="energyopt-opcua", daemon=True, args=(
+            endpoint, list(twin.study.axis_names), security, period_s, self._shared, self._stop, started, failure))
+        self._process.start()
+        for _ in range(300):                             # up to 30 s for the interpreter, asyncua and the bind
+            if started.wait(0.1) or not self._process.is_alive():
+                break
+        if not started.is_set():
+            self.close()
+            reason = failure.value.decode(errors="replace") or "no answer in 30 s"
+            raise InputError("--opcua", endpoint, f"the OPC UA server did not start ({reason}); allowed: an address of "
+                             "this machine and a free port")
 
     def publish(self, row: dict) -> None:
-        """Keep ``row`` as the latest (the writer thread takes it; the frame loop does not wait)."""
-        self._latest = row
-
-    def _write_loop(self) -> None:
-        written = None
-        while not self._stop.wait(self.period_s):
-            row = self._latest
-            if row is not None and row is not written:
-                self._write(row)
-                written = row
-
-    def _write(self, row: dict) -> None:
-        for (a, key), node in self.nodes.items():
-            node.write_value(bool(row[f"{a}.{key}"]) if key == "anomaly" else float(row[f"{a}.{key}"]))
-        self.frames.write_value(int(self.twin.counts["frames"]))
+        """Put ``row``'s values in shared memory for the server process (the frame loop does not wait)."""
+        shared = self._shared
+        counter = int(shared[0]) + 1
+        shared[0] = counter                              # odd: being written
+        shared[1:] = [float(row[key]) for key in self._keys] + [float(self.twin.counts["frames"])]
+        shared[0] = counter + 1
 
     def flush(self) -> None:
-        """Write the latest row now (for a client that reads right after a frame)."""
-        if self._latest is not None:
-            self._write(self._latest)
+        """Wait until the server process has taken the latest row (for a client that reads right after it)."""
+        import time
+        time.sleep(3 * self.period_s)
 
     def close(self) -> None:
         self._stop.set()
-        self._writer.join(5.0)
-        self.server.stop()
+        self._process.join(10.0)
+        if self._process.is_alive():
+            self._process.terminate()
+            self._process.join(5.0)
 
 
 #: the application URI the server announces (its certificate names it too)

@@ -459,3 +459,19 @@ def test_the_secure_opc_ua_server_takes_only_encrypted_sessions_of_its_users(stu
             assert ("Bad" in reason) if secure else ("No matching endpoints" in reason), reason
     finally:
         server.close()
+
+
+@pytest.mark.parametrize("options, named", [
+    (["--threshold", "-1"], "--threshold"), (["--threshold", "nan"], "--threshold"),
+    (["--idle", "0"], "--idle"), (["--idle", "-5"], "--idle"), (["--learn-frames", "0"], "--learn-frames"),
+    (["--opcua", "opc.tcp://:4840/x"], "--opcua"), (["--opcua", "opc.tcp://127.0.0.1/x"], "--opcua"),
+    (["--opcua", "opc.tcp://127.0.0.1:99999"], "--opcua"), (["--opcua-key", "k.pem"], "--opcua-key"),
+])
+def test_online_options_out_of_range_are_one_clear_error(tmp_path, capsys, options, named):
+    from energyopt.cli import main
+    assert main(["online", str(REFERENCE_STUDY), "--replay", str(tmp_path / "none.csv"), *options,
+                 "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"energyopt: error: {named}"), err
+    assert "allowed" in err[0] or "goes with" in err[0], err
+    assert not (tmp_path / "out").exists()
