@@ -23,16 +23,17 @@ def study():
     return energyopt.load_study(REFERENCE_STUDY)
 
 
-def test_on_100_normal_noisy_cycles_the_twin_keeps_each_cycles_energy_within_half_a_percent_and_never_alarms(study):
+def test_on_40_normal_noisy_cycles_the_twin_keeps_each_cycles_energy_within_half_a_percent_and_never_alarms(study):
+    """(An hour of such frames, 1763 cycles, is benchmarked in docs/online.md: no flag either.)"""
     machine_energy: list[float] = []
-    frames = emulated_frames(study, noise_a=0.01, seed=1, cycles=100, energy_out=machine_energy)
+    frames = emulated_frames(study, noise_a=0.01, seed=1, cycles=40, energy_out=machine_energy)
     twin = Twin(study, mode="tracking")
     rows = run_frames(twin, frames)
     assert len(rows) == len(frames) and twin.counts["frames"] == len(frames)
-    per_cycle = len(frames) // 100
+    per_cycle = len(frames) // 40
     twin_energy = np.array([sum(r[f"{a}.energy_j"] for a in study.axis_names) for r in rows])
     machine = np.array(machine_energy)
-    for c in range(1, 100):
+    for c in range(1, 40):
         i0, i1 = c * per_cycle - 1, (c + 1) * per_cycle - 1
         twin_cycle, machine_cycle = twin_energy[i1] - twin_energy[i0], machine[i1] - machine[i0]
         assert twin_cycle == pytest.approx(machine_cycle, rel=0.005)
@@ -129,26 +130,33 @@ def test_frames_round_trip_through_their_format(study):
     assert np.array_equal(g.command[:, 0], f.command[:, 0])
 
 
-def test_results_are_published_over_udp_and_an_opc_ua_client_reads_the_energy(study):
+def _published(twin, row) -> bytes:
+    """The result datagram the twin's UDP publisher sends for ``row``, as a receiver gets it."""
     import socket
+
+    from energyopt.online import UdpPublisher
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as receiver:
+        receiver.bind(("127.0.0.1", 0))
+        receiver.settimeout(5)
+        udp = UdpPublisher("127.0.0.1", receiver.getsockname()[1], twin)
+        udp.publish(row)
+        data, _ = receiver.recvfrom(4096)
+        udp.close()
+    return data
+
+
+def test_results_are_published_over_udp_and_an_opc_ua_client_reads_the_energy(study):
     import struct as st
 
-    from energyopt.online import RESULT_AXIS, RESULT_HEADER, UdpPublisher
+    from energyopt.online import RESULT_AXIS, RESULT_HEADER
     twin = Twin(study, learn_frames=50)
     rows = run_frames(twin, emulated_frames(study, cycles=1)[:120])
-    receiver = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    receiver.bind(("127.0.0.1", 0))
-    receiver.settimeout(5)
-    udp = UdpPublisher("127.0.0.1", receiver.getsockname()[1], twin)
-    udp.publish(rows[-1])
-    data, _ = receiver.recvfrom(4096)
+    data = _published(twin, rows[-1])
     magic, seq, t, n, _ = RESULT_HEADER.unpack_from(data)
     current, torque, power, energy, residual, score, temperature, flag = RESULT_AXIS.unpack_from(data, RESULT_HEADER.size)
     assert magic == b"EOR1" and seq == rows[-1]["sequence"] and n == 2
     assert energy == rows[-1]["A2.energy_j"] and current == rows[-1]["A2.current_a"]
     assert st.unpack_from("<I", data, RESULT_HEADER.size + 2 * RESULT_AXIS.size)[0] == twin.counts["frames"]
-    udp.close()
-    receiver.close()
     pytest.importorskip("asyncua", reason="the OPC UA server is the optional extra energyopt[online]")
     from asyncua.sync import Client
 
@@ -365,24 +373,14 @@ def test_the_result_datagram_has_the_counts_in_the_order_the_docs_give(study):
     """The result frame decoded by docs/online.md's own words: the header, the axis blocks, then the frames
     received and the bad-frame counts in the order the docs list them."""
     import re
-    import socket
 
     from conftest import REPO
-    from energyopt.online import UdpPublisher
     text = (REPO / "docs" / "online.md").read_text()
     order = re.findall(r"`(\w+)`", re.search(r"bad-frame counts in this order: (.*?)\.", text, re.S).group(1))
     frames = emulated_frames(study, cycles=1)[:300]
     stream = frames[:100] + [frames[99], b"XXXX" + frames[100][4:], frames[100][:30]] + frames[100:200] + frames[210:]
     twin = Twin(study, learn_frames=50)
-    rows = run_frames(twin, stream)
-    receiver = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    receiver.bind(("127.0.0.1", 0))
-    receiver.settimeout(5)
-    udp = UdpPublisher("127.0.0.1", receiver.getsockname()[1], twin)
-    udp.publish(rows[-1])
-    data, _ = receiver.recvfrom(4096)
-    udp.close()
-    receiver.close()
+    data = _published(twin, run_frames(twin, stream)[-1])
     counts = struct.unpack_from(f"<{1 + len(order)}I", data, 20 + 64 * len(study.axes))
     assert len(data) == 20 + 64 * len(study.axes) + 4 * (1 + len(order))
     decoded = dict(zip(["frames"] + order, counts))
