@@ -2,6 +2,7 @@
 
     python benchmarks/online.py                  # compute per frame
     python benchmarks/online.py --memory 1000000 # resident memory over a million frames
+    python benchmarks/online.py --false-alarms 1 # anomaly flags over an hour of normal frames (about 17 min)
 
 For the reference study and the six-axis KR10 study: frames of an emulated machine (a repeated run of the
 study, CSP setpoints, noisy currents) fed to a tracking twin, one frame at a time as the listener does; prints
@@ -88,7 +89,28 @@ def memory(total: int) -> None:
           f"{marks[total]:.1f} MiB after {total}: growth {marks[total] - first:+.1f} MiB   [target <= 20 MiB]")
 
 
+def false_alarms(hours: float) -> None:
+    """Flags of a tracking twin beside the emulated reference machine (noise 0.01 A rms) over ``hours`` of 2 ms
+    frames, with its default learning; the highest score seen."""
+    study = energyopt.load_study(REPO / "studies" / "pick_and_place" / "study.toml")
+    cycle_s = len(emulated_frames(study, cycles=1)) * study.simulation.bus_cycle_s
+    cycles = int(np.ceil(hours * 3600.0 / cycle_s))
+    frames = emulated_frames(study, noise_a=0.01, seed=7, cycles=cycles)
+    twin = Twin(study, mode="tracking")
+    flags, highest = 0, 0.0
+    for k in range(0, len(frames), 20_000):
+        for row in run_frames(twin, frames[k:k + 20_000]):
+            for a in study.axis_names:
+                flags += row[f"{a}.anomaly"]
+                highest = max(highest, row[f"{a}.score"])
+    print(f"{len(frames)} frames ({len(frames) * study.simulation.bus_cycle_s / 3600:.3f} h, {cycles} cycles): "
+          f"{flags} flags, highest score {highest:.2f} (threshold {twin.threshold:g})   [target: 0 flags in 1 h]")
+
+
 def main() -> None:
+    if "--false-alarms" in sys.argv:
+        false_alarms(float(sys.argv[sys.argv.index("--false-alarms") + 1]))
+        return
     if "--memory" in sys.argv:
         memory(int(sys.argv[sys.argv.index("--memory") + 1]))
         return
