@@ -406,8 +406,9 @@ class Twin:
             held, self._held = self._held, None     # two frames on a new line: the machine restarted or jumped
             self.note("resync")
             self._bad_seqs.clear()
-            return [self._step(held, self.study.simulation.bus_cycle_s),
-                    self._step(frame, frame.time_s - held.time_s)]
+            dt = frame.time_s - held.time_s           # (a long pause on the new line is held through too)
+            bus = self.study.simulation.bus_cycle_s
+            return [self._step(held, bus), self._step(frame, dt if dt <= MAX_GAP_S else bus)]
         if self._held is not None:
             self._reject(self._held, "out_of_order")
         self._held = frame                          # off the line: judged by the frame after it

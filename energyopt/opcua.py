@@ -94,6 +94,7 @@ def _serve(endpoint: str, axes: list[str], security: OpcUaSecurity | None, perio
     from asyncua import ua
     from asyncua.sync import Server
     import logging
+    import os
     signal.signal(signal.SIGINT, signal.SIG_IGN)      # the twin decides when its server stops
     logging.getLogger("asyncua").setLevel(logging.CRITICAL)   # its failures reach the twin's message instead
     server = Server()
@@ -124,9 +125,9 @@ def _serve(endpoint: str, axes: list[str], security: OpcUaSecurity | None, perio
         failure.value = (f"{type(exc).__name__}: {exc}".splitlines() or [""])[0][:250].encode()
         return
     started.set()
-    written = 0
+    written, parent = 0, os.getppid()
     try:
-        while not stop.wait(period_s):
+        while not stop.wait(period_s) and os.getppid() == parent:     # (a twin killed outright: end too)
             counter = shared[0]
             values = list(shared[1:])
             if counter % 2 or shared[0] != counter or counter == written:
