@@ -87,6 +87,9 @@ RESULT_HEADER = struct.Struct("<4sIdHH")
 RESULT_AXIS = struct.Struct("<7dB7x")
 RESULT_COUNTS = struct.Struct("<11I")
 LOSSES = ("copper", "iron", "friction", "gear", "inverter")
+#: a row's numbers per axis, in the order the twin fills them (the anomaly flag follows, as a boolean)
+_VALUE_KEYS = ("current_a", "torque_nm", "dc_power_w", "energy_j", "residual_a", "score", "winding_temperature_c") \
+    + tuple(f"{loss}_loss_j" for loss in LOSSES)
 
 
 @dataclass
@@ -286,9 +289,10 @@ class Twin:
         self._offset: np.ndarray | None = None      # tracking: the encoders' estimated offsets [rad]
         self._command = self.setpoint.copy()
         self._correction = np.zeros(self.n)         # tracking: the reference's correction [rad]
-        self._keys = [tuple(f"{a}.{k}" for k in ("current_a", "torque_nm", "dc_power_w", "energy_j", "residual_a", "score",
-                                                "anomaly", "winding_temperature_c")
-                            + tuple(f"{loss}_loss_j" for loss in LOSSES)) for a in self.study.axis_names]
+        self._value_keys = [f"{a}.{k}" for a in self.study.axis_names for k in _VALUE_KEYS]
+        self._flag_keys = [f"{a}.anomaly" for a in self.study.axis_names]
+        self._values = np.empty((self.n, len(_VALUE_KEYS)))
+        self._loss_columns = [S[f"e_{loss}"] for loss in LOSSES]
         self._bus_keys = [f"{b.name}.voltage_v" for b in self.study.buses]
         self._link_power_keys = [f"{b.name}.dc_power_w" for b in self.study.buses]
         self._membership_np = np.array([[1.0 if a in b.axes else 0.0 for a in self.study.axis_names]
@@ -497,15 +501,15 @@ class Twin:
             self.smoothed = smoothed(self.smoothed, np.where(np.isfinite(r), r, 0.0))
             self.score = np.max(np.abs(self.smoothed) / self.baseline.spread, axis=0)
             flags = self.score > self.threshold
-        row = {"time_s": frame.time_s, "sequence": frame.sequence}
         drive_power = (energy1 - energy0) / (steps * step_s)
-        power = drive_power.tolist()
-        state = self.x.T.tolist()                   # one conversion; the state's columns by index below
-        temperature = [AMBIENT_C + RATED_RISE_K * load for load in state[S["motor_load"]]]
-        columns = zip(state[S["i"]], y_all[:self.n, -1].tolist(), power, energy1.tolist(), residual.tolist(),
-                      self.score.tolist(), flags.tolist(), temperature, *(state[S[f"e_{loss}"]] for loss in LOSSES))
-        for keys, values in zip(self._keys, columns):
-            row.update(zip(keys, values))
+        values = self._values                       # (n, len(_VALUE_KEYS)), filled in place, one conversion
+        values[:, 0], values[:, 1], values[:, 2], values[:, 3] = current, y_all[:self.n, -1], drive_power, energy1
+        values[:, 4], values[:, 5] = residual, self.score
+        values[:, 6] = AMBIENT_C + RATED_RISE_K * self.x[:, S["motor_load"]]
+        values[:, 7:] = self.x[:, self._loss_columns]
+        row = {"time_s": frame.time_s, "sequence": frame.sequence}
+        row.update(zip(self._value_keys, values.ravel().tolist()))
+        row.update(zip(self._flag_keys, flags.tolist()))
         row.update(zip(self._bus_keys, self.xb[:, 0].tolist()))
         # each link's DC power: its drives' plus its standby [W]
         link_power = self._membership_np @ drive_power + self._standby
