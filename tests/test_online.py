@@ -91,6 +91,17 @@ def test_ten_thousand_bad_frames_are_survived_and_counted_exactly(study):
     assert lossy.counts["missing"] == len(good) - len(kept)
 
 
+def _write_replay(frames, study, path):
+    """The frames as a CSV replay file (the rows energyopt.online.replay_rows gives, as emulate writes them)."""
+    import csv
+    rows = replay_rows(frames, study)
+    with path.open("w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
 def test_the_live_stream_over_udp_and_its_replay_file_give_the_same_log(study, tmp_path):
     frames = emulated_frames(study, noise_a=0.01, seed=3, cycles=2)
     live_twin = Twin(study, learn_frames=200)
@@ -108,13 +119,7 @@ def test_the_live_stream_over_udp_and_its_replay_file_give_the_same_log(study, t
     send_udp(frames, "127.0.0.1", 15099)
     thread.join(60)
     assert live_twin.counts["frames"] == len(frames)          # nothing lost on the way
-    path = tmp_path / "replay.csv"
-    import csv
-    rows = replay_rows(frames, study)
-    with path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    path = _write_replay(frames, study, tmp_path / "replay.csv")
     replayed = run_frames(Twin(study, learn_frames=200), read_replay(path, study))
     assert replayed == result["rows"]
 
@@ -392,14 +397,8 @@ def test_the_result_datagram_has_the_counts_in_the_order_the_docs_give(study):
 def test_a_replay_file_of_either_command_mode_gives_the_rows_of_the_live_stream(study, tmp_path, command):
     """What `emulate --replay-file` writes, replayed, is the stream it sent: mode 1's targets, limits and start
     toggles included (the positioning replay used to come back all not_finite)."""
-    import csv
     frames = emulated_frames(study, noise_a=0.01, seed=9, cycles=1, command=command)
-    path = tmp_path / "replay.csv"
-    rows = replay_rows(frames, study)
-    with path.open("w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    path = _write_replay(frames, study, tmp_path / "replay.csv")
     live = run_frames(Twin(study), frames)
     replayed_twin = Twin(study)
     replayed = run_frames(replayed_twin, read_replay(path, study))
