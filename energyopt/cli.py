@@ -334,8 +334,9 @@ def _udp_address(text: str, option: str) -> tuple[str, int]:
     return match.group(1), int(match.group(2))
 
 
-def _check_online_options(args) -> None:
-    """The online command's options, each against its range (exit 2 naming the option)."""
+def _check_online_options(args):
+    """The online command's options, each against its range (exit 2 naming the option); the OPC UA server's
+    secure mode (None: the plain mode, or no server)."""
     import math
     if args.learn_frames is not None and not 1 <= args.learn_frames <= 10_000_000:
         raise InputError("--learn-frames", "", f"is {args.learn_frames}; allowed: 1 to 10^7")
@@ -349,10 +350,11 @@ def _check_online_options(args) -> None:
         import importlib.util
         if importlib.util.find_spec("asyncua") is None:
             raise InputError("--opcua", "", "needs asyncua: pip install 'energyopt[online]'")
-        _opcua_security(args)
-    elif args.opcua_certificate or args.opcua_key or args.opcua_users:
+        return _opcua_security(args)
+    if args.opcua_certificate or args.opcua_key or args.opcua_users:
         raise InputError("--opcua-certificate" if args.opcua_certificate else "--opcua-key" if args.opcua_key
                          else "--opcua-users", "", "goes with --opcua opc.tcp://HOST:PORT")
+    return None
 
 
 def _opcua_security(args):
@@ -392,7 +394,7 @@ def cmd_online(args) -> int:
     from .stopping import Stopped, signals_held, stop_reason
     from .study import load_study
 
-    _check_online_options(args)
+    security = _check_online_options(args)
     study = load_study(args.study)
     address = _udp_address(args.listen, "--listen") if args.listen else None
     frames = read_replay(args.replay, study) if args.replay else None
@@ -404,7 +406,7 @@ def cmd_online(args) -> int:
         publishers.append(UdpPublisher(*_udp_address(args.publish, "--publish"), twin))
     if args.opcua:
         from .opcua import OpcUaPublisher
-        publishers.append(OpcUaPublisher(args.opcua, twin, _opcua_security(args)))
+        publishers.append(OpcUaPublisher(args.opcua, twin, security))
     log = ParquetLog(out / "log")
     flagged: dict[str, float] = {}
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import atexit
 import copy
+import functools
 import hashlib
 import json
 import shutil
@@ -40,7 +41,7 @@ class PackedStudy:
     #: and ``study.toml`` -> the client's study file as the sweep names it
     originals: dict[str, str]
 
-    @property
+    @functools.cached_property
     def key(self) -> str:
         """The packed study's identity (its document and files)."""
         text = json.dumps(self.document, sort_keys=True, default=str) + "".join(sorted(self.files))

@@ -146,7 +146,8 @@ def _replay_case(study: Path, folder: Path, rng: random.Random, what: list[str])
 
     import energyopt
     from energyopt.online import emulated_frames, replay_rows
-    rows = replay_rows(emulated_frames(energyopt.load_study(study), seed=rng.randrange(1000)), energyopt.load_study(study))
+    loaded = energyopt.load_study(study)
+    rows = replay_rows(emulated_frames(loaded, seed=rng.randrange(1000)), loaded)
     path = folder / "replay.csv"
     with path.open("w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
