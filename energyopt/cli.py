@@ -38,8 +38,9 @@ def _parser() -> argparse.ArgumentParser:
                           + "; ".join(f"{k.name}: {k.summary}" for k in KINDS.values()))
     opt.add_argument("--moves", default=None, metavar="K,K,...",
                      help="--vary trajectory: the moves to shape, by index from 0 (default: every positioning move)")
-    opt.add_argument("--objective", choices=("energy", "peak-current", "weighted"), default="energy",
-                     help="cycle grid energy, peak supply current, or energy/E0 + W * current/I0 (default: energy)")
+    opt.add_argument("--objective", choices=("energy", "peak-current", "weighted", "cost"), default="energy",
+                     help="cycle grid energy, peak supply current, energy/E0 + W * current/I0, or cost: hardware "
+                          "price + energy cost over the machine's life ([economics]) (default: energy)")
     opt.add_argument("--max-cycle-time", type=float, default=None, metavar="S",
                      help="cycle time to meet [s] (default: the study's own)")
     opt.add_argument("--weight", type=float, default=None, metavar="W",

@@ -41,7 +41,8 @@ def resolve(reference: str, kind: str, base: Path) -> Path:
 
     A bare name (no ``/``, no suffix) is a shipped file: ``robots/<name>/robot.urdf`` for
     kind ``robot``, ``robots/drives/<name>.toml`` for ``motor`` and ``drive``,
-    ``robots/supplies/<name>.toml`` for ``supply`` and ``chopper``. A robot ``example-robot-data:<name>`` is
+    ``robots/supplies/<name>.toml`` for ``supply`` and ``chopper``, ``robots/catalogues/<name>.toml`` for
+    ``catalogue``. A robot ``example-robot-data:<name>`` is
     that package's file (:func:`published_robot`; LookupError if there is none). Anything else is a path,
     relative to the study file's folder.
     """
@@ -50,7 +51,7 @@ def resolve(reference: str, kind: str, base: Path) -> Path:
     if is_shipped_name(reference):
         if kind == "robot":
             return robots_dir() / reference / "robot.urdf"
-        folder = "supplies" if kind in ("supply", "chopper") else "drives"
+        folder = {"supply": "supplies", "chopper": "supplies", "catalogue": "catalogues"}.get(kind, "drives")
         return robots_dir() / folder / f"{reference}.toml"
     path = Path(reference)
     return path if path.is_absolute() else (base / path)

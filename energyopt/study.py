@@ -18,6 +18,7 @@ import numpy as np
 
 from .errors import InputError
 from .model.bus import Bus, read_buses
+from .model.hardware import Economics, HardwareSetup, read_economics, read_hardware
 from .motion.interpolator import MAX_ACCELERATION, MAX_JERK, MIN_ACCELERATION, MIN_JERK, MIN_VELOCITY, Move
 from .model.mechanics import Mechanics, Payload, load_robot
 from .model.parameters import DriveTrain, check_gearbox_file, load_drive, load_gearbox, load_motor
@@ -82,6 +83,10 @@ class Study:
     #: per top-level key of ``document``, the file that defined it (``extends``): relative data-file paths in it
     #: are relative to that file's folder (see :func:`portable_document`)
     origins: dict[str, Path] = field(default_factory=dict)
+    #: ``[economics]``: what energy costs over the machine's life (the cost objective)
+    economics: Economics = field(default_factory=Economics)
+    #: ``[hardware]``: the catalogue of DC-link hardware the optimiser may choose from (None: no hardware decision)
+    hardware: HardwareSetup | None = None
 
     @property
     def axis_names(self) -> list[str]:
@@ -239,8 +244,9 @@ def data_file(table: Table, name: str, kind: str, base: Path) -> Path:
         raise table.error(name, f"{short_text(reference)} resolves to {path}, which does not exist; allowed: the path of "
                           f"a {kind} file, relative to the study")
     if not exists:
-        shipped = "a folder of robots/" if kind == "robot" else ("a file of robots/supplies/" if kind in ("supply", "chopper")
-                                                                  else "a file of robots/drives/")
+        shipped = {"robot": "a folder of robots/", "supply": "a file of robots/supplies/",
+                   "chopper": "a file of robots/supplies/", "catalogue": "a file of robots/catalogues/"}.get(
+                       kind, "a file of robots/drives/")
         raise table.error(name, f"{short_text(reference)} resolves to {path}, which does not exist; allowed: a shipped "
                           f"{kind} name ({shipped}) or a path to a file")
     return path
@@ -264,6 +270,7 @@ def data_file_fields(document: dict[str, Any]):
     for top, buses in (("bus", [document.get("bus", {})]), ("buses", list(document.get("buses", {}).values()))):
         tables += [(bus, key, key, top) for bus in buses for key in ("supply", "chopper")]
     tables += [(move, "setpoints", "setpoint stream", "moves") for move in document.get("moves", [])]
+    tables.append((document.get("hardware", {}), "catalogue", "catalogue", "hardware"))
     for sequence in document.get("sequences", {}).values():
         tables += [(move, "setpoints", "setpoint stream", "sequences")
                    for move in (sequence.get("moves", []) if isinstance(sequence, dict) else [])]
@@ -332,10 +339,13 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
                        top.base_of("bus") if top.has("bus") else top.base_of("buses"), simulation.substep_s,
                        lambda table, name, kind, base: data_file(table, name, kind, base))
     moves, sequences = _read_motion(top, grid.table, axes, mechanics, simulation, buses, str(path))
+    economics = read_economics(top)
+    hardware = read_hardware(top, buses, lambda table, name, kind, base: data_file(table, name, kind, base),
+                             top.base_of("hardware"))
     top.finish()
     return Study(path=path, name=name, description=description, mechanics=mechanics, axes=tuple(axes), moves=moves,
                  simulation=simulation, buses=buses, document=document, sequences=sequences,
-                 origins={key: Path(p) for key, p in (origins or {}).items()})
+                 origins={key: Path(p) for key, p in (origins or {}).items()}, economics=economics, hardware=hardware)
 
 
 def _read_head(top: _StudyTable, path: Path) -> tuple[str, str]:

@@ -91,6 +91,15 @@ class Bus:
     chopper: Chopper | None
     capacitance_f: float
     sources: dict[str, str]
+    #: the data files of its supply and chopper and the capacitance added to it (hardware.py prices them)
+    supply_file: Path | None = None
+    chopper_file: Path | None = None
+    extra_capacitance_f: float = 0.0
+
+    @property
+    def own_capacitance_f(self) -> float:
+        """The capacitance of the link without its supply's and its added modules' [F]: the drives' own."""
+        return self.capacitance_f - self.supply.dc_link_capacitance_f - self.extra_capacitance_f
 
 
 _SUPPLY_RANGES = {
@@ -184,36 +193,44 @@ def read_buses(top: Table, axis_names: list[str], axis_capacitance: dict[str, fl
             if a in owner:
                 raise bt.error("axes", f"axis {a!r} is already on bus {owner[a]!r}; a drive is on exactly one bus")
             owner[a] = name
-        supply, s1 = load_supply(resolve(bt, "supply", "supply", base),
-                                 bt.table("supply_overrides") if bt.has("supply_overrides") else None)
-        chopper, s2 = None, {}
+        supply_file = resolve(bt, "supply", "supply", base)
+        supply, s1 = load_supply(supply_file, bt.table("supply_overrides") if bt.has("supply_overrides") else None)
+        chopper, s2, chopper_file = None, {}, None
         if bt.has("chopper"):
-            chopper, s2 = load_chopper(resolve(bt, "chopper", "chopper", base),
+            chopper_file = resolve(bt, "chopper", "chopper", base)
+            chopper, s2 = load_chopper(chopper_file,
                                        bt.table("chopper_overrides") if bt.has("chopper_overrides") else None)
         extra = bt.number("extra_capacitance_f", 0.0, ge=0.0, le=10.0)
         bt.finish()
         capacitance = supply.dc_link_capacitance_f + extra + sum(axis_capacitance[a] for a in axes)
-        field = bt.field("chopper")
-        if chopper is not None:
-            if not chopper.off_voltage_v < chopper.on_voltage_v:
-                raise InputError(bt.file, field, f"off_voltage_v ({chopper.off_voltage_v:g} V) must be below "
-                                 f"on_voltage_v ({chopper.on_voltage_v:g} V)")
-            if not chopper.off_voltage_v > supply.nominal_voltage_v:
-                raise InputError(bt.file, field, f"off_voltage_v ({chopper.off_voltage_v:g} V) must be above the "
-                                 f"nominal DC voltage {supply.nominal_voltage_v:.1f} V, else it burns supply energy")
-            if not chopper.on_voltage_v < supply.overvoltage_v:
-                raise InputError(bt.file, field, f"on_voltage_v ({chopper.on_voltage_v:g} V) must be below the "
-                                 f"overvoltage trip ({supply.overvoltage_v:g} V)")
-        if supply.type == "diode" and supply.source_resistance_ohm * capacitance < substep_s:
-            raise InputError(bt.file, bt.field("supply_overrides.source_resistance_ohm"),
-                             f"R_s * C = {supply.source_resistance_ohm * capacitance * 1e6:.1f} us is shorter than the "
-                             f"controller cycle ({substep_s * 1e6:.1f} us); allowed: source_resistance_ohm >= "
-                             f"{substep_s / capacitance:.3g} ohm, or more substeps")
-        buses.append(Bus(name, tuple(axes), supply, chopper, capacitance, {**s1, **s2}))
+        check_link(supply, chopper, capacitance, substep_s, bt.file, bt.field("chopper"),
+                   bt.field("supply_overrides.source_resistance_ohm"))
+        buses.append(Bus(name, tuple(axes), supply, chopper, capacitance, {**s1, **s2}, supply_file, chopper_file,
+                         extra))
     missing = [a for a in axis_names if a not in owner]
     if missing:
         raise top.error("buses", f"axis {missing[0]!r} is on no bus; every drive must be on exactly one bus")
     return tuple(buses)
+
+
+def check_link(supply: Supply, chopper: Chopper | None, capacitance: float, substep_s: float, file: str,
+               chopper_field: str, resistance_field: str) -> None:
+    """A link's supply, chopper and capacitance fit together (InputError naming ``file`` and the field)."""
+    if chopper is not None:
+        if not chopper.off_voltage_v < chopper.on_voltage_v:
+            raise InputError(file, chopper_field, f"off_voltage_v ({chopper.off_voltage_v:g} V) must be below "
+                             f"on_voltage_v ({chopper.on_voltage_v:g} V)")
+        if not chopper.off_voltage_v > supply.nominal_voltage_v:
+            raise InputError(file, chopper_field, f"off_voltage_v ({chopper.off_voltage_v:g} V) must be above the "
+                             f"nominal DC voltage {supply.nominal_voltage_v:.1f} V, else it burns supply energy")
+        if not chopper.on_voltage_v < supply.overvoltage_v:
+            raise InputError(file, chopper_field, f"on_voltage_v ({chopper.on_voltage_v:g} V) must be below the "
+                             f"overvoltage trip ({supply.overvoltage_v:g} V)")
+    if supply.type == "diode" and supply.source_resistance_ohm * capacitance < substep_s:
+        raise InputError(file, resistance_field,
+                         f"R_s * C = {supply.source_resistance_ohm * capacitance * 1e6:.1f} us is shorter than the "
+                         f"controller cycle ({substep_s * 1e6:.1f} us); allowed: source_resistance_ohm >= "
+                         f"{substep_s / capacitance:.3g} ohm, or more substeps")
 
 
 def supply_flow(xp, kind: str, voltage, load, b):

@@ -22,7 +22,7 @@ from ..sim.result import SimulationResult
 from ..sim.simulate import simulate
 
 
-OBJECTIVES = ("energy", "peak-current", "weighted")
+OBJECTIVES = ("energy", "peak-current", "weighted", "cost")
 #: documented bounds of the search (docs/cli.md): options, decision variables, candidates per generation
 MAX_GENERATIONS = 10_000
 MAX_POPULATION = 1_000
@@ -85,6 +85,53 @@ def cycle_energy(summary: dict) -> float:
 def peak_supply_current(result: SimulationResult) -> float:
     """Peak of the summed DC-side supply currents of all links [A]."""
     return float(np.max(np.abs(np.sum([b.supply_current_a for b in result.buses], axis=0))))
+
+
+def cycle_time_of(study: Study, result: SimulationResult) -> float:
+    """The time one cycle takes [s]: a periodic study's cycle time, else the run from its first command."""
+    if study.simulation.cycle_time_s is not None:
+        return float(study.simulation.cycle_time_s)
+    return float(result.duration_s - study.simulation.start_delay_s)
+
+
+def life_cost(study: Study, energy_j: float, cycle_time_s: float, hardware_price: float) -> dict[str, float]:
+    """The cost over the machine's life (study.economics): hardware price + the energy of every cycle at the
+    energy price; its split and the figures it comes from."""
+    e = study.economics
+    energy = e.energy_cost(energy_j, cycle_time_s)
+    return {"total": hardware_price + energy, "hardware": hardware_price, "energy": energy,
+            "energy_over_life_kwh": energy_j / 3.6e6 * e.cycles_over_life(cycle_time_s),
+            "cycles_over_life": e.cycles_over_life(cycle_time_s), "currency": e.currency}
+
+
+def study_price(study: Study) -> float:
+    """The catalogue price of the study's DC-link hardware as written (0 without a [hardware] table)."""
+    setup = study.hardware
+    return 0.0 if setup is None else float(sum(setup.price(h) for h in setup.fitted.values()))
+
+
+def priced(result: "OptimisationResult") -> "OptimisationResult":
+    """A motion optimum under ``--objective cost``: the hardware stays, so its price is the study's; the cost
+    over the machine's life of the baseline and the optimum in ``stats["cost"]``."""
+    study, price = result.study, study_price(result.study)
+    cycle = cycle_time_of(study, result.baseline)
+    stats = dict(result.stats)
+    stats["cost"] = {"baseline": life_cost(study, cycle_energy(result.baseline.summary()), cycle, price),
+                     "optimised": life_cost(study, cycle_energy(result.optimised.summary()),
+                                            cycle_time_of(study, result.optimised), price)}
+    return dataclasses.replace(result, objective="cost", stats=stats)
+
+
+def pareto_front(points) -> list[int]:
+    """Indices of the non-dominated points (each a tuple of figures, all minimised), in input order."""
+    pts = np.asarray(points, dtype=float)
+    keep = []
+    for k, p in enumerate(pts):
+        dominated = np.any(np.all(pts <= p, axis=1) & np.any(pts < p, axis=1))
+        duplicate = any(np.array_equal(pts[j], p) for j in keep)
+        if not dominated and not duplicate:
+            keep.append(k)
+    return keep
 
 
 def objective_value(objective: str, energy_j, current_a, norm: tuple[float, float], weight: float = 1.0):

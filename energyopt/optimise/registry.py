@@ -15,8 +15,8 @@ from typing import Any, Callable
 
 from ..errors import InputError
 from ..study import Study
-from . import limits, sequence, timing, trajectory
-from .core import OBJECTIVES, OPTIONS, OptimisationResult, check_options as check_values
+from . import hardware, limits, sequence, timing, trajectory
+from .core import OBJECTIVES, OPTIONS, OptimisationResult, check_options as check_values, priced
 
 
 @dataclass(frozen=True)
@@ -45,6 +45,8 @@ KINDS: dict[str, Kind] = {k.name: k for k in (
          "when each sequence of a cell starts in the cycle (and the order of free moves)"),
     Kind("limits,sequence", sequence.optimise_limits_and_sequence, ("weight", "seed", "progress"),
          "both: each sequence's speed with the offsets, by coordinate descent"),
+    Kind("hardware", hardware.optimise_hardware, ("weight", "pareto", "progress"),
+         "each DC link's supply, brake resistor and capacitor modules from the study's [hardware] catalogue"),
 )}
 
 
@@ -70,7 +72,7 @@ def check_options(entry: Kind, options: dict[str, Any]) -> None:
 
 
 def optimise(study: Study, vary: str = "limits", objective: str = "energy", **options) -> OptimisationResult:
-    """Optimise ``study`` by the decision kind ``vary`` for ``objective`` (energy, peak-current, weighted) with
+    """Optimise ``study`` by the decision kind ``vary`` for ``objective`` (energy, peak-current, weighted, cost) with
     that kind's options (:data:`KINDS`): the one entry point of the CLI (``energyopt optimise --vary``), the sweep
     (``[sweep.optimise]``) and planning scripts (``energyopt.optimise(study, vary=..., ...)``). Returns the
     kind's closed-loop :class:`~energyopt.optimise.core.OptimisationResult`."""
@@ -78,4 +80,7 @@ def optimise(study: Study, vary: str = "limits", objective: str = "energy", **op
     if objective not in OBJECTIVES:
         raise InputError("--objective", "", f"is {objective!r}; allowed: {', '.join(OBJECTIVES)}")
     check_options(entry, options)
+    if objective == "cost" and "hardware" not in entry.parts:
+        # motion alone does not change the hardware's price: the least cost is the least energy
+        return priced(entry.function(study, objective="energy", **options))
     return entry.function(study, objective=objective, **options)

@@ -184,15 +184,36 @@ def optimisation_page(result, motion_blocks: list[dict] | None = None) -> dict:
         cols = list(motion_blocks[0])
         tables.append({"title": "Motion blocks (MC_MoveAbsolute parameters, motion_blocks.csv)", "columns": cols,
                        "rows": [[_cell(b[c]) for c in cols] for b in motion_blocks]})
+    from .optimisation import decision_tables
+    tables += decision_tables(result)
     s = result.optimised.summary()
     tables += [_axis_table(s), _bus_table(s)]
+    plots = _time_plots([("baseline", result.baseline, "dash"), ("optimised", result.optimised, "solid")])
+    if result.pareto and "hardware_price" in result.pareto[0]:
+        plots.insert(0, _pareto_plot(result))
     return {"kind": "optimise", "title": f"Optimisation ({result.vary}): {result.study.name}",
             "subtitle": "baseline dashed, optimum solid; every number a closed-loop simulation",
             "tables": tables,
-            "plots": _time_plots([("baseline", result.baseline, "dash"), ("optimised", result.optimised, "solid")]),
+            "plots": plots,
             "sankeys": [_energy_flow(s, name, b, s["axes"]) | {"title": f"Energy flow of DC link {name}, optimum [J]"}
                         for name, b in _buses(s).items()],
             "inputs": _inputs(result.study)}
+
+
+def _pareto_plot(result) -> dict:
+    """The closed-loop Pareto set in (cycle energy, peak supply current, hardware price): energy against current,
+    coloured by price, each point's decision on hover."""
+    from .optimisation import _decision_label
+    front = result.pareto
+    cur = result.study.economics.currency
+    return {"title": f"Pareto set: cycle energy, peak supply current and hardware price (colour, {cur}); hover: "
+                     "the decision", "y": "peak supply current [A]", "xlabel": "cycle grid energy [J]",
+            "traces": [{"x": [p["cycle_energy_j"] for p in front], "y": [p["peak_supply_current_a"] for p in front],
+                        "text": [f"{p['hardware_price']:,.0f} {cur}: {p.get('label') or _decision_label(p)}"
+                                 for p in front],
+                        "mode": "markers", "type": "scatter", "name": "Pareto set",
+                        "marker": {"color": [p["hardware_price"] for p in front], "colorscale": "Viridis",
+                                   "showscale": True, "size": 10, "colorbar": {"title": cur}}}]}
 
 
 def _cell(value) -> str:

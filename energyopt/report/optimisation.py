@@ -54,9 +54,11 @@ def _pareto(result, out_dir: Path) -> Path | None:
         return None
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 5))
-    pts = np.array([[p["cycle_energy_j"], p["peak_supply_current_a"], p["cycle_time_s"]] for p in result.pareto])
+    third, label = (("hardware_price", f"hardware price [{result.study.economics.currency}]")
+                    if "hardware_price" in result.pareto[0] else ("cycle_time_s", "cycle time [s]"))
+    pts = np.array([[p["cycle_energy_j"], p["peak_supply_current_a"], p[third]] for p in result.pareto])
     sc = ax.scatter(pts[:, 0], pts[:, 1], c=pts[:, 2], cmap="viridis", s=40, label="front (closed loop)")
-    fig.colorbar(sc, ax=ax, label="cycle time [s]")
+    fig.colorbar(sc, ax=ax, label=label)
     opt = result.to_dict()
     ax.scatter([opt["baseline"]["cycle_energy_j"]], [opt["baseline"]["peak_supply_current_a"]], marker="x", c="r",
                s=80, label="baseline")
@@ -64,7 +66,7 @@ def _pareto(result, out_dir: Path) -> Path | None:
     ax.set_ylabel("peak supply current [A]")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    ax.set_title(f"{result.study.name}: energy vs peak supply current vs cycle time")
+    ax.set_title(f"{result.study.name}: energy vs peak supply current vs {label.split(' [')[0]}")
     return _save(fig, out_dir / "pareto.png")
 
 
@@ -132,6 +134,78 @@ def cycle_energy_of(result) -> float:
     return cycle_energy(result.summary())
 
 
+def _money(value: float) -> str:
+    return f"{value:,.0f}"
+
+
+def _hardware_rows(hardware: dict) -> list[list[str]]:
+    return [[link, str(h["supply"]), str(h["brake_resistor"]), ", ".join(h["capacitor_modules"]) or "none",
+             f"{h['extra_capacitance_f'] * 1e3:.3g}", _money(h["price"])] for link, h in hardware.items()]
+
+
+def decision_tables(result) -> list[dict]:
+    """The tables of the hardware decision, the cost over the machine's life, the payback of each change, the
+    one-change-at-a-time steps of a composition and the Pareto set: one list that report.md and report.html
+    both render."""
+    st = result.stats
+    tables = []
+    cur = st.get("cost", {}).get("baseline", {}).get("currency", result.study.economics.currency)
+    if "hardware" in st:
+        head = ["link", "supply", "brake resistor", "capacitor modules", "added capacitance [mF]", f"price [{cur}]"]
+        tables.append({"title": "DC-link hardware as written", "columns": head,
+                       "rows": _hardware_rows(st["baseline_hardware"])})
+        tables.append({"title": "DC-link hardware chosen", "columns": head, "rows": _hardware_rows(st["hardware"])})
+    if "cost" in st:
+        e = result.study.economics
+        b, o = st["cost"]["baseline"], st["cost"]["optimised"]
+        tables.append({"title": f"Cost over the machine's life ({e.years:g} years of {e.operating_hours_per_year:g} h, "
+                                f"{e.energy_price_per_kwh:g} {cur}/kWh, {b['cycles_over_life']:.3g} cycles)",
+                       "columns": ["", "as written", "optimised", "difference"],
+                       "rows": [[f"hardware [{cur}]", _money(b["hardware"]), _money(o["hardware"]),
+                                 _money(o["hardware"] - b["hardware"])],
+                                [f"energy [{cur}]", _money(b["energy"]), _money(o["energy"]), _money(o["energy"] - b["energy"])],
+                                ["energy [kWh]", f"{b['energy_over_life_kwh']:.0f}", f"{o['energy_over_life_kwh']:.0f}",
+                                 f"{o['energy_over_life_kwh'] - b['energy_over_life_kwh']:.0f}"],
+                                [f"total [{cur}]", _money(b["total"]), _money(o["total"]), _money(o["total"] - b["total"])]]})
+    if st.get("payback"):
+        tables.append({"title": "Each link's change alone against the study's hardware (closed loop)",
+                       "columns": ["link", "change", f"price difference [{cur}]", "energy saved a cycle [J]",
+                                   f"saved a year [{cur}]", "payback [years]"],
+                       "rows": [[p["link"], f"{p['change']['supply']}, {p['change']['brake_resistor']}, "
+                                 f"{', '.join(p['change']['capacitor_modules']) or 'no module'}",
+                                 _money(p["price_difference"]), f"{p['energy_saved_per_cycle_j']:.2f}",
+                                 f"{p['money_saved_per_year']:.1f}",
+                                 "never" if p["payback_years"] == float("inf") else f"{p['payback_years']:.1f}"]
+                                for p in st["payback"]]})
+    if st.get("steps"):
+        tables.append({"title": "One change at a time (closed loop, same cycle time)",
+                       "columns": ["step", "cycle grid energy [J]", "energy vs as written [%]",
+                                   "peak supply current [A]", "current vs as written [%]", "chopper [J]",
+                                   f"hardware price [{cur}]", f"cost over life [{cur}]"],
+                       "rows": [[p["step"], f"{p['cycle_energy_j']:.2f}", f"{p['energy_percent']:+.1f}",
+                                 f"{p['peak_supply_current_a']:.3f}", f"{p['current_percent']:+.1f}",
+                                 f"{p['chopper_energy_j']:.2f}", _money(p["hardware_price"]), _money(p["cost"])]
+                                for p in st["steps"]]})
+    if result.pareto and "hardware_price" in result.pareto[0]:
+        tables.append({"title": "Pareto set (closed loop): cycle energy, peak supply current, hardware price",
+                       "columns": ["cycle grid energy [J]", "peak supply current [A]", f"hardware price [{cur}]",
+                                   "decision"],
+                       "rows": [[f"{p['cycle_energy_j']:.2f}", f"{p['peak_supply_current_a']:.3f}",
+                                 _money(p["hardware_price"]), p.get("label") or _decision_label(p)]
+                                for p in result.pareto]})
+    return tables
+
+
+def _decision_label(point: dict) -> str:
+    return "; ".join(f"{link}: {h['supply']}, {h['brake_resistor']}, {', '.join(h['capacitor_modules']) or 'no module'}"
+                     for link, h in point.get("hardware", {}).items())
+
+
+def _markdown(table: dict) -> list[str]:
+    return ["", f"## {table['title']}", "", "| " + " | ".join(table["columns"]) + " |",
+            "|" + "---|" * len(table["columns"])] + ["| " + " | ".join(map(str, row)) + " |" for row in table["rows"]]
+
+
 def write_report(result, out_dir: Path) -> list[Path]:
     out_dir = Path(out_dir)
     figures = [_before_after(result, out_dir)]
@@ -157,6 +231,14 @@ def write_report(result, out_dir: Path) -> list[Path]:
              f"{d['optimised']['peak_supply_current_a']:.3f} | {s['peak_supply_current_percent']:.1f} % |",
              f"| drives' net energy [J] | {d['baseline']['total_energy_j']:.2f} | {d['optimised']['total_energy_j']:.2f} | |"]
     st = d["solver"]
+    for table in decision_tables(result):
+        lines += _markdown(table)
+    if "seed" not in st and result.vary not in ("trajectory", "timing", "sequence", "limits,sequence"):
+        lines += ["", f"{st.get('method', '')}; wall time {st.get('wall_time_s', float('nan')):.1f} s.", ""]
+        lines += [f"![{f.stem}]({f.name})" for f in figures]
+        path = out_dir / "report.md"
+        path.write_text("\n".join(lines) + "\n")
+        return figures + [path]
     if result.vary == "trajectory":
         lines += ["", "## Moves", "", f"Chosen in closed loop: **{st['chosen']}**.", "",
                   "| move | present [s] | budget [s] | motion [s] | ipopt | iterations | solve [s] | predicted [J] | "
