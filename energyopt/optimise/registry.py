@@ -2,7 +2,9 @@
 scripts call (as qpsolvers keeps one registry of solvers behind one ``solve_qp``).
 
 A kind is what an optimiser varies: ``limits`` (limits.py), ``timing`` (timing.py), ``trajectory``
-(trajectory.py), ``sequence`` (sequence.py), and the compositions that exist (``limits,sequence``). Each entry
+(trajectory.py), ``sequence`` (sequence.py), ``hardware`` (hardware.py), and the compositions that exist:
+``limits,sequence`` (sequence.py), ``trajectory,sequence`` (cell_motion.py) and the hardware with each motion
+kind of a cell (compose.py). Each entry
 names its function, the options it takes, and its parts; a composition is found whatever order its parts are
 written in. An option a kind does not take is an error naming the option and what the kind takes, so no option
 is silently dropped.
@@ -15,7 +17,8 @@ from typing import Any, Callable
 
 from ..errors import InputError
 from ..study import Study
-from . import hardware, limits, sequence, timing, trajectory
+from . import cell_motion, hardware, limits, sequence, timing, trajectory
+from .compose import compose
 from .core import OBJECTIVES, OPTIONS, OptimisationResult, check_options as check_values, priced
 
 
@@ -33,6 +36,17 @@ class Kind:
         return frozenset(self.name.split(","))
 
 
+def _composed(motion: str) -> Callable[..., OptimisationResult]:
+    """The hardware decision composed with the motion kind ``motion`` (compose.py)."""
+    functions = {"sequence": sequence.optimise_sequence, "trajectory,sequence": cell_motion.optimise_cell_trajectory,
+                 "limits,sequence": sequence.optimise_limits_and_sequence, "limits": limits.optimise,
+                 "trajectory": trajectory.optimise_trajectory}
+
+    def run(study: Study, **options) -> OptimisationResult:
+        return compose(study, functions[motion], motion, f"hardware,{motion}", **options)
+    return run
+
+
 KINDS: dict[str, Kind] = {k.name: k for k in (
     Kind("limits", limits.optimise, ("max_cycle_time_s", "weight", "pareto", "seed", "population", "generations",
                                      "progress"),
@@ -47,6 +61,11 @@ KINDS: dict[str, Kind] = {k.name: k for k in (
          "both: each sequence's speed with the offsets, by coordinate descent"),
     Kind("hardware", hardware.optimise_hardware, ("weight", "pareto", "progress"),
          "each DC link's supply, brake resistor and capacitor modules from the study's [hardware] catalogue"),
+    Kind("trajectory,sequence", cell_motion.optimise_cell_trajectory, ("weight", "seed", "progress"),
+         "a cell's moves as minimum-energy trajectories in their sequence's spare time, the offsets searched again"),
+    *(Kind(f"hardware,{motion}", _composed(motion), ("weight", "seed", "pareto", "progress"),
+           f"the hardware with {motion}, alternated until the closed loop gains nothing")
+      for motion in ("sequence", "trajectory,sequence", "limits,sequence", "limits", "trajectory")),
 )}
 
 

@@ -49,7 +49,7 @@ SWEEP_STARTS = 4
 SWEEP_ROUNDS = 2
 
 
-def _rigid(study: Study):
+def rigid_schedule(study: Study):
     """Each sequence's own timing, its first move at 0: per sequence (relative starts, ends) of its moves
     (bus-cycle rounding as the schedule's), and the span to its last dwell's end [s]."""
     sim = study.simulation
@@ -139,7 +139,7 @@ def order_variants(study: Study) -> list[tuple[dict[str, tuple[str, ...]], Study
         if not all(returns_to_start(seq, study.moves, study.axes) for seq in sequences):
             continue
         variant = dataclasses.replace(study, sequences=sequences)
-        starts, ends = _rigid(variant)              # its own timing, without waits: the offsets decide those
+        starts, ends = rigid_schedule(variant)              # its own timing, without waits: the offsets decide those
         dwells = [m.dwell_s for m in study.moves]
         if any(ends[seq.moves[-1]] + dwells[seq.moves[-1]] - starts[seq.moves[0]] > study.simulation.cycle_time_s + 1e-9
                for seq in sequences if seq.moves):
@@ -240,7 +240,7 @@ class OffsetEvaluator:
         self.study, self.objective, self.weight = study, objective, weight
         T, self.bus = sim.cycle_time_s, sim.bus_cycle_s
         self.base_starts = np.array(_actual_starts(study))
-        self.rel_starts, self.rel_ends = _rigid(study)
+        self.rel_starts, self.rel_ends = rigid_schedule(study)
         # per-sequence DC power over one steady cycle of the rigid schedule at the baseline's starts
         profile_run = simulate(_rigid_study(study, list(self.base_starts)))
         steps = int(round(T / sim.step_s))
@@ -335,7 +335,7 @@ def _stretched(study: Study, factors: dict[str, float]) -> Study:
 
 
 def _fits(study: Study) -> bool:
-    starts, ends = _rigid(study)
+    starts, ends = rigid_schedule(study)
     dwells = [m.dwell_s for m in study.moves]
     return all(ends[seq.moves[-1]] + dwells[seq.moves[-1]] - starts[seq.moves[0]] <= study.simulation.cycle_time_s + 1e-9
                for seq in study.sequences if seq.moves)

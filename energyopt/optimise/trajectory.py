@@ -77,7 +77,7 @@ def link_energy(result, study: Study, t0: float, t1: float) -> float:
     return total
 
 
-def _uniform_stretch(study: Study, k: int, budget: float, present: float):
+def uniform_stretch(study: Study, k: int, budget: float, present: float):
     """Move k with its limits scaled so that the drive's profile takes ``budget`` instead of ``present``."""
     move = study.moves[k]
     return dataclasses.replace(stretched(move, present / budget), dwell_s=move.min_dwell_s)
@@ -115,7 +115,7 @@ def _solve_move(item: tuple[int, tuple]):
     return (k, *_solve(*args))
 
 
-def _solve_all(problems: dict[int, tuple], progress) -> tuple[dict, dict]:
+def solve_moves(problems: dict[int, tuple], progress) -> tuple[dict, dict]:
     """Every move's problem, in a process pool when there are several moves and cores (each problem is one
     process's work: the moves of kr10_six_axis take 10-100 s each); (solutions, SolverErrors) by move."""
     workers = min(len(problems), WORKERS or os.cpu_count() or 1)
@@ -179,7 +179,7 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
                                 for attr in ("max_velocity", "max_acceleration", "max_jerk")))
     latency = 2 * sim.bus_cycle_s                  # the stream's cubic fine interpolation (setpoints.py)
     problems = {k: (study, k, starts[k], budget[k] - latency, params, objective, weight) for k in chosen}
-    solutions, failed = _solve_all(problems, progress)
+    solutions, failed = solve_moves(problems, progress)
     streams = {k: solution.stream(sim.bus_cycle_s) for k, solution in solutions.items()}
 
     def variant(replace) -> Study:
@@ -187,7 +187,7 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
         return dataclasses.replace(study, moves=new_moves, simulation=padded)
 
     def uniform_move(k):
-        return _uniform_stretch(study, k, profiles[k].duration + budget[k] - present[k], profiles[k].duration)
+        return uniform_stretch(study, k, profiles[k].duration + budget[k] - present[k], profiles[k].duration)
 
     def stream_move(k):
         if k in failed:

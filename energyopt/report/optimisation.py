@@ -175,7 +175,7 @@ def decision_tables(result) -> list[dict]:
                                  f"{', '.join(p['change']['capacitor_modules']) or 'no module'}",
                                  _money(p["price_difference"]), f"{p['energy_saved_per_cycle_j']:.2f}",
                                  f"{p['money_saved_per_year']:.1f}",
-                                 "never" if p["payback_years"] == float("inf") else f"{p['payback_years']:.1f}"]
+                                 _payback(p)]
                                 for p in st["payback"]]})
     if st.get("steps"):
         tables.append({"title": "One change at a time (closed loop, same cycle time)",
@@ -196,6 +196,12 @@ def decision_tables(result) -> list[dict]:
     return tables
 
 
+def _payback(p: dict) -> str:
+    if p["price_difference"] <= 0.0:
+        return "at once (the change is cheaper)"
+    return "never" if p["payback_years"] == float("inf") else f"{p['payback_years']:.1f}"
+
+
 def _decision_label(point: dict) -> str:
     return "; ".join(f"{link}: {h['supply']}, {h['brake_resistor']}, {', '.join(h['capacitor_modules']) or 'no module'}"
                      for link, h in point.get("hardware", {}).items())
@@ -209,7 +215,7 @@ def _markdown(table: dict) -> list[str]:
 def write_report(result, out_dir: Path) -> list[Path]:
     out_dir = Path(out_dir)
     figures = [_before_after(result, out_dir)]
-    if result.vary in ("sequence", "limits,sequence"):
+    if result.study.sequences:
         figures.append(_gantt(result, out_dir))
     if result.vary == "trajectory":
         figures.append(_trajectories(result, out_dir))
@@ -220,7 +226,8 @@ def write_report(result, out_dir: Path) -> list[Path]:
     s = d["savings"]
     title = {"limits": "Limit optimisation", "timing": "Path timing optimisation",
              "trajectory": "Trajectory optimisation", "sequence": "Sequencing",
-             "limits,sequence": "Sequencing and speeds"}.get(result.vary, "Optimisation")
+             "limits,sequence": "Sequencing and speeds", "hardware": "DC-link hardware",
+             "trajectory,sequence": "Trajectories and sequencing"}.get(result.vary, "Optimisation")
     lines = [f"# {title}: {result.study.name}", "",
              f"Objective **{result.objective}**" + (f" (weight {result.weight:g})" if result.objective == "weighted" else "")
              + f", cycle time {result.cycle_time_s:.3f} s. All numbers are closed-loop simulations.", "",
@@ -233,7 +240,7 @@ def write_report(result, out_dir: Path) -> list[Path]:
     st = d["solver"]
     for table in decision_tables(result):
         lines += _markdown(table)
-    if "seed" not in st and result.vary not in ("trajectory", "timing", "sequence", "limits,sequence"):
+    if "sequence" not in st and result.vary not in ("trajectory", "timing", "limits"):
         lines += ["", f"{st.get('method', '')}; wall time {st.get('wall_time_s', float('nan')):.1f} s.", ""]
         lines += [f"![{f.stem}]({f.name})" for f in figures]
         path = out_dir / "report.md"
@@ -248,7 +255,7 @@ def write_report(result, out_dir: Path) -> list[Path]:
                   f"{m['closed_loop_energy_j']:.2f} |" if "motion_s" in m else
                   f"| {m['move']} | {m['present_duration_s']:.3f} | {m['budget_s']:.3f} | - | {m['status']} | - | - | "
                   f"- | kept its {m['kept']} |" for m in st["trajectory"]]
-    if result.vary in ("sequence", "limits,sequence"):
+    if "sequence" in st:
         seq = st["sequence"]
         lines += ["", "## Sequences", "", f"Chosen in closed loop: **{st['chosen']}**.", "",
                   "| sequence | first move at [s] (was) | moves in order |", "|---|---|---|"]
@@ -257,6 +264,13 @@ def write_report(result, out_dir: Path) -> list[Path]:
         lines += ["", "| candidate | cycle grid energy [J] | peak supply current [A] | chopper [J] |", "|---|---|---|---|"]
         lines += [f"| {name} | {c['cycle_energy_j']:.2f} | {c['peak_supply_current_a']:.3f} | {c['chopper_energy_j']:.2f} |"
                   for name, c in st["candidates"].items()]
+        if "motions" in st:
+            lines += ["", f"Motion chosen in closed loop: **{st['chosen_motion']}**.", "",
+                      "| motion (each sequenced) | cycle grid energy [J] | peak supply current [A] | chopper [J] |",
+                      "|---|---|---|---|"]
+            lines += [f"| {name} | {m['cycle_energy_j']:.2f} | {m['peak_supply_current_a']:.3f} | "
+                      f"{m['chopper_energy_j']:.2f} |" if "cycle_energy_j" in m else f"| {name} | {m['refused']} | | |"
+                      for name, m in st["motions"].items()]
         if "speed_factors" in st:
             lines += ["", "Speed of each sequence (its v, a, j limits times k, k², k³): "
                       + ", ".join(f"{name} {k:g}" for name, k in st["speed_factors"].items()) + "."]

@@ -1,0 +1,165 @@
+"""``optimise --vary trajectory,sequence``: a cell's positioning moves become minimum-energy trajectories inside
+their sequence's time, and the sequences' offsets are searched again for the new power profiles.
+
+Each sequence's spare time (the cycle minus its own span: moves back to back with their dwells, less the
+stream's two bus cycles of latency) plus its moves' spare dwell (dwell_s - min_dwell_s) is shared among its
+positioning moves in proportion to their present durations (core.move_budgets). In that budget each move gets
+the optimal-control problem of trajectory_problem.py (the other mechanisms held: they meet this one only on
+the DC link, where the sequence search places them). Three motions are sequenced (sequence.py) and simulated
+in closed loop, and the closed loop decides:
+
+- the study's own motion (``--vary sequence`` alone),
+- the uniform stretch of each move into its budget (v, a, j limits times k, k^2, k^3: the practitioner's
+  stretch into spare time, per move),
+- the minimum-energy trajectories (a move whose problem ipopt does not solve keeps its uniform stretch).
+
+Precedence (``after``) and the cycle time hold in every candidate: the sequence search treats precedence as
+a constraint, and each sequence's budgets fit its cycle. The trajectories do not depend on the offsets (each
+move's problem sees its own mechanism), so one round of motion then sequencing is the fixed point; with the
+hardware decision, the composition (compose.py) alternates.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import time
+from typing import Any
+
+from ..errors import InputError
+from ..study import Study
+from ..sim.simulate import axis_parameters
+from .core import OptimisationResult, cycle_energy, move_budgets, peak_supply_current, score
+from .sequence import rigid_schedule, optimise_sequence
+from .trajectory import move_starts, solve_moves, uniform_stretch
+from .trajectory_problem import ruckig_rest_to_rest
+
+import numpy as np
+
+
+def cell_budgets(study: Study) -> tuple[dict[int, float], dict[int, float]]:
+    """Per positioning move of the cell: (its present duration, its budget) [s] (module docstring)."""
+    starts, ends = rigid_schedule(study)
+    T, bus = study.simulation.cycle_time_s, study.simulation.bus_cycle_s
+    present, budgets = {}, {}
+    for seq in study.sequences:
+        chosen = [k for k in seq.moves if not study.moves[k].streamed]
+        if not chosen:
+            continue
+        last = seq.moves[-1]
+        span = ends[last] + study.moves[last].dwell_s - starts[seq.moves[0]]
+        own = {k: ends[k] - starts[k] for k in chosen}
+        extra = max(0.0, T - span - 2.0 * bus * len(chosen))
+        present.update(own)
+        budgets.update(move_budgets(study, own, extra))
+    return present, budgets
+
+
+def _profiles(study: Study, chosen: list[int], starts) -> dict[int, Any]:
+    names = study.axis_names
+    out = {}
+    for k in chosen:
+        move, columns = study.moves[k], [names.index(a) for a in study.moves[k].targets]
+        out[k] = ruckig_rest_to_rest(starts[k][columns], np.array([move.targets[names[c]] for c in columns]),
+                                     *(np.array([getattr(move, attr)[names[c]] for c in columns])
+                                       for attr in ("max_velocity", "max_acceleration", "max_jerk")))
+    return out
+
+
+def optimise_cell_trajectory(study: Study, *, objective: str = "energy", weight: float = 1.0, seed: int = 0,
+                             progress=None) -> OptimisationResult:
+    """Minimum-energy trajectories of a cell's positioning moves with the sequences' offsets (module docstring)."""
+    if len(study.sequences) < 2 or study.simulation.cycle_time_s is None:
+        raise InputError(str(study.path), "sequences", "--vary trajectory,sequence shapes the moves of a cell's "
+                         f"parallel sequences; this study has {len(study.sequences)}; allowed: a study with two or more "
+                         "[sequences.<name>] (a move list: --vary trajectory)")
+    t_start = time.perf_counter()
+    motion_objective = "energy" if objective == "cost" else objective
+    as_written = optimise_sequence(study, objective=motion_objective, weight=weight, seed=seed)
+    baseline = as_written.baseline
+    norm = (cycle_energy(baseline.summary()), peak_supply_current(baseline))
+    present, budget = cell_budgets(study)
+    chosen = sorted(present)
+    starts = move_starts(study)
+    profiles = _profiles(study, chosen, starts)
+    latency = 2 * study.simulation.bus_cycle_s
+    params = axis_parameters(study)
+    problems = {k: (study, k, starts[k], budget[k] - latency, params, motion_objective, weight) for k in chosen}
+    solutions, failed = solve_moves(problems, progress)
+    streams = {k: s.stream(study.simulation.bus_cycle_s) for k, s in solutions.items()}
+
+    def uniform(k):
+        return uniform_stretch(study, k, profiles[k].duration + budget[k] - present[k], profiles[k].duration)
+
+    def streamed(k):
+        if k in failed:
+            return uniform(k)
+        return dataclasses.replace(study.moves[k], targets={a: streams[k].final(c) for c, a in enumerate(streams[k].axes)},
+                                   stream=streams[k], dwell_s=study.moves[k].min_dwell_s)
+
+    def variant(replace):
+        return dataclasses.replace(study, moves=tuple(replace(k) if k in present else m
+                                                      for k, m in enumerate(study.moves)))
+
+    runs = {"study's motion": (as_written, {})}
+    for name, replace, patch in (("uniform stretch", uniform, {k: "uniform" for k in chosen}),
+                                 ("trajectories", streamed, {k: "uniform" if k in failed else "stream" for k in chosen})):
+        if name == "trajectories" and not solutions:
+            continue
+        try:
+            runs[name] = (optimise_sequence(variant(replace), objective=motion_objective, weight=weight, seed=seed),
+                          patch)
+        except InputError as exc:                  # the stretched sequences do not fit the cycle: not a candidate
+            runs[name] = (exc, patch)
+        if progress:
+            progress(f"{name} sequenced", math.nan, len(runs), time.perf_counter() - t_start)
+    valid = {n: r for n, r in runs.items() if isinstance(r[0], OptimisationResult)
+             and not r[0].optimised.summary()["faults"]}
+    best = min(valid, key=lambda n: score(valid[n][0].optimised, motion_objective, norm, weight))
+    result, patch = valid[best]
+    written, extra = cell_document(study, result, patch, uniform, streams)
+    figures = {n: ({"cycle_energy_j": cycle_energy(r.optimised.summary()),
+                    "peak_supply_current_a": peak_supply_current(r.optimised),
+                    "chopper_energy_j": float(sum(b.energies["e_chopper"][-1] for b in r.optimised.buses)),
+                    "offsets_s": r.stats["sequence"]["offsets_s"]}
+                   if isinstance(r, OptimisationResult) else {"refused": r.problem}) for n, (r, _) in runs.items()}
+    per_move = [{"move": k, "present_duration_s": present[k], "budget_s": budget[k],
+                 "status": solutions[k].status if k in solutions else failed[k].status,
+                 "predicted_energy_j": solutions[k].predicted_energy_j if k in solutions else None,
+                 "solve_s": solutions[k].solve_s if k in solutions else None} for k in chosen]
+    stats = dict(result.stats)
+    stats.update({"method": "minimum-energy trajectories (casadi + ipopt) in each sequence's spare time against the "
+                            "uniform stretch and the study's motion, each sequenced again; " + result.stats["method"],
+                  "chosen_motion": best, "motions": figures, "trajectory": per_move,
+                  "wall_time_s": time.perf_counter() - t_start})
+    return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=result.cycle_time_s,
+                              baseline=baseline, optimised=result.optimised, baseline_limits=result.baseline_limits,
+                              limits=result.limits, optimised_study=written, stats=stats, vary="trajectory,sequence",
+                              extra_files=extra)
+
+
+def cell_document(study: Study, result: OptimisationResult, patch: dict[int, str], uniform, streams):
+    """The sequencing optimum's document with each patched move as it ran: a uniform stretch's limits, or a
+    setpoint file (written beside the study); (document, files)."""
+    doc = copy.deepcopy(result.optimised_study)
+    order = result.stats["sequence"]["order"]
+    extra = {}
+    for seq in study.sequences:
+        tables = doc["sequences"][seq.name]["moves"]
+        for k, name in zip(seq.moves, seq.names):
+            if k not in patch:
+                continue
+            table = tables[order[seq.name].index(name)]
+            move = study.moves[k]
+            if patch[k] == "uniform":
+                m = uniform(k)
+                table.update(max_velocity_rad_s=dict(m.max_velocity), max_acceleration_rad_s2=dict(m.max_acceleration),
+                             max_jerk_rad_s3=dict(m.max_jerk), dwell_s=m.dwell_s)
+                continue
+            file = f"{seq.name}_{name}_setpoints.csv"
+            keep = {key: table[key] for key in ("name", "after", "after_delay_s") if key in table}
+            table.clear()
+            table.update(keep, setpoints=file, dwell_s=move.min_dwell_s, min_dwell_s=move.min_dwell_s)
+            extra[file] = streams[k].to_csv()
+    return doc, extra

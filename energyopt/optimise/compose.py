@@ -1,0 +1,219 @@
+"""Compositions with the hardware decision: ``--vary hardware,sequence``, ``hardware,trajectory,sequence`` and
+``hardware,limits,sequence`` — the cell's motion, its sequencing and its DC-link hardware decided together.
+
+Each decision alone is run on the study as written; then the chain alternates the motion stage (the kind
+without ``hardware``: sequence, trajectory,sequence or limits,sequence) and the hardware stage, each starting
+from the previous stage's optimum loaded as a study (so every stage's optimum re-simulates as written), until
+a round gains nothing in closed loop (at most MAX_ROUNDS). Every single decision's optimum is a candidate of
+the composition too, so the result is never worse than the best single one: the closed loop decides.
+
+The steps (as written, each decision alone, the chain stage by stage) are the result's ``stats["steps"]``:
+one change at a time, the same cycle time, closed loop.
+"""
+
+from __future__ import annotations
+
+import copy
+import inspect
+import math
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+from ..study import Study, study_from_document
+from .core import (OptimisationResult, cycle_energy, cycle_time_of, life_cost, objective_value, pareto_front,
+                   peak_supply_current, study_price)
+from .hardware import describe, optimise_hardware, payback as hardware_payback, HardwareSearch, setup_of
+
+#: rounds of motion stage then hardware stage
+MAX_ROUNDS = 3
+#: a round that improves the score by less than this (relative) ends the chain
+ROUND_TOLERANCE = 1e-4
+
+
+def _chopper(result) -> float:
+    return float(sum(b.energies["e_chopper"][-1] for b in result.buses))
+
+
+class Scorer:
+    """The objective of a (study, closed-loop run) pair against the study as written: energy, peak-current and
+    weighted as the other kinds score; cost from the study's hardware price and energy over the life."""
+
+    def __init__(self, study: Study, baseline, objective: str, weight: float):
+        self.objective, self.weight = objective, weight
+        self.norm = (cycle_energy(baseline.summary()), peak_supply_current(baseline))
+        self.cost0 = self.cost(study, baseline)
+
+    def cost(self, study: Study, result) -> float:
+        return life_cost(study, cycle_energy(result.summary()), cycle_time_of(study, result), study_price(study))["total"]
+
+    def __call__(self, study: Study, result) -> float:
+        if result.summary()["faults"]:
+            return math.inf
+        if self.objective == "cost":
+            return self.cost(study, result) / self.cost0
+        return float(objective_value(self.objective, cycle_energy(result.summary()), peak_supply_current(result),
+                                     self.norm, self.weight))
+
+
+class Stages:
+    """Runs decision kinds one after another on studies loaded from each other's optima (in one work folder
+    that holds the setpoint files a motion optimum writes)."""
+
+    def __init__(self, folder: Path):
+        self.folder, self.count = folder, 0
+
+    def load(self, result: OptimisationResult) -> Study:
+        """The optimum of ``result`` as a study, read back from its document and files."""
+        self.count += 1
+        stage = self.folder / f"stage_{self.count}"
+        stage.mkdir()
+        for name, text in result.extra_files.items():
+            (stage / name).write_text(text)
+        return study_from_document(copy.deepcopy(result.optimised_study), stage / "optimised_study.toml")
+
+    def files(self, document: dict[str, Any]) -> tuple[dict[str, Any], dict[str, str]]:
+        """The document with setpoint files of the work folder named by their file name alone, and those files."""
+        doc, files = copy.deepcopy(document), {}
+        for table in _setpoint_tables(doc):
+            path = Path(table["setpoints"])
+            if self.folder in path.parents:
+                files[path.name] = path.read_text()
+                table["setpoints"] = path.name
+        return doc, files
+
+
+def _setpoint_tables(doc: dict[str, Any]):
+    for move in doc.get("moves", []):
+        if "setpoints" in move:
+            yield move
+    for seq in doc.get("sequences", {}).values():
+        for move in seq.get("moves", []):
+            if "setpoints" in move:
+                yield move
+
+
+def _step(name: str, study: Study, result, base) -> dict[str, Any]:
+    e0, i0 = cycle_energy(base.summary()), peak_supply_current(base)
+    e, i = cycle_energy(result.summary()), peak_supply_current(result)
+    price = study_price(study)
+    return {"step": name, "cycle_energy_j": e, "energy_percent": 100.0 * (e - e0) / e0 if e0 else 0.0,
+            "peak_supply_current_a": i, "current_percent": 100.0 * (i - i0) / i0 if i0 else 0.0,
+            "chopper_energy_j": _chopper(result), "hardware_price": price,
+            "cost": life_cost(study, e, cycle_time_of(study, result), price)["total"],
+            "faults": result.summary()["faults"]}
+
+
+def _figures_step(name: str, study: Study, figures: dict[str, float], base) -> dict[str, Any]:
+    """A step of which only the figures are kept (a candidate inside another kind's search), on the study's
+    hardware."""
+    e0, i0 = cycle_energy(base.summary()), peak_supply_current(base)
+    e, i = figures["cycle_energy_j"], figures["peak_supply_current_a"]
+    price = study_price(study)
+    return {"step": name, "cycle_energy_j": e, "energy_percent": 100.0 * (e - e0) / e0 if e0 else 0.0,
+            "peak_supply_current_a": i, "current_percent": 100.0 * (i - i0) / i0 if i0 else 0.0,
+            "chopper_energy_j": figures["chopper_energy_j"], "hardware_price": price,
+            "cost": life_cost(study, e, cycle_time_of(study, base), price)["total"], "faults": []}
+
+
+def compose(study: Study, motion: Callable[..., OptimisationResult], motion_name: str, vary: str, *,
+            objective: str = "energy", weight: float = 1.0, seed: int = 0, pareto: bool = False,
+            progress=None) -> OptimisationResult:
+    """The motion kind ``motion`` and the hardware decision together (module docstring)."""
+    t_start = time.perf_counter()
+    setup_of(study, vary)
+    motion_objective = "energy" if objective == "cost" else objective
+
+    takes_seed = "seed" in inspect.signature(motion).parameters
+
+    def run_motion(s: Study) -> OptimisationResult:
+        return motion(s, objective=motion_objective, weight=weight, **({"seed": seed} if takes_seed else {}))
+
+    hardware_points = []                           # every hardware stage's Pareto set, labelled by its motion
+
+    def run_hardware(s: Study, motion_label: str) -> OptimisationResult:
+        r = optimise_hardware(s, objective=objective, weight=weight, pareto=pareto)
+        hardware_points.extend(dict(p, label=f"{motion_label}; {_decision(p)}") for p in r.pareto)
+        return r
+
+    def note(label: str, value: float) -> None:
+        if progress:
+            progress(label, value, len(steps), time.perf_counter() - t_start)
+
+    with tempfile.TemporaryDirectory(prefix="energyopt-compose-") as tmp:
+        stages = Stages(Path(tmp))
+        alone_motion = run_motion(study)
+        base = alone_motion.baseline
+        scorer = Scorer(study, base, objective, weight)
+        steps = [_step("as written", study, base, base)]
+        if "study's motion" in alone_motion.stats.get("motions", {}):      # the sequencing alone, inside the motion
+            steps.append(_figures_step("sequence alone", study, alone_motion.stats["motions"]["study's motion"], base))
+        candidates = []                            # (score, name, study, closed-loop run, result)
+        motion_study = stages.load(alone_motion)
+        steps.append(_step(f"{motion_name} alone", motion_study, alone_motion.optimised, base))
+        candidates.append((scorer(motion_study, alone_motion.optimised), steps[-1]["step"], motion_study,
+                           alone_motion.optimised, alone_motion))
+        note(steps[-1]["step"], candidates[-1][0])
+        alone_hardware = run_hardware(study, "as written")
+        hardware_study = stages.load(alone_hardware)
+        steps.append(_step("hardware alone", hardware_study, alone_hardware.optimised, base))
+        candidates.append((scorer(hardware_study, alone_hardware.optimised), steps[-1]["step"], hardware_study,
+                           alone_hardware.optimised, alone_hardware))
+        note(steps[-1]["step"], candidates[-1][0])
+        current, current_score = motion_study, candidates[0][0]
+        for round_ in range(MAX_ROUNDS):
+            label = f"{motion_name}" if round_ == 0 else f"round {round_ + 1}: {motion_name} again"
+            if round_ > 0:
+                r = run_motion(current)
+                current = stages.load(r)
+                steps.append(_step(label, current, r.optimised, base))
+                candidates.append((scorer(current, r.optimised), label, current, r.optimised, r))
+            r = run_hardware(current, label)
+            current, label = stages.load(r), f"{label} + hardware"
+            steps.append(_step(label, current, r.optimised, base))
+            candidates.append((scorer(current, r.optimised), label, current, r.optimised, r))
+            note(label, candidates[-1][0])
+            gain = current_score - candidates[-1][0]
+            current_score = min(current_score, candidates[-1][0])
+            if gain <= ROUND_TOLERANCE * abs(current_score):
+                break
+        best = min(candidates, key=lambda c: c[0])
+        chosen_score, chosen_name, chosen_study, optimised, _ = best
+        document, files = stages.files(chosen_study.document)
+        search = HardwareSearch(study, objective, weight)
+    setup = study.hardware
+    stats = {"method": f"each decision alone on the study as written, then {motion_name} and hardware alternated "
+                       "from each other's optima until a round gains nothing; every optimum a candidate, the closed "
+                       "loop deciding", "chosen": chosen_name, "steps": steps + [dict(_step(
+                           f"chosen: {chosen_name}", chosen_study, optimised, base), step="chosen")],
+             "hardware": {link: describe(setup, h) for link, h in chosen_study.hardware.fitted.items()},
+             "baseline_hardware": {link: describe(setup, h) for link, h in setup.fitted.items()},
+             "cost": {"baseline": life_cost(study, cycle_energy(base.summary()), cycle_time_of(study, base),
+                                            study_price(study)),
+                      "optimised": life_cost(chosen_study, cycle_energy(optimised.summary()),
+                                             cycle_time_of(chosen_study, optimised), study_price(chosen_study))},
+             "payback": hardware_payback(search, {link: h for link, h in chosen_study.hardware.fitted.items()
+                                                  if link in setup.links}, cycle_time_of(study, base)),
+             "wall_time_s": time.perf_counter() - t_start}
+    front = _front(candidates, hardware_points) if pareto else []
+    return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=alone_motion.cycle_time_s,
+                              baseline=base, optimised=optimised, baseline_limits=alone_motion.baseline_limits,
+                              limits=alone_motion.limits, optimised_study=document, stats=stats, pareto=front,
+                              vary=vary, extra_files=files)
+
+
+def _decision(point: dict[str, Any]) -> str:
+    return "; ".join(f"{link}: {h['supply']}, {h['brake_resistor']}, {', '.join(h['capacitor_modules']) or 'no module'}"
+                     for link, h in point["hardware"].items())
+
+
+def _front(candidates, hardware_points: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The closed-loop non-dominated set in (cycle energy, peak supply current, hardware price) of the stages'
+    optima and every hardware stage's own Pareto set."""
+    points = [{"cycle_energy_j": cycle_energy(r.summary()), "peak_supply_current_a": peak_supply_current(r),
+               "hardware_price": study_price(s), "label": name}
+              for _, name, s, r, _ in candidates if not r.summary()["faults"]] + hardware_points
+    points.sort(key=lambda p: (p["cycle_energy_j"], p["peak_supply_current_a"], p["hardware_price"]))
+    keep = pareto_front([(p["cycle_energy_j"], p["peak_supply_current_a"], p["hardware_price"]) for p in points])
+    return [points[k] for k in keep]
