@@ -127,25 +127,40 @@ def test_hardware_with_sequence_is_never_worse_than_either_alone_and_re_simulate
     assert "Pareto set" in (out / "report.html").read_text()
 
 
+def _two_mechanism_cell(tmp_path):
+    """The cell without its robot (its joints locked): the table swivels once the turnover unit has flipped."""
+    from test_sequences import small_cell
+    doc = small_cell()
+    for name in ("A2", "A3"):
+        del doc["axes"][name]
+    doc["robot"]["locked_configuration"].update(joint_2=-0.8727, joint_3=1.7453)
+    del doc["sequences"]["robot"]
+    doc["bus"]["axes"] = ["T", "F"]
+    doc["sequences"]["table"]["moves"][0]["after"] = "turnover.flip"
+    return write_study(tmp_path, doc, "two_mechanisms.toml")
+
+
 def test_trajectory_sequence_keeps_precedence_and_cycle_and_re_simulates_exactly(tmp_path):
-    study = load_study(CELL)
+    study = load_study(_two_mechanism_cell(tmp_path))
     result = optimise(study, vary="trajectory,sequence", objective="energy")
     motions = result.stats["motions"]
     d = result.to_dict()
-    # never worse than the sequencing of the study's own motion (a candidate), and the stretch is beaten or chosen
+    # never worse than the sequencing of the study's own motion (a candidate), nor than the uniform stretch
     assert d["optimised"]["cycle_energy_j"] <= motions["study's motion"]["cycle_energy_j"] + 1e-9
     assert d["optimised"]["cycle_energy_j"] <= motions["uniform stretch"]["cycle_energy_j"] + 1e-9
+    assert result.stats["chosen_motion"] == "trajectories"
     from energyopt.report.optimisation import write_result
     out = tmp_path / "out"
     write_result(result, out, html=False)
     written = load_study(out / "optimised_study.toml")
     assert written.simulation.cycle_time_s == study.simulation.cycle_time_s
+    assert any(m.streamed for m in written.moves)
     again = simulate(written)
     assert again.summary()["buses"]["bus"]["grid_import_energy_j"] == pytest.approx(
         result.optimised.summary()["buses"]["bus"]["grid_import_energy_j"], rel=1e-12)
-    # precedence: the table swivels only once the robot's lift has ended (in the re-simulated run)
+    # precedence: the table swivels only once the turnover unit's flip has ended (in the re-simulated run)
     names = {(seq.name, n): k for seq in written.sequences for k, n in zip(seq.moves, seq.names)}
-    assert again.move_starts_s[names[("table", "swivel")]] >= again.move_ends_s[names[("robot", "lift")]] - 1e-9
+    assert again.move_starts_s[names[("table", "swivel")]] >= again.move_ends_s[names[("turnover", "flip")]] - 1e-9
 
 
 @pytest.mark.parametrize("change, field", [

@@ -133,6 +133,28 @@ def _path_study() -> dict:
     return copy.deepcopy(energyopt.load_study(REPO / "studies" / "path_following" / "study.toml").document)
 
 
+def _two_mechanism_cell() -> dict:
+    """The small cell without its robot: the table and the turnover unit on one link, the DC-link hardware a
+    decision (no modules: the supplies x resistors of the shipped catalogue)."""
+    doc = _small_cell()
+    doc["study"]["name"] = "two_mechanism_cell"
+    for name in ("A2", "A3"):
+        del doc["axes"][name]
+    doc["robot"]["locked_configuration"].update(joint_2=-0.8727, joint_3=1.7453)
+    del doc["sequences"]["robot"]
+    doc["bus"]["axes"] = ["T", "F"]
+    doc["sequences"]["table"]["moves"][0].pop("after", None)
+    doc["hardware"] = {"catalogue": "dc_link_400v", "max_modules": 0}
+    return doc
+
+
+def _priced_pendulum(name: str) -> dict:
+    document = _pendulum(name)
+    document["bus"] = {"supply": "diode_rectifier_400v", "chopper": "brake_chopper_33ohm"}
+    document["hardware"] = {"catalogue": "dc_link_400v", "max_modules": 1}
+    return document
+
+
 def _pendulum(name: str) -> dict:
     document = pendulum_document(name, dwells=(0.5, 0.5))
     for move in document["moves"]:
@@ -147,7 +169,21 @@ CASES = {
     "timing": (_path_study, {}),
     "sequence": (_small_cell, {"seed": 0}),
     "limits,sequence": (_small_cell, {"seed": 0}),
+    "hardware": (_two_mechanism_cell, {}),
+    "trajectory,sequence": (_two_mechanism_cell, {"seed": 0}),
+    "hardware,sequence": (_two_mechanism_cell, {"seed": 0}),
+    "hardware,trajectory,sequence": (_two_mechanism_cell, {"seed": 0}),
+    "hardware,limits,sequence": (_two_mechanism_cell, {"seed": 0}),
+    "hardware,limits": (lambda: _priced_pendulum("travel_hardware_limits"), {"seed": 0, "generations": 3,
+                                                                            "population": 3}),
+    "hardware,trajectory": (lambda: _priced_pendulum("travel_hardware_trajectory"), {}),
 }
+
+
+#: the kinds also run from the command line and a sweep file (the dispatcher they share is the same for every kind;
+#: the compositions with hardware differ from hardware,sequence only in the motion kind they call)
+FULL_LEGS = {"limits", "trajectory", "timing", "sequence", "limits,sequence", "hardware", "hardware,sequence",
+             "trajectory,sequence"}
 
 
 def _travelling_study(tmp_path: Path, document: dict) -> Path:
@@ -161,6 +197,9 @@ def _travelling_study(tmp_path: Path, document: dict) -> Path:
     document = copy.deepcopy(document)
     for axis in document["axes"].values():
         axis["motor"], axis["drive"] = "data/my_msk050b_0600.toml", "data/my_compact_servo_400v.toml"
+    if "hardware" in document:                     # the catalogue by a relative path too
+        shutil.copy(REPO / "robots" / "catalogues" / "dc_link_400v.toml", base / "data" / "my_catalogue.toml")
+        document["hardware"]["catalogue"] = "data/my_catalogue.toml"
     (base / "base.toml").write_text(tomli_w.dumps(document))
     study = variant / "variant.toml"
     study.write_text('extends = "../base/base.toml"\n[study]\nname = "variant"\n')
@@ -181,6 +220,8 @@ def test_every_kind_writes_an_optimum_of_an_extends_study_elsewhere_that_re_simu
     write_result(result, tmp_path / "out", html=False)
     again = energyopt.simulate(energyopt.load_study(tmp_path / "out" / "optimised_study.toml"))
     assert cycle_energy(again.summary()) == pytest.approx(cycle_energy(result.optimised.summary()), rel=1e-12)
+    if vary not in FULL_LEGS:                   # the command line and the sweep reach every kind the same way
+        return
     # the same kind with the same options from the command line gives the same optimum
     flags = {"seed": "--seed", "generations": "--generations", "population": "--population"}
     args = [a for k, v in options.items() for a in (flags[k], str(v))]

@@ -2,9 +2,10 @@
 ``hardware,limits,sequence`` — the cell's motion, its sequencing and its DC-link hardware decided together.
 
 Each decision alone is run on the study as written; then the chain alternates the motion stage (the kind
-without ``hardware``: sequence, trajectory,sequence or limits,sequence) and the hardware stage, each starting
-from the previous stage's optimum loaded as a study (so every stage's optimum re-simulates as written), until
-a round gains nothing in closed loop (at most MAX_ROUNDS). Every single decision's optimum is a candidate of
+without ``hardware``) and the hardware stage: the hardware for the previous motion's optimum (loaded as a study,
+so every stage's optimum re-simulates as written), the motion from the study's own moves with the hardware just
+chosen (a motion optimiser starts from the drive's own profiles), until a round gains nothing in closed loop (at
+most MAX_ROUNDS). Every single decision's optimum is a candidate of
 the composition too, so the result is never worse than the best single one: the closed loop decides.
 
 The steps (as written, each decision alone, the chain stage by stage) are the result's ``stats["steps"]``:
@@ -24,7 +25,7 @@ from typing import Any, Callable
 from ..study import Study, study_from_document
 from .core import (OptimisationResult, cycle_energy, cycle_time_of, life_cost, objective_value, pareto_front,
                    peak_supply_current, study_price)
-from .hardware import describe, optimise_hardware, payback as hardware_payback, HardwareSearch, setup_of
+from .hardware import HardwareSearch, describe, optimise_hardware, payback as hardware_payback, setup_of, with_hardware
 
 #: rounds of motion stage then hardware stage
 MAX_ROUNDS = 3
@@ -71,7 +72,11 @@ class Stages:
         stage.mkdir()
         for name, text in result.extra_files.items():
             (stage / name).write_text(text)
-        return study_from_document(copy.deepcopy(result.optimised_study), stage / "optimised_study.toml")
+        document = copy.deepcopy(result.optimised_study)
+        for table in _setpoint_tables(document):        # named from the stage's folder, wherever it is read
+            if not Path(table["setpoints"]).is_absolute():
+                table["setpoints"] = str(stage / table["setpoints"])
+        return study_from_document(document, stage / "optimised_study.toml")
 
     def files(self, document: dict[str, Any]) -> tuple[dict[str, Any], dict[str, str]]:
         """The document with setpoint files of the work folder named by their file name alone, and those files."""
@@ -118,17 +123,18 @@ def _figures_step(name: str, study: Study, figures: dict[str, float], base) -> d
 
 
 def compose(study: Study, motion: Callable[..., OptimisationResult], motion_name: str, vary: str, *,
-            objective: str = "energy", weight: float = 1.0, seed: int = 0, pareto: bool = False,
-            progress=None) -> OptimisationResult:
-    """The motion kind ``motion`` and the hardware decision together (module docstring)."""
+            objective: str = "energy", weight: float = 1.0, pareto: bool = False, progress=None,
+            **motion_options) -> OptimisationResult:
+    """The motion kind ``motion`` (with its own ``motion_options``: seed, generations, ...) and the hardware
+    decision together (module docstring)."""
     t_start = time.perf_counter()
     setup_of(study, vary)
     motion_objective = "energy" if objective == "cost" else objective
-
-    takes_seed = "seed" in inspect.signature(motion).parameters
+    if "weight" in inspect.signature(motion).parameters:
+        motion_options["weight"] = weight
 
     def run_motion(s: Study) -> OptimisationResult:
-        return motion(s, objective=motion_objective, weight=weight, **({"seed": seed} if takes_seed else {}))
+        return motion(s, objective=motion_objective, **motion_options)
 
     hardware_points = []                           # every hardware stage's Pareto set, labelled by its motion
 
@@ -164,8 +170,9 @@ def compose(study: Study, motion: Callable[..., OptimisationResult], motion_name
         current, current_score = motion_study, candidates[0][0]
         for round_ in range(MAX_ROUNDS):
             label = f"{motion_name}" if round_ == 0 else f"round {round_ + 1}: {motion_name} again"
-            if round_ > 0:
-                r = run_motion(current)
+            if round_ > 0:                         # the motion again from the study's own, with this hardware
+                chosen_hardware = {link: current.hardware.fitted[link] for link in study.hardware.links}
+                r = run_motion(with_hardware(study, chosen_hardware))
                 current = stages.load(r)
                 steps.append(_step(label, current, r.optimised, base))
                 candidates.append((scorer(current, r.optimised), label, current, r.optimised, r))

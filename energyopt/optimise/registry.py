@@ -37,13 +37,9 @@ class Kind:
 
 
 def _composed(motion: str) -> Callable[..., OptimisationResult]:
-    """The hardware decision composed with the motion kind ``motion`` (compose.py)."""
-    functions = {"sequence": sequence.optimise_sequence, "trajectory,sequence": cell_motion.optimise_cell_trajectory,
-                 "limits,sequence": sequence.optimise_limits_and_sequence, "limits": limits.optimise,
-                 "trajectory": trajectory.optimise_trajectory}
-
+    """The hardware decision composed with the motion kind ``motion`` (compose.py), which gets its own options."""
     def run(study: Study, **options) -> OptimisationResult:
-        return compose(study, functions[motion], motion, f"hardware,{motion}", **options)
+        return compose(study, KINDS[motion].function, motion, f"hardware,{motion}", **options)
     return run
 
 
@@ -63,10 +59,12 @@ KINDS: dict[str, Kind] = {k.name: k for k in (
          "each DC link's supply, brake resistor and capacitor modules from the study's [hardware] catalogue"),
     Kind("trajectory,sequence", cell_motion.optimise_cell_trajectory, ("weight", "seed", "progress"),
          "a cell's moves as minimum-energy trajectories in their sequence's spare time, the offsets searched again"),
-    *(Kind(f"hardware,{motion}", _composed(motion), ("weight", "seed", "pareto", "progress"),
-           f"the hardware with {motion}, alternated until the closed loop gains nothing")
-      for motion in ("sequence", "trajectory,sequence", "limits,sequence", "limits", "trajectory")),
 )}
+KINDS.update({f"hardware,{motion}": Kind(
+    f"hardware,{motion}", _composed(motion),
+    tuple(dict.fromkeys(("weight", "pareto") + tuple(o for o in KINDS[motion].options if o != "pareto"))),
+    f"the hardware with {motion}, alternated until the closed loop gains nothing")
+    for motion in ("sequence", "trajectory,sequence", "limits,sequence", "limits", "trajectory")})
 
 
 def kind(vary: str) -> Kind:

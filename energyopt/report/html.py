@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from .._version import __version__
+from .decisions import decision_label, decision_tables
 
 #: most points per trace (longer series are decimated evenly; the report stays a few MB)
 MAX_POINTS = 4000
@@ -184,7 +185,6 @@ def optimisation_page(result, motion_blocks: list[dict] | None = None) -> dict:
         cols = list(motion_blocks[0])
         tables.append({"title": "Motion blocks (MC_MoveAbsolute parameters, motion_blocks.csv)", "columns": cols,
                        "rows": [[_cell(b[c]) for c in cols] for b in motion_blocks]})
-    from .optimisation import decision_tables
     tables += decision_tables(result)
     s = result.optimised.summary()
     tables += [_axis_table(s), _bus_table(s)]
@@ -203,13 +203,12 @@ def optimisation_page(result, motion_blocks: list[dict] | None = None) -> dict:
 def _pareto_plot(result) -> dict:
     """The closed-loop Pareto set in (cycle energy, peak supply current, hardware price): energy against current,
     coloured by price, each point's decision on hover."""
-    from .optimisation import _decision_label
     front = result.pareto
     cur = result.study.economics.currency
     return {"title": f"Pareto set: cycle energy, peak supply current and hardware price (colour, {cur}); hover: "
                      "the decision", "y": "peak supply current [A]", "xlabel": "cycle grid energy [J]",
             "traces": [{"x": [p["cycle_energy_j"] for p in front], "y": [p["peak_supply_current_a"] for p in front],
-                        "text": [f"{p['hardware_price']:,.0f} {cur}: {p.get('label') or _decision_label(p)}"
+                        "text": [f"{p['hardware_price']:,.0f} {cur}: {p.get('label') or decision_label(p)}"
                                  for p in front],
                         "mode": "markers", "type": "scatter", "name": "Pareto set",
                         "marker": {"color": [p["hardware_price"] for p in front], "colorscale": "Viridis",
