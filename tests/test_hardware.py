@@ -163,6 +163,23 @@ def test_trajectory_sequence_keeps_precedence_and_cycle_and_re_simulates_exactly
     assert again.move_starts_s[names[("table", "swivel")]] >= again.move_ends_s[names[("turnover", "flip")]] - 1e-9
 
 
+def test_timing_sequence_times_the_path_moves_of_a_cell_and_re_simulates_exactly(tmp_path):
+    from test_sequences import path_cell
+    study = load_study(write_study(tmp_path, path_cell(), "path_cell.toml"))
+    result = optimise(study, vary="timing,sequence", objective="energy")
+    motions = result.stats["motions"]
+    energy = result.to_dict()["optimised"]["cycle_energy_j"]
+    assert energy <= min(m["cycle_energy_j"] for m in motions.values() if "cycle_energy_j" in m) + 1e-9
+    assert energy < motions["study's timing"]["cycle_energy_j"]
+    from energyopt.report.optimisation import write_result
+    write_result(result, tmp_path / "out", html=False)
+    lift = result.optimised_study["sequences"]["robot"]["moves"][0]
+    assert "path" in lift and lift["timing"] == result.stats["chosen_motion"]
+    again = simulate(load_study(tmp_path / "out" / "optimised_study.toml"))
+    assert again.summary()["buses"]["bus"]["grid_import_energy_j"] == pytest.approx(
+        result.optimised.summary()["buses"]["bus"]["grid_import_energy_j"], rel=1e-12)
+
+
 @pytest.mark.parametrize("change, field", [
     ({"capacitor_modules.c05.price_eur": _sourced(-1.0)}, "capacitor_modules.c05.price_eur"),
     ({"capacitor_modules.c05.capacitance_f": 0.5e-3}, "capacitor_modules.c05.capacitance_f"),

@@ -129,6 +129,11 @@ def _small_cell() -> dict:
     return small_cell()
 
 
+def _path_cell() -> dict:
+    from test_sequences import path_cell
+    return path_cell()
+
+
 def _path_study() -> dict:
     return copy.deepcopy(energyopt.load_study(REPO / "studies" / "path_following" / "study.toml").document)
 
@@ -177,13 +182,17 @@ CASES = {
     "hardware,limits": (lambda: _priced_pendulum("travel_hardware_limits"), {"seed": 0, "generations": 3,
                                                                             "population": 3}),
     "hardware,trajectory": (lambda: _priced_pendulum("travel_hardware_trajectory"), {}),
+    "timing,sequence": (_path_cell, {"seed": 0}),
+    "hardware,timing,sequence": (lambda: dict(_path_cell(), hardware={"catalogue": "dc_link_400v", "max_modules": 0}),
+                                 {"seed": 0}),
+    "hardware,timing": (lambda: dict(_path_study(), hardware={"catalogue": "dc_link_400v", "max_modules": 0}), {}),
 }
 
 
 #: the kinds also run from the command line and a sweep file (the dispatcher they share is the same for every kind;
 #: the compositions with hardware differ from hardware,sequence only in the motion kind they call)
 FULL_LEGS = {"limits", "trajectory", "timing", "sequence", "limits,sequence", "hardware", "hardware,sequence",
-             "trajectory,sequence"}
+             "trajectory,sequence", "timing,sequence"}
 
 
 def _travelling_study(tmp_path: Path, document: dict) -> Path:

@@ -35,6 +35,17 @@ def small_cell() -> dict:
     return doc
 
 
+def path_cell() -> dict:
+    """The small cell with the robot's lift as a path move through a waypoint (time-optimal as written)."""
+    doc = small_cell()
+    doc["study"]["name"] = "path_cell"
+    lift = doc["sequences"]["robot"]["moves"][0]
+    del lift["targets_rad"]
+    lift["path"] = {"axes": ["A2", "A3"], "waypoints_rad": [[-0.8727, 1.7453], [-1.15, 1.85], [-1.3963, 1.8326]]}
+    lift["timing"] = "time-optimal"
+    return doc
+
+
 @pytest.fixture(scope="module")
 def cell():
     study = energyopt.load_study(CELL)

@@ -27,8 +27,8 @@ import math
 import time
 from typing import Any
 
-from ..errors import InputError
-from ..study import Study
+from ..errors import InputError, SolverError
+from ..study import Study, study_from_document
 from ..sim.simulate import axis_parameters
 from .core import OptimisationResult, cycle_energy, move_budgets, peak_supply_current, score
 from .sequence import rigid_schedule, optimise_sequence
@@ -163,3 +163,86 @@ def cell_document(study: Study, result: OptimisationResult, patch: dict[int, str
             table.update(keep, setpoints=file, dwell_s=move.min_dwell_s, min_dwell_s=move.min_dwell_s)
             extra[file] = streams[k].to_csv()
     return doc, extra
+
+
+def _cell_path_moves(study: Study) -> dict[int, tuple[str, int]]:
+    """The cell's path moves: flat index -> (sequence, position in its table of moves)."""
+    out = {}
+    for seq in study.sequences:
+        tables = study.document["sequences"][seq.name]["moves"]
+        for i, k in enumerate(seq.moves):
+            if isinstance(tables[i], dict) and "path" in tables[i]:
+                out[k] = (seq.name, i)
+    return out
+
+
+def optimise_cell_timing(study: Study, *, objective: str = "energy", weight: float = 1.0, seed: int = 0,
+                         progress=None) -> OptimisationResult:
+    """``--vary timing,sequence``: the cell's path moves timed energy-optimally in their sequence's spare time
+    (each sequence's budgets as for its positioning moves under trajectory,sequence, path_moves.energy_optimal_sd
+    in each), the offsets searched again; against the uniform stretch of each path move into its budget and the
+    study's own timing, each sequenced, the closed loop deciding."""
+    if len(study.sequences) < 2 or study.simulation.cycle_time_s is None:
+        raise InputError(str(study.path), "sequences", "--vary timing,sequence times the path moves of a cell's "
+                         f"parallel sequences; this study has {len(study.sequences)}; allowed: a study with two or more "
+                         "[sequences.<name>] (a move list: --vary timing)")
+    paths = _cell_path_moves(study)
+    if not paths:
+        raise InputError(str(study.path), "sequences", "--vary timing,sequence times path moves (moves with a path); "
+                         "this cell has none; allowed: a cell with path moves, or --vary trajectory,sequence")
+    t_start = time.perf_counter()
+    motion_objective = "energy" if objective == "cost" else objective
+    as_written = optimise_sequence(study, objective=motion_objective, weight=weight, seed=seed)
+    baseline = as_written.baseline
+    norm = (cycle_energy(baseline.summary()), peak_supply_current(baseline))
+    budget = _path_budgets(study, paths)
+    runs = {"study's timing": as_written}
+    for timing in ("uniform", "energy-optimal"):
+        document = copy.deepcopy(study.document)
+        for k, (name, i) in paths.items():
+            document["sequences"][name]["moves"][i].update(timing=timing, duration_s=budget[k],
+                                                          dwell_s=study.moves[k].min_dwell_s)
+        try:
+            variant = study_from_document(document, study.path, study.origins)
+            runs[timing] = optimise_sequence(variant, objective=motion_objective, weight=weight, seed=seed)
+        except (InputError, SolverError) as exc:   # the timing cannot be planned in its budget: not a candidate
+            runs[timing] = exc
+        if progress:
+            progress(f"{timing} timing sequenced", math.nan, len(runs), time.perf_counter() - t_start)
+    valid = {n: r for n, r in runs.items() if isinstance(r, OptimisationResult) and not r.optimised.summary()["faults"]}
+    best = min(valid, key=lambda n: score(valid[n].optimised, motion_objective, norm, weight))
+    result = valid[best]
+    figures = {n: ({"cycle_energy_j": cycle_energy(r.optimised.summary()),
+                    "peak_supply_current_a": peak_supply_current(r.optimised),
+                    "chopper_energy_j": float(sum(b.energies["e_chopper"][-1] for b in r.optimised.buses)),
+                    "offsets_s": r.stats["sequence"]["offsets_s"]}
+                   if isinstance(r, OptimisationResult) else {"refused": str(r)}) for n, r in runs.items()}
+    stats = dict(result.stats)
+    stats.update({"method": "energy-optimal path timing (clarabel) in each sequence's spare time against the uniform "
+                            "stretch and the study's timing, each sequenced again; " + result.stats["method"],
+                  "chosen_motion": best, "motions": figures,
+                  "path_moves": [{"move": k, "sequence": name, "duration_s": budget[k]} for k, (name, _) in paths.items()],
+                  "wall_time_s": time.perf_counter() - t_start})
+    return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=result.cycle_time_s,
+                              baseline=baseline, optimised=result.optimised, baseline_limits=result.baseline_limits,
+                              limits=result.limits, optimised_study=result.optimised_study, stats=stats,
+                              vary="timing,sequence")
+
+
+def _path_budgets(study: Study, paths: dict[int, tuple[str, int]]) -> dict[int, float]:
+    """Each path move's timing budget [s]: its present duration plus its share of its sequence's spare time."""
+    starts, ends = rigid_schedule(study)
+    T, bus = study.simulation.cycle_time_s, study.simulation.bus_cycle_s
+    budgets = {}
+    for seq in study.sequences:
+        chosen = [k for k in seq.moves if k in paths]
+        if not chosen:
+            continue
+        last = seq.moves[-1]
+        span = ends[last] + study.moves[last].dwell_s - starts[seq.moves[0]]
+        present = {}
+        for k in chosen:
+            stream = study.moves[k].setpoints()
+            present[k] = stream.duration - stream.latency_s
+        budgets.update(move_budgets(study, present, max(0.0, T - span - 2.0 * bus * len(chosen))))
+    return budgets

@@ -59,12 +59,15 @@ KINDS: dict[str, Kind] = {k.name: k for k in (
          "each DC link's supply, brake resistor and capacitor modules from the study's [hardware] catalogue"),
     Kind("trajectory,sequence", cell_motion.optimise_cell_trajectory, ("weight", "seed", "progress"),
          "a cell's moves as minimum-energy trajectories in their sequence's spare time, the offsets searched again"),
+    Kind("timing,sequence", cell_motion.optimise_cell_timing, ("weight", "seed", "progress"),
+         "a cell's path moves timed energy-optimally in their sequence's spare time, the offsets searched again"),
 )}
 KINDS.update({f"hardware,{motion}": Kind(
     f"hardware,{motion}", _composed(motion),
     tuple(dict.fromkeys(("weight", "pareto") + tuple(o for o in KINDS[motion].options if o != "pareto"))),
     f"the hardware with {motion}, alternated until the closed loop gains nothing")
-    for motion in ("sequence", "trajectory,sequence", "limits,sequence", "limits", "trajectory")})
+    for motion in ("sequence", "trajectory,sequence", "timing,sequence", "limits,sequence", "limits", "trajectory",
+                   "timing")})
 
 
 def kind(vary: str) -> Kind:

@@ -318,19 +318,19 @@ def _chopper(result) -> float:
 #: speed factors of the joint limits-and-sequence search: a sequence's v, a, j limits scaled by k, k^2, k^3
 #: (its drive profiles slowed by exactly 1/k)
 STRETCH_FACTORS = (0.8, 0.6)
+#: the speed levels each move then tries on its own (relative to its sequence's factor)
+MOVE_FACTORS = (1.25, 0.8, 0.6)
 
 
-def _stretched(study: Study, factors: dict[str, float]) -> Study:
-    """The study with each named sequence's positioning moves slowed by its factor k (limits k, k^2, k^3)."""
+def _stretched(study: Study, factors: dict[str, float], move_factors: dict[int, float] | None = None) -> Study:
+    """The study with each named sequence's positioning moves slowed by its factor k (limits k, k^2, k^3),
+    each move further by its own factor in ``move_factors`` (by flat index; the product at most 1)."""
     moves = list(study.moves)
     for seq in study.sequences:
-        k = factors.get(seq.name, 1.0)
-        if k == 1.0:
-            continue
         for m in seq.moves:
-            move = moves[m]
-            if not move.streamed:
-                moves[m] = stretched(move, k)
+            k = min(1.0, factors.get(seq.name, 1.0) * (move_factors or {}).get(m, 1.0))
+            if k != 1.0 and not moves[m].streamed:
+                moves[m] = stretched(moves[m], k)
     return dataclasses.replace(study, moves=tuple(moves))
 
 
@@ -341,56 +341,87 @@ def _fits(study: Study) -> bool:
                for seq in study.sequences if seq.moves)
 
 
+def _speed(factors: dict[str, float], move_factors: dict[int, float], seq, m: int) -> float:
+    return min(1.0, factors.get(seq.name, 1.0) * move_factors.get(m, 1.0))
+
+
 def optimise_limits_and_sequence(study: Study, *, objective: str = "energy", weight: float = 1.0, seed: int = 0,
                                  progress=None) -> OptimisationResult:
     """``--vary limits,sequence``: the offsets (and free orders) of the sequences together with how fast each
-    sequence moves, by coordinate descent: from the sequencing optimum at the study's limits, each sequence in
-    turn is slowed by each of STRETCH_FACTORS (its moves' v, a, j limits scaled by k, k^2, k^3, where its moves
-    and dwells still fit in the cycle) and the offsets searched again; a change is kept when the closed loop
-    scores it better. The limits vary per sequence, not per move (the limit optimiser's per-move search does
-    not run on a cell)."""
-    import time as _time
-    t_start = _time.perf_counter()
+    sequence and each of its moves goes, by coordinate descent: from the sequencing optimum at the study's
+    limits, each sequence in turn is slowed by each of STRETCH_FACTORS (its moves' v, a, j limits scaled by k,
+    k^2, k^3, where its moves and dwells still fit in the cycle) and the offsets searched again; then each
+    positioning move in turn tries MOVE_FACTORS of its sequence's speed (at most the study's own), the offsets
+    searched again for each. A change is kept when the closed loop scores it better."""
+    t_start = time.perf_counter()
     best = optimise_sequence(study, objective=objective, weight=weight, seed=seed)
     baseline = best.baseline                        # the study as it is (each variant's own is slowed)
     norm = (cycle_energy(baseline.summary()), peak_supply_current(baseline))
 
     def score_of(result) -> float:
-        return score(result, objective, norm, weight)
+        return score(result.optimised, objective, norm, weight) if not result.optimised.summary()["faults"] else math.inf
 
-    factors = {seq.name: 1.0 for seq in study.sequences}
-    best_score, tried = score_of(best.optimised), [{"factors": dict(factors), "score": score_of(best.optimised)}]
+    factors, move_factors = {seq.name: 1.0 for seq in study.sequences}, {}
+    best_score = score_of(best)
+    tried = [{"factors": dict(factors), "move_factors": {}, "score": best_score}]
+
+    def trial(new_factors, new_move_factors, label):
+        nonlocal best, best_score, factors, move_factors
+        variant = _stretched(study, new_factors, new_move_factors)
+        if not _fits(variant):
+            return
+        result = optimise_sequence(variant, objective=objective, weight=weight, seed=seed)
+        s = score_of(result)
+        tried.append({"factors": dict(new_factors), "move_factors": dict(new_move_factors), "score": s})
+        if progress:
+            progress(label, s, len(tried), time.perf_counter() - t_start)
+        if s < best_score - 1e-12:
+            best, best_score, factors, move_factors = result, s, dict(new_factors), dict(new_move_factors)
+
     for seq in study.sequences:
         for k in STRETCH_FACTORS:
-            trial = {**factors, seq.name: k}
-            variant = _stretched(study, trial)
-            if not _fits(variant):
+            trial({**factors, seq.name: k}, move_factors, f"{seq.name} at {k:g} x speed")
+    for seq in study.sequences:
+        for m, name in zip(seq.moves, seq.names):
+            if study.moves[m].streamed:
                 continue
-            result = optimise_sequence(variant, objective=objective, weight=weight, seed=seed)
-            s = score_of(result.optimised) if not result.optimised.summary()["faults"] else math.inf
-            tried.append({"factors": trial, "score": s})
-            if progress:
-                progress(f"{seq.name} at {k:g} x speed", s, len(tried), _time.perf_counter() - t_start)
-            if s < best_score - 1e-12:
-                best, best_score, factors = result, s, trial
-    written = copy.deepcopy(best.optimised_study)
+            start = move_factors.get(m, 1.0)
+            for k in MOVE_FACTORS:
+                level = start * k
+                if _speed(factors, {m: level}, seq, m) == _speed(factors, {m: start}, seq, m):
+                    continue
+                trial(factors, {**move_factors, m: level}, f"{seq.name}.{name} at {level:g} x its sequence's speed")
+    written = _speed_document(study, best.optimised_study, factors, move_factors)
+    stats = dict(best.stats)
+    stats.update({"method": "coordinate descent over each sequence's speed, then each move's (limits x k, k^2, k^3), "
+                            "with the offsets searched again for each; " + best.stats["method"],
+                  "speed_factors": factors,
+                  "move_speed_factors": {f"{seq.name}.{name}": _speed(factors, move_factors, seq, m)
+                                         for seq in study.sequences for m, name in zip(seq.moves, seq.names)
+                                         if not study.moves[m].streamed},
+                  "speed_trials": tried, "wall_time_s": time.perf_counter() - t_start})
+    return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=best.cycle_time_s,
+                              baseline=baseline, optimised=best.optimised, baseline_limits=best.baseline_limits, limits=best.limits,
+                              optimised_study=written, stats=stats, vary="limits,sequence")
+
+
+def _speed_document(study: Study, document: dict, factors: dict[str, float], move_factors: dict[int, float]) -> dict:
+    """The sequencing optimum's document with each move's chosen speed as its limits, per axis."""
+    written = copy.deepcopy(document)
     by_name = {a.name: a for a in study.axes}
-    for name, k in factors.items():                 # the chosen speeds as the moves' limits, per axis
-        if k == 1.0:
-            continue
-        for move in written["sequences"][name]["moves"]:
-            if "targets_rad" not in move:
+    order = {seq.name: [t.get("name") for t in written["sequences"][seq.name]["moves"]] for seq in study.sequences}
+    for seq in study.sequences:
+        for m, name in zip(seq.moves, seq.names):
+            k = _speed(factors, move_factors, seq, m)
+            if k == 1.0 or study.moves[m].streamed:
                 continue
+            move = written["sequences"][seq.name]["moves"][order[seq.name].index(name)
+                                                          if name in order[seq.name] else m - min(seq.moves)]
             for key, attr, power in (("max_velocity_rad_s", "max_velocity", 1), ("max_acceleration_rad_s2",
                                                                                  "max_acceleration", 2),
                                      ("max_jerk_rad_s3", "max_jerk", 3)):
                 own = move.get(key, {})
-                move[key] = {a: (own[a] if isinstance(own, dict) and a in own else getattr(by_name[a], attr)) * k ** power
+                move[key] = {a: (own[a] if isinstance(own, dict) and a in own else
+                                 (own if isinstance(own, (int, float)) else getattr(by_name[a], attr))) * k ** power
                              for a in move["targets_rad"]}
-    stats = dict(best.stats)
-    stats.update({"method": "coordinate descent over each sequence's speed (limits x k, k^2, k^3) with the "
-                            "offsets searched again for each; " + best.stats["method"],
-                  "speed_factors": factors, "speed_trials": tried, "wall_time_s": _time.perf_counter() - t_start})
-    return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=best.cycle_time_s,
-                              baseline=baseline, optimised=best.optimised, baseline_limits=best.baseline_limits, limits=best.limits,
-                              optimised_study=written, stats=stats, vary="limits,sequence")
+    return written
