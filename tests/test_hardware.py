@@ -100,7 +100,8 @@ def _score(result, norm):
 
 
 def test_hardware_with_sequence_is_never_worse_than_either_alone_and_re_simulates_exactly(tmp_path):
-    study = load_study(_cell(tmp_path, max_modules=1))
+    doc = {"extends": str(_two_mechanism_cell(tmp_path)), "hardware": {"catalogue": _catalogue(tmp_path), "max_modules": 1}}
+    study = load_study(write_study(tmp_path, doc, "two_mechanisms_priced.toml"))
     composed = optimise(study, vary="hardware,sequence", objective="weighted", pareto=True)
     alone = [optimise(study, vary=k, objective="weighted") for k in ("sequence", "hardware")]
     e0 = composed.to_dict()["baseline"]["cycle_energy_j"]

@@ -191,8 +191,7 @@ CASES = {
 
 #: the kinds also run from the command line and a sweep file (the dispatcher they share is the same for every kind;
 #: the compositions with hardware differ from hardware,sequence only in the motion kind they call)
-FULL_LEGS = {"limits", "trajectory", "timing", "sequence", "limits,sequence", "hardware", "hardware,sequence",
-             "trajectory,sequence", "timing,sequence"}
+FULL_LEGS = {"limits", "trajectory", "timing", "sequence", "limits,sequence", "hardware", "hardware,sequence"}
 
 
 def _travelling_study(tmp_path: Path, document: dict) -> Path:

@@ -167,9 +167,10 @@ def reject_periodic(study: Study, vary: str) -> None:
         raise InputError(str(study.path), "sequences", "--vary limits optimises one move list; this study is a cell "
                          "of several sequences; allowed: --vary sequence, or a study with one [[moves]] list")
     if vary != "limits" and study.simulation.cycle_time_s is not None:
+        cell = f", --vary {vary},sequence" if study.sequences and vary in ("timing", "trajectory") else ""
         raise InputError(str(study.path), "simulation.cycle_time_s", f"--vary {vary} optimises one run of a move list; "
-                         "this study runs periodically (cycle_time_s, sequences); allowed: --vary sequence, or the "
-                         "study without cycle_time_s")
+                         f"this study runs periodically (cycle_time_s, sequences); allowed: --vary sequence{cell}, or "
+                         "the study without cycle_time_s")
 
 
 def chosen_cycle_time(own_cycle_s: float, max_cycle_time_s: float | None, vary: str) -> float:
