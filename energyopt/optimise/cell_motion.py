@@ -32,57 +32,65 @@ from ..study import Study, study_from_document
 from ..sim.simulate import axis_parameters
 from .core import OptimisationResult, cycle_energy, move_budgets, peak_supply_current, score
 from .sequence import rigid_schedule, optimise_sequence
-from .trajectory import move_starts, solve_moves, uniform_stretch
-from .trajectory_problem import ruckig_rest_to_rest
-
-import numpy as np
+from .trajectory import drive_profiles, move_starts, solve_moves, uniform_stretch
 
 
 def cell_budgets(study: Study) -> tuple[dict[int, float], dict[int, float]]:
     """Per positioning move of the cell: (its present duration, its budget) [s] (module docstring)."""
     starts, ends = rigid_schedule(study)
-    T, bus = study.simulation.cycle_time_s, study.simulation.bus_cycle_s
     present, budgets = {}, {}
     for seq in study.sequences:
         chosen = [k for k in seq.moves if not study.moves[k].streamed]
         if not chosen:
             continue
-        last = seq.moves[-1]
-        span = ends[last] + study.moves[last].dwell_s - starts[seq.moves[0]]
         own = {k: ends[k] - starts[k] for k in chosen}
-        extra = max(0.0, T - span - 2.0 * bus * len(chosen))
         present.update(own)
-        budgets.update(move_budgets(study, own, extra))
+        budgets.update(move_budgets(study, own, _spare_s(study, seq, starts, ends, len(chosen))))
     return present, budgets
 
 
-def _profiles(study: Study, chosen: list[int], starts) -> dict[int, Any]:
-    names = study.axis_names
-    out = {}
-    for k in chosen:
-        move, columns = study.moves[k], [names.index(a) for a in study.moves[k].targets]
-        out[k] = ruckig_rest_to_rest(starts[k][columns], np.array([move.targets[names[c]] for c in columns]),
-                                     *(np.array([getattr(move, attr)[names[c]] for c in columns])
-                                       for attr in ("max_velocity", "max_acceleration", "max_jerk")))
-    return out
+def _spare_s(study: Study, seq, starts, ends, moves: int) -> float:
+    """A sequence's spare time in the cycle [s]: the cycle minus its own span, less two bus cycles of stream
+    latency per shaped move."""
+    last = seq.moves[-1]
+    span = ends[last] + study.moves[last].dwell_s - starts[seq.moves[0]]
+    return max(0.0, study.simulation.cycle_time_s - span - 2.0 * study.simulation.bus_cycle_s * moves)
+
+
+def _require_cell(study: Study, vary: str, single: str) -> None:
+    if len(study.sequences) < 2 or study.simulation.cycle_time_s is None:
+        raise InputError(str(study.path), "sequences", f"--vary {vary} shapes the moves of a cell's parallel "
+                         f"sequences; this study has {len(study.sequences)}; allowed: a study with two or more "
+                         f"[sequences.<name>] (a move list: --vary {single})")
+
+
+def _as_written(study: Study, objective: str, weight: float, seed: int):
+    """The sequencing of the study's own motion (a candidate), its baseline and the objective's norm."""
+    result = optimise_sequence(study, objective=objective, weight=weight, seed=seed)
+    return result, result.baseline, (cycle_energy(result.baseline.summary()), peak_supply_current(result.baseline))
+
+
+def _figures(runs: dict[str, Any]) -> dict[str, dict]:
+    """Each motion's closed-loop figures after sequencing (or why it was not a candidate)."""
+    return {n: ({"cycle_energy_j": cycle_energy(r.optimised.summary()),
+                 "peak_supply_current_a": peak_supply_current(r.optimised),
+                 "chopper_energy_j": float(sum(b.energies["e_chopper"][-1] for b in r.optimised.buses)),
+                 "offsets_s": r.stats["sequence"]["offsets_s"]}
+                if isinstance(r, OptimisationResult) else {"refused": getattr(r, "problem", str(r))})
+            for n, r in runs.items()}
 
 
 def optimise_cell_trajectory(study: Study, *, objective: str = "energy", weight: float = 1.0, seed: int = 0,
                              progress=None) -> OptimisationResult:
     """Minimum-energy trajectories of a cell's positioning moves with the sequences' offsets (module docstring)."""
-    if len(study.sequences) < 2 or study.simulation.cycle_time_s is None:
-        raise InputError(str(study.path), "sequences", "--vary trajectory,sequence shapes the moves of a cell's "
-                         f"parallel sequences; this study has {len(study.sequences)}; allowed: a study with two or more "
-                         "[sequences.<name>] (a move list: --vary trajectory)")
+    _require_cell(study, "trajectory,sequence", "trajectory")
     t_start = time.perf_counter()
     motion_objective = "energy" if objective == "cost" else objective
-    as_written = optimise_sequence(study, objective=motion_objective, weight=weight, seed=seed)
-    baseline = as_written.baseline
-    norm = (cycle_energy(baseline.summary()), peak_supply_current(baseline))
+    as_written, baseline, norm = _as_written(study, motion_objective, weight, seed)
     present, budget = cell_budgets(study)
     chosen = sorted(present)
     starts = move_starts(study)
-    profiles = _profiles(study, chosen, starts)
+    profiles = drive_profiles(study, chosen, starts)
     latency = 2 * study.simulation.bus_cycle_s
     params = axis_parameters(study)
     problems = {k: (study, k, starts[k], budget[k] - latency, params, motion_objective, weight) for k in chosen}
@@ -119,11 +127,7 @@ def optimise_cell_trajectory(study: Study, *, objective: str = "energy", weight:
     best = min(valid, key=lambda n: score(valid[n][0].optimised, motion_objective, norm, weight))
     result, patch = valid[best]
     written, extra = cell_document(study, result, patch, uniform, streams)
-    figures = {n: ({"cycle_energy_j": cycle_energy(r.optimised.summary()),
-                    "peak_supply_current_a": peak_supply_current(r.optimised),
-                    "chopper_energy_j": float(sum(b.energies["e_chopper"][-1] for b in r.optimised.buses)),
-                    "offsets_s": r.stats["sequence"]["offsets_s"]}
-                   if isinstance(r, OptimisationResult) else {"refused": r.problem}) for n, (r, _) in runs.items()}
+    figures = _figures({n: r for n, (r, _) in runs.items()})
     per_move = [{"move": k, "present_duration_s": present[k], "budget_s": budget[k],
                  "status": solutions[k].status if k in solutions else failed[k].status,
                  "predicted_energy_j": solutions[k].predicted_energy_j if k in solutions else None,
@@ -182,19 +186,14 @@ def optimise_cell_timing(study: Study, *, objective: str = "energy", weight: flo
     (each sequence's budgets as for its positioning moves under trajectory,sequence, path_moves.energy_optimal_sd
     in each), the offsets searched again; against the uniform stretch of each path move into its budget and the
     study's own timing, each sequenced, the closed loop deciding."""
-    if len(study.sequences) < 2 or study.simulation.cycle_time_s is None:
-        raise InputError(str(study.path), "sequences", "--vary timing,sequence times the path moves of a cell's "
-                         f"parallel sequences; this study has {len(study.sequences)}; allowed: a study with two or more "
-                         "[sequences.<name>] (a move list: --vary timing)")
+    _require_cell(study, "timing,sequence", "timing")
     paths = _cell_path_moves(study)
     if not paths:
         raise InputError(str(study.path), "sequences", "--vary timing,sequence times path moves (moves with a path); "
                          "this cell has none; allowed: a cell with path moves, or --vary trajectory,sequence")
     t_start = time.perf_counter()
     motion_objective = "energy" if objective == "cost" else objective
-    as_written = optimise_sequence(study, objective=motion_objective, weight=weight, seed=seed)
-    baseline = as_written.baseline
-    norm = (cycle_energy(baseline.summary()), peak_supply_current(baseline))
+    as_written, baseline, norm = _as_written(study, motion_objective, weight, seed)
     budget = _path_budgets(study, paths)
     runs = {"study's timing": as_written}
     for timing in ("uniform", "energy-optimal"):
@@ -212,11 +211,7 @@ def optimise_cell_timing(study: Study, *, objective: str = "energy", weight: flo
     valid = {n: r for n, r in runs.items() if isinstance(r, OptimisationResult) and not r.optimised.summary()["faults"]}
     best = min(valid, key=lambda n: score(valid[n].optimised, motion_objective, norm, weight))
     result = valid[best]
-    figures = {n: ({"cycle_energy_j": cycle_energy(r.optimised.summary()),
-                    "peak_supply_current_a": peak_supply_current(r.optimised),
-                    "chopper_energy_j": float(sum(b.energies["e_chopper"][-1] for b in r.optimised.buses)),
-                    "offsets_s": r.stats["sequence"]["offsets_s"]}
-                   if isinstance(r, OptimisationResult) else {"refused": str(r)}) for n, r in runs.items()}
+    figures = _figures(runs)
     stats = dict(result.stats)
     stats.update({"method": "energy-optimal path timing (clarabel) in each sequence's spare time against the uniform "
                             "stretch and the study's timing, each sequenced again; " + result.stats["method"],
@@ -232,17 +227,14 @@ def optimise_cell_timing(study: Study, *, objective: str = "energy", weight: flo
 def _path_budgets(study: Study, paths: dict[int, tuple[str, int]]) -> dict[int, float]:
     """Each path move's timing budget [s]: its present duration plus its share of its sequence's spare time."""
     starts, ends = rigid_schedule(study)
-    T, bus = study.simulation.cycle_time_s, study.simulation.bus_cycle_s
     budgets = {}
     for seq in study.sequences:
         chosen = [k for k in seq.moves if k in paths]
         if not chosen:
             continue
-        last = seq.moves[-1]
-        span = ends[last] + study.moves[last].dwell_s - starts[seq.moves[0]]
         present = {}
         for k in chosen:
             stream = study.moves[k].setpoints()
             present[k] = stream.duration - stream.latency_s
-        budgets.update(move_budgets(study, present, max(0.0, T - span - 2.0 * bus * len(chosen))))
+        budgets.update(move_budgets(study, present, _spare_s(study, seq, starts, ends, len(chosen))))
     return budgets

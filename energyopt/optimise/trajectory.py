@@ -63,6 +63,19 @@ def move_starts(study: Study) -> list[np.ndarray]:
     return out
 
 
+def drive_profiles(study: Study, chosen: list[int], starts: list[np.ndarray]) -> dict:
+    """The drive's own jerk-limited profile of each chosen move from its start (ruckig): for the uniform stretch
+    and as the trajectory problem's warm start."""
+    names = study.axis_names
+    profiles = {}
+    for k in chosen:
+        move, columns = study.moves[k], [names.index(a) for a in study.moves[k].targets]
+        profiles[k] = ruckig_rest_to_rest(starts[k][columns], np.array([move.targets[names[c]] for c in columns]),
+                                          *(np.array([getattr(move, attr)[names[c]] for c in columns])
+                                            for attr in ("max_velocity", "max_acceleration", "max_jerk")))
+    return profiles
+
+
 def link_energy(result, study: Study, t0: float, t1: float) -> float:
     """The closed loop's counterpart of the trajectory problem's energy over [t0, t1] [s]: per DC link the
     drives' net DC power plus standby, braking at face value on a diode link (its capacitor) and credited
@@ -168,15 +181,7 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
     padded = dataclasses.replace(sim, min_duration_s=sim.start_delay_s + cycle)
     starts = move_starts(study)
     params = axis_parameters(study)
-    names = study.axis_names
-
-    # the drive's own profile of each move, for the uniform stretch and as the problem's warm start
-    profiles = {}
-    for k in chosen:
-        move, columns = study.moves[k], [names.index(a) for a in study.moves[k].targets]
-        profiles[k] = ruckig_rest_to_rest(starts[k][columns], np.array([move.targets[names[c]] for c in columns]),
-                              *(np.array([getattr(move, attr)[names[c]] for c in columns])
-                                for attr in ("max_velocity", "max_acceleration", "max_jerk")))
+    profiles = drive_profiles(study, chosen, starts)
     latency = 2 * sim.bus_cycle_s                  # the stream's cubic fine interpolation (setpoints.py)
     problems = {k: (study, k, starts[k], budget[k] - latency, params, objective, weight) for k in chosen}
     solutions, failed = solve_moves(problems, progress)
