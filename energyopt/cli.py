@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -97,15 +98,27 @@ def _parser() -> argparse.ArgumentParser:
     emu.add_argument("study", help="study TOML file")
     emu.add_argument("--send", required=True, metavar="udp://HOST:PORT", help="where to send the frames")
     emu.add_argument("--cycles", type=int, default=1, help="repetitions of the study's run (default 1)")
-    emu.add_argument("--inject", default=None, metavar="SPEC",
-                     help="a deviation from a time: AXIS:friction=K@T, AXIS:resistance=K@T, AXIS:encoder=stuck@T or "
-                          "payload=KG@T, e.g. A2:friction=1.3@6.0")
+    emu.add_argument("--inject", action="append", default=[], metavar="SPEC",
+                     help="a deviation from a time (repeatable): AXIS:friction=K@T, AXIS:resistance=K@T (AXIS * for "
+                          "every axis), AXIS:encoder=stuck@T or payload=KG@T, e.g. A2:friction=1.3@6.0")
     emu.add_argument("--positioning", action="store_true",
                      help="send the study's moves as positioning commands (mode 1) instead of CSP setpoints")
     emu.add_argument("--noise", type=float, default=0.0, metavar="A", help="current measurement noise [A rms]")
     emu.add_argument("--realtime", action="store_true", help="one frame per bus cycle of wall time")
     emu.add_argument("--seed", type=int, default=0, help="seed of the noise")
     emu.add_argument("--replay-file", default=None, metavar="FILE", help="also write the frames as a replay file")
+
+    idn = sub.add_parser("identify", help="calibrate a study to a machine from its logs (docs/identify.md)")
+    idn.add_argument("study", help="study TOML file")
+    idn.add_argument("--log", nargs="+", required=True, metavar="FILE",
+                     help="logs to fit (CSV or Parquet, the online replay format; docs/identify.md)")
+    idn.add_argument("--hold-out", nargs="+", default=[], metavar="FILE", help="logs to judge the fit on")
+    idn.add_argument("--what", default="friction,payload", metavar="LIST",
+                     help="what to identify: friction, payload, inertia (default: friction,payload)")
+    idn.add_argument("--columns", default=None, metavar="MAP.toml", help="another logger's column names and units")
+    idn.add_argument("--out", default=None, help="output folder (default: out/<study name>_identified)")
+    idn.add_argument("--report", action=argparse.BooleanOptionalAction, default=True,
+                     help="write DIR/report.html (default: on)")
 
     val = sub.add_parser("validate", help="run the validation cases against independent references")
     val.add_argument("--out", default=None, help="folder for validation.json and validation.md")
@@ -451,8 +464,6 @@ def cmd_online(args) -> int:
 
 
 def cmd_emulate(args) -> int:
-    import re
-
     from .online import emulated_frames, replay_rows, send_udp
     from .study import load_study
 
@@ -462,22 +473,7 @@ def cmd_emulate(args) -> int:
         raise InputError("--cycles", "", f"is {args.cycles}; allowed: 1 to 100000")
     if not (args.noise >= 0 and args.noise < 1e3):
         raise InputError("--noise", "", f"is {args.noise}; allowed: 0 to 1000 A")
-    inject = None
-    if args.inject:
-        allowed = (f"allowed: AXIS:friction=K@T, AXIS:resistance=K@T, AXIS:encoder=stuck@T (an axis of the study: "
-                   f"{', '.join(study.axis_names)}) or payload=KG@T; K from 0 to 100, T from 0 to 1e6 s")
-        number = r"([0-9]+(?:\.[0-9]*)?(?:[eE][+-]?[0-9]+)?)"
-        axis = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_-]*):(friction|resistance)=" + number + "@" + number, args.inject)
-        stuck = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_-]*):encoder=stuck@" + number, args.inject)
-        payload = re.fullmatch(r"payload=" + number + "@" + number, args.inject)
-        if axis and axis.group(1) in study.axis_names and float(axis.group(3)) <= 100:
-            inject = {"axis": axis.group(1), axis.group(2): float(axis.group(3)), "from_s": float(axis.group(4))}
-        elif stuck and stuck.group(1) in study.axis_names:
-            inject = {"axis": stuck.group(1), "encoder": "stuck", "from_s": float(stuck.group(2))}
-        elif payload and float(payload.group(1)) <= 1e4:
-            inject = {"payload_kg": float(payload.group(1)), "from_s": float(payload.group(2))}
-        if inject is None or not inject["from_s"] <= 1e6:
-            raise InputError("--inject", "", f"is {args.inject[:60]!r}; {allowed}")
+    inject = [spec for text in args.inject for spec in _injection(text, study)]
     frames = emulated_frames(study, inject=inject, noise_a=args.noise, seed=args.seed, cycles=args.cycles,
                              command="positioning" if args.positioning else "csp")
     if args.replay_file:
@@ -491,6 +487,70 @@ def cmd_emulate(args) -> int:
             writer.writerows(rows)
     send_udp(frames, host, port, study.simulation.bus_cycle_s if args.realtime else None)
     print(f"sent {len(frames)} frames to udp://{host}:{port}")
+    return 0
+
+
+def _injection(text: str, study) -> list[dict]:
+    """One --inject SPEC as the emulator's deviations (``*`` as the axis: one for each axis)."""
+    allowed = (f"allowed: AXIS:friction=K@T, AXIS:resistance=K@T (AXIS an axis of the study: "
+               f"{', '.join(study.axis_names)}, or * for every axis), AXIS:encoder=stuck@T or payload=KG@T; K from 0 "
+               "to 100, T from 0 to 1e6 s")
+    number = r"([0-9]+(?:\.[0-9]*)?(?:[eE][+-]?[0-9]+)?)"
+    axis = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_-]*|\*):(friction|resistance)=" + number + "@" + number, text)
+    stuck = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_-]*):encoder=stuck@" + number, text)
+    payload = re.fullmatch(r"payload=" + number + "@" + number, text)
+    out = []
+    if axis and (axis.group(1) in study.axis_names or axis.group(1) == "*") and float(axis.group(3)) <= 100:
+        names = study.axis_names if axis.group(1) == "*" else [axis.group(1)]
+        out = [{"axis": name, axis.group(2): float(axis.group(3)), "from_s": float(axis.group(4))} for name in names]
+    elif stuck and stuck.group(1) in study.axis_names:
+        out = [{"axis": stuck.group(1), "encoder": "stuck", "from_s": float(stuck.group(2))}]
+    elif payload and float(payload.group(1)) <= 1e4:
+        out = [{"payload_kg": float(payload.group(1)), "from_s": float(payload.group(2))}]
+    if not out or not out[0]["from_s"] <= 1e6:
+        raise InputError("--inject", "", f"is {text[:60]!r}; {allowed}")
+    return out
+
+
+def cmd_identify(args) -> int:
+    import json
+
+    import tomli_w
+
+    from .identify import calibrated_document, identify, parse_what
+    from .identify.logs import read_column_map, read_log
+    from .study import load_study
+
+    what = parse_what(args.what)
+    study = load_study(args.study)
+    columns = read_column_map(args.columns)
+    logs = [read_log(p, study, columns) for p in args.log]
+    hold_out = [read_log(p, study, columns) for p in args.hold_out]
+    out = Path(args.out) if args.out else Path("out") / f"{safe_file_name(study.name)}_identified"
+    print(f"identifying {', '.join(what)} of {study.name} from {len(logs)} log(s) ...", file=sys.stderr)
+    ident = identify(study, logs, hold_out, what)
+    document = calibrated_document(ident)
+
+    def write(folder):
+        files = [folder / "identification.json", folder / "calibrated_study.toml"]
+        files[0].write_text(json.dumps(ident.to_dict(), indent=2) + "\n")
+        files[1].write_text("# Written by energyopt identify: the study calibrated to the logs (docs/identify.md).\n"
+                            + tomli_w.dumps(document))
+        load_study(files[1])                       # it loads (else nothing is written)
+        if args.report:
+            from .report.html import identification_page, write_report
+            files.append(write_report(identification_page(ident), folder))
+        return files
+    files = _write_atomically(out, write)
+    d = ident.to_dict()
+    print(f"condition number of the base regressor {d['condition_number']:.3g}, {len(d['base_parameters'])} base "
+          "parameters")
+    for tag in ("before", "after"):
+        for log, axes in d["residuals"][tag].items():
+            cells = ", ".join(f"{a} {v['rms_error_a']:.4f} A rms, energy {v['energy_error_percent']:+.2f} %"
+                              for a, v in axes.items())
+            print(f"{tag:6s} {Path(log).name}: {cells}")
+    print(f"wrote {', '.join(str(f) for f in files)}")
     return 0
 
 
@@ -545,7 +605,7 @@ def _main(argv: list[str] | None) -> int:
 
 
 _COMMANDS = {"simulate": cmd_simulate, "optimise": cmd_optimise, "validate": cmd_validate, "sweep": cmd_sweep,
-             "online": cmd_online, "emulate": cmd_emulate}
+             "online": cmd_online, "emulate": cmd_emulate, "identify": cmd_identify}
 
 
 def _command(args) -> int:

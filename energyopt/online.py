@@ -523,7 +523,7 @@ def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, 
     followed by the same closed loop as the twin's (a :class:`Twin` on the machine's own parameters), whose
     position, velocity and current are the frame's measurements, with Gaussian current noise ``noise_a``
     [A rms]. ``inject``: a deviation from controller time ``from_s`` [s] (:func:`_injected`), e.g.
-    ``{"axis": "A2", "friction": 1.3, "from_s": 6.0}``. ``cycles`` repeats the study's run. ``energy_out``, when given,
+    ``{"axis": "A2", "friction": 1.3, "from_s": 6.0}``, or a list of them (a payload change first). ``cycles`` repeats the study's run. ``energy_out``, when given,
     receives the machine's net DC energy of all its drives after each frame [J] (what a meter would read).
     ``command = "positioning"``: the study's moves as positioning commands instead (mode 1: each move's
     targets and limits, its axes' start toggles flipped when the move starts), the drives interpolating."""
@@ -541,13 +541,17 @@ def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, 
     pending = []
     rng = np.random.default_rng(seed)
     n, nb = len(study.axes), len(study.buses)
-    frames, injected, frozen = [], False, None
+    frames, frozen = [], None
+    pending_injections = sorted(([inject] if isinstance(inject, dict) else list(inject or ())),
+                                key=lambda d: ("payload_kg" not in d, d.get("from_s", 0.0)))
+    active: list[dict] = []
     count = len(setpoints) * cycles
     for f in range(count):
         t = (f + 1) * sim.bus_cycle_s
-        if inject and not injected and t >= inject.get("from_s", 0.0):
-            machine = _injected(machine, inject, P)
-            injected = True
+        for spec in [d for d in pending_injections if t >= d.get("from_s", 0.0)]:
+            machine = _injected(machine, spec, P)
+            pending_injections.remove(spec)
+            active.append(spec)
         if command == "positioning":
             if f % len(setpoints) == 0:               # a new run: its moves, at their command times
                 pending = sorted(zip((s + (f // len(setpoints)) * run_s for s in ref.move_starts_s), study.moves),
@@ -564,8 +568,9 @@ def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, 
         frame = Frame(f, t, modes, toggles.copy(), cmd, np.full((n, 3), math.nan), np.full((nb, 2), math.nan))
         machine.advance(frame)
         position = machine.x[:, S["q"]].copy()
-        if injected and inject.get("encoder") == "stuck":       # that axis' measured position frozen
-            k = study.axis_names.index(inject["axis"])
+        stuck = next((d for d in active if d.get("encoder") == "stuck"), None)
+        if stuck is not None:                                   # that axis' measured position frozen
+            k = study.axis_names.index(stuck["axis"])
             frozen = float(position[k]) if frozen is None else frozen
             position[k] = frozen
         frame.measured = np.column_stack([position, machine.x[:, S["v"]],

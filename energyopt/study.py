@@ -313,6 +313,7 @@ class _Robot:
     payload: Payload | None
     model: Any
     info: Any
+    inertia_corrections: dict[str, tuple[float, ...]]
 
 
 def study_from_document(document: dict[str, Any], path: Path, origins: dict[str, Path] | None = None) -> Study:
@@ -331,7 +332,7 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
     armature = {a.joint: a.drivetrain.motor.rotor_inertia_kg_m2 * a.drivetrain.gearbox.gear_ratio ** 2 for a in axes}
     mechanics = Mechanics(robot.model, [a.joint for a in axes], robot.locked, armature, robot.payload,
                           top.file_of("robot"), robot.gravity, robot.info.mimic, robot.info.inertia_notes,
-                          robot.strict_inertia, str(robot.file))
+                          robot.strict_inertia, str(robot.file), robot.inertia_corrections)
     # keep axes in the model's joint order: the simulator's vectors follow it
     order = {j: k for k, j in enumerate(mechanics.joint_names)}
     axes.sort(key=lambda a: order[a.joint])
@@ -397,13 +398,16 @@ def _read_robot(top: _StudyTable) -> _Robot:
     locked = {k: locked_t.number(k, ge=-1e3, le=1e3) for k in locked_t.keys()}
     locked_t.finish()
     payload = _read_payload(robot_t.table("payload")) if robot_t.has("payload") else None
+    corrections_t = robot_t.table("inertia_corrections", {})
+    corrections = {joint: corrections_t.vector(joint, 10, ge=-1e6, le=1e6) for joint in corrections_t.keys()}
+    corrections_t.finish()
     robot_t.finish()
     full_model, urdf_info = load_robot(urdf)
     if not robot_t.has("gearboxes") and not gear_path.is_file():
         raise robot_t.error("gearboxes", f"missing, and {urdf.name} has no gearboxes.toml beside it; allowed: the path "
                             "of a gearboxes file (gear ratio, efficiencies, friction per driven joint), relative to "
                             "the study")
-    return _Robot(urdf, gear_path, gravity, strict_inertia, locked, payload, full_model, urdf_info)
+    return _Robot(urdf, gear_path, gravity, strict_inertia, locked, payload, full_model, urdf_info, corrections)
 
 
 def _read_payload(pt: Table) -> Payload:

@@ -139,6 +139,26 @@ def check_moving_inertias(model: pin.Model, moving_ids: list[int], notes: dict[s
                       stacklevel=3)
 
 
+def apply_inertia_correction(model: pin.Model, joint: str, change: np.ndarray, origin: str) -> None:
+    """Add ``change`` (10 dynamic parameters: m, m c, I about the joint's frame, pinocchio's order) to the body
+    ``joint`` moves in the reduced model (the link with the locked links and the payload it carries:
+    ``robot.inertia_corrections``, written by ``energyopt identify``); the corrected body must be one a mass
+    distribution can have (its pseudo-inertia positive semidefinite)."""
+    field = f"robot.inertia_corrections.{joint}"
+    if not model.existJointName(joint):
+        raise InputError(origin, field, f"no moving joint {joint!r}; allowed: the axes' joints "
+                         f"({', '.join(list(model.names)[1:])})")
+    jid = model.getJointId(joint)
+    total = model.inertias[jid].toDynamicParameters() + change
+    m, h = total[0], total[1:4]
+    I = np.array([[total[4], total[5], total[7]], [total[5], total[6], total[8]], [total[7], total[8], total[9]]])
+    J = np.block([[0.5 * np.trace(I) * np.eye(3) - I, h[:, None]], [h[None, :], np.array([[m]])]])
+    if not m > 0 or np.min(np.linalg.eigvalsh(J)) < -1e-9 * max(1.0, float(np.max(np.abs(J)))):
+        raise InputError(origin, field, "gives the body inertial parameters no mass distribution can have (its "
+                         "pseudo-inertia is not positive semidefinite); allowed: a change that keeps the body a body")
+    model.inertias[jid] = pin.Inertia.FromDynamicParameters(total)
+
+
 class Mechanics:
     """Reduced pinocchio model of the actuated joints, with payload and reflected rotor inertia.
 
@@ -164,7 +184,7 @@ class Mechanics:
                  gravity_m_s2: tuple[float, float, float] = (0.0, 0.0, -9.81),
                  mimic: dict[str, tuple[str, float, float]] | None = None,
                  inertia_notes: dict[str, InertiaNote] | None = None, strict_inertia: bool = False,
-                 robot_file: str = ""):
+                 robot_file: str = "", inertia_corrections: dict[str, tuple[float, ...]] | None = None):
         model = full_model.copy()
         mimic = dict(mimic or {})
         for follower, (leader, _, _) in mimic.items():
@@ -222,6 +242,8 @@ class Mechanics:
             raise InputError(origin, "robot.locked_configuration", f"pinocchio cannot lock the other joints of "
                              f"this robot ({message})") from None
         self.joint_names = [model.names[jid] for jid in actuated_ids]
+        for joint, change in (inertia_corrections or {}).items():   # on the moving bodies as they are here
+            apply_inertia_correction(self.model, joint, np.asarray(change, dtype=float), origin)
         self.data = self.model.createData()
         # driven coordinates -> model coordinates: q_model = selection q + offset (identity without mimic joints)
         kept = [model.names[jid] for jid in kept_ids]

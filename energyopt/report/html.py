@@ -215,6 +215,52 @@ def _pareto_plot(result) -> dict:
                                    "showscale": True, "size": 10, "colorbar": {"title": cur}}}]}
 
 
+def identification_page(ident) -> dict:
+    """``energyopt identify``: the identified values, and per log and axis measured current against the
+    study's prediction before and after calibration, with the energies."""
+    d = ident.to_dict()
+    tables = [{"title": "Identification", "columns": ["", "value"],
+               "rows": [["study", ident.study.name], ["identified", ", ".join(ident.what)],
+                        ["rows fitted", str(d["rows"])], ["condition number (base regressor)",
+                                                          f"{d['condition_number']:.3g}"]]}]
+    if d["friction"]:
+        tables.append({"title": "Friction (joint side, motor and gear together)",
+                       "columns": ["axis", "Coulomb [N m]", "(study)", "viscous [N m s/rad]", "(study)"],
+                       "rows": [[a, f"{v['coulomb_nm']:.4g}", f"{v['study_coulomb_nm']:.4g}",
+                                 f"{v['viscous_nm_s_per_rad']:.4g}", f"{v['study_viscous_nm_s_per_rad']:.4g}"]
+                                for a, v in d["friction"].items()]})
+    if d["payload"]:
+        p = d["payload"]
+        tables.append({"title": "Payload", "columns": ["", "identified", "study"],
+                       "rows": [["mass [kg]", f"{p['mass_kg']:.4g}", f"{p['study_mass_kg']:.4g}"],
+                                ["centre of mass [m]", ", ".join(f"{x:.4g}" for x in p["center_of_mass_m"]),
+                                 ", ".join(f"{x:.4g}" for x in p["study_center_of_mass_m"])]]})
+    rows = []
+    for log in d["residuals"]["after"]:
+        held = "held out" if log in d["hold_out"] else "fitted"
+        for axis, after in d["residuals"]["after"][log].items():
+            before = d["residuals"]["before"][log][axis]
+            rows.append([Path(log).name, held, axis, f"{after['measured_energy_j']:.2f}",
+                         f"{before['predicted_energy_j']:.2f} ({before['energy_error_percent']:+.2f} %)",
+                         f"{after['predicted_energy_j']:.2f} ({after['energy_error_percent']:+.2f} %)",
+                         f"{before['rms_error_a']:.4f}", f"{after['rms_error_a']:.4f}"])
+    tables.append({"title": "Prediction before and after calibration",
+                   "columns": ["log", "", "axis", "measured energy [J]", "before [J]", "after [J]",
+                               "rms current error before [A]", "after [A]"], "rows": rows})
+    plots = []
+    for log, series in ident.series.items():
+        for k, axis in enumerate(ident.study.axis_names):
+            t = series["time_s"][:len(series["measured"])]
+            plots.append({"title": f"{Path(log).name}: {axis} current, measured and predicted", "y": "current [A rms]",
+                          "xlabel": "time [s]",
+                          "traces": [trace(t, series["measured"][:, k], "measured"),
+                                     trace(t, series["before"][:, k], "before calibration", "dot"),
+                                     trace(t, series["after"][:, k], "after calibration", "dash")]})
+    return {"kind": "identify", "title": f"Identification: {ident.study.name}",
+            "subtitle": "measured current against the study's prediction before and after calibration",
+            "tables": tables, "plots": plots, "sankeys": [], "inputs": _inputs(ident.study)}
+
+
 def _cell(value) -> str:
     return f"{value:.6g}" if isinstance(value, float) else str(value)
 

@@ -1,0 +1,147 @@
+"""A machine's log for identification: the online replay format (docs/online.md) or another logger's columns
+mapped onto it (``--columns MAP.toml``), read and checked before anything is fitted.
+
+Needed per row: ``time_s`` and, per axis, ``<axis>.position_rad``, ``<axis>.velocity_rad_s``,
+``<axis>.current_a``; per DC link ``<link>.voltage_v`` and ``<link>.supply_current_a`` where the log has them.
+A column map names, per field, the logger's column and the factor to SI units::
+
+    [columns]
+    time_s = { column = "t_ms", scale = 0.001 }
+    "A2.position_rad" = { column = "pos_deg_2", scale = 0.017453292519943295 }
+
+Every failure is an InputError naming the file, the row and the column.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..model.schema import Table, read_toml
+
+AXIS_FIELDS = ("position_rad", "velocity_rad_s", "current_a")
+LINK_FIELDS = ("voltage_v", "supply_current_a")
+#: the fewest rows a log must have to identify anything
+MIN_ROWS = 100
+MAX_ROWS = 10_000_000
+
+
+@dataclass(frozen=True)
+class Log:
+    """One recorded run: times (T,) [s]; per axis in the study's order position, velocity, current (T, n)
+    [rad, rad/s, A rms]; per link voltage and supply current (T, B) [V, A], NaN where the log has none."""
+
+    path: Path
+    time_s: np.ndarray
+    position_rad: np.ndarray
+    velocity_rad_s: np.ndarray
+    current_a: np.ndarray
+    voltage_v: np.ndarray
+    supply_current_a: np.ndarray
+
+    @property
+    def step_s(self) -> float:
+        return float(np.median(np.diff(self.time_s)))
+
+
+@dataclass(frozen=True)
+class ColumnMap:
+    """Field -> (the logger's column, factor to SI units)."""
+
+    path: Path | None
+    fields: dict[str, tuple[str, float]]
+
+    def column(self, field: str) -> tuple[str, float]:
+        return self.fields.get(field, (field, 1.0))
+
+
+def read_column_map(path: str | Path | None) -> ColumnMap:
+    if path is None:
+        return ColumnMap(None, {})
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("--columns", str(path), "no such file; allowed: a TOML column map (docs/identify.md)")
+    top = Table(read_toml(path), path)
+    table = top.table("columns")
+    fields = {}
+    for name in table.keys():
+        entry = table.table(name)
+        fields[name] = (entry.string("column"), entry.number("scale", 1.0, gt=-1e9, lt=1e9))
+        if fields[name][1] == 0.0:
+            raise entry.error("scale", "is 0; allowed: a non-zero factor to SI units")
+        entry.finish()
+    table.finish()
+    top.finish()
+    return ColumnMap(path, fields)
+
+
+def _columns(path: Path) -> dict[str, list]:
+    """The file's columns as lists (CSV text cells or Parquet values); InputError when it is neither."""
+    if not path.is_file():
+        raise InputError("--log", str(path), "no such file; allowed: a CSV or Parquet log (the online replay format)")
+    try:
+        if path.suffix.lower() in (".parquet", ".pq"):
+            import pyarrow.parquet as pq
+            return pq.read_table(path).to_pydict()
+        with path.open(newline="") as fh:
+            rows = list(csv.reader(fh))
+    except (OSError, ValueError, UnicodeDecodeError, csv.Error) as exc:
+        raise InputError(str(path), "", f"not a readable log ({type(exc).__name__}); allowed: CSV or Parquet") from None
+    if not rows:
+        raise InputError(str(path), "", "is empty; allowed: a header row and one row per sample")
+    head, body = rows[0], rows[1:]
+    return {name: [r[k] if k < len(r) else "" for r in body] for k, name in enumerate(head)}
+
+
+def _number(value, path: Path, row: int, column: str) -> float:
+    try:
+        x = float(value) if value not in ("", None) else math.nan
+    except (TypeError, ValueError):
+        raise InputError(str(path), f"row {row}: {column}", f"is {str(value)[:40]!r}; allowed: a number") from None
+    return x
+
+
+def read_log(path: str | Path, study, columns: ColumnMap | None = None, *, need_links: bool = False) -> Log:
+    """The log at ``path`` for ``study``'s axes and links (module docstring); ``need_links``: the links'
+    voltage and supply current are required (the DC-side losses are to be identified)."""
+    path, columns = Path(path), columns or ColumnMap(None, {})
+    data = _columns(path)
+    where = f" (mapped by {columns.path})" if columns.path else ""
+
+    def series(field: str, required: bool) -> np.ndarray | None:
+        name, scale = columns.column(field)
+        if name not in data:
+            if required:
+                raise InputError(str(path), name, f"missing{where}; a log for identification has time_s and per axis "
+                                 f"{', '.join(AXIS_FIELDS)} (docs/identify.md)")
+            return None
+        values = data[name]
+        if not MIN_ROWS <= len(values) <= MAX_ROWS:
+            raise InputError(str(path), "rows", f"has {len(values)} rows; allowed: {MIN_ROWS} to {MAX_ROWS} (too short "
+                             "to identify anything)" if len(values) < MIN_ROWS else f"has {len(values)} rows; allowed: "
+                             f"at most {MAX_ROWS}")
+        x = np.array([_number(v, path, k + 2, name) for k, v in enumerate(values)], dtype=float) * scale
+        bad = np.flatnonzero(~np.isfinite(x))
+        if bad.size and required:
+            raise InputError(str(path), f"row {bad[0] + 2}: {name}", "is not a finite number; allowed: a measured "
+                             "value in every row (cut the log around the gap)")
+        return x
+
+    t = series("time_s", True)
+    steps = np.diff(t)
+    if np.any(steps <= 0):
+        k = int(np.flatnonzero(steps <= 0)[0])
+        raise InputError(str(path), f"row {k + 3}: {columns.column('time_s')[0]}", f"is {t[k + 1]:.9g} s, not after the "
+                         f"row above ({t[k]:.9g} s); allowed: strictly increasing times (one file per run)")
+    axis = {f: np.column_stack([series(f"{a}.{f}", True) for a in study.axis_names]) for f in AXIS_FIELDS}
+    link = {}
+    for f in LINK_FIELDS:
+        cols = [series(f"{b.name}.{f}", need_links) for b in study.buses]
+        link[f] = np.column_stack([c if c is not None else np.full(len(t), math.nan) for c in cols])
+    return Log(path, t, axis["position_rad"], axis["velocity_rad_s"], axis["current_a"], link["voltage_v"],
+               link["supply_current_a"])
