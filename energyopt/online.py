@@ -273,6 +273,7 @@ class Twin:
             IMPLAUSIBLE_FACTOR * self.params["overcurrent_limit"], lower - IMPLAUSIBLE_FACTOR * span,
             upper + IMPLAUSIBLE_FACTOR * span, np.maximum(np.abs(lower), np.abs(upper)) + IMPLAUSIBLE_FACTOR * span))
         self._bus_limit = [IMPLAUSIBLE_FACTOR * b.supply.nominal_voltage_v for b in self.study.buses]
+        self._plausible_limits = None
         if self.learn_frames is None:
             self.learn_frames = default_learn_frames(self.study)
         self.baseline = ResidualBaseline(self.n, self.learn_frames)
@@ -365,9 +366,10 @@ class Twin:
             from .sim.closed_loop import call_in_place
             from .sim.simulate import step_runner
             runner, h = step_runner(self.step, steps), np.array([[self.h]])
+            # the parameters are replaced, never changed in place (_injected copies them): held in the buffers
             run = remember(self._runners, steps, lambda target: call_in_place(
-                runner, [self.x, self.xb, self._reference(target, steps), self.pm, self.pbm, self.membership, h]),
-                RUNNER_LIMIT)
+                runner, [self.x, self.xb, self._reference(target, steps), self.pm, self.pbm, self.membership, h],
+                constant_from=3), RUNNER_LIMIT)
         return run
 
     def _reference(self, target: np.ndarray, steps: int) -> np.ndarray:
@@ -460,14 +462,17 @@ class Twin:
 
     def _plausible(self, frame: Frame) -> bool:
         """Measured values within IMPLAUSIBLE_FACTOR of the study's limits (positions: within the joint range
-        widened by that factor of itself; NaN, not measured, passes). Plain Python: for a handful of axes numpy's
-        reductions cost more than the loop."""
-        speed, current, low, high, setpoint = self._limits
-        for k, ((position, velocity, i), command) in enumerate(zip(frame.measured.tolist(), frame.command.tolist())):
-            if abs(velocity) > speed[k] or abs(i) > current[k] or position < low[k] or position > high[k] \
-                    or abs(command[0]) > setpoint[k]:
-                return False
-        return all(not abs(u) > limit for (u, _), limit in zip(frame.bus.tolist(), self._bus_limit))
+        widened by that factor of itself; NaN, not measured, passes): the measured (n, 3) against lower and upper
+        bounds of each column at once."""
+        if self._plausible_limits is None:
+            speed, current, low, high, setpoint = (np.array(x) for x in self._limits)
+            self._plausible_limits = (np.column_stack([-low, speed, current]), np.column_stack([high, speed, current]),
+                                      setpoint, np.array(self._bus_limit))
+        lower, upper, setpoint, bus = self._plausible_limits
+        m = frame.measured
+        # NaN (not measured) compares false: it passes
+        return not ((m < -lower).any() or (m > upper).any() or (np.abs(frame.command[:, 0]) > setpoint).any()
+                    or (np.abs(frame.bus[:, 0]) > bus).any())
 
     def _step(self, frame: Frame, dt: float) -> dict:
         """Advance the model by ``dt`` with the frame's commands; the frame's row."""

@@ -494,9 +494,14 @@ class _BufferedCall:
             self.buffer.set_arg(k, memoryview(arg.T))
         for k, res in enumerate(self.outputs):
             self.buffer.set_res(k, memoryview(res.T))
+        self.held: list = [None] * fn.n_in()              # the constant inputs copied last, by identity
 
-    def __call__(self, args: list[np.ndarray]) -> list[np.ndarray]:
-        for target, value in zip(self.inputs, args):
+    def __call__(self, args: list[np.ndarray], constant_from: int | None = None) -> list[np.ndarray]:
+        for k, (target, value) in enumerate(zip(self.inputs, args)):
+            if constant_from is not None and k >= constant_from:
+                if self.held[k] is value:
+                    continue                              # the same constant array as last time: in place already
+                self.held[k] = value
             value = np.asarray(value, dtype=float)
             if value.shape != target.shape:
                 value = value.reshape(target.shape)       # (n,) for (n, 1) and the like; else an error
@@ -508,19 +513,21 @@ class _BufferedCall:
 _BUFFERED: dict[int, _BufferedCall] = {}
 
 
-def call_in_place(fn: ca.Function, args: list[np.ndarray]) -> list[np.ndarray]:
+def call_in_place(fn: ca.Function, args: list[np.ndarray], constant_from: int | None = None) -> list[np.ndarray]:
     """Evaluate ``fn`` on numpy arrays through casadi's function buffers, without casadi.DM copies.
 
     Converting to and from casadi.DM costs more than a compiled step itself. casadi reads and writes
     column-major memory; a Fortran-ordered array's transpose is the C-contiguous view of that memory,
     which is what the buffer interface accepts. The arrays returned are the function's own output
-    buffers, valid until its next call: copy what you keep.
+    buffers, valid until its next call: copy what you keep. ``constant_from``: the arguments from this index on
+    are constants that the caller never changes in place (a new array for a new value): one that is the same
+    object as in the previous call is not copied again.
     """
     call = _BUFFERED.get(id(fn))
     if call is None or call.fn is not fn:
         call = _BufferedCall(fn)
         remember(_BUFFERED, id(fn), call)
-    return call(args)
+    return call(args, constant_from)
 
 
 def compiled_step(dynamics: SymbolicDynamics, substeps: int, supply_types: tuple[str, ...] = ("ideal",),
