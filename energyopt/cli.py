@@ -110,8 +110,11 @@ def _parser() -> argparse.ArgumentParser:
 
     idn = sub.add_parser("identify", help="calibrate a study to a machine from its logs (docs/identify.md)")
     idn.add_argument("study", help="study TOML file")
-    idn.add_argument("--log", nargs="+", required=True, metavar="FILE",
+    idn.add_argument("--log", nargs="+", default=[], metavar="FILE",
                      help="logs to fit (CSV or Parquet, the online replay format; docs/identify.md)")
+    idn.add_argument("--design-excitation", action="store_true",
+                     help="instead: write a study of moves that makes --what identifiable, to run and record")
+    idn.add_argument("--seed", type=int, default=0, help="seed of the excitation search (default 0)")
     idn.add_argument("--hold-out", nargs="+", default=[], metavar="FILE", help="logs to judge the fit on")
     idn.add_argument("--what", default="friction,payload", metavar="LIST",
                      help="what to identify: friction, payload, inertia (default: friction,payload)")
@@ -522,7 +525,13 @@ def cmd_identify(args) -> int:
     from .study import load_study
 
     what = parse_what(args.what)
+    if not args.design_excitation and not args.log:
+        raise InputError("--log", "", "missing; allowed: one or more logs to fit, or --design-excitation")
+    if not 0 <= args.seed < 2 ** 32:
+        raise InputError("--seed", "", f"is {args.seed}; allowed: an integer from 0 to {2 ** 32 - 1}")
     study = load_study(args.study)
+    if args.design_excitation:
+        return _design_excitation(args, study, what)
     columns = read_column_map(args.columns)
     logs = [read_log(p, study, columns) for p in args.log]
     hold_out = [read_log(p, study, columns) for p in args.hold_out]
@@ -550,6 +559,37 @@ def cmd_identify(args) -> int:
             cells = ", ".join(f"{a} {v['rms_error_a']:.4f} A rms, energy {v['energy_error_percent']:+.2f} %"
                               for a, v in axes.items())
             print(f"{tag:6s} {Path(log).name}: {cells}")
+    print(f"wrote {', '.join(str(f) for f in files)}")
+    return 0
+
+
+def _design_excitation(args, study, what) -> int:
+    import json
+
+    import tomli_w
+
+    from .identify.excitation import design_excitation
+    from .study import load_study
+
+    out = Path(args.out) if args.out else Path("out") / f"{safe_file_name(study.name)}_excitation"
+    print(f"designing an excitation of {study.name} for {', '.join(what)} (seed {args.seed}) ...", file=sys.stderr)
+    e = design_excitation(study, what, args.seed)
+
+    def write(folder):
+        files = [folder / "excitation_study.toml", folder / "excitation.json"]
+        files[0].write_text("# Written by energyopt identify --design-excitation: run it on the machine, record it and "
+                            "identify from the log (docs/identify.md).\n" + tomli_w.dumps(e.document))
+        files[1].write_text(json.dumps({"study": study.name, "what": list(what), "seed": args.seed,
+                                        "condition_number": e.condition_number,
+                                        "study_condition_number": e.study_condition_number,
+                                        "base_parameters": e.base_columns,
+                                        "targets_rad": e.targets.tolist(), "speed_shares": e.speeds.tolist()},
+                                       indent=2) + "\n")
+        load_study(files[0])                       # it loads (else nothing is written)
+        return files
+    files = _write_atomically(out, write)
+    print(f"condition number {e.condition_number:.3g} (the study's own moves: {e.study_condition_number:.3g}) over "
+          f"{e.base_columns} base parameters")
     print(f"wrote {', '.join(str(f) for f in files)}")
     return 0
 

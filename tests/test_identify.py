@@ -29,14 +29,7 @@ def study():
 
 def machine_study(study, **extra):
     """The study with every axis' friction x 1.5 (motor and gear, Coulomb and viscous) and a 7 kg payload."""
-    overrides = {"robot.payload.mass_kg": PAYLOAD_KG}
-    for a in study.axes:
-        m, g = a.drivetrain.motor, a.drivetrain.gearbox
-        for table, data in (("motor_overrides", m), ("gearbox_overrides", g)):
-            overrides[f"axes.{a.name}.{table}.coulomb_friction_nm"] = FRICTION * data.coulomb_friction_nm
-            overrides[f"axes.{a.name}.{table}.viscous_friction_nm_s_per_rad"] = FRICTION * data.viscous_friction_nm_s_per_rad
-    overrides.update(extra)
-    return energyopt.load_study(REFERENCE_STUDY, overrides)
+    return energyopt.load_study(REFERENCE_STUDY, {**_machine_overrides(study), **extra})
 
 
 def write_log(path, result, noise_a: float, seed: int, every: int = 2):
@@ -187,3 +180,32 @@ def test_another_loggers_columns_are_mapped_by_a_column_file(study, simulated_ma
 def test_what_names_only_what_can_be_identified(capsys, tmp_path):
     assert main(["identify", str(REFERENCE_STUDY), "--log", "x.csv", "--what", "losses"]) == 2
     assert "--what" in capsys.readouterr().err
+
+
+def test_a_designed_excitation_conditions_the_fit_and_separates_the_friction(study, tmp_path):
+    """--design-excitation (a small search here): a lower condition number than the study's own moves, a study
+    that runs, and from its log the viscous friction of A3, which the study's own motion leaves 30 % off, within
+    5 %."""
+    from energyopt.identify.excitation import design_excitation
+    import tomli_w
+    e = design_excitation(study, ("friction", "payload"), seed=0, candidates=40, rounds=40)
+    assert e.condition_number < 0.5 * e.study_condition_number
+    path = tmp_path / "excitation.toml"
+    path.write_text(tomli_w.dumps(e.document))
+    excitation = energyopt.load_study(path)
+    machine = energyopt.load_study(path, {key: value for key, value in _machine_overrides(study).items()})
+    log = read_log(write_log(tmp_path / "exc.csv", energyopt.simulate(machine), 0.01, 1), excitation)
+    d = identify(excitation, [log], [], ("friction", "payload")).to_dict()
+    truth = {a.name: t for a, t in zip(machine.axes, trains(machine))}
+    assert d["friction"]["A3"]["viscous_nm_s_per_rad"] == pytest.approx(truth["A3"].viscous_total_nm_s, rel=0.05)
+    assert d["payload"]["mass_kg"] == pytest.approx(PAYLOAD_KG, rel=0.01)
+
+
+def _machine_overrides(study) -> dict:
+    overrides = {"robot.payload.mass_kg": PAYLOAD_KG}
+    for a in study.axes:
+        m, g = a.drivetrain.motor, a.drivetrain.gearbox
+        for table, data in (("motor_overrides", m), ("gearbox_overrides", g)):
+            overrides[f"axes.{a.name}.{table}.coulomb_friction_nm"] = FRICTION * data.coulomb_friction_nm
+            overrides[f"axes.{a.name}.{table}.viscous_friction_nm_s_per_rad"] = FRICTION * data.viscous_friction_nm_s_per_rad
+    return overrides

@@ -63,7 +63,9 @@ class Fit:
 PARAMETER_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 
 
-def _columns(samples: list[Samples], bodies: list[int], friction: bool, n: int) -> tuple[np.ndarray, list[str]]:
+def regressor_columns(samples: list[Samples], bodies: list[int], friction: bool, n: int) -> tuple[np.ndarray, list[str]]:
+    """The fit's regressor (rows: every sample and axis) and the names of its columns: the bodies' 10 dynamic
+    parameters each, with friction each axis' Coulomb and viscous totals, each axis' sampling inertia."""
     blocks, names = [], []
     for s in samples:
         cols = [s.regressor[:, :, 10 * b:10 * b + 10] for b in bodies]
@@ -154,7 +156,7 @@ def fit(samples: list[Samples], axes: list[AxisTrain], pi0: np.ndarray, bodies: 
     n = len(axes)
     coulomb = np.array([a.coulomb_total_nm for a in axes])
     viscous = np.array([a.viscous_total_nm_s for a in axes])
-    W, names = _columns(samples, bodies, friction, n)
+    W, names = regressor_columns(samples, bodies, friction, n)
     if W.shape[1] == 0:
         raise InputError("--what", "", "identifies nothing; allowed: friction, payload, inertia")
     for _ in range(PASSES):
