@@ -3,6 +3,7 @@
     python benchmarks/online.py                  # compute per frame
     python benchmarks/online.py --memory 1000000 # resident memory over a million frames
     python benchmarks/online.py --false-alarms 1 # anomaly flags over an hour of normal frames (about 17 min)
+    python benchmarks/online.py --calibrated 1   # a twin of a calibrated study beside its machine, an hour (25 min)
 
 For the reference study and the six-axis KR10 study: frames of an emulated machine (a repeated run of the
 study, CSP setpoints, noisy currents) fed to a tracking twin, one frame at a time as the listener does; prints
@@ -107,7 +108,52 @@ def false_alarms(hours: float) -> None:
           f"{flags} flags, highest score {highest:.2f} (threshold {twin.threshold:g})   [target: 0 flags in 1 h]")
 
 
+def calibrated(hours: float) -> None:
+    """The twin on a calibrated study beside the machine it was calibrated to: the emulated reference machine
+    with every axis' friction x 1.5 and a 7 kg payload (noise 0.01 A rms), identified from three cycles
+    (energyopt identify, friction and payload), then ``hours`` of its frames fed to a tracking twin of the
+    calibrated study (and, with ``--compare``, to one of the study as written); flags and the highest score."""
+    import tomli_w
+
+    from energyopt.identify import calibrated_document, identify
+    from energyopt.identify.logs import read_log
+    from energyopt.online import replay_rows
+
+    study = energyopt.load_study(REPO / "studies" / "pick_and_place" / "study.toml")
+    inject = [{"axis": a, "friction": 1.5, "from_s": 0.0} for a in study.axis_names] + [
+        {"payload_kg": 7.0, "from_s": 0.0}]
+    with tempfile.TemporaryDirectory() as tmp:
+        rows = replay_rows(emulated_frames(study, inject=inject, noise_a=0.01, seed=1, cycles=3), study)
+        log = Path(tmp) / "fit.csv"
+        import csv
+        with log.open("w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+        ident = identify(study, [read_log(log, study)], [], ("friction", "payload"))
+        path = Path(tmp) / "calibrated_study.toml"
+        path.write_text(tomli_w.dumps(calibrated_document(ident)))
+        calibrated_study = energyopt.load_study(path)
+    cycle_s = len(emulated_frames(study, cycles=1)) * study.simulation.bus_cycle_s
+    cycles = int(np.ceil(hours * 3600.0 / cycle_s))
+    frames = emulated_frames(study, inject=inject, noise_a=0.01, seed=7, cycles=cycles)
+    models = [("calibrated", calibrated_study)] + ([("as written", study)] if "--compare" in sys.argv else [])
+    for name, model in models:
+        twin = Twin(model, mode="tracking")
+        flags, highest = 0, 0.0
+        for k in range(0, len(frames), 20_000):
+            for row in run_frames(twin, frames[k:k + 20_000]):
+                for a in study.axis_names:
+                    flags += row[f"{a}.anomaly"]
+                    highest = max(highest, row[f"{a}.score"])
+        print(f"twin of the study {name}: {len(frames)} frames ({len(frames) * study.simulation.bus_cycle_s / 3600:.3f} h): "
+              f"{flags} flags, highest score {highest:.2f} (threshold {twin.threshold:g})")
+
+
 def main() -> None:
+    if "--calibrated" in sys.argv:
+        calibrated(float(sys.argv[sys.argv.index("--calibrated") + 1]))
+        return
     if "--false-alarms" in sys.argv:
         false_alarms(float(sys.argv[sys.argv.index("--false-alarms") + 1]))
         return
