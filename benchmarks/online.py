@@ -90,6 +90,17 @@ def memory(total: int) -> None:
           f"{marks[total]:.1f} MiB after {total}: growth {marks[total] - first:+.1f} MiB   [target <= 20 MiB]")
 
 
+def _flags(twin, frames) -> tuple[int, float]:
+    """The anomaly flags a twin raises over ``frames`` (fed in chunks) and the highest score it reaches."""
+    flags, highest = 0, 0.0
+    for k in range(0, len(frames), 20_000):
+        for row in run_frames(twin, frames[k:k + 20_000]):
+            for a in twin.study.axis_names:
+                flags += row[f"{a}.anomaly"]
+                highest = max(highest, row[f"{a}.score"])
+    return flags, highest
+
+
 def false_alarms(hours: float) -> None:
     """Flags of a tracking twin beside the emulated reference machine (noise 0.01 A rms) over ``hours`` of 2 ms
     frames, with its default learning; the highest score seen."""
@@ -98,12 +109,7 @@ def false_alarms(hours: float) -> None:
     cycles = int(np.ceil(hours * 3600.0 / cycle_s))
     frames = emulated_frames(study, noise_a=0.01, seed=7, cycles=cycles)
     twin = Twin(study, mode="tracking")
-    flags, highest = 0, 0.0
-    for k in range(0, len(frames), 20_000):
-        for row in run_frames(twin, frames[k:k + 20_000]):
-            for a in study.axis_names:
-                flags += row[f"{a}.anomaly"]
-                highest = max(highest, row[f"{a}.score"])
+    flags, highest = _flags(twin, frames)
     print(f"{len(frames)} frames ({len(frames) * study.simulation.bus_cycle_s / 3600:.3f} h, {cycles} cycles): "
           f"{flags} flags, highest score {highest:.2f} (threshold {twin.threshold:g})   [target: 0 flags in 1 h]")
 
@@ -140,12 +146,7 @@ def calibrated(hours: float) -> None:
     models = [("calibrated", calibrated_study)] + ([("as written", study)] if "--compare" in sys.argv else [])
     for name, model in models:
         twin = Twin(model, mode="tracking")
-        flags, highest = 0, 0.0
-        for k in range(0, len(frames), 20_000):
-            for row in run_frames(twin, frames[k:k + 20_000]):
-                for a in study.axis_names:
-                    flags += row[f"{a}.anomaly"]
-                    highest = max(highest, row[f"{a}.score"])
+        flags, highest = _flags(twin, frames)
         print(f"twin of the study {name}: {len(frames)} frames ({len(frames) * study.simulation.bus_cycle_s / 3600:.3f} h): "
               f"{flags} flags, highest score {highest:.2f} (threshold {twin.threshold:g})")
 
