@@ -46,7 +46,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="cycle time to meet [s] (default: the study's own)")
     opt.add_argument("--weight", type=float, default=None, metavar="W",
                      help="weight W of the weighted objective (default 1)")
-    opt.add_argument("--pareto", action="store_true", help="also compute the energy / peak current / cycle time front")
+    opt.add_argument("--pareto", action="store_true", help="also compute the closed-loop front: energy / peak current / "
+                     "cycle time (--vary limits), energy / peak current / hardware price (with hardware)")
     opt.add_argument("--out", default=None, help="output folder (default: out/<study name>_optimised)")
     opt.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a study field by its dotted path (repeatable)")
