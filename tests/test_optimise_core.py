@@ -205,8 +205,11 @@ def _travelling_study(tmp_path: Path, document: dict) -> Path:
     document = copy.deepcopy(document)
     for axis in document["axes"].values():
         axis["motor"], axis["drive"] = "data/my_msk050b_0600.toml", "data/my_compact_servo_400v.toml"
-    if "hardware" in document:                     # the catalogue by a relative path too
-        shutil.copy(REPO / "robots" / "catalogues" / "dc_link_400v.toml", base / "data" / "my_catalogue.toml")
+    if "hardware" in document:                     # a catalogue by a relative path too: two supplies, one resistor
+        (base / "data" / "my_catalogue.toml").write_text(
+            '[brake_resistors.r33]\nchopper = "brake_chopper_33ohm"\nprice_eur = { value = 180.0, source = "test" }\n'
+            '[supplies.diode]\nsupply = "diode_rectifier_400v"\nprice_eur = { value = 900.0, source = "test" }\n'
+            '[supplies.compact]\nsupply = "compact_converter_400v"\nprice_eur = { value = 250.0, source = "test" }\n')
         document["hardware"]["catalogue"] = "data/my_catalogue.toml"
     (base / "base.toml").write_text(tomli_w.dumps(document))
     study = variant / "variant.toml"

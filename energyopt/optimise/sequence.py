@@ -319,7 +319,7 @@ def _chopper(result) -> float:
 #: (its drive profiles slowed by exactly 1/k)
 STRETCH_FACTORS = (0.8, 0.6)
 #: the speed levels each move then tries on its own (relative to its sequence's factor)
-MOVE_FACTORS = (1.25, 0.8, 0.6)
+MOVE_FACTORS = (0.8, 0.6)
 
 
 def _stretched(study: Study, factors: dict[str, float], move_factors: dict[int, float] | None = None) -> Study:
