@@ -21,7 +21,6 @@ order over SMOOTHING_S).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -188,21 +187,3 @@ def body_of_frame(study, frame: str) -> int:
     if not model.existFrame(frame):
         raise InputError(str(study.path), "robot.payload.frame", f"no frame {frame!r} in the reduced model")
     return int(model.frames[model.getFrameId(frame)].parentJoint) - 1
-
-
-def payload_from_body_change(study, frame: str, delta: np.ndarray, old) -> tuple[float, tuple, tuple]:
-    """The payload (mass, centre of mass in the frame, principal diagonal inertia about it) after the body that
-    carries ``frame`` changed by ``delta`` (10,), the study's payload ``old`` (or None) being part of that body."""
-    model = study.mechanics.model
-    placement = model.frames[model.getFrameId(frame)].placement
-    base = pin.Inertia.Zero() if old is None else pin.Inertia(
-        old.mass_kg, np.array(old.center_of_mass_m, dtype=float), np.diag(np.array(old.inertia_kg_m2, dtype=float)))
-    body_delta = pin.Inertia.FromDynamicParameters(delta)
-    total = placement.act(base) + body_delta
-    payload = placement.actInv(total)                      # the payload's own inertia in its frame
-    mass = float(payload.mass)
-    if not mass > 0 or not math.isfinite(mass):
-        raise InputError(str(study.path), "robot.payload.mass_kg", f"identified as {mass:.4g} kg; the log does not "
-                         "show a payload (allowed: a positive mass; identify without payload)")
-    inertia = payload.inertia
-    return mass, tuple(float(x) for x in payload.lever), tuple(float(x) for x in np.diag(inertia))

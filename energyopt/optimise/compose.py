@@ -100,26 +100,25 @@ def _setpoint_tables(doc: dict[str, Any]):
 
 
 def _step(name: str, study: Study, result, base) -> dict[str, Any]:
-    e0, i0 = cycle_energy(base.summary()), peak_supply_current(base)
-    e, i = cycle_energy(result.summary()), peak_supply_current(result)
-    price = study_price(study)
-    return {"step": name, "cycle_energy_j": e, "energy_percent": 100.0 * (e - e0) / e0 if e0 else 0.0,
-            "peak_supply_current_a": i, "current_percent": 100.0 * (i - i0) / i0 if i0 else 0.0,
-            "chopper_energy_j": _chopper(result), "hardware_price": price,
-            "cost": life_cost(study, e, cycle_time_of(study, result), price)["total"],
-            "faults": result.summary()["faults"]}
+    """One row of the steps table: a closed-loop run on ``study``'s hardware, against the study as written."""
+    return _figures_step(name, study, {"cycle_energy_j": cycle_energy(result.summary()),
+                                       "peak_supply_current_a": peak_supply_current(result),
+                                       "chopper_energy_j": _chopper(result)}, base,
+                         cycle_time_of(study, result), result.summary()["faults"])
 
 
-def _figures_step(name: str, study: Study, figures: dict[str, float], base) -> dict[str, Any]:
-    """A step of which only the figures are kept (a candidate inside another kind's search), on the study's
-    hardware."""
+def _figures_step(name: str, study: Study, figures: dict[str, float], base, cycle_time_s: float | None = None,
+                  faults=()) -> dict[str, Any]:
+    """A row of the steps table from a run's figures (also a candidate inside another kind's search, of which
+    only the figures are kept), on the study's hardware."""
     e0, i0 = cycle_energy(base.summary()), peak_supply_current(base)
     e, i = figures["cycle_energy_j"], figures["peak_supply_current_a"]
     price = study_price(study)
+    cycle = cycle_time_of(study, base) if cycle_time_s is None else cycle_time_s
     return {"step": name, "cycle_energy_j": e, "energy_percent": 100.0 * (e - e0) / e0 if e0 else 0.0,
             "peak_supply_current_a": i, "current_percent": 100.0 * (i - i0) / i0 if i0 else 0.0,
             "chopper_energy_j": figures["chopper_energy_j"], "hardware_price": price,
-            "cost": life_cost(study, e, cycle_time_of(study, base), price)["total"], "faults": []}
+            "cost": life_cost(study, e, cycle, price)["total"], "faults": list(faults)}
 
 
 def compose(study: Study, motion: Callable[..., OptimisationResult], motion_name: str, vary: str, *,

@@ -96,12 +96,14 @@ def fitted_bus(study: Study, bus: Bus, choice: LinkHardware) -> Bus:
                                sources={})
 
 
-def with_hardware(study: Study, choices: dict[str, LinkHardware]) -> Study:
-    """The study with each link's hardware as chosen (the document too, so that it writes as it runs)."""
+def with_hardware(study: Study, choices: dict[str, LinkHardware], document: bool = True) -> Study:
+    """The study with each link's hardware as chosen; with ``document`` its document too, so that it writes as
+    it runs (a search's candidates, only simulated, leave it out)."""
     buses = tuple(fitted_bus(study, bus, choices.get(bus.name, study.hardware.fitted[bus.name]))
                   for bus in study.buses)
     setup = dataclasses.replace(study.hardware, fitted={b: choices.get(b, h) for b, h in study.hardware.fitted.items()})
-    return dataclasses.replace(study, buses=buses, hardware=setup, document=hardware_document(study, choices))
+    variant = dataclasses.replace(study, buses=buses, hardware=setup)
+    return dataclasses.replace(variant, document=hardware_document(study, choices)) if document else variant
 
 
 def hardware_document(study: Study, choices: dict[str, LinkHardware]) -> dict[str, Any]:
@@ -163,7 +165,7 @@ class HardwareSearch:
         if key in self.seen:
             return self.seen[key]
         try:
-            variant = with_hardware(self.study, choices)
+            variant = with_hardware(self.study, choices, document=False)
         except InputError as exc:                   # a supply and a resistor that do not fit: not a candidate
             self.refused[str(key)] = exc.problem
             return None
