@@ -27,9 +27,10 @@ import struct
 import time
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 
-from .sim.closed_loop import REF_CHANNELS, S
+from .sim.closed_loop import REF_CHANNELS, BufferedCall, S
 from .caches import remember
 from .errors import InputError
 from .motion.interpolator import ruckig_trajectory
@@ -52,7 +53,7 @@ STILL_RAD_S = 1e-3
 #: EWMA factors of the residual per frame: a slow one (time constant 50 frames, 0.1 s at 2 ms) for small steady
 #: changes, a fast one (4 frames) for large sudden ones; the score is the larger of the two in units of its spread
 SMOOTHINGS = np.array([0.02, 0.25])
-#: frame lengths (in steps) whose chained runners a twin keeps: jittery frame times must not grow it
+#: frame lengths (in steps) whose reference ramps a twin keeps: jittery frame times must not grow it
 RUNNER_LIMIT = 16
 #: the residual baseline learns on this many of the study's cycles by default, on at least MIN_LEARN_FRAMES frames
 LEARN_CYCLES = 2
@@ -169,10 +170,87 @@ def smoothed(ewma: np.ndarray, value: np.ndarray) -> np.ndarray:
     return _KEEP * ewma + _TAKE * value
 
 
+def baseline_features(i, v, i0, v0, rate):
+    """The residual baseline's features (BASELINE_FEATURES) of each axis, as casadi expressions of its current
+    ``i`` and velocity ``v``, those at the frame before ``i0``, ``v0``, and ``rate`` (1 / the frame's length; 0
+    at the first frame, whose rates are zero)."""
+    return ca.horzcat(ca.DM.ones(i.shape[0]), i, (i - i0) * rate, v, ca.tanh(v / V_FRICTION), (v - v0) * rate)
+
+
+def _finite_or_zero(e):
+    return ca.if_else(ca.fabs(e) < ca.inf, e, 0.0)     # NaN and inf compare false
+
+
+def frame_function(n: int, nx: int, ny: int, membership: np.ndarray, standby: np.ndarray) -> ca.Function:
+    """A frame's arithmetic after its steps, as one casadi SX function, which casadi's virtual machine runs
+    through its buffers in about a microsecond, where the same few dozen numpy operations on a handful of axes
+    cost that each (benchmarks/online.py). Inputs: the state before and after the steps (n, nx), the step's
+    outputs (ny), the frame's measured (n, 3), the baseline's coefficients (n, m), the residual's EWMAs and their
+    spread (len(SMOOTHINGS), n), tracking's encoder offsets and correction (n), the frame's length [s] and the
+    features' rate factor (see baseline_features). Outputs: the row's values per axis (_VALUE_KEYS), the
+    features, the residual and its deviation from the baseline, the EWMAs after this frame, the score, the
+    correction after this frame (tracking: TRACKING_GAIN of the gap between the measured position, less its
+    offset, and the twin's, where measured) and each link's DC power (its drives' plus its standby)."""
+    m, k = len(BASELINE_FEATURES), len(SMOOTHINGS)
+    x0, x1, y = ca.SX.sym("x0", n, nx), ca.SX.sym("x1", n, nx), ca.SX.sym("y", ny)
+    measured, coefficients = ca.SX.sym("measured", n, 3), ca.SX.sym("coefficients", n, m)
+    ewma, spread = ca.SX.sym("ewma", k, n), ca.SX.sym("spread", k, n)
+    offset, correction = ca.SX.sym("offset", n), ca.SX.sym("correction", n)
+    dt, rate = ca.SX.sym("dt"), ca.SX.sym("rate")
+    i, v = x1[:, S["i"]], x1[:, S["v"]]
+    energy0 = x0[:, S["e_consumed"]] - x0[:, S["e_recovered"]]
+    energy1 = x1[:, S["e_consumed"]] - x1[:, S["e_recovered"]]
+    features = baseline_features(i, v, x0[:, S["i"]], x0[:, S["v"]], rate)
+    residual = measured[:, 2] - i
+    deviation = residual - ca.sum2(coefficients * features)
+    after = ca.repmat(ca.DM(_KEEP), 1, n) * ewma + ca.DM(_TAKE) @ _finite_or_zero(deviation).T
+    ratio = ca.fabs(after) / spread
+    score = ratio[0, :]
+    for row in range(1, k):
+        score = ca.fmax(score, ratio[row, :])
+    drive_power = (energy1 - energy0) / dt
+    values = ca.horzcat(i, y[:n], drive_power, energy1, residual, score.T,
+                        AMBIENT_C + RATED_RISE_K * x1[:, S["motor_load"]],
+                        *[x1[:, S[f"e_{loss}"]] for loss in LOSSES])
+    gap = measured[:, 0] - offset - x1[:, S["q"]]
+    return ca.Function("energyopt_frame", [x0, x1, y, measured, coefficients, ewma, spread, offset, correction,
+                                           dt, rate],
+                       [values, features, residual, deviation, after, score.T,
+                        correction + TRACKING_GAIN * _finite_or_zero(gap),
+                        ca.DM(membership) @ drive_power + ca.DM(standby)])
+
+
+def tracking_function(n: int) -> ca.Function:
+    """Tracking mode's reference after the first frame (Twin._tracked_reference), a casadi SX function: inputs
+    the frame's command (n), measured (n, 3), the encoder offsets, the command of the frame before and the
+    correction (n); outputs the offsets after this frame and the reference. An axis' offset follows the gap
+    between its measured position and the command (an EWMA, OFFSET_SMOOTHING) while the command stands still
+    and the axis is not seen moving (a velocity not measured, NaN, does not count as moving)."""
+    command, measured = ca.SX.sym("command", n), ca.SX.sym("measured", n, 3)
+    offset, previous, correction = ca.SX.sym("offset", n), ca.SX.sym("previous", n), ca.SX.sym("correction", n)
+    gap = measured[:, 0] - command
+    still = ca.logic_and(ca.logic_and(ca.fabs(gap) < ca.inf, ca.fabs(command - previous) <= STILL_RAD),
+                         ca.logic_not(ca.fabs(measured[:, 1]) > STILL_RAD_S))
+    return ca.Function("energyopt_tracking", [command, measured, offset, previous, correction],
+                       [ca.if_else(still, offset + OFFSET_SMOOTHING * (gap - offset), offset), command + correction])
+
+
+def plausibility_function(lower: np.ndarray, upper: np.ndarray, setpoint: np.ndarray, bus: np.ndarray) -> ca.Function:
+    """How many of a frame's values are implausible (Twin._plausible), a casadi SX function of its measured
+    (n, 3), command (n, 4) and bus (nb, 2): measured below ``lower`` or above ``upper`` (n, 3), a setpoint beyond
+    +-``setpoint`` (n), a link's voltage beyond +-``bus`` (nb). NaN (not measured) compares false: it passes."""
+    measured = ca.SX.sym("measured", *lower.shape)
+    command, link = ca.SX.sym("command", len(setpoint), 4), ca.SX.sym("bus", len(bus), 2)
+    count = ca.sum1(ca.sum2((measured < ca.DM(lower)) + (measured > ca.DM(upper))))
+    count += ca.sum1(ca.fabs(command[:, 0]) > ca.DM(setpoint)) + ca.sum1(ca.fabs(link[:, 0]) > ca.DM(bus))
+    return ca.Function("energyopt_plausibility", [measured, command, link], [count])
+
+
 class ResidualBaseline:
     """The normal residual (measured - predicted current) of each axis as a function of the motion, learnt on
     the first ``frames`` frames in two halves. The first half fits it by least squares on the twin's own current
-    i, its rate di/dt, velocity v, tanh(v / V_FRICTION) and acceleration dv/dt and a constant, which takes up a
+    i, its rate di/dt, velocity v, tanh(v / V_FRICTION) and acceleration dv/dt and a constant (baseline_features),
+    which takes up a
     steady model mismatch (a gain, a time shift, friction, inertia), so that only a change of it is an anomaly;
     the fit is accumulated as sums (memory does not grow with ``frames``). The second half measures the score's
     own statistics, the EWMAs (SMOOTHINGS) of the residual less the fit: ``spread`` (one row per EWMA) is their
@@ -186,25 +264,14 @@ class ResidualBaseline:
         self.current2 = np.zeros(n)
         self.coefficients, self.spread = np.zeros((n, m)), None
         self._ewma, self._ewma2, self._calibrated = np.zeros((len(SMOOTHINGS), n)), np.zeros((len(SMOOTHINGS), n)), 0
-        self._last: tuple[np.ndarray, np.ndarray] | None = None
-        self._features = np.ones((n, m))         # filled in place each frame (column 0: the constant)
 
     @property
     def learning(self) -> bool:
         return self.seen < self.frames
 
-    def features(self, current: np.ndarray, velocity: np.ndarray, dt: float) -> np.ndarray:
-        """(n, m) features of this frame (the rates from the frame before; zero at the first)."""
-        last_i, last_v = self._last if self._last is not None else (current, velocity)
-        self._last = (current.copy(), velocity.copy())
-        out = self._features
-        out[:, 1], out[:, 3] = current, velocity
-        out[:, 2] = (current - last_i) / dt
-        out[:, 4] = np.tanh(velocity / V_FRICTION)
-        out[:, 5] = (velocity - last_v) / dt
-        return out
-
-    def learn(self, features: np.ndarray, residual: np.ndarray) -> None:
+    def learn(self, features: np.ndarray, residual: np.ndarray, deviation: np.ndarray) -> None:
+        """One frame's (n, m) features (baseline_features), residual and deviation from the fit so far (the
+        residual less the coefficients' expected residual, as the frame function computes it)."""
         ok = np.isfinite(residual) & np.all(np.isfinite(features), axis=1)
         f, r = np.where(ok[:, None], features, 0.0), np.where(ok, residual, 0.0)
         self.seen += 1
@@ -215,7 +282,7 @@ class ResidualBaseline:
             if self.seen == self.frames // 2:
                 self._fit()
         else:
-            self._ewma = smoothed(self._ewma, np.where(ok, r - self.expected(f), 0.0))
+            self._ewma = smoothed(self._ewma, np.where(ok, deviation, 0.0))
             self._ewma2 += self._ewma ** 2
             self._calibrated += 1
         if not self.learning:
@@ -230,9 +297,50 @@ class ResidualBaseline:
             a = self.xtx[k] / np.outer(scale, scale) + 1e-9 * np.eye(m)
             self.coefficients[k] = np.linalg.solve(a, self.xty[k] / scale) / scale
 
-    def expected(self, features: np.ndarray) -> np.ndarray:
-        """The normal residual of each axis for this frame's motion [A]."""
-        return (self.coefficients * features).sum(axis=1)
+
+class StepChain:
+    """A frame's controller cycles: the compiled step called once per cycle through its own buffers
+    (closed_loop.BufferedCall), the state handed on from its outputs to its inputs, each cycle's reference
+    written in place: the setpoint from the last to the target, linearly over the frame's substeps, its rate as
+    the velocity, no acceleration, tracking and enabled (the layout of simulate._reference_matrix). One call per
+    cycle costs less than casadi's chained map of them (benchmarks/online.py). The step's parameters are given
+    as arrays that are replaced, never changed in place (_injected copies them): each is copied in when it is a
+    new one."""
+
+    def __init__(self, step, h: float, substeps: int):
+        self.call = BufferedCall(step)
+        self.h, self.ns = h, substeps
+        ref = self.call.inputs[2]
+        ref[...] = 0.0
+        ref[:, 3 * substeps:REF_CHANNELS * substeps] = 1.0     # start trigger and enable, every substep
+        self.call.inputs[6][...] = h
+        self._ramps: dict[int, np.ndarray] = {}
+        self._constants: list = [None, None, None]
+
+    def __call__(self, x: np.ndarray, xb: np.ndarray, setpoint: np.ndarray, target: np.ndarray,
+                 constants: tuple, steps: int) -> list[np.ndarray]:
+        """The step's outputs (state, bus state, outputs) after ``steps`` cycles from ``x``, ``xb``: its own
+        buffers, valid until the next call (copy what you keep)."""
+        call, ns = self.call, self.ns
+        inputs, outputs = call.inputs, call.outputs
+        for k, value in enumerate(constants):
+            if self._constants[k] is not value:
+                self._constants[k] = value
+                inputs[3 + k][...] = np.asarray(value, dtype=float).reshape(inputs[3 + k].shape)
+        ramp = self._ramps.get(steps)
+        if ramp is None:
+            ramp = remember(self._ramps, steps, np.arange(1, steps * ns + 1) / (steps * ns), RUNNER_LIMIT)
+        delta = target - setpoint
+        ref = inputs[2]
+        ref[:, ns:2 * ns] = (delta / (steps * ns * self.h))[:, None]
+        position = setpoint[:, None] + delta[:, None] * ramp         # (n, steps * ns)
+        inputs[0][...], inputs[1][...] = x, xb
+        for k in range(steps):
+            if k:
+                inputs[0][...], inputs[1][...] = outputs[0], outputs[1]
+            ref[:, :ns] = position[:, k * ns:(k + 1) * ns]
+            call.evaluate()
+        return outputs
 
 
 @dataclass
@@ -268,37 +376,40 @@ class Twin:
         self._bad_seqs: set[int] = set()            # sequence numbers received but refused since the last frame
         lower, upper = self.params["lower_limit"], self.params["upper_limit"]
         span = np.where(np.isfinite(upper - lower), upper - lower, np.inf)
-        self._limits = tuple(np.asarray(limit, dtype=float).tolist() for limit in (
+        speed, current = (np.asarray(limit, dtype=float) for limit in (
             IMPLAUSIBLE_FACTOR * self.params["overspeed_limit"] / np.abs(self.params["gear_ratio"]),
-            IMPLAUSIBLE_FACTOR * self.params["overcurrent_limit"], lower - IMPLAUSIBLE_FACTOR * span,
-            upper + IMPLAUSIBLE_FACTOR * span, np.maximum(np.abs(lower), np.abs(upper)) + IMPLAUSIBLE_FACTOR * span))
-        self._bus_limit = [IMPLAUSIBLE_FACTOR * b.supply.nominal_voltage_v for b in self.study.buses]
-        self._plausible_limits = None
+            IMPLAUSIBLE_FACTOR * self.params["overcurrent_limit"]))
+        # the bounds of the measured (n, 3) columns, of the command's |setpoint| and of each link's |voltage|
+        self._plausibility = BufferedCall(plausibility_function(
+            np.column_stack([lower - IMPLAUSIBLE_FACTOR * span, -speed, -current]),
+            np.column_stack([upper + IMPLAUSIBLE_FACTOR * span, speed, current]),
+            np.maximum(np.abs(lower), np.abs(upper)) + IMPLAUSIBLE_FACTOR * span,
+            np.array([IMPLAUSIBLE_FACTOR * b.supply.nominal_voltage_v for b in self.study.buses])))
+        self._tracking = BufferedCall(tracking_function(self.n))
         if self.learn_frames is None:
             self.learn_frames = default_learn_frames(self.study)
         self.baseline = ResidualBaseline(self.n, self.learn_frames)
         self.smoothed = np.zeros((len(SMOOTHINGS), self.n))
         self.score = np.zeros(self.n)
         self.substeps, self.h = sim.substeps, sim.substep_s
-        self._templates: dict[int, tuple] = {}
         # drive-controlled positioning (mode 1): each drive's own jerk-limited profile, started when the start
         # toggle changes, from the reference's position and velocity at that instant
         self._profiles: list = [None] * self.n
         self._toggle = np.full(self.n, -1)
         self._velocity = np.zeros(self.n)
-        self._runners: dict[int, object] = {}
+        self._chain = StepChain(self.step, self.h, self.substeps)
         self._offset: np.ndarray | None = None      # tracking: the encoders' estimated offsets [rad]
         self._command = self.setpoint.copy()
         self._correction = np.zeros(self.n)         # tracking: the reference's correction [rad]
-        self._value_keys = [f"{a}.{k}" for a in self.study.axis_names for k in _VALUE_KEYS]
-        self._flag_keys = [f"{a}.anomaly" for a in self.study.axis_names]
-        self._values = np.empty((self.n, len(_VALUE_KEYS)))
-        self._loss_columns = [S[f"e_{loss}"] for loss in LOSSES]
-        self._bus_keys = [f"{b.name}.voltage_v" for b in self.study.buses]
-        self._link_power_keys = [f"{b.name}.dc_power_w" for b in self.study.buses]
-        self._membership_np = np.array([[1.0 if a in b.axes else 0.0 for a in self.study.axis_names]
-                                        for b in self.study.buses])
-        self._standby = np.array([b.supply.standby_power_w for b in self.study.buses])
+        # a row's keys in the order _step fills them: time and sequence, per axis its values, the flags, per link
+        # its voltage and DC power
+        self._row_keys = ["time_s", "sequence"] + [f"{a}.{k}" for a in self.study.axis_names for k in _VALUE_KEYS] \
+            + [f"{a}.anomaly" for a in self.study.axis_names] + [f"{b.name}.voltage_v" for b in self.study.buses] \
+            + [f"{b.name}.dc_power_w" for b in self.study.buses]
+        membership = np.array([[1.0 if a in b.axes else 0.0 for a in self.study.axis_names] for b in self.study.buses])
+        self._math = BufferedCall(frame_function(self.n, self.x.shape[1], self.step.size1_out(2), membership,
+                                                 np.array([b.supply.standby_power_w for b in self.study.buses])))
+        self._stepped = False                       # whether a frame has been stepped (its rates are zero)
 
     def _tracked_reference(self, frame: Frame, command: np.ndarray) -> np.ndarray:
         """Tracking mode's reference: the command plus a correction that leads the twin's joints onto the
@@ -306,24 +417,19 @@ class Twin:
         energy books stay the model's). The encoder offset is estimated first: the gap between measured position
         and command at the first frame, followed (an EWMA) while the command stands still, where a drive with an
         integrating velocity loop has no following error left."""
-        measured = frame.measured[:, 0]
-        gap = measured - command
         if self._offset is None:
+            measured = frame.measured[:, 0]
+            gap = measured - command
             self._offset = np.where(np.isfinite(gap), gap, 0.0)
             self._start_at(measured - self._offset)
-        else:
-            still = (np.abs(gap) < np.inf) & (np.abs(command - self._command) <= STILL_RAD) \
-                & ~(np.abs(frame.measured[:, 1]) > STILL_RAD_S)
-            if still.any():
-                self._offset[still] += OFFSET_SMOOTHING * (gap[still] - self._offset[still])
-        self._command = command
-        return command + self._correction
-
-    def _correct(self, frame: Frame) -> None:
-        """After the frame's steps: the correction moves by TRACKING_GAIN of the gap between the machine's
-        measured position (less its offset) and the twin's (where measured)."""
-        gap = frame.measured[:, 0] - self._offset - self.x[:, S["q"]]
-        self._correction += TRACKING_GAIN * np.where(np.abs(gap) < np.inf, gap, 0.0)      # (NaN: not measured)
+            self._command = command
+            return command + self._correction
+        call = self._tracking                       # (tracking_function)
+        for k, value in enumerate((command, frame.measured, self._offset, self._command, self._correction)):
+            call.inputs[k][...] = value.reshape(call.inputs[k].shape)
+        call.evaluate()
+        self._offset, self._command = call.outputs[0][:, 0].copy(), command
+        return call.outputs[1][:, 0].copy()
 
     def _start_at(self, measured: np.ndarray) -> None:
         """Place the twin's joints, their held positions and setpoints at the first frame's measured positions
@@ -357,37 +463,6 @@ class Twin:
         position, velocity, _ = profile.at_time(min(frame.time_s - t0, profile.duration))
         self._velocity[k] = velocity[0]
         return float(position[0])
-
-    def _run(self, steps: int):
-        """``steps`` steps of the compiled step chained in one call (the chunk runner of simulate.run_steps,
-        called directly: a frame is a few steps, where run_steps' bookkeeping would cost more than the step)."""
-        run = self._runners.get(steps)
-        if run is None:
-            from .sim.closed_loop import call_in_place
-            from .sim.simulate import step_runner
-            runner, h = step_runner(self.step, steps), np.array([[self.h]])
-            # the parameters are replaced, never changed in place (_injected copies them): held in the buffers
-            run = remember(self._runners, steps, lambda target: call_in_place(
-                runner, [self.x, self.xb, self._reference(target, steps), self.pm, self.pbm, self.membership, h],
-                constant_from=3), RUNNER_LIMIT)
-        return run
-
-    def _reference(self, target: np.ndarray, steps: int) -> np.ndarray:
-        """The step input for ``steps`` steps: the setpoint from the last to ``target``, linearly over them
-        (position), its rate as the velocity, no acceleration, tracking and enabled (the layout of
-        simulate._reference_matrix)."""
-        ns = self.substeps
-        template = self._templates.get(steps)
-        if template is None:                     # the constant channels and the ramp, once per frame length
-            ref = np.zeros((self.n, steps, REF_CHANNELS, ns))
-            ref[:, :, 3:5, :] = 1.0
-            ramp = (np.arange(1, steps * ns + 1) / (steps * ns)).reshape(steps, ns)
-            template = remember(self._templates, steps, (ref, ramp), RUNNER_LIMIT)
-        ref, ramp = template
-        delta = target - self.setpoint
-        ref[:, :, 0, :] = self.setpoint[:, None, None] + delta[:, None, None] * ramp[None]
-        ref[:, :, 1, :] = (delta / (steps * ns * self.h))[:, None, None]
-        return ref.reshape(self.n, steps * REF_CHANNELS * ns)
 
     def advance(self, frame: Frame) -> list[dict]:
         """Take one decoded frame: the rows it gives (none for a frame not used; two when it confirms a
@@ -462,17 +537,11 @@ class Twin:
 
     def _plausible(self, frame: Frame) -> bool:
         """Measured values within IMPLAUSIBLE_FACTOR of the study's limits (positions: within the joint range
-        widened by that factor of itself; NaN, not measured, passes): the measured (n, 3) against lower and upper
-        bounds of each column at once."""
-        if self._plausible_limits is None:
-            speed, current, low, high, setpoint = (np.array(x) for x in self._limits)
-            self._plausible_limits = (np.column_stack([-low, speed, current]), np.column_stack([high, speed, current]),
-                                      setpoint, np.array(self._bus_limit))
-        lower, upper, setpoint, bus = self._plausible_limits
-        m = frame.measured
-        # NaN (not measured) compares false: it passes
-        return not ((m < -lower).any() or (m > upper).any() or (np.abs(frame.command[:, 0]) > setpoint).any()
-                    or (np.abs(frame.bus[:, 0]) > bus).any())
+        widened by that factor of itself; NaN, not measured, passes): plausibility_function."""
+        call = self._plausibility
+        call.inputs[0][...], call.inputs[1][...], call.inputs[2][...] = frame.measured, frame.command, frame.bus
+        call.evaluate()
+        return not call.outputs[0][0, 0]
 
     def _step(self, frame: Frame, dt: float) -> dict:
         """Advance the model by ``dt`` with the frame's commands; the frame's row."""
@@ -486,41 +555,38 @@ class Twin:
                     target[k] = self._positioning(k, frame, steps * step_s)
         if self.mode == "tracking":                  # follow the machine: its measured position is the reference
             target = self._tracked_reference(frame, target)
-        energy0 = self.x[:, S["e_consumed"]] - self.x[:, S["e_recovered"]]
-        x_all, xb_all, y_all = self._run(steps)(target)
-        self.x = np.array(x_all[:, -self.x.shape[1]:])
-        self.xb = np.array(xb_all[:, -self.xb.shape[1]:])
+        before = self.x                             # (replaced below, never changed in place)
+        x, xb, y = self._chain(self.x, self.xb, self.setpoint, target, (self.pm, self.pbm, self.membership), steps)
+        self.x, self.xb = np.array(x), np.array(xb)
         self.setpoint = target
-        if self.mode == "tracking":
-            self._correct(frame)
         self.last_time, self.last_seq = frame.time_s, frame.sequence
-        current = self.x[:, S["i"]]
-        energy1 = self.x[:, S["e_consumed"]] - self.x[:, S["e_recovered"]]
-        residual = frame.measured[:, 2] - current
-        flags = np.zeros(self.n, dtype=bool)
-        features = self.baseline.features(current, self.x[:, S["v"]], steps * step_s)
+        length = steps * step_s
+        values, features, residual, deviation, ewma, score, correction, link_power = self._frame_math(
+            before, x, y, frame, length, 1.0 / length if self._stepped else 0.0)
+        self._stepped = True
+        if self.mode == "tracking":                  # the correction moves by TRACKING_GAIN of the measured gap
+            self._correction = correction[:, 0].copy()
         if self.baseline.learning:
-            self.baseline.learn(features, residual)
+            self.baseline.learn(features, residual[:, 0], deviation[:, 0])
+            values[:, 5] = self.score
+            flags = np.zeros(self.n, dtype=bool)
         else:
-            r = residual - self.baseline.expected(features)
-            self.smoothed = smoothed(self.smoothed, np.where(np.isfinite(r), r, 0.0))
-            self.score = np.max(np.abs(self.smoothed) / self.baseline.spread, axis=0)
+            self.smoothed, self.score = np.array(ewma), score[:, 0].copy()
             flags = self.score > self.threshold
-        drive_power = (energy1 - energy0) / (steps * step_s)
-        values = self._values                       # (n, len(_VALUE_KEYS)), filled in place, one conversion
-        values[:, 0], values[:, 1], values[:, 2], values[:, 3] = current, y_all[:self.n, -1], drive_power, energy1
-        values[:, 4], values[:, 5] = residual, self.score
-        values[:, 6] = AMBIENT_C + RATED_RISE_K * self.x[:, S["motor_load"]]
-        values[:, 7:] = self.x[:, self._loss_columns]
-        row = {"time_s": frame.time_s, "sequence": frame.sequence}
-        row.update(zip(self._value_keys, values.ravel().tolist()))
-        row.update(zip(self._flag_keys, flags.tolist()))
-        row.update(zip(self._bus_keys, self.xb[:, 0].tolist()))
-        # each link's DC power: its drives' plus its standby [W]
-        link_power = self._membership_np @ drive_power + self._standby
-        row.update(zip(self._link_power_keys, link_power.tolist()))
-        return row
+        return dict(zip(self._row_keys, [frame.time_s, frame.sequence] + values.ravel().tolist() + flags.tolist()
+                        + self.xb[:, 0].tolist() + link_power.ravel().tolist()))
 
+    def _frame_math(self, before: np.ndarray, x: np.ndarray, y: np.ndarray, frame: Frame, length: float,
+                    rate: float) -> list:
+        """frame_function's outputs for this frame: its own buffers, valid until the next frame."""
+        math_in = self._math.inputs
+        math_in[0][...], math_in[1][...], math_in[2][...], math_in[3][...] = before, x, y, frame.measured
+        math_in[4][...], math_in[5][...] = self.baseline.coefficients, self.smoothed
+        math_in[6][...] = 1.0 if self.baseline.spread is None else self.baseline.spread
+        math_in[7][:, 0] = 0.0 if self._offset is None else self._offset
+        math_in[8][:, 0], math_in[9][...], math_in[10][...] = self._correction, length, rate
+        self._math.evaluate()
+        return self._math.outputs
 
 def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, seed: int = 0,
                     cycles: int = 1, energy_out: list | None = None, command: str = "csp") -> list[bytes]:

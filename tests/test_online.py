@@ -191,6 +191,41 @@ def test_the_loss_split_virtual_sensor_closes_the_books(study):
         assert row[f"{a}.energy_j"] == pytest.approx(losses + mechanical, rel=1e-9, abs=1e-9)
 
 
+def test_each_rows_numbers_follow_from_the_frame_and_the_twins_state_by_their_definitions(study):
+    """The row's per-frame arithmetic (a compiled function of the twin) against its definitions, computed here:
+    residual = measured - predicted current (NaN where not measured, which must not reach the score), DC power =
+    the energy's change over the frame, a link's power = its drives' plus its standby, the score zero while
+    learning, then finite."""
+    frames = []
+    for k, data in enumerate(emulated_frames(study, noise_a=0.01, seed=3, cycles=1)):
+        frame = decode(data, len(study.axes), len(study.buses))
+        if k % 7 == 3:
+            frame.measured[1, 2] = math.nan                      # A3's current not measured on this frame
+        frames.append(encode(frame))
+    twin = Twin(study, mode="tracking", learn_frames=200)
+    rows, states = [], []
+    for data in frames:
+        frame = decode(data, twin.n, twin.nb)
+        rows += twin.advance(frame)
+        states.append((frame.measured.copy(), twin.x.copy()))
+    from energyopt.sim.closed_loop import S as states_of
+    standby = {b.name: b.supply.standby_power_w for b in study.buses}
+    for k, (row, (measured, x)) in enumerate(zip(rows, states)):
+        for j, a in enumerate(study.axis_names):
+            assert row[f"{a}.current_a"] == x[j, states_of["i"]]
+            residual = measured[j, 2] - x[j, states_of["i"]]
+            assert (math.isnan(row[f"{a}.residual_a"]) and math.isnan(residual)) or row[f"{a}.residual_a"] == residual
+            assert math.isfinite(row[f"{a}.score"]) and (k >= 200 or row[f"{a}.score"] == 0.0)
+            if k:
+                dt = row["time_s"] - rows[k - 1]["time_s"]
+                change = row[f"{a}.energy_j"] - rows[k - 1][f"{a}.energy_j"]
+                assert row[f"{a}.dc_power_w"] == pytest.approx(change / dt, rel=1e-9, abs=1e-9)
+        for b in study.buses:
+            drives = sum(row[f"{a}.dc_power_w"] for a in b.axes)
+            assert row[f"{b.name}.dc_power_w"] == pytest.approx(drives + standby[b.name], rel=1e-12, abs=1e-12)
+    assert sum(math.isnan(r["A3.residual_a"]) for r in rows) == len(rows[3::7])
+
+
 def test_positioning_commands_are_interpolated_by_the_twins_drives_like_the_simulators(study):
     """Mode 1: the study's moves sent as positioning commands (target, limits, start toggle); the twin's
     drives plan each profile themselves. One run costs what the closed-loop simulation of the same study

@@ -481,7 +481,7 @@ def compiled_by_key(name: str, key: str, build) -> ca.Function:
     return _load(name, target)
 
 
-class _BufferedCall:
+class BufferedCall:
     """A compiled function with its casadi buffer and numpy input/output arrays registered once: through
     SWIG, making a buffer and registering one array cost ~3-10 us each, many times a short chunk's work."""
 
@@ -510,7 +510,7 @@ class _BufferedCall:
         return self.outputs
 
 
-_BUFFERED: dict[int, _BufferedCall] = {}
+_BUFFERED: dict[int, BufferedCall] = {}
 
 
 def call_in_place(fn: ca.Function, args: list[np.ndarray], constant_from: int | None = None) -> list[np.ndarray]:
@@ -525,7 +525,7 @@ def call_in_place(fn: ca.Function, args: list[np.ndarray], constant_from: int | 
     """
     call = _BUFFERED.get(id(fn))
     if call is None or call.fn is not fn:
-        call = _BufferedCall(fn)
+        call = BufferedCall(fn)
         remember(_BUFFERED, id(fn), call)
     return call(args, constant_from)
 
