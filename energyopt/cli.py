@@ -99,6 +99,9 @@ def _parser() -> argparse.ArgumentParser:
     emu.add_argument("study", help="study TOML file")
     emu.add_argument("--send", required=True, metavar="udp://HOST:PORT", help="where to send the frames")
     emu.add_argument("--cycles", type=int, default=1, help="repetitions of the study's run (default 1)")
+    emu.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a study field by its dotted path, e.g. --set axes.A2.max_velocity_rad_s=1.0 "
+                          "(repeatable): the machine runs that study")
     emu.add_argument("--inject", action="append", default=[], metavar="SPEC",
                      help="a deviation from a time (repeatable): AXIS:friction=K@T, AXIS:resistance=K@T (AXIS * for "
                           "every axis), AXIS:encoder=stuck@T or payload=KG@T, e.g. A2:friction=1.3@6.0")
@@ -118,7 +121,8 @@ def _parser() -> argparse.ArgumentParser:
     idn.add_argument("--seed", type=int, default=0, help="seed of the excitation search (default 0)")
     idn.add_argument("--hold-out", nargs="+", default=[], metavar="FILE", help="logs to judge the fit on")
     idn.add_argument("--what", default="friction,payload", metavar="LIST",
-                     help="what to identify: friction, payload, inertia (default: friction,payload)")
+                     help="what to identify: friction, payload, inertia, losses (the motors' resistance and the "
+                          "links' standby, from the links' voltage and supply current) (default: friction,payload)")
     idn.add_argument("--columns", default=None, metavar="MAP.toml", help="another logger's column names and units")
     idn.add_argument("--out", default=None, help="output folder (default: out/<study name>_identified)")
     idn.add_argument("--report", action=argparse.BooleanOptionalAction, default=True,
@@ -471,7 +475,7 @@ def cmd_emulate(args) -> int:
     from .online import emulated_frames, replay_rows, send_udp
     from .study import load_study
 
-    study = load_study(args.study)
+    study = load_study(args.study, args.overrides)
     host, port = _udp_address(args.send, "--send")
     if not 1 <= args.cycles <= 100_000:
         raise InputError("--cycles", "", f"is {args.cycles}; allowed: 1 to 100000")
@@ -481,17 +485,27 @@ def cmd_emulate(args) -> int:
     frames = emulated_frames(study, inject=inject, noise_a=args.noise, seed=args.seed, cycles=args.cycles,
                              command="positioning" if args.positioning else "csp")
     if args.replay_file:
-        import csv
-        rows = replay_rows(frames, study)
-        path = Path(args.replay_file)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with path.open("w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
+        _write_replay(Path(args.replay_file), replay_rows(frames, study))
     send_udp(frames, host, port, study.simulation.bus_cycle_s if args.realtime else None)
     print(f"sent {len(frames)} frames to udp://{host}:{port}")
     return 0
+
+
+def _write_replay(path: Path, rows: list[dict]) -> None:
+    """A replay file: Parquet for a ``.parquet`` name, else CSV (docs/online.md), written whole or not at all."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".part")
+    if path.suffix.lower() == ".parquet":
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+        pq.write_table(pa.Table.from_pylist(rows), tmp)
+    else:
+        import csv
+        with tmp.open("w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+    os.replace(tmp, path)
 
 
 def _injection(text: str, study) -> list[dict]:
@@ -532,10 +546,15 @@ def cmd_identify(args) -> int:
         raise InputError("--seed", "", f"is {args.seed}; allowed: an integer from 0 to {2 ** 32 - 1}")
     study = load_study(args.study)
     if args.design_excitation:
-        return _design_excitation(args, study, what)
+        from .identify import MECHANICAL
+        if not any(w in MECHANICAL for w in what):
+            raise InputError("--what", "", f"is {args.what!r} with --design-excitation; allowed: one or more of "
+                             f"{', '.join(MECHANICAL)} (the excitation is designed for what the current shows)")
+        return _design_excitation(args, study, tuple(w for w in what if w in MECHANICAL))
     columns = read_column_map(args.columns)
-    logs = [read_log(p, study, columns) for p in args.log]
-    hold_out = [read_log(p, study, columns) for p in args.hold_out]
+    links = "losses" in what                       # the loss chain is identified from the links' DC side
+    logs = [read_log(p, study, columns, need_links=links) for p in args.log]
+    hold_out = [read_log(p, study, columns, need_links=links) for p in args.hold_out]
     out = Path(args.out) if args.out else Path("out") / f"{safe_file_name(study.name)}_identified"
     print(f"identifying {', '.join(what)} of {study.name} from {len(logs)} log(s) ...", file=sys.stderr)
     ident = identify(study, logs, hold_out, what)
@@ -553,8 +572,18 @@ def cmd_identify(args) -> int:
         return files
     files = _write_atomically(out, write)
     d = ident.to_dict()
-    print(f"condition number of the base regressor {d['condition_number']:.3g}, {len(d['base_parameters'])} base "
-          "parameters")
+    if ident.fit is not None:
+        print(f"condition number of the base regressor {d['condition_number']:.3g}, {len(d['base_parameters'])} base "
+              "parameters")
+    if ident.losses is not None:
+        chain = d["losses"]
+        print("copper factor " + ", ".join(f"{a} {v:.4g} +- {chain['copper_factor_standard_error'][a]:.2g}"
+                                            for a, v in chain["copper_factor"].items())
+              + "; standby " + ", ".join(f"{b} {v:.4g} W" for b, v in chain["standby_w"].items()))
+        for log, links_ in d["link_energies"].items():
+            print(f"DC energy {Path(log).name}: " + ", ".join(
+                f"{b} before {v['before_error_percent']:+.2f} %, after {v['after_error_percent']:+.2f} %"
+                for b, v in links_.items()))
     for tag in ("before", "after"):
         for log, axes in d["residuals"][tag].items():
             cells = ", ".join(f"{a} {v['rms_error_a']:.4f} A rms, energy {v['energy_error_percent']:+.2f} %"

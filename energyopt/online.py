@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .model.bus import BS, BUS_STATE
 from .sim.closed_loop import REF_CHANNELS, BufferedCall, S
 from .caches import remember
 from .errors import InputError
@@ -588,6 +589,12 @@ class Twin:
         self._math.evaluate()
         return self._math.outputs
 
+#: a link's energy delivered by its supply on the DC side: grid import less export less the supply's own loss,
+#: as weights of the bus state (BUS_STATE)
+_LINK_ENERGY = np.array([{"e_import": 1.0, "e_export": -1.0, "e_supply_loss": -1.0}.get(name, 0.0)
+                         for name in BUS_STATE])
+
+
 def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, seed: int = 0,
                     cycles: int = 1, energy_out: list | None = None, command: str = "csp") -> list[bytes]:
     """The machine, emulated: the study's planned motion streamed as CSP setpoints, one frame per bus cycle,
@@ -637,6 +644,7 @@ def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, 
         else:
             cmd, modes = np.column_stack([setpoints[f % len(setpoints)], np.full((n, 3), math.nan)]), np.full(n, CSP)
         frame = Frame(f, t, modes, toggles.copy(), cmd, np.full((n, 3), math.nan), np.full((nb, 2), math.nan))
+        delivered0, voltage0 = machine.xb @ _LINK_ENERGY, machine.xb[:, BS["voltage"]].copy()
         machine.advance(frame)
         position = machine.x[:, S["q"]].copy()
         stuck = next((d for d in active if d.get("encoder") == "stuck"), None)
@@ -646,7 +654,11 @@ def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, 
             position[k] = frozen
         frame.measured = np.column_stack([position, machine.x[:, S["v"]],
                                           machine.x[:, S["i"]] + noise_a * rng.standard_normal(n)])
-        frame.bus = np.column_stack([machine.xb[:, 0], np.full(nb, math.nan)])
+        # each link's supply current on its DC side, averaged over the frame (the energy the supply delivered
+        # into the link over the frame's mean voltage), as a drive's filtered DC-link measurement
+        voltage = machine.xb[:, BS["voltage"]]
+        supply_current = (machine.xb @ _LINK_ENERGY - delivered0) / (sim.bus_cycle_s * 0.5 * (voltage + voltage0))
+        frame.bus = np.column_stack([voltage, supply_current])
         frames.append(encode(frame))
         if energy_out is not None:
             energy_out.append(float(np.sum(machine.x[:, S["e_consumed"]] - machine.x[:, S["e_recovered"]])))
@@ -659,8 +671,12 @@ def _injected(machine: Twin, inject: dict, P: dict) -> Twin:
     (``encoder = "stuck"``, applied to the measurements), or the payload's mass changed (``payload_kg``: a
     different mechanics, so a twin of the study with that payload takes over the machine's state)."""
     if "payload_kg" in inject:
-        from .study import load_study
-        study = load_study(machine.study.path, {"robot.payload.mass_kg": inject["payload_kg"]})
+        import copy
+
+        from .study import study_from_document
+        document = copy.deepcopy(machine.study.document)      # (the study as loaded, its --set included)
+        document.setdefault("robot", {}).setdefault("payload", {})["mass_kg"] = inject["payload_kg"]
+        study = study_from_document(document, machine.study.path, machine.study.origins)
         other = Twin(study, learn_frames=1)
         for attr in ("x", "xb", "setpoint", "last_time", "last_seq", "_profiles", "_toggle", "_velocity"):
             setattr(other, attr, getattr(machine, attr))

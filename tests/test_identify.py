@@ -95,10 +95,16 @@ def test_the_cli_writes_a_calibrated_study_that_loads_and_simulates_like_the_mac
 
 
 def _emulated_log(study, path, cycles: int, seed: int):
-    from energyopt.online import emulated_frames, replay_rows
     inject = [{"axis": a, "friction": FRICTION, "from_s": 0.0} for a in study.axis_names] + [
         {"payload_kg": PAYLOAD_KG, "from_s": 0.0}]
-    rows = replay_rows(emulated_frames(study, inject=inject, noise_a=0.01, seed=seed, cycles=cycles), study)
+    return _emulated_csv(study, inject, path, cycles, seed)
+
+
+def _emulated_csv(machine, inject, path, cycles: int, seed: int):
+    """emulate's machine running the study ``machine`` with the deviations ``inject``, 0.01 A current noise,
+    written as its replay file (CSV)."""
+    from energyopt.online import emulated_frames, replay_rows
+    rows = replay_rows(emulated_frames(machine, inject=inject, noise_a=0.01, seed=seed, cycles=cycles), machine)
     with open(path, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
@@ -178,8 +184,59 @@ def test_another_loggers_columns_are_mapped_by_a_column_file(study, simulated_ma
 
 
 def test_what_names_only_what_can_be_identified(capsys, tmp_path):
-    assert main(["identify", str(REFERENCE_STUDY), "--log", "x.csv", "--what", "losses"]) == 2
-    assert "--what" in capsys.readouterr().err
+    assert main(["identify", str(REFERENCE_STUDY), "--log", "x.csv", "--what", "friction,mass"]) == 2
+    err = capsys.readouterr().err
+    assert "--what" in err and "losses" in err and "Traceback" not in err
+    assert main(["identify", str(REFERENCE_STUDY), "--design-excitation", "--what", "losses",
+                 "--out", str(tmp_path / "x")]) == 2
+    assert "--what" in capsys.readouterr().err and not (tmp_path / "x").exists()
+
+
+RESISTANCE = 1.5
+#: the reference study's moves slower (another motion than the fitted one, for the held-out log)
+SLOWER = {f"axes.{a}.{k}": v for a in ("A2", "A3") for k, v in (("max_velocity_rad_s", 1.0),
+                                                                 ("max_acceleration_rad_s2", 3.0))}
+
+
+def _resistance_log(path, cycles: int, seed: int, overrides=None):
+    """emulate's machine with every winding's resistance x 1.5 (hot windings), logged with its DC link's
+    voltage and supply current, on the reference study's motion (or ``overrides`` of it)."""
+    machine = energyopt.load_study(REFERENCE_STUDY, overrides or {})
+    inject = [{"axis": a, "resistance": RESISTANCE, "from_s": 0.0} for a in machine.axis_names]
+    return _emulated_csv(machine, inject, path, cycles, seed)
+
+
+def test_the_dc_side_losses_of_an_emulated_machine_are_found_and_predict_another_motion(study, tmp_path, capsys):
+    """--what losses: the windings' resistance (x 1.5 in the machine) and the link's standby (the data files'
+    14 W) from three cycles; a slower motion held out, its DC energy from the twin of the calibrated study."""
+    fit_log = _resistance_log(tmp_path / "fit.csv", 3, 1)
+    held = _resistance_log(tmp_path / "slow.csv", 1, 2, SLOWER)
+    out = tmp_path / "out"
+    assert main(["identify", str(REFERENCE_STUDY), "--log", str(fit_log), "--hold-out", str(held),
+                 "--what", "losses", "--out", str(out)]) == 0
+    d = json.loads((out / "identification.json").read_text())["losses"]
+    standby = sum(a.drivetrain.inverter.standby_power_w for a in study.axes) + study.buses[0].supply.standby_power_w
+    for a in study.axes:
+        assert d["copper_factor"][a.name] == pytest.approx(RESISTANCE, rel=0.08), a.name
+        assert d["resistance_line_to_line_ohm"][a.name] == pytest.approx(
+            d["copper_factor"][a.name] * a.drivetrain.motor.resistance_line_to_line_ohm, rel=1e-12)
+    assert d["standby_w"]["bus"] == pytest.approx(standby, abs=1.0)
+    energies = json.loads((out / "identification.json").read_text())["link_energies"][str(held)]["bus"]
+    assert abs(energies["before_error_percent"]) > 5.0 and abs(energies["after_error_percent"]) < 0.5
+    calibrated = energyopt.load_study(out / "calibrated_study.toml")
+    for a, b in zip(calibrated.axes, study.axes):
+        assert a.drivetrain.motor.resistance_line_to_line_ohm == pytest.approx(
+            d["copper_factor"][a.name] * b.drivetrain.motor.resistance_line_to_line_ohm)
+    assert "copper factor" in capsys.readouterr().out
+
+
+def test_losses_need_the_links_dc_side(simulated_machine, tmp_path, capsys):
+    machine, folder, fit_run, held = simulated_machine
+    log = write_log(tmp_path / "no_links.csv", fit_run, 0.0, 1)
+    assert main(["identify", str(REFERENCE_STUDY), "--log", str(log), "--what", "losses",
+                 "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "bus.voltage_v" in err and "missing" in err and not (tmp_path / "out").exists()
 
 
 def test_a_designed_excitation_conditions_the_fit_and_separates_the_friction(study, tmp_path):

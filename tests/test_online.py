@@ -443,6 +443,25 @@ def test_a_replay_file_of_either_command_mode_gives_the_rows_of_the_live_stream(
         assert [r[f"{a}.energy_j"] for r in replayed] == pytest.approx([r[f"{a}.energy_j"] for r in live], rel=1e-12)
 
 
+def test_emulate_writes_parquet_for_a_parquet_name_and_runs_the_study_its_set_changes(study, tmp_path, capsys):
+    """`emulate --replay-file X.parquet` is a Parquet file (it used to be CSV under that name) that replays to the
+    stream; `--set` slows the machine's moves (more frames for the same moves); the links' supply current is
+    measured (identify --what losses reads it: tests/test_identify.py); a bad --set is exit 2, nothing written."""
+    from energyopt.cli import main
+    import pyarrow.parquet as pq
+    path = tmp_path / "slow.parquet"
+    assert main(["emulate", str(REFERENCE_STUDY), "--send", "udp://127.0.0.1:9", "--set", "axes.A2.max_velocity_rad_s=1.0",
+                 "--set", "axes.A3.max_velocity_rad_s=1.0", "--replay-file", str(path)]) == 0
+    table = pq.read_table(path).to_pydict()
+    frames = read_replay(path, study)
+    assert len(frames) == len(table["time_s"]) > len(emulated_frames(study))
+    current, voltage = np.array(table["bus.supply_current_a"]), np.array(table["bus.voltage_v"])
+    assert np.all(np.isfinite(current)) and np.all(np.isfinite(voltage)) and current.max() > 0.1
+    assert main(["emulate", str(REFERENCE_STUDY), "--send", "udp://127.0.0.1:9", "--set", "axes.A2.max_velocity_rad_s=-1",
+                 "--replay-file", str(tmp_path / "bad.parquet")]) == 2
+    assert "--set" in capsys.readouterr().err and not (tmp_path / "bad.parquet").exists()
+
+
 def test_the_secure_opc_ua_server_takes_only_encrypted_sessions_of_its_users(study, tmp_path):
     """Secure mode: a certificate made with the cryptography package, a users file of password hashes. A client
     with its own certificate, Basic256Sha256 SignAndEncrypt and a listed user's password reads the energy; the

@@ -116,6 +116,9 @@ def read_log(path: str | Path, study, columns: ColumnMap | None = None, *, need_
     def series(field: str, required: bool) -> np.ndarray | None:
         name, scale = columns.column(field)
         if name not in data:
+            if required and field.endswith(LINK_FIELDS):
+                raise InputError(str(path), name, f"missing{where}; --what losses needs per link "
+                                 f"{', '.join(LINK_FIELDS)} (docs/identify.md)")
             if required:
                 raise InputError(str(path), name, f"missing{where}; a log for identification has time_s and per axis "
                                  f"{', '.join(AXIS_FIELDS)} (docs/identify.md)")

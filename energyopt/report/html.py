@@ -219,17 +219,34 @@ def identification_page(ident) -> dict:
     """``energyopt identify``: the identified values, and per log and axis measured current against the
     study's prediction before and after calibration, with the energies."""
     d = ident.to_dict()
-    tables = [{"title": "Identification", "columns": ["", "value"],
-               "rows": [["study", ident.study.name], ["identified", ", ".join(ident.what)],
-                        ["rows fitted", str(d["rows"])], ["condition number (base regressor)",
-                                                          f"{d['condition_number']:.3g}"]]}]
-    if d["friction"]:
+    summary = [["study", ident.study.name], ["identified", ", ".join(ident.what)]]
+    if ident.fit is not None:
+        summary += [["rows fitted", str(d["rows"])], ["condition number (base regressor)",
+                                                      f"{d['condition_number']:.3g}"]]
+    tables = [{"title": "Identification", "columns": ["", "value"], "rows": summary}]
+    if ident.losses is not None:
+        chain = d["losses"]
+        tables.append({"title": "Loss chain (from the links' DC side)",
+                       "columns": ["axis", "copper factor", "resistance R12 [ohm]", "(study)"],
+                       "rows": [[a, f"{v:.4g} ± {chain['copper_factor_standard_error'][a]:.2g}",
+                                 f"{chain['resistance_line_to_line_ohm'][a]:.4g}",
+                                 f"{chain['study_resistance_line_to_line_ohm'][a]:.4g}"]
+                                for a, v in chain["copper_factor"].items()]})
+        tables.append({"title": "Links: standby and DC energy",
+                       "columns": ["log", "", "link", "standby [W] (study)", "measured [J]", "before [J]",
+                                   "after [J]"],
+                       "rows": [[Path(log).name, "held out" if log in d["hold_out"] else "fitted", b,
+                                 f"{chain['standby_w'][b]:.4g} ({chain['study_standby_w'][b]:.4g})",
+                                 f"{v['measured_j']:.2f}", f"{v['before_j']:.2f} ({v['before_error_percent']:+.2f} %)",
+                                 f"{v['after_j']:.2f} ({v['after_error_percent']:+.2f} %)"]
+                                for log, links in d["link_energies"].items() for b, v in links.items()]})
+    if d.get("friction"):
         tables.append({"title": "Friction (joint side, motor and gear together)",
                        "columns": ["axis", "Coulomb [N m]", "(study)", "viscous [N m s/rad]", "(study)"],
                        "rows": [[a, f"{v['coulomb_nm']:.4g}", f"{v['study_coulomb_nm']:.4g}",
                                  f"{v['viscous_nm_s_per_rad']:.4g}", f"{v['study_viscous_nm_s_per_rad']:.4g}"]
                                 for a, v in d["friction"].items()]})
-    if d["payload"]:
+    if d.get("payload"):
         p = d["payload"]
         tables.append({"title": "Payload", "columns": ["", "identified", "study"],
                        "rows": [["mass [kg]", f"{p['mass_kg']:.4g}", f"{p['study_mass_kg']:.4g}"],
