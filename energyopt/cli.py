@@ -104,7 +104,8 @@ def _parser() -> argparse.ArgumentParser:
                           "(repeatable): the machine runs that study")
     emu.add_argument("--inject", action="append", default=[], metavar="SPEC",
                      help="a deviation from a time (repeatable): AXIS:friction=K@T, AXIS:resistance=K@T (AXIS * for "
-                          "every axis), AXIS:encoder=stuck@T or payload=KG@T, e.g. A2:friction=1.3@6.0")
+                          "every axis), AXIS:encoder=stuck@T, payload=KG@T or JOINT:mass=KG@T (KG added to the link "
+                          "the joint moves), e.g. A2:friction=1.3@6.0")
     emu.add_argument("--positioning", action="store_true",
                      help="send the study's moves as positioning commands (mode 1) instead of CSP setpoints")
     emu.add_argument("--noise", type=float, default=0.0, metavar="A", help="current measurement noise [A rms]")
@@ -510,13 +511,16 @@ def _write_replay(path: Path, rows: list[dict]) -> None:
 
 def _injection(text: str, study) -> list[dict]:
     """One --inject SPEC as the emulator's deviations (``*`` as the axis: one for each axis)."""
+    joints = list(study.mechanics.model.names)[1:]
     allowed = (f"allowed: AXIS:friction=K@T, AXIS:resistance=K@T (AXIS an axis of the study: "
-               f"{', '.join(study.axis_names)}, or * for every axis), AXIS:encoder=stuck@T or payload=KG@T; K from 0 "
-               "to 100, T from 0 to 1e6 s")
+               f"{', '.join(study.axis_names)}, or * for every axis), AXIS:encoder=stuck@T, payload=KG@T or "
+               f"JOINT:mass=KG@T (KG added to the link JOINT moves: {', '.join(joints)}); K from 0 to 100, KG from "
+               "-1000 to 1000, T from 0 to 1e6 s")
     number = r"([0-9]+(?:\.[0-9]*)?(?:[eE][+-]?[0-9]+)?)"
     axis = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_-]*|\*):(friction|resistance)=" + number + "@" + number, text)
     stuck = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_-]*):encoder=stuck@" + number, text)
     payload = re.fullmatch(r"payload=" + number + "@" + number, text)
+    link = re.fullmatch(r"([A-Za-z_][A-Za-z0-9_./-]*):mass=([+-]?" + number[1:] + "@" + number, text)
     out = []
     if axis and (axis.group(1) in study.axis_names or axis.group(1) == "*") and float(axis.group(3)) <= 100:
         names = study.axis_names if axis.group(1) == "*" else [axis.group(1)]
@@ -525,6 +529,13 @@ def _injection(text: str, study) -> list[dict]:
         out = [{"axis": stuck.group(1), "encoder": "stuck", "from_s": float(stuck.group(2))}]
     elif payload and float(payload.group(1)) <= 1e4:
         out = [{"payload_kg": float(payload.group(1)), "from_s": float(payload.group(2))}]
+    elif link and link.group(1) in joints and abs(float(link.group(2))) <= 1e3:
+        model = study.mechanics.model
+        mass = model.inertias[model.getJointId(link.group(1))].mass
+        if not mass + float(link.group(2)) > 0:
+            raise InputError("--inject", "", f"is {text[:60]!r}: the link {link.group(1)} moves has {mass:.4g} kg; "
+                             f"allowed: a change that leaves it a positive mass (more than {-mass:.4g} kg)")
+        out = [{"joint": link.group(1), "link_mass_kg": float(link.group(2)), "from_s": float(link.group(3))}]
     if not out or not out[0]["from_s"] <= 1e6:
         raise InputError("--inject", "", f"is {text[:60]!r}; {allowed}")
     return out

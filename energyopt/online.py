@@ -601,8 +601,9 @@ def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, 
     followed by the same closed loop as the twin's (a :class:`Twin` on the machine's own parameters), whose
     position, velocity and current are the frame's measurements, with Gaussian current noise ``noise_a``
     [A rms]. ``inject``: a deviation from controller time ``from_s`` [s] (:func:`_injected`), e.g.
-    ``{"axis": "A2", "friction": 1.3, "from_s": 6.0}``, or a list of them (a payload change first). ``cycles`` repeats the study's run. ``energy_out``, when given,
-    receives the machine's net DC energy of all its drives after each frame [J] (what a meter would read).
+    ``{"axis": "A2", "friction": 1.3, "from_s": 6.0}``, or a list of them (in time order; at one time a mechanics
+    change first). ``cycles`` repeats the study's run. ``energy_out``, when given, receives the machine's net DC
+    energy of all its drives after each frame [J] (what a meter would read).
     ``command = "positioning"``: the study's moves as positioning commands instead (mode 1: each move's
     targets and limits, its axes' start toggles flipped when the move starts), the drives interpolating."""
     from .sim.closed_loop import P
@@ -621,7 +622,7 @@ def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, 
     n, nb = len(study.axes), len(study.buses)
     frames, frozen = [], None
     pending_injections = sorted(([inject] if isinstance(inject, dict) else list(inject or ())),
-                                key=lambda d: ("payload_kg" not in d, d.get("from_s", 0.0)))
+                                key=lambda d: (d.get("from_s", 0.0), "payload_kg" not in d and "link_mass_kg" not in d))
     active: list[dict] = []
     count = len(setpoints) * cycles
     for f in range(count):
@@ -665,27 +666,43 @@ def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, 
     return frames
 
 
+#: the step parameters a deviation changes in place (friction, resistance): kept when the mechanics change
+_DEVIATED = ("joint_coulomb_nm", "joint_viscous_nm_s", "motor_coulomb_nm", "motor_viscous_nm_s", "resistance")
+
+
 def _injected(machine: Twin, inject: dict, P: dict) -> Twin:
     """The machine after a deviation: an axis' friction (``friction``: factor on joint and motor Coulomb and
     viscous friction) or winding resistance (``resistance``: factor) changed, its encoder stuck
-    (``encoder = "stuck"``, applied to the measurements), or the payload's mass changed (``payload_kg``: a
-    different mechanics, so a twin of the study with that payload takes over the machine's state)."""
-    if "payload_kg" in inject:
+    (``encoder = "stuck"``, applied to the measurements), or its mechanics changed: the payload's mass
+    (``payload_kg``) or a link's (``link_mass_kg`` added to the body ``joint`` moves, at its centre of mass, so
+    that the centre of mass stays), where a twin of the changed study takes over the machine's state."""
+    if "payload_kg" in inject or "link_mass_kg" in inject:
         import copy
 
         from .study import study_from_document
         document = copy.deepcopy(machine.study.document)      # (the study as loaded, its --set included)
-        document.setdefault("robot", {}).setdefault("payload", {})["mass_kg"] = inject["payload_kg"]
-        study = study_from_document(document, machine.study.path, machine.study.origins)
-        other = Twin(study, learn_frames=1)
+        robot = document.setdefault("robot", {})
+        if "payload_kg" in inject:
+            robot.setdefault("payload", {})["mass_kg"] = inject["payload_kg"]
+        else:
+            import pinocchio as pin
+            model, joint = machine.study.mechanics.model, inject["joint"]
+            added = pin.Inertia(inject["link_mass_kg"], model.inertias[model.getJointId(joint)].lever,
+                                np.zeros((3, 3))).toDynamicParameters()
+            corrections = robot.setdefault("inertia_corrections", {})
+            corrections[joint] = [float(x) for x in np.asarray(corrections.get(joint, np.zeros(10))) + added]
+        other = Twin(study_from_document(document, machine.study.path, machine.study.origins), learn_frames=1)
         for attr in ("x", "xb", "setpoint", "last_time", "last_seq", "_profiles", "_toggle", "_velocity"):
             setattr(other, attr, getattr(machine, attr))
+        other.pm = other.pm.copy()
+        for name in _DEVIATED:                                  # the deviations applied before stay
+            other.pm[P[name]] = machine.pm[P[name]]
         return other
     if "axis" in inject and ("friction" in inject or "resistance" in inject):
         k = machine.study.axis_names.index(inject["axis"])
         machine.pm = machine.pm.copy()
         if "friction" in inject:
-            for name in ("joint_coulomb_nm", "joint_viscous_nm_s", "motor_coulomb_nm", "motor_viscous_nm_s"):
+            for name in _DEVIATED[:4]:
                 machine.pm[P[name], k] *= inject["friction"]
         if "resistance" in inject:
             machine.pm[P["resistance"], k] *= inject["resistance"]

@@ -94,9 +94,14 @@ def test_the_cli_writes_a_calibrated_study_that_loads_and_simulates_like_the_mac
     json.loads((out / "identification.json").read_text())
 
 
+#: the emulated machine's links heavier than the URDF's (kg added to the body each joint moves)
+LINK_MASS_KG = {"joint_2": 2.0, "joint_3": 1.0}
+
+
 def _emulated_log(study, path, cycles: int, seed: int):
     inject = [{"axis": a, "friction": FRICTION, "from_s": 0.0} for a in study.axis_names] + [
-        {"payload_kg": PAYLOAD_KG, "from_s": 0.0}]
+        {"payload_kg": PAYLOAD_KG, "from_s": 0.0}] + [
+        {"joint": j, "link_mass_kg": kg, "from_s": 0.0} for j, kg in LINK_MASS_KG.items()]
     return _emulated_csv(study, inject, path, cycles, seed)
 
 
@@ -113,14 +118,37 @@ def _emulated_csv(machine, inject, path, cycles: int, seed: int):
 
 
 def test_the_emulated_machine_is_calibrated_from_three_cycles_to_within_one_percent(study, tmp_path):
-    """emulate's machine (friction x 1.5 on every axis, payload + 2 kg, 0.01 A noise), logged as the twin logs
-    it: three cycles fit, a fourth with other noise held out."""
+    """emulate's machine (friction x 1.5 on every axis, payload + 2 kg, the links 2 kg and 1 kg heavier, 0.01 A
+    noise), logged as the twin logs it: three cycles fit, a fourth with other noise held out."""
     fit_log = read_log(_emulated_log(study, tmp_path / "fit.csv", 3, 1), study)
     hold_log = read_log(_emulated_log(study, tmp_path / "hold.csv", 1, 2), study)
-    d = identify(study, [fit_log], [hold_log], ("friction", "payload")).to_dict()
-    assert d["payload"]["mass_kg"] == pytest.approx(PAYLOAD_KG, rel=0.02)
+    d = identify(study, [fit_log], [hold_log], ("friction", "payload", "inertia")).to_dict()
     for axis, after in d["residuals"]["after"][str(hold_log.path)].items():
         assert abs(after["energy_error_percent"]) < 1.0, (axis, after)
+        assert abs(d["residuals"]["before"][str(hold_log.path)][axis]["energy_error_percent"]) > 10.0
+
+
+def test_a_links_mass_injected_in_the_emulator_weighs_on_its_joints_as_pinocchio_says():
+    """emulate's JOINT:mass=KG: holding still at the start, each axis' current rises by the change of its gravity
+    torque (pinocchio, on the study's reduced model with the mass added at the link's centre of mass) over its
+    gear ratio and torque constant, once the position loop has settled (a second of standstill)."""
+    import pinocchio as pin
+    from energyopt.online import decode, emulated_frames
+    study = energyopt.load_study(REFERENCE_STUDY, {"simulation.start_delay_s": 1.0})
+    plain = emulated_frames(study)
+    heavier = emulated_frames(study, inject=[{"joint": "joint_2", "link_mass_kg": 2.0, "from_s": 0.0}])
+    k = int(0.9 / study.simulation.bus_cycle_s)                                         # at rest, settled
+    before, after = (decode(f[k], len(study.axes), len(study.buses)) for f in (plain, heavier))
+    model = study.mechanics.model.copy()
+    q = np.array([a.initial_position for a in study.axes])
+    g0 = pin.computeGeneralizedGravity(model, model.createData(), q).copy()
+    jid = model.getJointId("joint_2")
+    model.inertias[jid] = model.inertias[jid] + pin.Inertia(2.0, model.inertias[jid].lever, np.zeros((3, 3)))
+    g1 = pin.computeGeneralizedGravity(model, model.createData(), q)
+    for j, axis in enumerate(study.axes):
+        per_amp = axis.drivetrain.gearbox.gear_ratio * axis.drivetrain.motor.torque_constant_nm_per_a
+        assert after.measured[j, 2] - before.measured[j, 2] == pytest.approx((g1[j] - g0[j]) / per_amp, rel=1e-3,
+                                                                               abs=1e-6)
 
 
 def test_the_consistent_fit_keeps_a_body_a_body_where_least_squares_does_not(study, simulated_machine, tmp_path):

@@ -526,3 +526,18 @@ def test_online_options_out_of_range_are_one_clear_error(tmp_path, capsys, optio
     assert len(err) == 1 and err[0].startswith(f"energyopt: error: {named}"), err
     assert "allowed" in err[0] or "goes with" in err[0], err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("spec, ok", [
+    ("joint_2:mass=2@0", True), ("joint_3:mass=-1.5@0.5", True), ("*:resistance=1.3@0", True),
+    ("joint_9:mass=2@0", False), ("joint_2:mass=-50@0", False), ("joint_2:mass=2000@0", False),
+    ("A2:mass=2@0", False), ("joint_2:mass=two@0", False),
+])
+def test_emulate_takes_the_inject_specs_the_docs_give_and_refuses_the_rest(tmp_path, capsys, spec, ok):
+    from energyopt.cli import main
+    replay = tmp_path / "r.csv"
+    status = main(["emulate", str(REFERENCE_STUDY), "--send", "udp://127.0.0.1:9", "--inject", spec,
+                   "--replay-file", str(replay)])
+    err = capsys.readouterr().err
+    assert status == (0 if ok else 2) and "Traceback" not in err
+    assert replay.exists() == ok and (ok or "--inject" in err)
