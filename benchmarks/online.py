@@ -2,8 +2,8 @@
 
     python benchmarks/online.py                  # compute per frame
     python benchmarks/online.py --memory 1000000 # resident memory over a million frames
-    python benchmarks/online.py --false-alarms 1 # anomaly flags over an hour of normal frames (about 17 min)
-    python benchmarks/online.py --calibrated 1   # a twin of a calibrated study beside its machine, an hour (25 min)
+    python benchmarks/online.py --false-alarms 1 # anomaly flags over an hour of normal frames (about 10 min)
+    python benchmarks/online.py --calibrated 1   # a twin of a calibrated study beside its machine, an hour (6 min)
 
 For the reference study and the six-axis KR10 study: frames of an emulated machine (a repeated run of the
 study, CSP setpoints, noisy currents) fed to a tracking twin, one frame at a time as the listener does; prints
@@ -116,8 +116,9 @@ def false_alarms(hours: float) -> None:
 
 def calibrated(hours: float) -> None:
     """The twin on a calibrated study beside the machine it was calibrated to: the emulated reference machine
-    with every axis' friction x 1.5 and a 7 kg payload (noise 0.01 A rms), identified from three cycles
-    (energyopt identify, friction and payload), then ``hours`` of its frames fed to a tracking twin of the
+    with every axis' friction x 1.5, a 7 kg payload and its links 2 kg (joint_2's) and 1 kg (joint_3's) heavier
+    (noise 0.01 A rms), identified from three cycles (energyopt identify, friction, payload and inertia), then
+    ``hours`` of its frames fed to a tracking twin of the
     calibrated study (and, with ``--compare``, to one of the study as written); flags and the highest score."""
     import tomli_w
 
@@ -127,7 +128,8 @@ def calibrated(hours: float) -> None:
 
     study = energyopt.load_study(REPO / "studies" / "pick_and_place" / "study.toml")
     inject = [{"axis": a, "friction": 1.5, "from_s": 0.0} for a in study.axis_names] + [
-        {"payload_kg": 7.0, "from_s": 0.0}]
+        {"payload_kg": 7.0, "from_s": 0.0}] + [
+        {"joint": joint, "link_mass_kg": kg, "from_s": 0.0} for joint, kg in (("joint_2", 2.0), ("joint_3", 1.0))]
     with tempfile.TemporaryDirectory() as tmp:
         rows = replay_rows(emulated_frames(study, inject=inject, noise_a=0.01, seed=1, cycles=3), study)
         log = Path(tmp) / "fit.csv"
@@ -136,7 +138,7 @@ def calibrated(hours: float) -> None:
             writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
             writer.writeheader()
             writer.writerows(rows)
-        ident = identify(study, [read_log(log, study)], [], ("friction", "payload"))
+        ident = identify(study, [read_log(log, study)], [], ("friction", "payload", "inertia"))
         path = Path(tmp) / "calibrated_study.toml"
         path.write_text(tomli_w.dumps(calibrated_document(ident)))
         calibrated_study = energyopt.load_study(path)
