@@ -251,8 +251,8 @@ class ResidualBaseline:
     """The normal residual (measured - predicted current) of each axis as a function of the motion, learnt on
     the first ``frames`` frames in two halves. The first half fits it by least squares on the twin's own current
     i, its rate di/dt, velocity v, tanh(v / V_FRICTION) and acceleration dv/dt and a constant (baseline_features),
-    which takes up a
-    steady model mismatch (a gain, a time shift, friction, inertia), so that only a change of it is an anomaly;
+    which takes up a steady model mismatch (a gain, a time shift, friction, inertia), so that only a change of it
+    is an anomaly;
     the fit is accumulated as sums (memory does not grow with ``frames``). The second half measures the score's
     own statistics, the EWMAs (SMOOTHINGS) of the residual less the fit: ``spread`` (one row per EWMA) is their
     rms there (the structure the fit leaves is not white noise, so the white-noise rule sigma sqrt(a / (2 - a))
