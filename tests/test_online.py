@@ -332,17 +332,22 @@ def test_the_twin_is_a_service_a_pause_holds_it_and_a_signal_keeps_every_frame(s
                              f"udp://127.0.0.1:{port}", "--out", str(out), "--quiet"],
                             env={**os.environ, "PYTHONPATH": str(REPO)}, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 60
-    while time.time() < deadline and "listening on" not in proc.stderr.readline():
-        pass                                          # the twin loads and listens
-    send_udp(frames[:1500], "127.0.0.1", port)
-    time.sleep(3.0)                                   # the machine pauses
-    send_udp(frames[1500:], "127.0.0.1", port)
-    time.sleep(2.0)
-    assert proc.poll() is None, "the twin ended on a pause"
-    clock = time.perf_counter()
-    proc.send_signal(signum)
-    stdout, stderr = proc.communicate(timeout=10)
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline and "listening on" not in proc.stderr.readline():
+            pass                                      # the twin loads and listens
+        send_udp(frames[:1500], "127.0.0.1", port)
+        time.sleep(3.0)                               # the machine pauses
+        send_udp(frames[1500:], "127.0.0.1", port)
+        time.sleep(2.0)
+        assert proc.poll() is None, "the twin ended on a pause: " + proc.communicate()[1][-2000:]
+        clock = time.perf_counter()
+        proc.send_signal(signum)
+        stdout, stderr = proc.communicate(timeout=10)
+    finally:
+        if proc.poll() is None:                       # a failed run leaves no twin holding the port
+            proc.kill()
+            proc.communicate()
     assert proc.returncode == 0 and time.perf_counter() - clock < 5.0, stderr
     summary = json.loads((out / "online.json").read_text())
     assert summary["stopped_by"] == signal.Signals(signum).name and "Traceback" not in stderr
