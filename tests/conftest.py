@@ -81,3 +81,11 @@ def reference_result():
 
 def deep(document: dict) -> dict:
     return copy.deepcopy(document)
+
+
+def with_default_sigint() -> None:
+    """A subprocess's ``preexec_fn``: SIGINT at its default disposition, as a terminal starts a program. (A shell
+    without job control starts its background jobs with SIGINT ignored, which energyopt rightly keeps; a test
+    that sends SIGINT must not inherit that from how the test run was started.)"""
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

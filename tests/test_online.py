@@ -324,14 +324,14 @@ def test_the_twin_is_a_service_a_pause_holds_it_and_a_signal_keeps_every_frame(s
     import time
 
     import pyarrow.parquet as pq
-    from conftest import REPO
+    from conftest import REPO, with_default_sigint
     repeated, result = four_cycles
     frames = _frames_from_simulation(result, repeated)[:3000]
     out, port = tmp_path / "twin", 15000 + signum * 7
     proc = subprocess.Popen([sys.executable, "-m", "energyopt", "online", str(REFERENCE_STUDY), "--listen",
                              f"udp://127.0.0.1:{port}", "--out", str(out), "--quiet"],
                             env={**os.environ, "PYTHONPATH": str(REPO)}, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=with_default_sigint)
     try:
         deadline = time.time() + 60
         while time.time() < deadline and "listening on" not in proc.stderr.readline():

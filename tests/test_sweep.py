@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO
+from conftest import REPO, with_default_sigint
 from energyopt.cli import main
 from energyopt.sweep import read_sweep
 
@@ -123,7 +123,7 @@ def test_a_sweep_stopped_by_a_signal_keeps_whole_parts_and_leaves_no_worker(tmp_
     env = {**os.environ, "PYTHONPATH": str(REPO)}
     proc = subprocess.Popen([sys.executable, "-m", "energyopt", "sweep", str(path), "--out", str(out), "--workers", "2",
                              "--quiet", "--no-report"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True, preexec_fn=with_default_sigint)
     deadline = time.time() + 120
     while time.time() < deadline and not list((out / "parts").glob("part-*.parquet")):
         time.sleep(0.05)
