@@ -124,7 +124,7 @@ def calibrated(hours: float) -> None:
 
     from energyopt.identify import calibrated_document, identify
     from energyopt.identify.logs import read_log
-    from energyopt.online import replay_rows
+    from energyopt.online import replay_rows, write_replay
 
     study = energyopt.load_study(REPO / "studies" / "pick_and_place" / "study.toml")
     inject = [{"axis": a, "friction": 1.5, "from_s": 0.0} for a in study.axis_names] + [
@@ -133,11 +133,7 @@ def calibrated(hours: float) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         rows = replay_rows(emulated_frames(study, inject=inject, noise_a=0.01, seed=1, cycles=3), study)
         log = Path(tmp) / "fit.csv"
-        import csv
-        with log.open("w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
+        write_replay(log, rows)
         ident = identify(study, [read_log(log, study)], [], ("friction", "payload", "inertia"))
         path = Path(tmp) / "calibrated_study.toml"
         path.write_text(tomli_w.dumps(calibrated_document(ident)))

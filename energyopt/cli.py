@@ -473,7 +473,7 @@ def cmd_online(args) -> int:
 
 
 def cmd_emulate(args) -> int:
-    from .online import emulated_frames, replay_rows, send_udp
+    from .online import emulated_frames, replay_rows, send_udp, write_replay
     from .study import load_study
 
     study = load_study(args.study, args.overrides)
@@ -486,27 +486,10 @@ def cmd_emulate(args) -> int:
     frames = emulated_frames(study, inject=inject, noise_a=args.noise, seed=args.seed, cycles=args.cycles,
                              command="positioning" if args.positioning else "csp")
     if args.replay_file:
-        _write_replay(Path(args.replay_file), replay_rows(frames, study))
+        write_replay(Path(args.replay_file), replay_rows(frames, study))
     send_udp(frames, host, port, study.simulation.bus_cycle_s if args.realtime else None)
     print(f"sent {len(frames)} frames to udp://{host}:{port}")
     return 0
-
-
-def _write_replay(path: Path, rows: list[dict]) -> None:
-    """A replay file: Parquet for a ``.parquet`` name, else CSV (docs/online.md), written whole or not at all."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part")
-    if path.suffix.lower() == ".parquet":
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-        pq.write_table(pa.Table.from_pylist(rows), tmp)
-    else:
-        import csv
-        with tmp.open("w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-            writer.writeheader()
-            writer.writerows(rows)
-    os.replace(tmp, path)
 
 
 def _injection(text: str, study) -> list[dict]:

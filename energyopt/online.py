@@ -880,6 +880,27 @@ def _check_replay_times(path, rows: list[dict]) -> None:
         previous = value
 
 
+def write_replay(path, rows: list[dict]) -> None:
+    """A replay file of ``rows`` (replay_rows): Parquet for a ``.parquet`` name, else CSV, written whole or not
+    at all."""
+    import os
+    from pathlib import Path
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".part")
+    if path.suffix.lower() == ".parquet":
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+        pq.write_table(pa.Table.from_pylist(rows), tmp)
+    else:
+        import csv
+        with tmp.open("w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+    os.replace(tmp, path)
+
+
 def replay_rows(frames: list[bytes], study) -> list[dict]:
     """The replay-file rows of datagrams (their frame fields as columns; for writing a replay file)."""
     rows = []

@@ -108,12 +108,9 @@ def _emulated_log(study, path, cycles: int, seed: int):
 def _emulated_csv(machine, inject, path, cycles: int, seed: int):
     """emulate's machine running the study ``machine`` with the deviations ``inject``, 0.01 A current noise,
     written as its replay file (CSV)."""
-    from energyopt.online import emulated_frames, replay_rows
-    rows = replay_rows(emulated_frames(machine, inject=inject, noise_a=0.01, seed=seed, cycles=cycles), machine)
-    with open(path, "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    from energyopt.online import emulated_frames, replay_rows, write_replay
+    write_replay(path, replay_rows(emulated_frames(machine, inject=inject, noise_a=0.01, seed=seed, cycles=cycles),
+                                   machine))
     return path
 
 
