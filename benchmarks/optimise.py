@@ -38,16 +38,16 @@ def trajectory() -> None:
     t0 = time.perf_counter()
     result = energyopt.optimise(study, vary="trajectory")
     wall = time.perf_counter() - t0
-    for m in result.stats["trajectory"]:
+    for m in result.stats.trajectory:
         axes = len(study.moves[m["move"]].targets)
         if "iterations" in m:
             print(f"move {m['move']}: {axes} axes, {m['intervals']} intervals, ipopt {m['status']} after "
                   f"{m['iterations']} iterations, {m['solve_s']:.1f} s (budget {m['budget_s']:.3f} s)")
         else:
             print(f"move {m['move']}: {axes} axes, {m['status']}: kept its {m['kept']}")
-    s = result.savings()
-    print(f"optimise --vary trajectory ({study.name}): {wall:.1f} s wall time, chosen {result.stats['chosen']}, "
-          f"saving {s['energy_percent']:.1f} % energy (target: <= 180 s)")
+    s = result.savings
+    print(f"optimise --vary trajectory ({study.name}): {wall:.1f} s wall time, chosen {result.stats.chosen}, "
+          f"saving {s.energy_percent:.1f} % energy (target: <= 180 s)")
 
 
 def main() -> None:
@@ -92,10 +92,10 @@ def main() -> None:
     t0 = time.perf_counter()
     result = optimise(study)
     wall = time.perf_counter() - t0
-    s = result.savings()
-    print(f"optimise (defaults: population {result.stats['population']}, {result.stats['generations']} generations, "
-          f"{result.stats['candidates_evaluated']} candidates): {wall:.1f} s wall time; "
-          f"saving {s['energy_percent']:.1f} % energy, {s['peak_supply_current_percent']:.1f} % peak supply current")
+    s = result.savings
+    print(f"optimise (defaults: population {result.stats.population}, {result.stats.generations} generations, "
+          f"{result.stats.candidates_evaluated} candidates): {wall:.1f} s wall time; "
+          f"saving {s.energy_percent:.1f} % energy, {s.peak_supply_current_percent:.1f} % peak supply current")
     sequencing()
 
 
@@ -119,10 +119,10 @@ def sequencing() -> None:
           f"{fast_s / count / closed_loop_s:.2e} closed-loop cycles ({closed_loop_s * 1e3:.0f} ms each)")
     t0 = time.perf_counter()
     result = optimise_sequence(study, objective="peak-current")
-    s = result.savings()
+    s = result.savings
     print(f"optimise --vary sequence --objective peak-current: {time.perf_counter() - t0:.1f} s wall time, "
-          f"{result.stats['fast_tier_candidates']} fast-tier candidates; peak supply current "
-          f"{s['peak_supply_current_percent']:.1f} % lower, energy {s['energy_percent']:.1f} % less")
+          f"{result.stats.fast_tier_candidates} fast-tier candidates; peak supply current "
+          f"{s.peak_supply_current_percent:.1f} % lower, energy {s.energy_percent:.1f} % less")
 
 
 if __name__ == "__main__":

@@ -14,8 +14,25 @@ import sys
 import tempfile
 from pathlib import Path
 
-from .errors import EnergyoptError, InputError
+from .errors import EnergyoptError, InputError, spell
 from .paths import safe_file_name
+
+#: the library's parameters as this command line spells them, the one table of it: an error the library raises
+#: names a parameter of its call (``max_cycle_time_s``), and the command shows it with the flag (``--max-cycle-time``)
+FLAGS = {
+    "overrides": "--set", "changes": "--set", "vary": "--vary", "objective": "--objective",
+    "max_cycle_time_s": "--max-cycle-time", "weight": "--weight", "seed": "--seed", "population": "--population",
+    "generations": "--generations", "pareto": "--pareto", "moves": "--moves", "out": "--out", "resume": "--resume",
+    "workers": "--workers", "scheduler": "--scheduler", "what": "--what", "logs": "--log", "hold_out": "--hold-out",
+    "columns": "--columns", "design_excitation": "--design-excitation", "mode": "--mode", "replay": "--replay",
+    "measured": "--measured", "opcua": "--opcua",
+}
+
+
+def _message(exc: BaseException) -> str:
+    """An energyopt error in the command line's words (FLAGS), as one line."""
+    spelled = getattr(exc, "spelled", None)
+    return _one_line(spelled(FLAGS) if callable(spelled) else spell(str(exc), FLAGS))
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -304,17 +321,9 @@ def cmd_sweep(args) -> int:
 
     from .progress import Progress
     from .stopping import Stopped, stop_reason
-    from .sweep import case_ids, figures, finished_case_ids, read_sweep, run_sweep, summarise
+    from .sweep import case_ids, check_run_options, figures, finished_case_ids, read_sweep, run_sweep, summarise
 
-    if not 1 <= args.workers <= 1024:
-        raise InputError("--workers", "", f"is {args.workers}; allowed: 1 to 1024")
-    if args.scheduler is not None and not args.scheduler.startswith(("tcp://", "tls://", "inproc://")):
-        raise InputError("--scheduler", "", f"is {args.scheduler[:60]!r}; allowed: a Dask scheduler address, "
-                         "tcp://HOST:PORT")
-    if args.scheduler is not None:
-        import importlib.util
-        if importlib.util.find_spec("distributed") is None:
-            raise InputError("--scheduler", "", "needs Dask: pip install 'energyopt[dask]'")
+    check_run_options(args.workers, args.scheduler)
     sweep = read_sweep(Path(args.sweep))
     out = Path(args.out) if args.out else Path("out") / safe_file_name(Path(args.sweep).stem)
     print(f"sweeping {len(sweep['cases'])} cases of {sweep['study'].name} ({sweep['design']}, {sweep['action']}) "
@@ -650,7 +659,7 @@ def _main(argv: list[str] | None) -> int:
         with stop_on_signals():
             return _command(args)
     except InputError as exc:
-        print(f"energyopt: error: {_one_line(str(exc))}", file=sys.stderr)
+        print(f"energyopt: error: {_message(exc)}", file=sys.stderr)
         return 2
     except OSError as exc:  # an output folder that cannot be written (a file in the way, no permission)
         print(f"energyopt: error: cannot write the output: {_one_line(str(exc))}", file=sys.stderr)
@@ -660,7 +669,7 @@ def _main(argv: list[str] | None) -> int:
               "raise simulation.step_s)", file=sys.stderr)
         return 2
     except EnergyoptError as exc:
-        print(f"energyopt: error: {_one_line(str(exc))}", file=sys.stderr)
+        print(f"energyopt: error: {_message(exc)}", file=sys.stderr)
         return 1
     except (KeyboardInterrupt, Stopped) as exc:
         name, status = stop_reason(exc)

@@ -33,7 +33,7 @@ import numpy as np
 from .model.bus import BS, BUS_STATE
 from .sim.closed_loop import REF_CHANNELS, BufferedCall, S
 from .caches import remember
-from .errors import InputError
+from .errors import ArgumentError, InputError
 from .motion.interpolator import ruckig_trajectory
 
 MAGIC = b"EOF1"
@@ -365,7 +365,7 @@ class Twin:
     def __post_init__(self):
         from .sim.simulate import step_function, study_setup
         if self.mode not in ("free", "tracking"):
-            raise InputError("--mode", "", f"is {self.mode!r}; allowed: free, tracking")
+            raise ArgumentError("mode", f"is {self.mode!r}; allowed: free, tracking")
         sim = self.study.simulation
         self.params, self.pm, x0, xb0, self.pbm, self.membership = study_setup(self.study)
         self.x, self.xb = x0.copy(), xb0.copy()
@@ -812,7 +812,7 @@ def read_replay(path, study) -> list[bytes]:
     from pathlib import Path
     path = Path(path)
     if not path.is_file():
-        raise InputError("--replay", str(path), "no such file; allowed: a Parquet or CSV replay file (docs/online.md)")
+        raise InputError("replay", str(path), "no such file; allowed: a Parquet or CSV replay file (docs/online.md)")
     try:
         if path.suffix == ".parquet":
             import pyarrow as pa

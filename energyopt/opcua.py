@@ -162,7 +162,7 @@ class OpcUaPublisher:
         if not started.is_set():
             self.close()
             reason = failure.value.decode(errors="replace") or "no answer in 30 s"
-            raise InputError("--opcua", endpoint, f"the OPC UA server did not start ({reason}); allowed: an address of "
+            raise InputError("opcua", endpoint, f"the OPC UA server did not start ({reason}); allowed: an address of "
                              "this machine and a free port")
 
     def publish(self, row: dict) -> None:

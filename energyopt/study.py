@@ -10,19 +10,21 @@ from __future__ import annotations
 import copy
 import math
 import re
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import FrozenInstanceError, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .errors import InputError
+from .errors import ArgumentError, InputError
+from .frozen import freeze, thaw
 from .model.bus import Bus, read_buses
 from .model.hardware import Economics, HardwareSetup, read_economics, read_hardware
 from .motion.interpolator import MAX_ACCELERATION, MAX_JERK, MIN_ACCELERATION, MIN_JERK, MIN_VELOCITY, Move
 from .model.mechanics import Mechanics, Payload, load_robot
 from .model.parameters import DriveTrain, check_gearbox_file, load_drive, load_gearbox, load_motor
-from .paths import PUBLISHED_PREFIX, is_shipped_name, resolve
+from .paths import PUBLISHED_PREFIX, is_shipped_name, resolve, studies_dir
 from .motion.path_moves import MAX_WAYPOINTS, TIMINGS, PathPlan
 from .motion.sequences import Sequence, schedule_cell
 from .motion.setpoints import INTERPOLATIONS, read_stream
@@ -65,9 +67,14 @@ class SimulationSettings:
         return self.step_s / self.substeps
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class Study:
-    """A validated study, ready to simulate."""
+    """A validated study, ready to simulate: a value. Nothing in it can be changed in place (its tables are
+    read-only, its sequences tuples); :meth:`with_changes` makes a changed study, validated as a file is.
+
+    Two studies are equal when their documents (:meth:`to_dict`: data files as absolute paths) are, wherever
+    their files lie. ``path`` is the file it was read from (messages name it; relative data paths start there).
+    """
 
     path: Path
     name: str
@@ -88,39 +95,167 @@ class Study:
     #: ``[hardware]``: the catalogue of DC-link hardware the optimiser may choose from (None: no hardware decision)
     hardware: HardwareSetup | None = None
 
+    def __post_init__(self) -> None:
+        for name in ("document", "origins"):
+            object.__setattr__(self, name, freeze(dict(getattr(self, name))))
+        for name in ("axes", "moves", "buses", "sequences"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+
     @property
     def axis_names(self) -> list[str]:
+        """The axes' names, in the simulator's order (the robot model's joint order)."""
         return [a.name for a in self.axes]
 
+    def axis(self, name: str) -> Axis:
+        """The axis called ``name``; KeyError listing the axes."""
+        for a in self.axes:
+            if a.name == name:
+                return a
+        raise KeyError(f"no axis {name!r} in study {self.name}; axes: {', '.join(self.axis_names)}")
 
-def load_study(path: str | Path, overrides: list[str] | dict[str, Any] | None = None) -> Study:
-    """Read a study TOML, apply ``KEY=VALUE`` overrides (dotted paths), validate everything.
+    def with_changes(self, changes: Mapping[str, Any]) -> "Study":
+        """A new study: this one with ``changes`` applied, each a dotted field of the study document and its new
+        value (``{"robot.payload.mass_kg": 7.0, "moves.0.dwell_s": 0.3}``; integer parts index arrays), checked
+        as the file and ``--set`` are (an error names the field by its dotted path). This study is unchanged."""
+        if not isinstance(changes, Mapping):
+            raise TypeError(f"with_changes takes a mapping of dotted field -> value, e.g. {{'moves.0.dwell_s': 0.3}}; "
+                            f"got {type(changes).__name__}")
+        return _changed(thaw(self.document), self.path, dict(self.origins), override_items(changes, "changes"),
+                        "changes")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The study document as plain dicts and lists, data files as absolute paths (shipped names as they
+        are): :func:`study_from_dict` of it gives an equal study from any folder."""
+        doc = portable_document(self)
+        doc.setdefault("study", {}).setdefault("name", self.name)
+        return doc
+
+    def save(self, path: str | Path) -> Path:
+        """Write the study as a TOML file (:meth:`to_dict`) that loads to an equal study from any folder; the
+        file appears whole or not at all. Returns its path."""
+        import tomli_w
+
+        path = Path(path)
+        if path.suffix != ".toml":
+            raise ArgumentError("path", f"is {str(path)!r}; allowed: a file name ending in .toml")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        text = tomli_w.dumps(self.to_dict())
+        part = path.with_name(f".{path.name}.part")
+        part.write_text(text)
+        part.replace(path)
+        return path
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Study):
+            return NotImplemented
+        return self is other or self.to_dict() == other.to_dict()
+
+    def __hash__(self) -> int:
+        import json
+        return hash(json.dumps(self.to_dict(), sort_keys=True, default=str))
+
+    def __repr__(self) -> str:
+        links = f"{len(self.buses)} DC link{'s' if len(self.buses) != 1 else ''}"
+        motion = f"{len(self.sequences)} sequences, " if self.sequences else ""
+        source = f"from {self.path}" if self.path.is_file() else "built in code"
+        return (f"Study({self.name!r}: axes {', '.join(self.axis_names)}; {motion}{len(self.moves)} moves; {links}; "
+                f"step {self.simulation.step_s * 1e3:g} ms; {source})")
+
+
+def _refuse_assignment(self: Study, name: str, value: Any = None) -> None:
+    raise FrozenInstanceError(f"cannot assign to Study.{name}: a study is a value; make a changed copy with "
+                              f"study.with_changes({{'<dotted field>': value}}), e.g. {{'moves.0.dwell_s': 0.3}}")
+
+
+Study.__setattr__ = _refuse_assignment      # type: ignore[method-assign,assignment]  (the generated __init__
+Study.__delattr__ = _refuse_assignment      # type: ignore[method-assign,assignment]   sets fields through object)
+
+
+def load_study(path: str | Path, overrides: Sequence[str] | Mapping[str, Any] | None = None) -> Study:
+    """Read a study TOML, apply overrides, validate everything; a study shipped with energyopt by its name.
 
     Parameters
     ----------
     path :
-        The study file.
+        The study file, or the name of a shipped study (``"pick_and_place"``, ``"dc_bus_sharing/separate"``;
+        :func:`shipped_studies` lists them) when no such file exists.
     overrides :
-        ``["simulation.step_s=0.0005", ...]`` or ``{"simulation.step_s": 0.0005}``.
+        ``["simulation.step_s=0.0005", ...]`` (``KEY=VALUE`` as on the command line) or
+        ``{"simulation.step_s": 0.0005}`` (values as Python values); an error names the field by its dotted path.
     """
-    path = Path(path)
+    if not isinstance(path, (str, Path)):
+        raise TypeError(f"load_study takes the path of a study file or a shipped study's name (a str or Path); got "
+                        f"{type(path).__name__}")
+    path = _study_file(Path(path))
     document, origins = read_with_base(path, ())
-    items = override_items(overrides)
+    return _changed(document, path, origins, override_items(overrides, "overrides"), "overrides")
+
+
+def _study_file(path: Path) -> Path:
+    """``path`` itself, or the shipped study it names; InputError listing the shipped studies when neither."""
+    if path.exists() or path.suffix or path.is_absolute():
+        return path
+    shipped = shipped_study_files()
+    if path.as_posix() in shipped:
+        return shipped[path.as_posix()]
+    raise InputError(str(path), "", f"no such file, and no shipped study of this name; allowed: a study file, or one "
+                     f"of the shipped studies: {', '.join(shipped)}")
+
+
+def shipped_study_files() -> dict[str, Path]:
+    """The studies shipped with energyopt, by name: ``<folder>`` for a folder's ``study.toml``, ``<folder>/<stem>``
+    for its other study files (those with a ``[study]`` table or an ``extends``)."""
+    root = studies_dir()
+    found: dict[str, Path] = {}
+    for file in sorted(root.glob("*/*.toml")):
+        text = file.read_text(errors="replace")
+        if not re.search(r"(?m)^\s*(\[study\]|extends\s*=)", text):
+            continue
+        found[file.parent.name if file.stem == "study" else f"{file.parent.name}/{file.stem}"] = file
+    return dict(sorted(found.items()))
+
+
+def shipped_studies() -> tuple[str, ...]:
+    """The names of the studies shipped with energyopt (for :func:`load_study`), e.g. ``"pick_and_place"``."""
+    return tuple(shipped_study_files())
+
+
+def study_from_dict(document: Mapping[str, Any], base_dir: str | Path | None = None) -> Study:
+    """A study from a document built in code (the same tables and fields as a study file, docs/study-format.md),
+    validated as a file is. Relative data-file paths are relative to ``base_dir`` (default: the current folder);
+    shipped names (``kr10_r1100_2``, ``msk050b_0600``) need none. Messages name the field by its dotted path."""
+    if not isinstance(document, Mapping):
+        raise TypeError(f"study_from_dict takes a mapping (the study's tables), got {type(document).__name__}")
+    base = Path.cwd() if base_dir is None else Path(base_dir)
+    doc = thaw(dict(document))
+    if "extends" in doc:
+        raise ArgumentError("document", "is a whole study here; allowed: no extends (load the base study and use "
+                            "Study.with_changes, or write the file and load_study it)", "extends")
+    if isinstance(doc.get("study", {}), dict):
+        doc.setdefault("study", {}).setdefault("name", "study")
+    return study_from_document(doc, base.resolve() / "<document>")
+
+
+def _changed(document: dict[str, Any], path: Path, origins: dict[str, Path], items: list[tuple[str, str]],
+             parameter: str) -> Study:
+    """The study of ``document`` with ``items`` (KEY, VALUE text) applied; an error a change caused names the
+    change in ``parameter``'s words (``overrides``, ``changes``; the CLI says ``--set``)."""
     for key, text in items:
-        apply_override(document, key, text)
+        apply_override(document, key, text, parameter)
     try:
         return study_from_document(document, path, origins)
     except InputError as exc:
-        # a bad value that came from --set is reported as the user wrote it there
+        # a bad value that came from a change is reported as the caller wrote it there
         for key, text in items:
             if exc.file in (str(p) for p in set(origins.values()) | {path}) and _same_field(exc.field, key):
-                field = re.sub(r"\[([0-9]+)\]", r".\1", exc.field)     # in --set's own notation
-                raise InputError("--set", cut(field), f"{exc.problem} (from --set {cut(key)}={cut(text)})") from None
+                field = re.sub(r"\[([0-9]+)\]", r".\1", exc.field)     # in the changes' own notation
+                raise ArgumentError(parameter, f"{exc.problem} (from {{{{{parameter}}}}} {cut(key)}={cut(text)})",
+                                    cut(field)) from None
         raise
 
 
 def _same_field(field: str, dotted: str) -> bool:
-    """``moves[0].dwell_s`` (a message's field) is the --set key ``moves.0.dwell_s``."""
+    """``moves[0].dwell_s`` (a message's field) is the change's key ``moves.0.dwell_s``."""
     normalised = re.sub(r"\[([0-9]+)\]", r".\1", field)
     return normalised == dotted or normalised.startswith(dotted + ".")
 
@@ -161,28 +296,48 @@ def read_with_base(path: Path, chain: tuple[Path, ...]) -> tuple[dict[str, Any],
     return merged, origins
 
 
-def override_items(overrides) -> list[tuple[str, str]]:
-    if not overrides:
+def override_items(overrides: Any, parameter: str = "overrides") -> list[tuple[str, str]]:
+    """``overrides`` as (KEY, VALUE text) pairs: from ``["KEY=VALUE", ...]`` or ``{KEY: value}``; TypeError for
+    anything else (a lone string would be read character by character)."""
+    if overrides is None:
         return []
-    if isinstance(overrides, dict):
-        return [(k, _toml_literal(v)) for k, v in overrides.items()]
+    if isinstance(overrides, Mapping):
+        for key in overrides:
+            if not isinstance(key, str):
+                raise TypeError(f"{parameter}: each key is a dotted field name (str), got {type(key).__name__}")
+        return [(k, _toml_literal(v, parameter, k)) for k, v in overrides.items()]
+    if isinstance(overrides, (str, bytes)) or not isinstance(overrides, Iterable):
+        raise TypeError(f"{parameter} takes a list of 'KEY=VALUE' strings or a dict of KEY -> value; got "
+                        f"{type(overrides).__name__} (for one override: [{str(overrides)[:60]!r}])")
     items = []
     for item in overrides:
+        if not isinstance(item, str):
+            raise TypeError(f"{parameter}: each item is a 'KEY=VALUE' string, got {type(item).__name__}")
         if "=" not in item:
-            raise InputError("--set", str(item), "must be KEY=VALUE, e.g. simulation.step_s=0.0005")
+            raise ArgumentError(parameter, "must be KEY=VALUE, e.g. simulation.step_s=0.0005", cut(item))
         key, text = item.split("=", 1)
         items.append((key.strip(), text.strip()))
     return items
 
 
-def _toml_literal(value: Any) -> str:
+def _toml_literal(value: Any, parameter: str = "overrides", key: str = "") -> str:
+    """``value`` (a Python value of a change) as the TOML text an override carries."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, Path):
+        return _toml_literal(str(value))
     if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_literal(v) for v in value) + "]"
-    return repr(float(value)) if isinstance(value, float) else str(value)
+        return "[" + ", ".join(_toml_literal(v, parameter, key) for v in value) + "]"
+    if isinstance(value, Mapping):
+        return "{" + ", ".join(f"{_toml_literal(str(k))} = {_toml_literal(v, parameter, key)}" for k, v in value.items()) + "}"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value)) if math.isfinite(value) else ("nan" if math.isnan(value) else
+                                                                ("inf" if value > 0 else "-inf"))
+    raise TypeError(f"{parameter}[{key!r}]: a value is a number, bool, str, list or dict; got {type(value).__name__}")
 
 
 class _StudyTable(Table):

@@ -26,13 +26,17 @@ import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+if TYPE_CHECKING:
+    import pandas
+
 from ._version import __version__
-from .errors import EnergyoptError, InputError
+from .errors import ArgumentError, EnergyoptError, InputError
 from .model.schema import Table, check_depth, read_toml, short_text
+from .study import Study, shipped_study_files
 from .stopping import Stopped, worker_initializer
 
 DESIGNS = ("grid", "zip", "sobol", "lhs")
@@ -71,17 +75,24 @@ def _optimise_options(ot: Table) -> dict[str, Any]:
     return {**options, **defaults, **given}
 
 
-def read_sweep(path: Path) -> dict[str, Any]:
-    """The validated sweep: base study path, cases (list of {path: value}), action and options."""
+def read_sweep(path: str | Path) -> dict[str, Any]:
+    """The validated sweep of a sweep file: base study path, cases (list of {path: value}), action and options."""
     path = Path(path)
-    document = read_toml(path)
+    return sweep_from_document(read_toml(path), path)
+
+
+def sweep_from_document(document: dict[str, Any], path: Path) -> dict[str, Any]:
+    """The validated sweep of a sweep document (``path``: its file, for messages and the relative study path)."""
     check_depth(document, str(path))
     top = Table(document, str(path))
     st = top.table("sweep")
     study = st.string("study")
     base = (path.parent / study).resolve()
+    if not base.is_file() and not Path(study).suffix and study in shipped_study_files():
+        base = shipped_study_files()[study]
     if not base.is_file():
-        raise st.error("study", f"is {study!r}: no such file (relative to {path.name}); allowed: a study TOML file")
+        raise st.error("study", f"is {study!r}: no such file (relative to {path.name}); allowed: a study TOML file "
+                       "or a shipped study's name")
     design = st.string("design", "grid", choices=DESIGNS)
     seed = st.integer("seed", 0, ge=0, le=2 ** 31 - 1)
     samples = st.integer("samples", 64, ge=1, le=MAX_CASES) if design in ("sobol", "lhs") else None
@@ -98,7 +109,7 @@ def read_sweep(path: Path) -> dict[str, Any]:
     for k, pt in enumerate(tables):
         name = pt.string("path")
         if not name or any(not part for part in name.split(".")):
-            raise pt.error("path", f"is {name!r}; allowed: a dotted --set path, e.g. bus.extra_capacitance_f")
+            raise pt.error("path", f"is {name!r}; allowed: a dotted field path of the study, e.g. bus.extra_capacitance_f")
         kinds = [kind for kind in ("values", "range") if pt.has(kind)]
         if len(kinds) != 1:
             raise pt.error("values", "give either values = [...] or range = [low, high] (with count, or sampled)")
@@ -158,7 +169,7 @@ def _check_paths(path: Path, base: Path, params: list[dict]) -> None:
         try:
             load_study(base, {p["path"]: value})
         except InputError as exc:
-            if exc.file == "--set" or "unknown field" in str(exc) or "cannot set" in str(exc):
+            if exc.file == "overrides" or "unknown field" in str(exc) or "cannot set" in str(exc):
                 raise InputError(str(path), f"parameters[{k}].path", f"is {p['path']!r}, which the study {base.name} "
                                  f"does not have ({str(exc)[:300]})") from None
 
@@ -368,8 +379,8 @@ def run_sweep(sweep: dict, out: Path, *, workers: int = 1, scheduler: str | None
     out = Path(out)
     parts = out / "parts"
     if parts.exists() and any(parts.iterdir()) and not resume:
-        raise InputError("--out", str(out), "holds results of a sweep already; allowed: --resume to continue it, or "
-                         "another --out")
+        raise InputError("out", str(out), "holds results of a sweep already; allowed: {{resume}} to continue it, or "
+                         "another {{out}}")
     parts.mkdir(parents=True, exist_ok=True)
     done = finished_case_ids(out)
     todo = [(index, cid, case) for index, (cid, case) in enumerate(zip(case_ids(sweep), sweep["cases"]))
@@ -415,7 +426,7 @@ def _run_in_pool(workers: int, chunks: list, args: tuple, store) -> None:
     except BrokenProcessPool:
         _abandon(pool, before)
         raise EnergyoptError("a sweep worker process died (killed, or out of memory); the finished cases are kept "
-                             "in the parts: --resume continues") from None
+                             "in the parts: run it again with resume (energyopt sweep --resume) to continue") from None
     except BaseException:                           # stopped (SIGINT, SIGTERM) or a failure: keep what finished
         for future in futures:
             if future not in stored and future.done() and not future.cancelled() and future.exception() is None:
@@ -493,6 +504,85 @@ def merge(sweep: dict, out: Path) -> Path:
     pq.write_table(table, tmp)
     os.replace(tmp, path)
     return path
+
+
+# ------------------------------------------------------------------------------------------ the library call
+MAX_WORKERS = 1024
+
+
+def check_run_options(workers: int, scheduler: str | None) -> None:
+    """``workers`` and ``scheduler`` within their ranges (ArgumentError naming them)."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
+        raise ArgumentError("workers", f"is {workers!r}; allowed: an integer from 1 to {MAX_WORKERS}")
+    if scheduler is not None and (not isinstance(scheduler, str)
+                                  or not scheduler.startswith(("tcp://", "tls://", "inproc://"))):
+        raise ArgumentError("scheduler", f"is {str(scheduler)[:60]!r}; allowed: a Dask scheduler address, "
+                            "tcp://HOST:PORT")
+    if scheduler is not None:
+        import importlib.util
+        if importlib.util.find_spec("distributed") is None:
+            raise ArgumentError("scheduler", "needs Dask: pip install 'energyopt[dask]'")
+
+
+def sweep(spec: str | Path | dict[str, Any], *, workers: int = 1, scheduler: str | None = None, resume: bool = False,
+          out: str | Path | None = None, base_dir: str | Path | None = None,
+          progress: Any = None) -> "pandas.DataFrame":
+    """Run a design sweep and return its rows as a pandas DataFrame (one row per case, in case order; columns as
+    in results.parquet, docs/sweep.md).
+
+    Parameters
+    ----------
+    spec :
+        A sweep file, or a sweep document built in code: ``{"sweep": {"study": ..., "action": "simulate"},
+        "parameters": [{"path": "bus.extra_capacitance_f", "values": [0.0, 1e-3]}]}``. In a document,
+        ``sweep.study`` may be a :class:`~energyopt.study.Study` (written into ``out`` for the workers), a
+        shipped study's name or a path relative to ``base_dir``.
+    workers :
+        Local worker processes (1 to 1024).
+    scheduler :
+        A Dask scheduler address (``tcp://HOST:PORT``) to run the cases on instead.
+    resume :
+        Continue the sweep already in ``out``: finished cases are not run again.
+    out :
+        The folder of the parts and results.parquet (default: a temporary folder, removed after).
+    base_dir :
+        The folder a document's relative paths start from (default: the current folder).
+    progress :
+        Called with the number of cases each time some finish.
+    """
+    import shutil
+    import tempfile
+
+    import pandas
+
+    check_run_options(workers, scheduler)
+    folder = Path(tempfile.mkdtemp(prefix="energyopt-sweep-")) if out is None else Path(out)
+    try:
+        plan = _plan(spec, folder, base_dir)
+        results = run_sweep(plan, folder, workers=workers, scheduler=scheduler, resume=resume, progress=progress)
+        frame = pandas.read_parquet(results)
+    finally:
+        if out is None:
+            shutil.rmtree(folder, ignore_errors=True)
+    return frame
+
+
+def _plan(spec: Any, folder: Path, base_dir: str | Path | None) -> dict[str, Any]:
+    """The validated sweep of ``spec`` (a file or a document); a Study in a document written into ``folder``."""
+    import copy
+
+    if isinstance(spec, (str, Path)):
+        return read_sweep(Path(spec))
+    if not isinstance(spec, dict):
+        raise TypeError(f"sweep takes a sweep file's path or a sweep document (a dict), got {type(spec).__name__}")
+    document = {k: v for k, v in spec.items()}
+    table = document.get("sweep")
+    if isinstance(table, dict) and isinstance(table.get("study"), Study):
+        folder.mkdir(parents=True, exist_ok=True)
+        written = table["study"].save(folder / "study.toml")
+        document["sweep"] = {**table, "study": str(written)}
+    base = Path.cwd() if base_dir is None else Path(base_dir)
+    return sweep_from_document(copy.deepcopy(document), base.resolve() / "<sweep>")
 
 
 # ------------------------------------------------------------------------------------------ the summary

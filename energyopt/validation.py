@@ -145,7 +145,7 @@ def closed_form_cases(tmp: Path) -> list[Case]:
                   inverter_overrides={"standby_power_w": 0.0})
     doc["bus"] = {"supply": "diode_rectifier_400v", "supply_overrides": {"standby_power_w": 0.0}}
     study, result = _run(doc, tmp, "capacitor")
-    bus = result.buses[0]
+    bus = result.bus_series[0]
     blocked = np.nonzero((bus.voltage_v > 540.0) & (np.abs(bus.supply_current_a) < 1e-12))[0]
     run_end = np.nonzero(np.diff(blocked) != 1)[0]
     k1 = blocked[0]
@@ -254,29 +254,29 @@ def _voraus_cycles(path: Path):
         table = pq.read_table(path, columns=None)
     except Exception as exc:   # pyarrow raises ArrowInvalid / ArrowIOError / OSError for files that are not parquet
         reason = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__
-        raise InputError("--measured", str(path), f"not a readable parquet file ({reason})") from None
+        raise InputError("measured", str(path), f"not a readable parquet file ({reason})") from None
     missing = [c for c in VORAUS_COLUMNS if c not in table.column_names]
     if missing:
-        raise InputError("--measured", str(path), f"column {missing[0]!r} is missing ({len(missing)} of the "
+        raise InputError("measured", str(path), f"column {missing[0]!r} is missing ({len(missing)} of the "
                          f"{len(VORAUS_COLUMNS)} voraus-AD columns are); allowed: a voraus-AD file")
     data = {}
     for c in VORAUS_COLUMNS:
         try:
             column = np.asarray(table.column(c).to_numpy(zero_copy_only=False), dtype=float)
         except (TypeError, ValueError, Exception):   # strings, nested or null-only columns
-            raise InputError("--measured", f"{path}: {c}", "is not a numeric column") from None
+            raise InputError("measured", f"{path}: {c}", "is not a numeric column") from None
         if column.ndim != 1 or not np.all(np.isfinite(column)):
-            raise InputError("--measured", f"{path}: {c}", "holds missing or non-finite values; allowed: finite numbers")
+            raise InputError("measured", f"{path}: {c}", "holds missing or non-finite values; allowed: finite numbers")
         data[c] = column
     if len(np.unique(data["sample"])) < 3:
-        raise InputError("--measured", str(path), f"has {len(np.unique(data['sample']))} cycles (column 'sample'); "
+        raise InputError("measured", str(path), f"has {len(np.unique(data['sample']))} cycles (column 'sample'); "
                          "allowed: at least 3 (two to identify the losses, one or more to predict)")
     cycles = {}
     for sample in np.unique(data["sample"]):
         m = data["sample"] == sample
         t = data["time"][m]
         if t.size < 2 or not np.all(np.diff(t) > 0):
-            raise InputError("--measured", f"{path}: time", f"cycle {sample:g} has no increasing time column; "
+            raise InputError("measured", f"{path}: time", f"cycle {sample:g} has no increasing time column; "
                              "allowed: at least two samples per cycle, time strictly increasing")
         cyc = {"t": t, "dc_power": data["robot_voltage"][m] * data["robot_current"][m], "axes": []}
         for j in range(1, 7):
@@ -356,7 +356,7 @@ def voraus_cases(measured: Path | None) -> list[Case]:
         p_dc = sum(predicted_el) + inverter[0] * total_i + inverter[1] * total_i2 + inverter[2]
         measured_dc = _integrate(c["t"], c["dc_power"])
         if not measured_dc > 0:
-            raise InputError("--measured", f"{path}: robot_voltage, robot_current", f"cycle {k} draws "
+            raise InputError("measured", f"{path}: robot_voltage, robot_current", f"cycle {k} draws "
                              f"{measured_dc:.4g} J from the DC input; allowed: a cycle that draws energy")
         predicted_dc = _integrate(c["t"], p_dc)
         cases.append(Case(f"voraus_cycle{k}_dc_input_energy", measured_dc, predicted_dc, 0.05, source, unit="J",

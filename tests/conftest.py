@@ -1,17 +1,28 @@
-"""Shared helpers: small studies on the closed-form test machines, written to a temp folder."""
+"""Shared helpers: small studies on the closed-form test machines, written to a temp folder.
+
+The suite tests energyopt as installed (``pip install '.[test]'``: the wheel's files), not the source tree beside
+it: the checkout's root is taken off the import path before energyopt is imported, so a module the wheel lacks
+fails here as it would for a user. For development, ``pip install -e '.[test]'`` maps the installed package to
+this tree on purpose (docs/api.md).
+"""
 
 from __future__ import annotations
 
 import copy
 import os
+import sys
 from pathlib import Path
 
 import pytest
 import tomli_w
 
-import energyopt
-
 REPO = Path(__file__).resolve().parent.parent
+sys.path[:] = [p for p in sys.path if Path(p or os.curdir).resolve() != REPO]
+try:
+    import energyopt
+except ModuleNotFoundError:       # pragma: no cover - a setup error, said once
+    raise pytest.UsageError("energyopt is not installed in this interpreter: pip install '.[test]' (or -e for "
+                            "development) first; the tests test the installed package") from None
 REFERENCE_STUDY = REPO / "studies" / "pick_and_place" / "study.toml"
 
 #: losses switched off, for closed-form checks

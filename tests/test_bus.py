@@ -53,7 +53,7 @@ def _flywheel_brake_doc(**bus):
 def test_regenerated_energy_charges_the_capacitor(tmp_path):
     """While the diode blocks and the chopper is off, all braking energy goes into ½ C (U2² − U1²)."""
     result = energyopt.simulate(energyopt.load_study(write_study(tmp_path, _flywheel_brake_doc())))
-    bus = result.buses[0]
+    bus = result.bus_series[0]
     blocked = np.nonzero((bus.voltage_v > 540.0) & (np.abs(bus.supply_current_a) < 1e-12))[0]
     assert blocked.size > 100
     k1, k2 = blocked[0], blocked[-1]
@@ -75,14 +75,14 @@ def test_chopper_holds_the_threshold(tmp_path):
     assert summary["chopper_energy_j"] > 1.0
     # the link can overshoot the on threshold only within one controller cycle's charge
     assert summary["max_voltage_v"] < 605.0
-    bus = result.buses[0]
+    bus = result.bus_series[0]
     on = bus.chopper_power_w > 0
     assert np.all(bus.voltage_v[on] > 570.0)
 
 
 def test_diode_supply_never_exports(reference_result, sharing_results):
     for result in [reference_result[1], sharing_results["study"], sharing_results["separate"]]:
-        for bus in result.buses:
+        for bus in result.bus_series:
             assert bus.supply == "diode"
             assert np.all(bus.supply_current_a >= 0.0)
             assert np.all(bus.supply_power_w >= -1e-9)
@@ -134,7 +134,7 @@ def test_torque_at_speed_drops_when_the_bus_sags(tmp_path):
                       "supply_overrides": {"source_resistance_ohm": resistance, "undervoltage_v": 150.0}}
         return energyopt.simulate(energyopt.load_study(write_study(tmp_path, doc, f"r{resistance}.toml")))
     stiff, weak = run(0.3), run(20.0)
-    assert weak.buses[0].min_voltage_v < stiff.buses[0].min_voltage_v - 100.0
+    assert weak.bus_series[0].min_voltage_v < stiff.bus_series[0].min_voltage_v - 100.0
     # motor torque when passing 16 rad/s (480 rad/s at the motor) on the way up: the stiff link still
     # gives the full 9 N m, the sagging one cannot drive the current against back-EMF and p w L i
     def torque_at(result, speed):
@@ -181,8 +181,8 @@ def test_overvoltage_trips_the_drive(tmp_path):
     faults = result.summary()["faults"]
     assert [f["cause"] for f in faults] == ["overvoltage"]
     k = np.searchsorted(result.time_s, faults[0]["time_s"])
-    assert result.buses[0].voltage_v[k - 1] > 875.0 - 20.0
-    assert result.buses[0].max_voltage_v > 875.0
+    assert result.bus_series[0].voltage_v[k - 1] > 875.0 - 20.0
+    assert result.bus_series[0].max_voltage_v > 875.0
 
 
 def test_undervoltage_trips_the_drive(tmp_path):
@@ -196,5 +196,5 @@ def test_undervoltage_trips_the_drive(tmp_path):
     faults = result.summary()["faults"]
     assert [f["cause"] for f in faults] == ["undervoltage"]
     k = np.searchsorted(result.time_s, faults[0]["time_s"])
-    assert result.buses[0].voltage_v[k - 1] < 450.0 + 10.0 and result.buses[0].min_voltage_v < 450.0
+    assert result.bus_series[0].voltage_v[k - 1] < 450.0 + 10.0 and result.bus_series[0].min_voltage_v < 450.0
     assert result.drive_state[-1, 0] == 3

@@ -37,7 +37,7 @@ def test_cli_round_trip(tmp_path, capsys):
     with (out / "timeseries.csv").open() as fh:
         rows = list(csv.reader(fh))
     header, data = rows[0], np.array(rows[1:], dtype=float)
-    for col in ("time_s", "P.position_command", "P.position", "P.velocity", "P.torque_nm", "P.current_a",
+    for col in ("time_s", "P.position_command_rad", "P.position_rad", "P.velocity_rad_s", "P.torque_nm", "P.current_a",
                 "P.power_w", "P.energy_j"):
         assert col in header
     t = data[:, header.index("time_s")]

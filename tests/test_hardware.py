@@ -174,7 +174,7 @@ def test_timing_sequence_times_the_path_moves_of_a_cell_and_re_simulates_exactly
     assert energy < motions["study's timing"]["cycle_energy_j"]
     from energyopt.report.optimisation import write_result
     write_result(result, tmp_path / "out", html=False)
-    lift = result.optimised_study["sequences"]["robot"]["moves"][0]
+    lift = result.optimised_document["sequences"]["robot"]["moves"][0]
     assert "path" in lift and lift["timing"] == result.stats["chosen_motion"]
     again = simulate(load_study(tmp_path / "out" / "optimised_study.toml"))
     assert again.summary()["buses"]["bus"]["grid_import_energy_j"] == pytest.approx(

@@ -73,7 +73,7 @@ def _assert_same_run(run, reference):
         assert _same(getattr(run, name), getattr(reference, name)), name
     for term, series in reference.energies.items():
         assert _same(run.energies[term], series), term
-    for bus, bus_alone in zip(run.buses, reference.buses):
+    for bus, bus_alone in zip(run.bus_series, reference.bus_series):
         assert _same(bus.voltage_v, bus_alone.voltage_v) and _same(bus.supply_current_a, bus_alone.supply_current_a)
     assert run.faults == reference.faults and run.summary() == reference.summary()
 

@@ -59,7 +59,7 @@ def test_optimum_matches_dense_grid_search(tmp_path):
     assert optimum <= best_grid * 1.01
     # closed loop: the reported optimum is what the closed loop gives, and it saves energy
     assert cycle_energy(result.optimised.summary()) < cycle_energy(base)
-    assert result.savings()["energy_j"] == pytest.approx(cycle_energy(base) - cycle_energy(result.optimised.summary()))
+    assert result.savings.energy_j == pytest.approx(cycle_energy(base) - cycle_energy(result.optimised.summary()))
 
 
 def test_cycle_time_holds_in_closed_loop(tmp_path):

@@ -257,7 +257,7 @@ def test_ur5_cobot_study_runs_on_its_48v_bus(tmp_path):
     result = energyopt.simulate(study)
     summary = result.summary()
     assert summary["faults"] == []
-    bus = result.buses[0]
+    bus = result.bus_series[0]
     assert 38.0 < np.min(bus.voltage_v) and np.max(bus.voltage_v) < 60.0       # within the drives' trip levels
     assert summary["buses"]["bus"]["grid_export_energy_j"] == 0.0                       # a switched-mode supply takes nothing back
     assert energy_balance_residual(study, result) <= 1e-5

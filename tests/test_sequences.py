@@ -64,7 +64,7 @@ def test_the_periodic_steady_cycle_repeats_and_its_books_close(cell):
     s = result.summary()
     assert s["faults"] == [] and s["periodic"]["cycles_to_settle"] >= 1
     assert s["duration_s"] == pytest.approx(study.simulation.cycle_time_s)
-    bus = result.buses[0]
+    bus = result.bus_series[0]
     assert abs(bus.voltage_v[-1] - bus.voltage_v[0]) <= SETTLED_V
     assert abs(s["buses"]["bus"]["books_residual_j"]) <= 1e-6
     # steady: the cycle's grid energy is import - export, the capacitor's change is next to nothing

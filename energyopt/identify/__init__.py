@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import ArgumentError, InputError
 from ..study import Study, portable_document
 from .fit import Fit, fit
 from .logs import Log
@@ -34,7 +34,7 @@ def parse_what(text: str) -> tuple[str, ...]:
     parts = tuple(dict.fromkeys(p.strip() for p in str(text).split(",") if p.strip()))
     bad = [p for p in parts if p not in WHAT]
     if bad or not parts:
-        raise InputError("--what", "", f"is {text!r}; allowed: a comma-separated choice of {', '.join(WHAT)}")
+        raise ArgumentError("what", f"is {text!r}; allowed: a comma-separated choice of {', '.join(WHAT)}")
     return parts
 
 
@@ -155,7 +155,7 @@ def identify(study: Study, logs: list[Log], hold_out: list[Log] = (), what: tupl
         bodies = list(range(study.mechanics.model.njoints - 1))
     elif "payload" in what:
         if payload_frame is None:
-            raise InputError(str(study.path), "robot.payload", "--what payload needs the study's payload frame; "
+            raise InputError(str(study.path), "robot.payload", "{{what=payload}} needs the study's payload frame; "
                              "allowed: a [robot.payload] table with its frame (mass_kg may be 0)")
         bodies = [body_of_frame(study, payload_frame)]
     fitted = [samples(study, log) for log in logs]

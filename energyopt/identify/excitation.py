@@ -106,7 +106,7 @@ def design_excitation(study: Study, what: tuple[str, ...], seed: int = 0, candid
     """The moves of least condition number (module docstring): ``candidates`` random ones, then ``rounds``
     perturbations of the best."""
     if study.sequences or study.simulation.cycle_time_s is not None:
-        raise InputError(str(study.path), "sequences", "--design-excitation writes a move list for one robot; this "
+        raise InputError(str(study.path), "sequences", "{{design_excitation}} writes a move list for one robot; this "
                          "study is a cell or periodic; allowed: a study with one [[moves]] list")
     bodies, friction = _bodies(study, what), "friction" in what
     n = len(study.axes)

@@ -31,7 +31,7 @@ import numpy as np
 from scipy import sparse
 from scipy.linalg import qr
 
-from ..errors import InputError, SolverError
+from ..errors import ArgumentError, InputError, SolverError
 from .model import AxisTrain, Samples, joint_torque, pseudo_inertia
 
 BASE_TOLERANCE = 1e-6
@@ -146,7 +146,7 @@ def _consistent(W: np.ndarray, y: np.ndarray, pi0: np.ndarray, bodies: list[int]
     solution = solver.solve()
     if str(solution.status) not in ("Solved", "AlmostSolved"):
         raise SolverError("identify", None, "clarabel", str(solution.status),
-                          "the consistent fit did not solve; check the log's excitation (--design-excitation)")
+                          "the consistent fit did not solve; check the log's excitation ({{design_excitation}})")
     return np.asarray(solution.x) * D
 
 
@@ -158,7 +158,7 @@ def fit(samples: list[Samples], axes: list[AxisTrain], pi0: np.ndarray, bodies: 
     viscous = np.array([a.viscous_total_nm_s for a in axes])
     W, names = regressor_columns(samples, bodies, friction, n)
     if W.shape[1] == 0:
-        raise InputError("--what", "", "identifies nothing; allowed: friction, payload, inertia")
+        raise ArgumentError("what", "identifies nothing; allowed: friction, payload, inertia")
     for _ in range(PASSES):
         y = _targets(samples, axes, pi0, coulomb, viscous, friction)
         # a first unweighted pass for the axes' weights, then the weighted fit
@@ -177,8 +177,8 @@ def fit(samples: list[Samples], axes: list[AxisTrain], pi0: np.ndarray, bodies: 
     diag = np.abs(np.diag(R))
     rank = int(np.sum(diag > BASE_TOLERANCE * diag[0]))
     if friction and rank < 3 * n:
-        raise InputError("--log", "", f"the logs determine only {rank} parameters; too short to identify: each axis "
-                         "must move both ways at several speeds (record longer, or --design-excitation)")
+        raise ArgumentError("logs", f"the logs determine only {rank} parameters; too short to identify: each axis "
+                         "must move both ways at several speeds (record longer, or {{design_excitation}})")
     base = np.sort(piv[:rank])
     Wb = Ww[:, base]
     values, *_ = np.linalg.lstsq(Wb, yw, rcond=None)

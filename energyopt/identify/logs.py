@@ -65,7 +65,7 @@ def read_column_map(path: str | Path | None) -> ColumnMap:
         return ColumnMap(None, {})
     path = Path(path)
     if not path.is_file():
-        raise InputError("--columns", str(path), "no such file; allowed: a TOML column map (docs/identify.md)")
+        raise InputError("columns", str(path), "no such file; allowed: a TOML column map (docs/identify.md)")
     top = Table(read_toml(path), path)
     table = top.table("columns")
     fields = {}
@@ -83,7 +83,7 @@ def read_column_map(path: str | Path | None) -> ColumnMap:
 def _columns(path: Path) -> dict[str, list]:
     """The file's columns as lists (CSV text cells or Parquet values); InputError when it is neither."""
     if not path.is_file():
-        raise InputError("--log", str(path), "no such file; allowed: a CSV or Parquet log (the online replay format)")
+        raise InputError("logs", str(path), "no such file; allowed: a CSV or Parquet log (the online replay format)")
     try:
         if path.suffix.lower() in (".parquet", ".pq"):
             import pyarrow.parquet as pq
@@ -117,7 +117,7 @@ def read_log(path: str | Path, study, columns: ColumnMap | None = None, *, need_
         name, scale = columns.column(field)
         if name not in data:
             if required and field.endswith(LINK_FIELDS):
-                raise InputError(str(path), name, f"missing{where}; --what losses needs per link "
+                raise InputError(str(path), name, f"missing{where}; {{{{what=losses}}}} needs per link "
                                  f"{', '.join(LINK_FIELDS)} (docs/identify.md)")
             if required:
                 raise InputError(str(path), name, f"missing{where}; a log for identification has time_s and per axis "

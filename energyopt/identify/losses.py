@@ -167,10 +167,10 @@ def fit_losses(study, logs: list[Log]) -> LossFit:
         y = np.concatenate([b.measured_j - b.known_j for b in balances])
         unknowns = X.shape[1]
         if len(y) < MIN_WINDOWS_PER_UNKNOWN * unknowns or not np.any(X[:, :-1]):
-            raise InputError("--log", ", ".join(str(log.path) for log in logs),
+            raise InputError("logs", ", ".join(str(log.path) for log in logs),
                              f"has {len(y)} usable windows of {WINDOW_S * 1e3:g} ms on link {bus.name!r} for "
                              f"{unknowns} loss factors; allowed: at least {MIN_WINDOWS_PER_UNKNOWN * unknowns}, with "
-                             "its voltage and supply current measured and its drives moving (--what losses)")
+                             "its voltage and supply current measured and its drives moving ({{what=losses}})")
         names = [f"{a}.copper_factor" for a in members] + [f"{bus.name}.standby_w"]
         result = nonnegative_fit(X, y, names)
         links[bus.name] = result

@@ -48,7 +48,8 @@ def load_robot(path: Path) -> tuple[pin.Model, UrdfInfo]:
 
     The file is first checked as data (:func:`energyopt.model.urdf.check_urdf`): pinocchio's parser
     silently drops values it cannot read, so nothing reaches it unchecked. Continuous joints become
-    revolute joints without position limits (see :meth:`UrdfInfo.as_revolute_xml`)."""
+    revolute joints without position limits, and so do joints whose file gives lower > upper (see
+    :meth:`UrdfInfo.pinocchio_xml`, which also leaves out the geometry)."""
     path = Path(path)
     if not path.is_file():
         raise InputError(str(path), "", "robot model file not found")
@@ -56,14 +57,11 @@ def load_robot(path: Path) -> tuple[pin.Model, UrdfInfo]:
         return _separate_frame_names(*load_mjcf(path))
     info = check_urdf(path)
     try:
-        if info.continuous:
-            model = pin.buildModelFromXML(info.as_revolute_xml())
-        else:
-            model = pin.buildModelFromUrdf(str(path))
+        model = pin.buildModelFromXML(info.pinocchio_xml())
     except Exception as exc:  # pinocchio raises ValueError/RuntimeError with long messages
         message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise InputError(str(path), "", f"not a valid URDF ({message})") from None
-    for name in info.continuous:
+    for name in info.unlimited:
         idx = model.joints[model.getJointId(name)].idx_q
         model.lowerPositionLimit[idx] = -np.inf
         model.upperPositionLimit[idx] = np.inf
@@ -85,10 +83,10 @@ LINK_FRAME_SUFFIX = ":link"
 
 
 def _separate_frame_names(model: pin.Model, info: UrdfInfo) -> tuple[pin.Model, UrdfInfo]:
-    """A link frame with a joint's name is renamed ``<name>:link``: pinocchio's buildReducedModel cannot tell
-    the two frames apart ("Several frames match the filter"). The joint's frame keeps the name (in a URDF it is
-    where the joint's child link is)."""
-    joints = set(model.names)
+    """A link frame with a joint's name (a moving or a fixed joint's) is renamed ``<name>:link``: pinocchio's
+    buildReducedModel cannot tell the two frames apart ("Several frames match the filter"). The joint's frame
+    keeps the name (in a URDF it is where the joint's child link is); :func:`frame_id` finds the link by either."""
+    joints = set(model.names) | {f.name for f in model.frames if f.type == pin.FrameType.FIXED_JOINT}
     renamed = {}
     for k in range(len(model.frames)):
         frame = model.frames[k]
@@ -103,8 +101,28 @@ def _separate_frame_names(model: pin.Model, info: UrdfInfo) -> tuple[pin.Model, 
     return model, info
 
 
+def _check_locked_follower(origin: str, robot_file: str, follower: str, rule: tuple[str, float, float],
+                           locked: dict[str, float], actuated: list[str]) -> None:
+    """A mimic joint listed in the locked configuration: accepted where its value is the one its locked leader
+    gives it (within 1e-9: it says nothing new), refused naming both joints otherwise."""
+    leader, multiplier, offset = rule
+    field = f"robot.locked_configuration.{follower}"
+    if leader in actuated:
+        raise InputError(origin, field, f"this joint mimics {leader!r} in {robot_file or 'the URDF'}, which is driven: "
+                         f"its position follows {leader!r}'s; allowed: leave it out")
+    expected = multiplier * locked.get(leader, 0.0) + offset
+    if abs(locked[follower] - expected) > 1e-9:
+        raise InputError(origin, field, f"is {locked[follower]:.10g}, but this joint mimics {leader!r} in "
+                         f"{robot_file or 'the URDF'}, which puts it at {expected:.10g} ({multiplier:g} x {leader} "
+                         f"{locked.get(leader, 0.0):.10g} + {offset:g}); allowed: {expected:.10g}, or leave it out")
+
+
 def frame_id(model: pin.Model, name: str) -> int:
-    """The frame called ``name``, the link's where a joint has the same name (URDF allows it)."""
+    """The frame called ``name``: the link's where a fixed joint has the same name (its frame is where the joint's
+    child link starts), the moving joint's where one has it (it is where its child link is), else the one frame."""
+    if model.existFrame(name, pin.FrameType.FIXED_JOINT) and model.existFrame(name + LINK_FRAME_SUFFIX,
+                                                                               pin.FrameType.BODY):
+        return model.getFrameId(name + LINK_FRAME_SUFFIX, pin.FrameType.BODY)
     if model.existFrame(name, pin.FrameType.BODY):
         return model.getFrameId(name, pin.FrameType.BODY)
     return model.getFrameId(name)
@@ -192,8 +210,9 @@ class Mechanics:
                 raise InputError(origin, follower, f"this joint mimics {leader!r} in {robot_file or 'the URDF'} and "
                                  f"cannot have a drive of its own; allowed: drive {leader!r}, which it follows")
             if follower in locked_positions:
-                raise InputError(origin, f"robot.locked_configuration.{follower}", f"this joint mimics {leader!r} in "
-                                 f"{robot_file or 'the URDF'}: its position follows {leader!r}'s; allowed: leave it out")
+                _check_locked_follower(origin, robot_file, follower, mimic[follower], locked_positions,
+                                       actuated_joints)
+                locked_positions = {j: v for j, v in locked_positions.items() if j != follower}
             if leader in mimic:
                 raise InputError(origin, follower, f"mimics {leader!r}, which mimics {mimic[leader][0]!r} itself; "
                                  "allowed: a leader that is not a mimic joint")

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from ..caches import remember
-from ..errors import InputError
+from ..errors import ArgumentError, InputError
 
 MISSING = object()
 
@@ -247,8 +247,13 @@ class SourcedTable(Table):
         raise TypeError("SourcedTable holds parameters only")
 
 
-def apply_override(data: dict[str, Any], dotted: str, value_text: str) -> None:
-    """Apply one ``KEY=VALUE`` override (``--set``) to a parsed TOML document in place.
+def _override_error(parameter: str, field: str, problem: str) -> ArgumentError:
+    return ArgumentError(parameter, problem, field)
+
+
+def apply_override(data: dict[str, Any], dotted: str, value_text: str, parameter: str = "overrides") -> None:
+    """Apply one ``KEY=VALUE`` override to a parsed TOML document in place; errors name ``parameter``, the
+    argument it came in (``overrides`` of load_study, ``changes`` of Study.with_changes; the CLI says ``--set``).
 
     ``KEY`` is a dotted path; integer parts index arrays (``moves.0.dwell_s``).
     ``VALUE`` is parsed as a TOML value (``1.5``, ``true``, ``[1, 2]``, ``"text"``);
@@ -256,11 +261,11 @@ def apply_override(data: dict[str, Any], dotted: str, value_text: str) -> None:
     """
     shown = cut(dotted)
     if not dotted or any(part == "" for part in dotted.split(".")):
-        raise InputError("--set", shown, "KEY must be a dotted path such as simulation.step_s")
+        raise _override_error(parameter, shown, "KEY must be a dotted path such as simulation.step_s")
     if len(dotted.split(".")) > MAX_DEPTH:
-        raise InputError("--set", shown, f"has {len(dotted.split('.'))} parts; allowed: at most {MAX_DEPTH}")
+        raise _override_error(parameter, shown, f"has {len(dotted.split('.'))} parts; allowed: at most {MAX_DEPTH}")
     if any(not ch.isprintable() for ch in dotted + value_text):
-        raise InputError("--set", shown, "KEY=VALUE must be one line of printable characters (no newline, tab or "
+        raise _override_error(parameter, shown, "KEY=VALUE must be one line of printable characters (no newline, tab or "
                          "control character)")
     try:
         parsed = tomllib.loads(f"v = {value_text}")
@@ -268,36 +273,36 @@ def apply_override(data: dict[str, Any], dotted: str, value_text: str) -> None:
     except tomllib.TOMLDecodeError:
         value = value_text
     except RecursionError:
-        raise InputError("--set", shown, f"the value is nested too deeply; allowed: at most {MAX_DEPTH} levels") from None
-    check_depth(value, "--set")
+        raise _override_error(parameter, shown, f"the value is nested too deeply; allowed: at most {MAX_DEPTH} levels") from None
+    check_depth(value, parameter)
     parts = dotted.split(".")
     node: Any = data
     for depth, part in enumerate(parts[:-1]):
-        node = _child(node, part, ".".join(parts[: depth + 1]), create=True)
+        node = _child(node, part, ".".join(parts[: depth + 1]), True, parameter)
     last = parts[-1]
     if isinstance(node, list):
-        index = _index(node, last, dotted)
+        index = _index(node, last, dotted, parameter)
         node[index] = value
     elif isinstance(node, dict):
         node[last] = value
     else:
-        raise InputError("--set", cut(dotted), f"{'.'.join(parts[:-1])} is a value, not a table")
+        raise _override_error(parameter, cut(dotted), f"{'.'.join(parts[:-1])} is a value, not a table")
 
 
-def _index(node: list, part: str, dotted: str) -> int:
+def _index(node: list, part: str, dotted: str, parameter: str) -> int:
     # ASCII digits only: str.isdigit() admits superscripts and other scripts' digits that int() rejects
     if not re.fullmatch("[0-9]{1,9}", part) or int(part) >= len(node):
-        raise InputError("--set", cut(dotted), f"index {short_text(part)} is not in 0..{len(node) - 1}")
+        raise _override_error(parameter, cut(dotted), f"index {short_text(part)} is not in 0..{len(node) - 1}")
     return int(part)
 
 
-def _child(node: Any, part: str, dotted: str, create: bool) -> Any:
+def _child(node: Any, part: str, dotted: str, create: bool, parameter: str) -> Any:
     if isinstance(node, list):
-        return node[_index(node, part, dotted)]
+        return node[_index(node, part, dotted, parameter)]
     if not isinstance(node, dict):
-        raise InputError("--set", cut(dotted), "cannot descend into a value")
+        raise _override_error(parameter, cut(dotted), "cannot descend into a value")
     if part not in node:
         if not create:
-            raise InputError("--set", cut(dotted), "no such field")
+            raise _override_error(parameter, cut(dotted), "no such field")
         node[part] = {}
     return node[part]

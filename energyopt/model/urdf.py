@@ -6,6 +6,13 @@ then runs lighter, silently), a negative or indefinite inertia is accepted, and 
 joint limits or a zero joint axis. :func:`check_urdf` reads the file with the standard library's
 XML parser and rejects each of these with a message naming the URDF, the link or joint and the
 attribute. It also returns what the simulator needs from the file besides pinocchio's model.
+
+Only what changes the dynamics is judged: ``<visual>``, ``<collision>`` and ``<material>`` are geometry and
+appearance, which energyopt never uses; they are left out of the XML pinocchio reads
+(:meth:`UrdfInfo.pinocchio_xml`), so a mesh scale of four numbers or an odd colour neither stops nor makes
+urdfdom speak. Files as published are read as pinocchio reads them: blank lines before the XML declaration, and
+a revolute or prismatic joint whose ``lower`` is above its ``upper`` (some simulators' way of saying "no limit",
+read so, with a warning naming the joint).
 """
 
 from __future__ import annotations
@@ -53,6 +60,8 @@ class UrdfJoint:
     damping: float | None = None            # <dynamics damping> [N m s/rad or N s/m]
     friction: float | None = None           # <dynamics friction> [N m or N]
     mimic: tuple[str, float, float] | None = None   # (leader joint, multiplier, offset)
+    #: ``lower > upper`` in the file: the joint has no position limit
+    unlimited: bool = False
 
 
 @dataclass(frozen=True)
@@ -87,18 +96,29 @@ class UrdfInfo:
 
     @property
     def continuous(self) -> list[str]:
+        """The continuous joints' names (no position limit; pinocchio gets them as revolute joints)."""
         return [j.name for j in self.joints.values() if j.type == "continuous"]
+
+    @property
+    def unlimited(self) -> list[str]:
+        """The joints without a position limit: continuous ones and those whose file says lower > upper."""
+        return [j.name for j in self.joints.values() if j.type == "continuous" or j.unlimited]
 
     @property
     def mimic(self) -> dict[str, tuple[str, float, float]]:
         """follower -> (leader, multiplier, offset): q_follower = multiplier * q_leader + offset."""
         return {j.name: j.mimic for j in self.joints.values() if j.mimic is not None}
 
-    def as_revolute_xml(self) -> str:
-        """The URDF with every continuous joint written as a revolute joint (limits filled in; the caller
-        removes them): the same dynamics with the angle as one coordinate, as a multi-turn encoder counts
-        it. pinocchio's own continuous joint is (cos, sin), two position coordinates for one velocity."""
+    def pinocchio_xml(self) -> str:
+        """The URDF as pinocchio reads it here: without its geometry and appearance (``<visual>``,
+        ``<collision>``, ``<material>``: no part of the dynamics), and with every continuous joint written as
+        a revolute joint (limits filled in; the caller removes them): the same dynamics with the angle as one
+        coordinate, as a multi-turn encoder counts it. pinocchio's own continuous joint is (cos, sin), two
+        position coordinates for one velocity."""
         root = copy.deepcopy(self.root)
+        for parent in [root] + root.findall("link"):
+            for element in [e for e in parent if e.tag in ("visual", "collision", "material")]:
+                parent.remove(element)
         for element in root.findall("joint"):
             if element.get("type") == "continuous":
                 element.set("type", "revolute")
@@ -195,37 +215,6 @@ def inertia_note(link: str, tensor: np.ndarray) -> InertiaNote | None:
     return None
 
 
-def _vector_n(text: str | None, path: Path, where: str, attribute: str, count: int) -> None:
-    if text is None:
-        return
-    parts = text.split()
-    if len(parts) != count:
-        raise InputError(str(path), f"{where}: {attribute}", f"is {text!r}; allowed: {count} numbers")
-    for part in parts:
-        decimal_number(part, path, where, attribute)
-
-
-def _check_geometry(link: ET.Element, path: Path) -> None:
-    """The numbers urdfdom reads from <visual> and <collision> (it prints its own errors on bad ones, and
-    gives up on the URDF): energyopt does not use them, but they must not make the parser speak."""
-    where = _where(path, "link", link.get("name", "?"))
-    for kind in ("visual", "collision"):
-        for element in link.findall(kind):
-            _origin(element, path, f"{where} {kind}")
-            geometry = element.find("geometry")
-            for shape in (list(geometry) if geometry is not None else []):
-                for attribute, count in {"box": (("size", 3),), "cylinder": (("radius", 1), ("length", 1)),
-                                         "sphere": (("radius", 1),), "mesh": (("scale", 3),)}.get(shape.tag, ()):
-                    _vector_n(shape.get(attribute), path, f"{where} {kind} {shape.tag}", attribute, count)
-            for color in element.iter("color"):
-                rgba = color.get("rgba")
-                _vector_n(rgba, path, f"{where} {kind} color", "rgba", 4)
-                if rgba is not None and not all(0.0 <= float(c) <= 1.0 for c in rgba.split()):
-                    # (urdfdom's colour parser fails on some in-range doubles too, e.g. 2**63, and prints it)
-                    raise InputError(str(path), f"{where} {kind} color: rgba", f"is {rgba!r}; allowed: four numbers "
-                                     "from 0 to 1")
-
-
 def _check_joint(joint: ET.Element, path: Path, links: set[str]) -> UrdfJoint:
     name = joint.get("name")
     if not name:
@@ -259,6 +248,7 @@ def _check_joint(joint: ET.Element, path: Path, links: set[str]) -> UrdfJoint:
             for attribute in attributes:
                 if found.get(attribute) is not None:
                     decimal_number(found.get(attribute), path, where, f"{element} {attribute}")
+    unlimited = False
     if kind in ("revolute", "prismatic"):
         limit = joint.find("limit")
         if limit is None:
@@ -266,9 +256,10 @@ def _check_joint(joint: ET.Element, path: Path, links: set[str]) -> UrdfJoint:
                              "velocity>")
         lower = decimal_number(limit.get("lower"), path, where, "limit lower", default=0.0)
         upper = decimal_number(limit.get("upper"), path, where, "limit upper", default=0.0)
-        if not lower <= upper:
-            raise InputError(str(path), f"{where}: limit", f"lower = {lower:g} is above upper = {upper:g}; allowed: "
-                             "lower <= upper")
+        if lower > upper:
+            warn_once(path, f"limit {name}", f"joint {name!r}: limit lower = {lower:g} is above upper = {upper:g}, "
+                      "read as no position limit (as some simulators write it)")
+            unlimited = True
     limit = joint.find("limit")
     if limit is not None:   # urdfdom parses a <limit> of any joint type, so every one is checked
         for attribute in ("lower", "upper"):
@@ -294,7 +285,7 @@ def _check_joint(joint: ET.Element, path: Path, links: set[str]) -> UrdfJoint:
             raise InputError(str(path), f"{where}: mimic joint", "missing; allowed: the name of the leading joint")
         mimic = (leader, decimal_number(mimic_el.get("multiplier"), path, where, "mimic multiplier", default=1.0),
                  decimal_number(mimic_el.get("offset"), path, where, "mimic offset", default=0.0))
-    return UrdfJoint(name, kind, ends["parent"], ends["child"], damping, friction, mimic)
+    return UrdfJoint(name, kind, ends["parent"], ends["child"], damping, friction, mimic, unlimited)
 
 
 def read_xml(path: Path, kind: str, root_tag: str) -> ET.Element:
@@ -307,7 +298,10 @@ def read_xml(path: Path, kind: str, root_tag: str) -> ET.Element:
     if size > MAX_URDF_BYTES:
         raise InputError(str(path), "", f"is {size} bytes; allowed: a {kind} of at most {MAX_URDF_BYTES} bytes")
     try:
-        root = ET.parse(path).getroot()
+        data = path.read_bytes()
+        # what comes before the XML declaration: a byte-order mark and blank lines (pinocchio reads such files)
+        body = data[3:] if data.startswith(b"\xef\xbb\xbf") else data
+        root = ET.fromstring(body.lstrip() if body.lstrip().startswith(b"<?xml") else data)
     except ET.ParseError as exc:
         raise InputError(str(path), "", f"not a valid {kind} (XML: {exc})") from None
     except (OSError, RecursionError, ValueError) as exc:
@@ -334,7 +328,6 @@ def check_urdf(path: Path) -> UrdfInfo:
         note = _check_inertial(link, path)
         if note is not None:
             notes[name] = note
-        _check_geometry(link, path)
     joints: dict[str, UrdfJoint] = {}
     children: set[str] = set()
     for element in root.findall("joint"):

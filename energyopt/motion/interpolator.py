@@ -20,7 +20,8 @@ from typing import Any
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
 
-from ..errors import InputError
+from ..errors import ArgumentError, InputError
+from ..frozen import FrozenDict
 from .setpoints import Stream
 
 #: documented bounds of the joint-side move limits (docs/study-format.md); ruckig itself fails on
@@ -53,6 +54,28 @@ class Move:
     #: a path move: its stream is planned from this when first needed (an energyopt.motion.path_moves.PathPlan;
     #: ``targets`` are the path's last waypoint)
     path: Any = None
+
+    def __post_init__(self) -> None:
+        """The per-axis tables read-only; every number finite and in its range (a move changed with
+        ``dataclasses.replace`` is checked as one read from a file is, as far as the move alone can tell)."""
+        for name in ("targets", "max_velocity", "max_acceleration", "max_jerk"):
+            table = getattr(self, name)
+            if not isinstance(table, dict):
+                raise TypeError(f"Move.{name} must be a dict of axis name -> number, got {type(table).__name__}")
+            for axis, value in table.items():
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or (
+                        name != "targets" and value <= 0.0):
+                    raise ArgumentError(f"Move.{name}", f"is {value!r} for axis {axis}; allowed: a finite number"
+                                        + ("" if name == "targets" else " > 0"), field=str(axis))
+            object.__setattr__(self, name, FrozenDict(table))
+        for name in ("dwell_s", "min_dwell_s"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= MAX_MOVE_DURATION_S:
+                raise ArgumentError(f"Move.{name}", f"is {value!r}; allowed: a number of seconds from 0 to "
+                                    f"{MAX_MOVE_DURATION_S:g}")
+        if self.min_dwell_s > self.dwell_s + 1e-9:
+            raise ArgumentError("Move.min_dwell_s", f"is {self.min_dwell_s!r} s; allowed: at most the move's dwell_s "
+                                f"({self.dwell_s!r} s)")
 
     @property
     def streamed(self) -> bool:

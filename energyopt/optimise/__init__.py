@@ -1,22 +1,11 @@
-"""Optimisers, one module per decision kind (limits, sequence, timing, trajectory), one core (core.py), one
-registry and dispatcher (registry.py).
+"""Optimisers: one core (core.py: objectives, closed-loop baseline, budgets, the result type), one registry and
+dispatcher (registry.py), one module per decision kind (limits, timing, trajectory, sequence, hardware, and the
+compositions in cell_motion.py and compose.py).
 
-The package is also the dispatcher: ``energyopt.optimise(study, vary="limits", objective="energy", ...)`` calls
-:func:`energyopt.optimise.registry.optimise`, while ``energyopt.optimise.timing`` stays the module (a module
-subclass with ``__call__``; Python allows a module's class to be set since 3.5).
+The planning scripts' entry point is :func:`energyopt.optimise` (registry.optimise), re-exported by the top-level
+package; this package's face only names the registry.
 """
 
-import sys
-import types
-
-from .registry import KINDS, optimise as _optimise
-
-
-class _DispatchingPackage(types.ModuleType):
-    def __call__(self, study, vary: str = "limits", objective: str = "energy", **options):
-        return _optimise(study, vary=vary, objective=objective, **options)
-
-
-sys.modules[__name__].__class__ = _DispatchingPackage
+from .registry import KINDS
 
 __all__ = ["KINDS"]

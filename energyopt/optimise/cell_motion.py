@@ -27,7 +27,7 @@ import math
 import time
 from typing import Any
 
-from ..errors import InputError, SolverError
+from ..errors import ArgumentError, InputError, SolverError
 from ..study import Study, study_from_document
 from ..sim.simulate import axis_parameters
 from .core import OptimisationResult, cycle_energy, move_budgets, peak_supply_current, score
@@ -59,9 +59,9 @@ def _spare_s(study: Study, seq, starts, ends, moves: int) -> float:
 
 def _require_cell(study: Study, vary: str, single: str) -> None:
     if len(study.sequences) < 2 or study.simulation.cycle_time_s is None:
-        raise InputError(str(study.path), "sequences", f"--vary {vary} shapes the moves of a cell's parallel "
+        raise InputError(str(study.path), "sequences", f"{{{{vary={vary}}}}} shapes the moves of a cell's parallel "
                          f"sequences; this study has {len(study.sequences)}; allowed: a study with two or more "
-                         f"[sequences.<name>] (a move list: --vary {single})")
+                         f"[sequences.<name>] (a move list: {{{{vary={single}}}}})")
 
 
 def _as_written(study: Study, objective: str, weight: float, seed: int):
@@ -74,7 +74,7 @@ def _figures(runs: dict[str, Any]) -> dict[str, dict]:
     """Each motion's closed-loop figures after sequencing (or why it was not a candidate)."""
     return {n: ({"cycle_energy_j": cycle_energy(r.optimised.summary()),
                  "peak_supply_current_a": peak_supply_current(r.optimised),
-                 "chopper_energy_j": float(sum(b.energies["e_chopper"][-1] for b in r.optimised.buses)),
+                 "chopper_energy_j": float(sum(b.energies["e_chopper"][-1] for b in r.optimised.bus_series)),
                  "offsets_s": r.stats["sequence"]["offsets_s"]}
                 if isinstance(r, OptimisationResult) else {"refused": getattr(r, "problem", str(r))})
             for n, r in runs.items()}
@@ -139,14 +139,14 @@ def optimise_cell_trajectory(study: Study, *, objective: str = "energy", weight:
                   "wall_time_s": time.perf_counter() - t_start})
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=result.cycle_time_s,
                               baseline=baseline, optimised=result.optimised, baseline_limits=result.baseline_limits,
-                              limits=result.limits, optimised_study=written, stats=stats, vary="trajectory,sequence",
+                              limits=result.limits, optimised_document=written, stats=stats, vary="trajectory,sequence",
                               extra_files=extra)
 
 
 def cell_document(study: Study, result: OptimisationResult, patch: dict[int, str], uniform, streams):
     """The sequencing optimum's document with each patched move as it ran: a uniform stretch's limits, or a
     setpoint file (written beside the study); (document, files)."""
-    doc = copy.deepcopy(result.optimised_study)
+    doc = copy.deepcopy(result.optimised_document)
     order = result.stats["sequence"]["order"]
     extra = {}
     for seq in study.sequences:
@@ -189,8 +189,8 @@ def optimise_cell_timing(study: Study, *, objective: str = "energy", weight: flo
     _require_cell(study, "timing,sequence", "timing")
     paths = _cell_path_moves(study)
     if not paths:
-        raise InputError(str(study.path), "sequences", "--vary timing,sequence times path moves (moves with a path); "
-                         "this cell has none; allowed: a cell with path moves, or --vary trajectory,sequence")
+        raise InputError(str(study.path), "sequences", "{{vary=timing,sequence}} times path moves (moves with a path); "
+                         "this cell has none; allowed: a cell with path moves, or {{vary=trajectory,sequence}}")
     t_start = time.perf_counter()
     motion_objective = "energy" if objective == "cost" else objective
     as_written, baseline, norm = _as_written(study, motion_objective, weight, seed)
@@ -220,7 +220,7 @@ def optimise_cell_timing(study: Study, *, objective: str = "energy", weight: flo
                   "wall_time_s": time.perf_counter() - t_start})
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=result.cycle_time_s,
                               baseline=baseline, optimised=result.optimised, baseline_limits=result.baseline_limits,
-                              limits=result.limits, optimised_study=result.optimised_study, stats=stats,
+                              limits=result.limits, optimised_document=result.optimised_document, stats=stats,
                               vary="timing,sequence")
 
 

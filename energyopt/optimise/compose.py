@@ -34,7 +34,7 @@ ROUND_TOLERANCE = 1e-4
 
 
 def _chopper(result) -> float:
-    return float(sum(b.energies["e_chopper"][-1] for b in result.buses))
+    return float(sum(b.energies["e_chopper"][-1] for b in result.bus_series))
 
 
 class Scorer:
@@ -72,7 +72,7 @@ class Stages:
         stage.mkdir()
         for name, text in result.extra_files.items():
             (stage / name).write_text(text)
-        document = copy.deepcopy(result.optimised_study)
+        document = copy.deepcopy(result.optimised_document)
         for table in _setpoint_tables(document):        # named from the stage's folder, wherever it is read
             if not Path(table["setpoints"]).is_absolute():
                 table["setpoints"] = str(stage / table["setpoints"])
@@ -205,7 +205,7 @@ def compose(study: Study, motion: Callable[..., OptimisationResult], motion_name
     front = _front(candidates, hardware_points) if pareto else []
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=alone_motion.cycle_time_s,
                               baseline=base, optimised=optimised, baseline_limits=alone_motion.baseline_limits,
-                              limits=alone_motion.limits, optimised_study=document, stats=stats, pareto=front,
+                              limits=alone_motion.limits, optimised_document=document, stats=stats, pareto=front,
                               vary=vary, extra_files=files)
 
 

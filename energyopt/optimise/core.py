@@ -8,17 +8,23 @@ share, so that each is written once.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import hashlib
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
-from ..errors import InputError
-from ..study import Study, portable_document
+from ..errors import ArgumentError, InputError, spell
+from ..frozen import FrozenDict, freeze
+from ..study import Study, portable_document, study_from_document
+from ..sim.closed_loop import cache_dir
 from ..sim.fast import MoveLimits
-from ..sim.result import SimulationResult
+from ..sim.result import SimulationResult, cycle_energy, peak_supply_current
 from ..sim.simulate import simulate
 
 
@@ -33,10 +39,10 @@ MAX_CYCLE_TIME_S = 3600.0
 
 @dataclass(frozen=True)
 class Option:
-    """A keyword option of the decision kinds: its command-line flag (also its name in messages) and its range."""
+    """A keyword option of the decision kinds: its name (the Python keyword; the CLI's flag for it is in
+    energyopt.cli.FLAGS) and its range."""
 
     name: str
-    flag: str
     check: Callable[[Any], bool]
     allowed: str
 
@@ -52,39 +58,25 @@ def _number_in(low: float, high: float, low_open: bool = False) -> Callable[[Any
 
 #: every option of every kind, with its documented range (docs/cli.md); registry.KINDS says which kind takes which
 OPTIONS = {o.name: o for o in (
-    Option("max_cycle_time_s", "--max-cycle-time", lambda v: v is None or _number_in(0.0, MAX_CYCLE_TIME_S, True)(v),
+    Option("max_cycle_time_s", lambda v: v is None or _number_in(0.0, MAX_CYCLE_TIME_S, True)(v),
            f"a cycle time > 0 and <= {MAX_CYCLE_TIME_S:g} s"),
-    Option("weight", "--weight", _number_in(0.0, 1e6), "a finite number >= 0 and <= 1e6"),
-    Option("seed", "--seed", _integer(0, 2 ** 32 - 1), f"an integer from 0 to {2 ** 32 - 1}"),
-    Option("population", "--population", _integer(1, MAX_POPULATION), f"an integer from 1 to {MAX_POPULATION}"),
-    Option("generations", "--generations", _integer(1, MAX_GENERATIONS), f"an integer from 1 to {MAX_GENERATIONS}"),
-    Option("pareto", "--pareto", lambda v: isinstance(v, bool), "true or false"),
-    Option("moves", "--moves", lambda v: v is None or (isinstance(v, (list, tuple)) and all(
+    Option("weight", _number_in(0.0, 1e6), "a finite number >= 0 and <= 1e6"),
+    Option("seed", _integer(0, 2 ** 32 - 1), f"an integer from 0 to {2 ** 32 - 1}"),
+    Option("population", _integer(1, MAX_POPULATION), f"an integer from 1 to {MAX_POPULATION}"),
+    Option("generations", _integer(1, MAX_GENERATIONS), f"an integer from 1 to {MAX_GENERATIONS}"),
+    Option("pareto", lambda v: isinstance(v, bool), "true or false"),
+    Option("moves", lambda v: v is None or (isinstance(v, (list, tuple)) and all(
         isinstance(k, int) and not isinstance(k, bool) and k >= 0 for k in v)), "a list of move indices from 0"),
-    Option("progress", "progress", lambda v: v is None or callable(v), "a callable or None"),
+    Option("progress", lambda v: v is None or callable(v), "a callable or None"),
 )}
 
 
 def check_options(**options: Any) -> None:
-    """Reject option values outside their documented ranges (named as the CLI spells them)."""
+    """Reject option values outside their documented ranges (ArgumentError naming the option)."""
     for name, value in options.items():
         option = OPTIONS[name]
         if not option.check(value):
-            raise InputError(option.flag, "", f"is {value!r}; allowed: {option.allowed}")
-
-
-def cycle_energy(summary: dict) -> float:
-    """The cost of one cycle [J]: of a periodic steady cycle its grid import - export; of a single run
-    grid import - export - the energy left in the DC links (which the next cycle would use)."""
-    buses = summary["buses"]
-    credit = 0.0 if "periodic" in summary else 1.0
-    return float(sum(b["grid_import_energy_j"] - b["grid_export_energy_j"] - credit * b["capacitor_energy_change_j"]
-                     for b in buses.values()))
-
-
-def peak_supply_current(result: SimulationResult) -> float:
-    """Peak of the summed DC-side supply currents of all links [A]."""
-    return float(np.max(np.abs(np.sum([b.supply_current_a for b in result.buses], axis=0))))
+            raise ArgumentError(name, f"is {value!r}; allowed: {option.allowed}")
 
 
 def cycle_time_of(study: Study, result: SimulationResult) -> float:
@@ -164,22 +156,23 @@ def reject_periodic(study: Study, vary: str) -> None:
     periodic one, none (yet) on a cell of several sequences: a clear error instead of figures on the wrong
     horizon."""
     if vary == "limits" and len(study.sequences) > 1:
-        raise InputError(str(study.path), "sequences", "--vary limits optimises one move list; this study is a cell "
-                         "of several sequences; allowed: --vary sequence, or a study with one [[moves]] list")
+        raise InputError(str(study.path), "sequences", spell("{{vary=limits}} optimises one move list; this study is "
+                         "a cell of several sequences; allowed: {{vary=sequence}}, or a study with one [[moves]] list"))
     if vary != "limits" and study.simulation.cycle_time_s is not None:
-        cell = f", --vary {vary},sequence" if study.sequences and vary in ("timing", "trajectory") else ""
-        raise InputError(str(study.path), "simulation.cycle_time_s", f"--vary {vary} optimises one run of a move list; "
-                         f"this study runs periodically (cycle_time_s, sequences); allowed: --vary sequence{cell}, or "
-                         "the study without cycle_time_s")
+        cell = f", {{{{vary={vary},sequence}}}}" if study.sequences and vary in ("timing", "trajectory") else ""
+        raise InputError(str(study.path), "simulation.cycle_time_s", spell(
+            f"{{{{vary={vary}}}}} optimises one run of a move list; this study runs periodically (cycle_time_s, "
+            f"sequences); allowed: {{{{vary=sequence}}}}{cell}, or the study without cycle_time_s"))
 
 
 def chosen_cycle_time(own_cycle_s: float, max_cycle_time_s: float | None, vary: str) -> float:
-    """The cycle time a move-shaping optimiser (--vary timing, trajectory) works at [s]: the study's own,
-    or ``--max-cycle-time``, which may lengthen the cycle but not shorten it."""
+    """The cycle time a move-shaping optimiser (timing, trajectory) works at [s]: the study's own, or
+    ``max_cycle_time_s``, which may lengthen the cycle but not shorten it."""
     cycle = own_cycle_s if max_cycle_time_s is None else float(max_cycle_time_s)
     if not own_cycle_s - 1e-9 <= cycle <= MAX_CYCLE_TIME_S:
-        raise InputError("--max-cycle-time", "", f"is {cycle:.4g} s; allowed: from the study's own cycle time "
-                         f"{own_cycle_s:.3f} s to {MAX_CYCLE_TIME_S:g} s (--vary {vary} does not shorten a cycle)")
+        raise ArgumentError("max_cycle_time_s", f"is {cycle:.4g} s; allowed: from the study's own cycle time "
+                            f"{own_cycle_s:.3f} s to {MAX_CYCLE_TIME_S:g} s ({{{{vary={vary}}}}} does not shorten a "
+                            "cycle)")
     return cycle
 
 
@@ -209,9 +202,50 @@ MOTION_BLOCK_UNITS = {"position_rad": "rad", "velocity_rad_s": "rad/s", "acceler
                       "jerk_rpm_s2": "1/min/s^2", "gear_ratio": "-", "dwell_s": "s"}
 
 
-@dataclass
+@dataclass(frozen=True)
+class Savings:
+    """What the optimum saves against the baseline, both closed loop (> 0: the optimum is better)."""
+
+    energy_j: float
+    energy_percent: float
+    peak_supply_current_a: float
+    peak_supply_current_percent: float
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What an optimiser chose, part by part (a composition fills several parts; a part the kind does not decide
+    holds the study's own value, or is empty)."""
+
+    #: the decision kind (``limits``, ``hardware,trajectory,sequence``, ...)
+    kind: str
+    #: per move, the joint-side v/a/j limits [rad/s, rad/s^2, rad/s^3] and the dwell after it [s]
+    limits: tuple[MoveLimits, ...]
+    #: the moves the optimum streams in CSP mode where the study positions (minimum-energy trajectories) or times
+    #: its path moves anew (timing)
+    reshaped_moves: tuple[int, ...]
+    #: each sequence's start in the cycle [s] (a cell's sequences; empty otherwise)
+    sequence_offsets_s: Mapping[str, float]
+    #: each sequence's moves in the chosen order, by name
+    sequence_orders: Mapping[str, tuple[str, ...]]
+    #: per DC link the chosen supply, brake resistor and capacitor modules (empty: the hardware was not decided)
+    hardware: Mapping[str, Mapping[str, Any]]
+
+
+#: writes an optimisation result's files (energyopt.report.optimisation registers it when imported, as
+#: energyopt's package does: the optimisers themselves write no files and import no report)
+RESULT_WRITERS: dict[str, Callable[..., list[Path]]] = {}
+
+
+@dataclass(frozen=True, eq=False)
 class OptimisationResult:
-    """Baseline and optimum (both closed loop), the chosen limits and the solver's statistics."""
+    """An optimiser's answer: the baseline and the optimum (both closed loop), what was decided, the optimum as a
+    study, what it saves, and the solver's statistics.
+
+    ``baseline`` / ``optimised`` are :class:`~energyopt.sim.result.SimulationResult`; ``optimised_study`` is the
+    optimum as a :class:`~energyopt.study.Study` (it re-simulates to ``optimised``); ``savings`` a
+    :class:`Savings`; ``decision`` a :class:`Decision`; :meth:`save` writes what ``energyopt optimise`` writes.
+    """
 
     study: Study
     objective: str
@@ -221,22 +255,63 @@ class OptimisationResult:
     optimised: SimulationResult
     baseline_limits: tuple[MoveLimits, ...]
     limits: tuple[MoveLimits, ...]
-    optimised_study: dict[str, Any]
+    #: the optimum as a study document (plain dicts; data files as absolute paths, setpoint files by the names
+    #: of ``extra_files``)
+    optimised_document: dict[str, Any]
     stats: dict[str, Any]
     pareto: list[dict[str, Any]] = field(default_factory=list)
-    #: what was varied: "limits" (this module), "timing" (optimise_timing.py), "trajectory" (optimise_trajectory.py)
+    #: what was varied: a kind of the registry (registry.KINDS)
     vary: str = "limits"
-    #: further files of the optimum, name -> text (the setpoint streams of a timing optimum)
+    #: further files of the optimum, name -> text (the setpoint streams of a timing or trajectory optimum)
     extra_files: dict[str, str] = field(default_factory=dict)
 
-    def savings(self) -> dict[str, float]:
-        e0, e1 = cycle_energy(self.baseline.summary()), cycle_energy(self.optimised.summary())
-        i0, i1 = peak_supply_current(self.baseline), peak_supply_current(self.optimised)
-        return {"energy_j": e0 - e1, "energy_percent": 100.0 * (e0 - e1) / e0 if e0 else 0.0,
-                "peak_supply_current_a": i0 - i1,
-                "peak_supply_current_percent": 100.0 * (i0 - i1) / i0 if i0 else 0.0}
+    @property
+    def savings(self) -> Savings:
+        """Energy and peak supply current saved against the baseline (closed loop)."""
+        e0, e1 = self.baseline.cycle_energy_j, self.optimised.cycle_energy_j
+        i0, i1 = self.baseline.peak_supply_current_a, self.optimised.peak_supply_current_a
+        return Savings(energy_j=e0 - e1, energy_percent=100.0 * (e0 - e1) / e0 if e0 else 0.0,
+                       peak_supply_current_a=i0 - i1,
+                       peak_supply_current_percent=100.0 * (i0 - i1) / i0 if i0 else 0.0)
+
+    @property
+    def optimised_study(self) -> Study:
+        """The optimum as a validated study (its setpoint files, if any, kept in energyopt's cache folder;
+        :meth:`save` writes them beside the study file)."""
+        cached = self.__dict__.get("_optimised_study")
+        if cached is None:
+            cached = materialised_study(self.optimised_document, self.extra_files, self.study)
+            object.__setattr__(self, "_optimised_study", cached)
+        return cached
+
+    @property
+    def decision(self) -> Decision:
+        """What was decided (typed, part by part)."""
+        chosen = self.optimised_study
+        reshaped = tuple(k for k, (old, new) in enumerate(zip(self.study.moves, chosen.moves))
+                         if new.streamed and (not old.streamed or old.path is not None))
+        if "timing" not in self.vary.split(",") and "trajectory" not in self.vary.split(","):
+            reshaped = ()
+        return Decision(kind=self.vary, limits=tuple(self.limits), reshaped_moves=reshaped,
+                        sequence_offsets_s=FrozenDict({s.name: float(s.offset_s) for s in chosen.sequences}),
+                        sequence_orders=FrozenDict({s.name: tuple(s.names) for s in chosen.sequences}),
+                        hardware=freeze(copy.deepcopy(self.stats.get("hardware", {}))))
+
+    def save(self, folder: str | Path, *, html: bool = True) -> list[Path]:
+        """Write what ``energyopt optimise`` writes into ``folder`` (docs/optimise.md): optimisation.json,
+        optimised_study.toml with its setpoint files, motion_blocks.csv/.json, report.md with figures and, with
+        ``html``, report.html. Returns the files written."""
+        return RESULT_WRITERS["optimisation"](self, Path(folder), html=html)
+
+    def __repr__(self) -> str:
+        s = self.savings
+        return (f"OptimisationResult({self.study.name!r}, vary={self.vary!r}, objective={self.objective!r}: cycle "
+                f"energy {self.baseline.cycle_energy_j:.2f} J -> {self.optimised.cycle_energy_j:.2f} J "
+                f"({s.energy_percent:+.1f} % saved), peak supply current {self.baseline.peak_supply_current_a:.3f} A -> "
+                f"{self.optimised.peak_supply_current_a:.3f} A)")
 
     def to_dict(self) -> dict[str, Any]:
+        """The content of optimisation.json (docs/optimise.md)."""
         names = self.study.axis_names
 
         def limits_dict(limits):
@@ -251,7 +326,7 @@ class OptimisationResult:
         return {"study": self.study.name, "vary": self.vary, "objective": self.objective, "weight": self.weight,
                 "cycle_time_s": self.cycle_time_s, "baseline": base, "optimised": opt,
                 "baseline_limits": limits_dict(self.baseline_limits), "limits": limits_dict(self.limits),
-                "savings": self.savings(), "solver": self.stats, "pareto": self.pareto,
+                "savings": dataclasses.asdict(self.savings), "solver": self.stats, "pareto": self.pareto,
                 "units": {"cycle_time_s": "s", "cycle_energy_j": "J", "peak_supply_current_a": "A",
                           "max_velocity_rad_s": "rad/s", "max_acceleration_rad_s2": "rad/s^2",
                           "max_jerk_rad_s3": "rad/s^3", "dwell_s": "s"}}
@@ -262,7 +337,7 @@ class OptimisationResult:
         drive's profile is symmetric: = acceleration) and jerk, joint side [rad, rad/s, rad/s^2, rad/s^3] and
         motor side [rev, rpm, rpm/s, rpm/s^2] through the gear, with the dwell after the move [s]. Streamed
         (CSP) and path moves have no block: their setpoints are the files beside the study."""
-        doc = self.optimised_study
+        doc = self.optimised_document
         by_name = {a.name: a for a in self.study.axes}
         groups = [("", doc.get("moves", []))] + [(f"{name}.", table.get("moves", []))
                                                  for name, table in doc.get("sequences", {}).items()]
@@ -289,6 +364,21 @@ class OptimisationResult:
                                  "gear_ratio": ratio, "dwell_s": float(move.get("dwell_s", 0.0))})
         return rows
 
+
+
+def materialised_study(document: dict[str, Any], files: Mapping[str, str], study: Study) -> Study:
+    """The study of an optimum's ``document``: its setpoint ``files`` written once into the cache folder (by their
+    content), the document read from there (its other data files are absolute paths)."""
+    digest = hashlib.sha256(repr((sorted(files.items()))).encode()).hexdigest()[:20]
+    folder = Path(cache_dir()) / "optimised" / digest
+    if files:
+        folder.mkdir(parents=True, exist_ok=True)
+        for name, text in files.items():
+            if not (folder / name).is_file() or (folder / name).read_text() != text:
+                part = folder / f".{name}.part"
+                part.write_text(text)
+                part.replace(folder / name)
+    return study_from_document(copy.deepcopy(document), (folder if files else study.path.parent) / "<optimised>")
 
 
 def study_document(study: Study, limits: tuple[MoveLimits, ...], cycle_time_s: float,

@@ -23,7 +23,7 @@ import math
 import time
 from typing import Any
 
-from ..errors import InputError
+from ..errors import ArgumentError, InputError
 from ..model.bus import Bus, check_link
 from ..model.hardware import HardwareSetup, LinkHardware
 from ..sim.fast import study_limits
@@ -40,7 +40,7 @@ MAX_ROUNDS = 3
 
 def setup_of(study: Study, vary: str = "hardware") -> HardwareSetup:
     if study.hardware is None:
-        raise InputError(str(study.path), "hardware", f"--vary {vary} chooses DC-link hardware from a catalogue; this "
+        raise InputError(str(study.path), "hardware", f"{{{{vary={vary}}}}} chooses DC-link hardware from a catalogue; this "
                          "study has no [hardware] table; allowed: [hardware] catalogue = \"dc_link_400v\" (a file of "
                          "robots/catalogues/ or a path), docs/study-format.md")
     setup = study.hardware
@@ -223,7 +223,7 @@ def optimise_hardware(study: Study, *, objective: str = "energy", weight: float 
     limits = study_limits(study)
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=cycle,
                               baseline=search.baseline.result, optimised=best.result, baseline_limits=limits,
-                              limits=limits, optimised_study=copy.deepcopy(optimised_study.document), stats=stats,
+                              limits=limits, optimised_document=copy.deepcopy(optimised_study.document), stats=stats,
                               pareto=front(search) if pareto else [], vary="hardware")
 
 

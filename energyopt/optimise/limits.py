@@ -21,7 +21,7 @@ from typing import Any, Callable
 import numpy as np
 from scipy.optimize import differential_evolution
 
-from ..errors import InputError
+from ..errors import ArgumentError, InputError
 from ..sim.fast import FastEvaluator, MoveLimits, moves_with, reference_with, study_limits
 from ..motion.interpolator import interpolate, schedule
 from ..sim.simulate import max_samples, simulate
@@ -138,13 +138,13 @@ def _check_search_size(study: Study, space: SearchSpace, population: int, cycle_
                          f"and move, plus dwell shares); allowed: at most {MAX_VARIABLES} (optimise fewer moves)")
     candidates = max(population, 5) * space.dim
     if candidates > MAX_CANDIDATES_PER_GENERATION:
-        raise InputError("--population", "", f"gives {candidates} candidates per generation ({space.dim} variables); "
+        raise ArgumentError("population", f"gives {candidates} candidates per generation ({space.dim} variables); "
                          f"allowed: at most {MAX_CANDIDATES_PER_GENERATION}")
     sim = study.simulation
     longest = max_samples(study, sim.substep_s) * sim.substep_s - sim.start_delay_s   # of one closed-loop run
     if cycle_time_s > longest:
-        raise InputError("--max-cycle-time", "", f"is {cycle_time_s:.6g} s; allowed: at most {longest:.6g} s for this "
-                         "study (the memory limit of one closed-loop run, docs/study-format.md)")
+        raise ArgumentError("max_cycle_time_s", f"is {cycle_time_s:.6g} s; allowed: at most {longest:.6g} s for this "
+                            "study (the memory limit of one closed-loop run, docs/study-format.md)")
 
 
 # --------------------------------------------------------------------------- optimiser
@@ -251,7 +251,7 @@ def optimise(study: Study, *, objective: str = "energy", max_cycle_time_s: float
         ``callable(generation, best, evaluations, elapsed_s)``, e.g. :func:`energyopt.progress.optimiser_progress`.
     """
     if objective not in OBJECTIVES:
-        raise InputError("--objective", "", f"is {objective!r}; allowed: {', '.join(OBJECTIVES)}")
+        raise ArgumentError("objective", f"is {objective!r}; allowed: {', '.join(OBJECTIVES)}")
     check_options(seed=seed, population=population, generations=generations, max_cycle_time_s=max_cycle_time_s,
                   weight=weight)
     if not study.moves:
@@ -260,7 +260,7 @@ def optimise(study: Study, *, objective: str = "energy", max_cycle_time_s: float
     if streamed:
         raise InputError(str(study.path), f"moves[{streamed[0]}]", "the limit optimiser chooses the limits of "
                          "positioning moves; this move is a setpoint stream (CSP) or a path; allowed: a study whose "
-                         "moves all have targets_rad (path moves are timed by --vary timing)")
+                         "moves all have targets_rad (path moves are timed by {{vary=timing}})")
     reject_periodic(study, "limits")
     t_start = time.perf_counter()
     baseline_limits = study_limits(study)
@@ -276,8 +276,8 @@ def optimise(study: Study, *, objective: str = "energy", max_cycle_time_s: float
     # fastest possible cycle: every limit at its bound, minimal dwells
     _, _, fastest_cycle = space.tightest(np.ones(space.dim))
     if not cycle_time_s > 0 or fastest_cycle > cycle_time_s + 1e-9:
-        raise InputError("--max-cycle-time", "max_cycle_time_s",
-                         f"a cycle time of {cycle_time_s:.3f} s cannot be met: even at the drives' limits with the "
+        raise ArgumentError("max_cycle_time_s",
+                            f"a cycle time of {cycle_time_s:.3f} s cannot be met: even at the drives' limits with the "
                          f"minimal dwells the sequence takes {fastest_cycle:.3f} s; allowed: >= {fastest_cycle:.3f} s")
     base_summary = baseline.summary()
     norm = (max(cycle_energy(base_summary), 1e-9), max(peak_supply_current(baseline), 1e-9))
@@ -292,8 +292,8 @@ def optimise(study: Study, *, objective: str = "energy", max_cycle_time_s: float
         padded = baseline if cycle_time_s <= own_cycle + 1e-9 else simulate(study_with(study, baseline_limits, cycle_time_s))
         valid.append((problem.score(cycle_energy(padded.summary()), peak_supply_current(padded)), baseline_limits, padded))
     if not valid:
-        raise InputError("--max-cycle-time", "max_cycle_time_s",
-                         f"no candidate met the cycle time of {cycle_time_s:.3f} s without a fault in closed loop")
+        raise ArgumentError("max_cycle_time_s",
+                            f"no candidate met the cycle time of {cycle_time_s:.3f} s without a fault in closed loop")
     _, limits, optimised = min(valid, key=lambda t: t[0])
     stats.pop("x")
     stats.update({"closed_loop_candidates": len(tried), "closed_loop_valid": sum(1 for t in tried if t[1]),
@@ -302,7 +302,7 @@ def optimise(study: Study, *, objective: str = "energy", max_cycle_time_s: float
     front = pareto_front(study, space, evaluator, own_cycle, fastest_cycle, norm, seed, progress) if pareto else []
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=cycle_time_s,
                               baseline=baseline, optimised=optimised, baseline_limits=baseline_limits, limits=limits,
-                              optimised_study=study_document(study, limits, cycle_time_s), stats=stats, pareto=front)
+                              optimised_document=study_document(study, limits, cycle_time_s), stats=stats, pareto=front)
 
 
 def pareto_front(study, space, evaluator, own_cycle, fastest_cycle, norm, seed, progress, points: int = 8):

@@ -12,10 +12,12 @@ is silently dropped.
 
 from __future__ import annotations
 
+import difflib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from ..errors import InputError
+from ..errors import ArgumentError
 from ..study import Study
 from . import cell_motion, hardware, limits, sequence, timing, trajectory
 from .compose import compose
@@ -76,31 +78,88 @@ def kind(vary: str) -> Kind:
     for entry in KINDS.values():
         if entry.parts == parts:
             return entry
-    raise InputError("--vary", "", f"is {vary!r}; allowed: {', '.join(KINDS)}")
+    raise ArgumentError("vary", f"is {vary!r}; allowed: {', '.join(KINDS)} (a composition's parts in any order)")
 
 
 def check_options(entry: Kind, options: dict[str, Any]) -> None:
-    """Each option one that ``entry`` takes and within its range; InputError naming the option as the command
-    line spells it."""
+    """Each option one that ``entry`` takes and within its range; ArgumentError naming the option."""
     for name in options:
         if name not in entry.options:
-            option = OPTIONS.get(name)
-            takes = ", ".join(OPTIONS[o].flag for o in entry.options if o != "progress") or "none"
-            raise InputError(option.flag if option else name, "", f"--vary {entry.name} does not take this option; "
-                             f"allowed with --vary {entry.name}: {takes}")
+            takes = ", ".join(f"{{{{{o}}}}}" for o in entry.options if o != "progress") or "none"
+            raise ArgumentError(name, f"{{{{vary={entry.name}}}}} does not take this option; allowed with "
+                                f"{{{{vary={entry.name}}}}}: {takes}")
     check_values(**options)
 
 
-def optimise(study: Study, vary: str = "limits", objective: str = "energy", **options) -> OptimisationResult:
-    """Optimise ``study`` by the decision kind ``vary`` for ``objective`` (energy, peak-current, weighted, cost) with
-    that kind's options (:data:`KINDS`): the one entry point of the CLI (``energyopt optimise --vary``), the sweep
-    (``[sweep.optimise]``) and planning scripts (``energyopt.optimise(study, vary=..., ...)``). Returns the
-    kind's closed-loop :class:`~energyopt.optimise.core.OptimisationResult`."""
+def optimise(study: Study, *, vary: str = "limits", objective: str = "energy", max_cycle_time_s: float | None = None,
+             weight: float | None = None, seed: int | None = None, population: int | None = None,
+             generations: int | None = None, pareto: bool | None = None, moves: Sequence[int] | None = None,
+             progress: Callable[..., Any] | None = None, **unknown: Any) -> OptimisationResult:
     entry = kind(vary)
     if objective not in OBJECTIVES:
-        raise InputError("--objective", "", f"is {objective!r}; allowed: {', '.join(OBJECTIVES)}")
+        raise ArgumentError("objective", f"is {objective!r}; allowed: {', '.join(OBJECTIVES)}")
+    if not isinstance(study, Study):
+        raise TypeError(f"optimise takes a Study (energyopt.load_study(...)), got {type(study).__name__}")
+    for name in unknown:
+        close = difflib.get_close_matches(name, list(OPTIONS), n=1)
+        hint = f"; did you mean {close[0]!r}?" if close else ""
+        raise TypeError(f"optimise() got an unknown option {name!r}{hint} Options: vary, objective, "
+                        f"{', '.join(o for o in OPTIONS)}")
+    given = {"max_cycle_time_s": max_cycle_time_s, "weight": weight, "seed": seed, "population": population,
+             "generations": generations, "pareto": pareto, "moves": None if moves is None else list(moves),
+             "progress": progress}
+    options = {name: value for name, value in given.items() if value is not None}
     check_options(entry, options)
     if objective == "cost" and "hardware" not in entry.parts:
         # motion alone does not change the hardware's price: the least cost is the least energy
         return priced(entry.function(study, objective="energy", **options))
     return entry.function(study, objective=objective, **options)
+
+
+def _documented(kinds: dict[str, Kind]) -> str:
+    """The dispatcher's docstring, its kinds and their options from the registry (one list of them)."""
+    lines = "\n".join(f"    ``{name}``\n        {entry.summary}; options: "
+                       f"{', '.join(o for o in entry.options if o != 'progress') or 'none'}"
+                       for name, entry in kinds.items())
+    return f"""Optimise ``study``: the one entry point of planning scripts, the CLI (``energyopt optimise``) and the
+    sweep (``[sweep.optimise]``). Every figure of the result is a closed-loop simulation; the optimum re-simulates
+    exactly (``energyopt.simulate(result.optimised_study)``).
+
+    Parameters
+    ----------
+    study :
+        The study to optimise (:func:`energyopt.load_study`).
+    vary :
+        What to decide, a kind or a composition of kinds (parts joined by commas, in any order):
+
+{lines}
+    objective :
+        ``energy`` (the cycle energy [J]), ``peak-current`` (the peak summed DC-side supply current [A]),
+        ``weighted`` (E / E0 + weight * I / I0 with the baseline's E0, I0) or ``cost`` (hardware price + energy
+        over the machine's life, the study's ``[economics]``).
+    max_cycle_time_s :
+        The cycle time to work at [s] (default: the study's own; the motion kinds may lengthen it, not shorten it).
+    weight :
+        The peak current's weight in ``weighted`` (>= 0, default 1).
+    seed :
+        Seed of the search (same seed, same answer; default 0).
+    population, generations :
+        Size of the limit search (``limits``: default 8 and 40).
+    pareto :
+        Also compute the Pareto front of energy and peak current (``limits``, ``hardware``).
+    moves :
+        The move indices to reshape (``trajectory``; default: every positioning move).
+    progress :
+        Called as the search goes on (:func:`energyopt.progress.optimiser_progress` draws a bar).
+
+    A kind rejects an option it does not take (ArgumentError naming it); an unknown keyword is a TypeError.
+
+    Returns
+    -------
+    OptimisationResult
+        ``.baseline`` / ``.optimised`` (closed-loop results), ``.savings``, ``.decision``, ``.optimised_study``
+        (a Study), ``.save(folder)`` (the files ``energyopt optimise`` writes).
+    """
+
+
+optimise.__doc__ = _documented(KINDS)

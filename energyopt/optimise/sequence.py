@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import ArgumentError, InputError
 from ..sim.fast import periodic_link_totals, study_limits
 from .core import (OptimisationResult, cycle_energy, objective_value, peak_supply_current, score, stretched,
                    study_document)
@@ -156,9 +156,9 @@ def optimise_sequence(study: Study, *, objective: str = "energy", weight: float 
     """The sequences' offsets (and, where free_order allows, the order of their moves) that minimise the
     steady cycle's grid energy, its peak supply current or E / E0 + weight * I / I0 (module docstring)."""
     if objective not in ("energy", "peak-current", "weighted"):
-        raise InputError("--objective", "", f"is {objective!r}; allowed: energy, peak-current, weighted")
+        raise ArgumentError("objective", f"is {objective!r}; allowed: energy, peak-current, weighted")
     if len(study.sequences) < 2 or study.simulation.cycle_time_s is None:
-        raise InputError(str(study.path), "sequences", "--vary sequence times parallel sequences; this study has "
+        raise InputError(str(study.path), "sequences", "{{vary=sequence}} times parallel sequences; this study has "
                          f"{len(study.sequences)}; allowed: a study with two or more [sequences.<name>]")
     t_start = time.perf_counter()
     sim = study.simulation
@@ -224,7 +224,7 @@ def optimise_sequence(study: Study, *, objective: str = "energy", weight: float 
             first = min(seq.moves)
             table["moves"] = [table["moves"][k - first] for k in chosen_seq.moves]
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=T, baseline=baseline,
-                              optimised=optimised, baseline_limits=limits, limits=limits, optimised_study=written,
+                              optimised=optimised, baseline_limits=limits, limits=limits, optimised_document=written,
                               stats=stats, vary="sequence")
 
 
@@ -311,7 +311,7 @@ def _with_starts(study: Study, first_starts: list[float]) -> Study:
 
 
 def _chopper(result) -> float:
-    return float(sum(b.energies["e_chopper"][-1] for b in result.buses))
+    return float(sum(b.energies["e_chopper"][-1] for b in result.bus_series))
 
 
 
@@ -391,7 +391,7 @@ def optimise_limits_and_sequence(study: Study, *, objective: str = "energy", wei
                 if _speed(factors, {m: level}, seq, m) == _speed(factors, {m: start}, seq, m):
                     continue
                 trial(factors, {**move_factors, m: level}, f"{seq.name}.{name} at {level:g} x its sequence's speed")
-    written = _speed_document(study, best.optimised_study, factors, move_factors)
+    written = _speed_document(study, best.optimised_document, factors, move_factors)
     stats = dict(best.stats)
     stats.update({"method": "coordinate descent over each sequence's speed, then each move's (limits x k, k^2, k^3), "
                             "with the offsets searched again for each; " + best.stats["method"],
@@ -402,7 +402,7 @@ def optimise_limits_and_sequence(study: Study, *, objective: str = "energy", wei
                   "speed_trials": tried, "wall_time_s": time.perf_counter() - t_start})
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=best.cycle_time_s,
                               baseline=baseline, optimised=best.optimised, baseline_limits=best.baseline_limits, limits=best.limits,
-                              optimised_study=written, stats=stats, vary="limits,sequence")
+                              optimised_document=written, stats=stats, vary="limits,sequence")
 
 
 def _speed_document(study: Study, document: dict, factors: dict[str, float], move_factors: dict[int, float]) -> dict:

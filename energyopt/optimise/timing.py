@@ -19,7 +19,7 @@ import copy
 import dataclasses
 import time
 
-from ..errors import InputError
+from ..errors import ArgumentError, InputError
 from ..sim.fast import study_limits
 from .core import (OptimisationResult, baseline_and_cycle, cycle_energy, move_budgets, peak_supply_current,
                    reject_periodic, study_document)
@@ -44,10 +44,10 @@ def optimise_timing(study: Study, *, objective: str = "energy", max_cycle_time_s
                     progress=None) -> OptimisationResult:
     """Energy-optimal timing of the study's path moves at its cycle time (see the module docstring)."""
     if objective != "energy":
-        raise InputError("--objective", "", f"is {objective!r}; --vary timing minimises the cycle energy; allowed: energy")
+        raise ArgumentError("objective", f"is {objective!r}; {{{{vary=timing}}}} minimises the cycle energy; allowed: energy")
     moves = _path_moves(study)
     if not moves:
-        raise InputError(str(study.path), "moves", "--vary timing times path moves (moves with a path); this study "
+        raise InputError(str(study.path), "moves", "{{vary=timing}} times path moves (moves with a path); this study "
                          "has none")
     reject_periodic(study, "timing")
     t_start = time.perf_counter()
@@ -95,5 +95,5 @@ def optimise_timing(study: Study, *, objective: str = "energy", max_cycle_time_s
     optimised_study = study_from_document(document, study.path, study.origins)
     streams = {f"move_{k}_setpoints.csv": optimised_study.moves[k].setpoints().to_csv() for k in moves}
     return OptimisationResult(study=study, objective=objective, weight=0.0, cycle_time_s=cycle, baseline=baseline,
-                              optimised=optimised, baseline_limits=limits, limits=limits, optimised_study=written,
+                              optimised=optimised, baseline_limits=limits, limits=limits, optimised_document=written,
                               stats=stats, vary="timing", extra_files=streams)

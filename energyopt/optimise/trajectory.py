@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from ..errors import InputError, SolverError
+from ..errors import ArgumentError, InputError, SolverError
 from ..sim.fast import study_limits
 from .core import (OptimisationResult, baseline_and_cycle, cycle_energy, move_budgets, peak_supply_current,
                    reject_periodic, score, stretched, study_document)
@@ -41,12 +41,12 @@ def positioning_moves(study: Study, chosen: list[int] | None) -> list[int]:
     positioning = [k for k, move in enumerate(study.moves) if not move.streamed]
     if chosen is None:
         if not positioning:
-            raise InputError(str(study.path), "moves", "--vary trajectory shapes positioning moves (moves with "
+            raise InputError(str(study.path), "moves", "{{vary=trajectory}} shapes positioning moves (moves with "
                              "targets_rad); this study has none")
         return positioning
     for k in chosen:
         if k not in positioning:
-            raise InputError("--moves", "", f"names move {k}; allowed: the study's positioning moves "
+            raise ArgumentError("moves", f"names move {k}; allowed: the study's positioning moves "
                              f"({', '.join(map(str, positioning)) or 'none'})")
     return sorted(set(chosen))
 
@@ -170,7 +170,7 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
     moves at its cycle time (module docstring); candidates are scored like the limit optimiser's, by the
     cycle energy, the peak supply current or E / E0 + weight * I / I0 with the baseline's E0, I0."""
     if objective not in ("energy", "peak-current", "weighted"):
-        raise InputError("--objective", "", f"is {objective!r}; allowed: energy, peak-current, weighted")
+        raise ArgumentError("objective", f"is {objective!r}; allowed: energy, peak-current, weighted")
     chosen = positioning_moves(study, moves)
     reject_periodic(study, "trajectory")
     t_start = time.perf_counter()
@@ -253,5 +253,5 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
         extra[name] = streams[k].to_csv()
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=cycle, baseline=baseline,
                               optimised=optimised, baseline_limits=limits, limits=limits,
-                              optimised_study=copy.deepcopy(written), stats=stats, vary="trajectory",
+                              optimised_document=copy.deepcopy(written), stats=stats, vary="trajectory",
                               extra_files=extra)

@@ -41,7 +41,7 @@ from ruckig import InputParameter, Result, Trajectory
 
 from ..motion.interpolator import ruckig_trajectory
 
-from ..errors import InputError, SolverError
+from ..errors import ArgumentError, InputError, SolverError
 from ..model.losses import CASADI, drive_dc_power, motor_current
 from ..motion.path_moves import ACCELERATION_SHARE, TORQUE_SHARE, VELOCITY_SHARE
 from ..motion.setpoints import Stream
@@ -317,7 +317,7 @@ def _objective(p: _Problem, objective: str, weight: float, warm_energy: float, w
         p.opti.minimize(p.energy / e0)
         return
     if objective not in ("peak-current", "weighted"):
-        raise InputError("--objective", "", f"is {objective!r}; allowed: energy, peak-current, weighted")
+        raise ArgumentError("objective", f"is {objective!r}; allowed: energy, peak-current, weighted")
     peak = p.opti.variable()                          # the peak as the bound of every point's current
     p.opti.subject_to(peak >= p.supply_current)
     p.opti.set_initial(peak, warm_peak)
@@ -344,7 +344,7 @@ def _solve(p: _Problem, study, move_index: int, duration_s: float, shortest: flo
                              "limits may need more)") from None
         raise SolverError("trajectory", move_index, "ipopt", f"{status} after {stats.get('iter_count', 0)} "
                           "iterations", "the move keeps the drive's own profile; try a longer budget "
-                          "(--max-cycle-time) or fewer moves (--moves)") from None
+                          "({{max_cycle_time_s}}) or fewer moves ({{moves}})") from None
 
 
 def minimum_energy_trajectory(study, move_index: int, start: np.ndarray, duration_s: float, params: dict,

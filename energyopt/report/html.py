@@ -144,7 +144,7 @@ def _time_plots(runs: list[tuple[str, Any, str]]) -> list[dict]:
                              ("Supply current", "current [A]", lambda b: b.supply_current_a)):
         traces = []
         for label, r, dash in runs:
-            for b, bus in enumerate(r.buses):
+            for b, bus in enumerate(r.bus_series):
                 traces.append(trace(r.time_s, get(bus), f"{bus.name} {label}".strip(), dash, PALETTE[b % len(PALETTE)]))
         plots.append({"title": title, "y": unit, "traces": traces})
     return plots

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..optimise.core import MOTION_BLOCK_UNITS, cycle_energy
+from ..optimise.core import MOTION_BLOCK_UNITS, RESULT_WRITERS, cycle_energy
 from .decisions import decision_tables
 from .plots import pyplot
 
@@ -32,7 +32,7 @@ def _before_after(result, out_dir: Path) -> Path:
         axes[1].plot(base.time_s, base.current_a[:, k], color=color, ls="--", lw=1)
         axes[1].plot(opt.time_s, opt.current_a[:, k], color=color, label=name)
     for r, ls, label in ((base, "--", "baseline"), (opt, "-", "optimised")):
-        grid = np.sum([b.supply_power_w for b in r.buses], axis=0)
+        grid = np.sum([b.supply_power_w for b in r.bus_series], axis=0)
         energy = np.cumsum(grid) * r.step_s
         axes[2].plot(r.time_s, grid, color="k", ls=ls, lw=1, label=label)
         axes[3].plot(r.time_s, energy, color="k", ls=ls, lw=1, label=label)
@@ -44,9 +44,9 @@ def _before_after(result, out_dir: Path) -> Path:
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best")
-    s = result.savings()
-    fig.suptitle(f"{result.study.name}: baseline (dashed) vs optimised — {s['energy_percent']:.1f} % less cycle energy, "
-                 f"{s['peak_supply_current_percent']:.1f} % lower peak supply current")
+    s = result.savings
+    fig.suptitle(f"{result.study.name}: baseline (dashed) vs optimised — {s.energy_percent:.1f} % less cycle energy, "
+                 f"{s.peak_supply_current_percent:.1f} % lower peak supply current")
     return _save(fig, out_dir / "before_after.png")
 
 
@@ -116,14 +116,14 @@ def _gantt(result, out_dir: Path) -> Path:
                 ax_g.text(t0 + 0.01, row, name, va="center", fontsize=7, color="white")
         ax_g.set_yticks(range(len(study.sequences)), [seq.name for seq in study.sequences])
         ax_g.set_title(f"{label}: {cycle_energy_of(r):.1f} J a cycle, peak supply current "
-                       f"{max(float(np.max(np.abs(b.supply_current_a))) for b in r.buses):.2f} A")
+                       f"{max(float(np.max(np.abs(b.supply_current_a))) for b in r.bus_series):.2f} A")
         p = r.power_w.sum(axis=1)
         motoring = np.clip(r.power_w, 0, None).sum(axis=1)
         braking = np.clip(-r.power_w, 0, None).sum(axis=1)
         ax_p.fill_between(r.time_s, motoring, color="tab:red", alpha=0.35, lw=0, label="drives motoring")
         ax_p.fill_between(r.time_s, -braking, color="tab:blue", alpha=0.35, lw=0, label="drives braking")
         ax_p.plot(r.time_s, np.minimum(motoring, braking), color="tab:green", lw=1, label="braking reused")
-        ax_p.plot(r.time_s, np.sum([b.chopper_power_w for b in r.buses], axis=0), color="k", lw=1, label="chopper")
+        ax_p.plot(r.time_s, np.sum([b.chopper_power_w for b in r.bus_series], axis=0), color="k", lw=1, label="chopper")
         ax_p.plot(r.time_s, p, color="tab:purple", lw=0.8, label="net")
         ax_p.set(xlabel="time in the cycle [s]", ylabel="power [W]")
         ax_p.grid(alpha=0.3)
@@ -263,7 +263,7 @@ def write_result(result, out_dir: Path, html: bool = True) -> list[Path]:
     written.append(path)
     path = out_dir / "optimised_study.toml"
     path.write_text("# Written by energyopt optimise: the optimum as a study; `energyopt simulate` runs it unchanged.\n"
-                    + tomli_w.dumps(result.optimised_study))
+                    + tomli_w.dumps(result.optimised_document))
     written.append(path)
     for name, text in result.extra_files.items():
         path = out_dir / name
@@ -284,3 +284,6 @@ def write_result(result, out_dir: Path, html: bool = True) -> list[Path]:
         from .html import optimisation_page, write_report as write_html
         written.append(write_html(optimisation_page(result, blocks), out_dir))
     return written
+
+
+RESULT_WRITERS["optimisation"] = write_result     # OptimisationResult.save writes through this

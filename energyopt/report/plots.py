@@ -78,7 +78,7 @@ def plot_result(result, out_dir: Path) -> list[Path]:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     written.append(path)
-    for bus in result.buses:
+    for bus in result.bus_series:
         written.append(plot_bus(result, bus, out_dir))
     return written
 

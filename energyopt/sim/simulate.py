@@ -270,6 +270,9 @@ def simulate(study: Study, reference: Reference | None = None) -> SimulationResu
         Optional precomputed interpolator output (from :func:`reference_for`), e.g. when an
         optimiser has built it already.
     """
+    if not isinstance(study, Study):
+        hint = f"energyopt.load_study({str(study)!r})" if isinstance(study, (str, os.PathLike)) else "energyopt.load_study(...)"
+        raise TypeError(f"simulate takes a Study, got {type(study).__name__}; load one with {hint}")
     sim = study.simulation
     if sim.cycle_time_s is not None:
         return _simulate_periodic(study, reference)
@@ -393,9 +396,7 @@ def _result(study, ref, params, x0, xb0, pbm, x_all, xb_all, y_all, n_steps, cyc
     if not (np.all(np.isfinite(x_all)) and np.all(np.isfinite(xb_all))):
         from ..errors import SimulationError
         raise SimulationError("the simulation diverged (non-finite state); reduce simulation.step_s or check gains")
-    result = SimulationResult.from_run(study, ref, x0, x_all, y_all, params, xb0, xb_all, pbm)
-    result.periodic_cycles = cycles
-    return result
+    return SimulationResult.from_run(study, ref, x0, x_all, y_all, params, xb0, xb_all, pbm, periodic_cycles=cycles)
 
 
 #: the most axis steps one cycle of a periodic run may have (the run holds a few cycles' states at once)

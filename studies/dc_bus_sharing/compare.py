@@ -46,8 +46,8 @@ def table(results) -> str:
         chop = sum(b["chopper_energy_j"] for b in buses.values())
         reused = sum(b["reused_recuperation_j"] for b in buses.values())
         # the grid sees the sum of the supplies' currents at each instant
-        current = np.sum([bus.supply_current_a for bus in result.buses], axis=0)
-        power = np.sum([bus.supply_power_w for bus in result.buses], axis=0)
+        current = np.sum([bus.supply_current_a for bus in result.bus_series], axis=0)
+        power = np.sum([bus.supply_power_w for bus in result.bus_series], axis=0)
         rows.append(f"| {label} | {imp:.1f} | {exp:.1f} | {cap:.1f} | {imp - exp - cap:.1f} | {chop:.1f} | "
                     f"{reused:.1f} | {np.max(current):.2f} | {np.max(power):.0f} | {s['total_energy_j']:.1f} |")
     return "\n".join(rows)
@@ -64,11 +64,11 @@ def figure(results, out: Path) -> Path:
     for index, (label, result) in enumerate(results.values()):
         t = result.time_s
         color = f"C{index}"
-        for k, bus in enumerate(result.buses):
-            name = label if len(result.buses) == 1 else f"{label}: {bus.name}"
+        for k, bus in enumerate(result.bus_series):
+            name = label if len(result.bus_series) == 1 else f"{label}: {bus.name}"
             axes[0].plot(t, bus.voltage_v, color=color, ls=styles[k % 3], label=name)
-        axes[1].plot(t, np.sum([b.supply_power_w for b in result.buses], axis=0), color=color, label=label)
-        axes[2].plot(t, np.sum([b.chopper_power_w for b in result.buses], axis=0), color=color, label=label)
+        axes[1].plot(t, np.sum([b.supply_power_w for b in result.bus_series], axis=0), color=color, label=label)
+        axes[2].plot(t, np.sum([b.chopper_power_w for b in result.bus_series], axis=0), color=color, label=label)
     axes[0].axhline(820, color="k", ls="--", lw=0.8)
     axes[0].set_ylabel("DC-link voltage [V]")
     axes[1].set_ylabel("grid power [W]\n(> 0 drawn)")

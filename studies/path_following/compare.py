@@ -54,7 +54,7 @@ def main() -> None:
         s = result.summary()
         solve = info.get("energy_solve_s", info["toppra_solve_s"]) * 1e3
         during = (result.time_s >= result.move_starts_s[0]) & (result.time_s <= result.move_ends_s[0])
-        path_peak = float(np.max(result.buses[0].supply_power_w[during]))
+        path_peak = float(np.max(result.bus_series[0].supply_power_w[during]))
         print(f"{timing:<16}{result.move_ends_s[0] - result.move_starts_s[0]:>14.3f}{cycle_energy(s):>23.2f}"
               f"{s['total_energy_j']:>14.2f}{s['bus']['chopper_energy_j']:>13.2f}{peak_supply_current(result):>19.3f}"
               f"{path_peak:>17.0f}{solve:>12.1f}")
@@ -68,7 +68,7 @@ def main() -> None:
         for k, name in enumerate(study.axis_names):
             ax_t.plot(t, result.torque_nm[window, k], color=c, lw=1.0, ls=("-", "--", ":")[k],
                       label=f"{timing} {name}" if timing == "time-optimal" or k == 0 else None)
-        ax_p.plot(t, result.buses[0].supply_power_w[window], color=c, lw=1.0, label=timing)
+        ax_p.plot(t, result.bus_series[0].supply_power_w[window], color=c, lw=1.0, label=timing)
     ax_s.set(xlabel="path parameter s", ylabel="ds/dt [1/s]", title="timing along the path (before jerk smoothing)")
     ax_t.set(xlabel="time from the move's start [s]", ylabel="motor torque [N m]",
              title="motor torques (A1 solid, A2 dashed, A3 dotted)")
