@@ -26,9 +26,9 @@ import numpy as np
 
 import energyopt
 from energyopt.sim.fast import FastEvaluator, study_limits
-from energyopt.optimise.core import cycle_energy, peak_supply_current
-from energyopt.optimise.limits import SearchSpace, _Problem, optimise
-from energyopt.optimise.sequence import OffsetEvaluator, optimise_sequence
+from energyopt.optimisers.core import cycle_energy, peak_supply_current
+from energyopt.optimisers.limits import SearchSpace, _Problem, optimise
+from energyopt.optimisers.sequence import OffsetEvaluator, optimise_sequence
 
 REPO = Path(__file__).resolve().parent.parent
 

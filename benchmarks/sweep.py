@@ -25,7 +25,7 @@ import energyopt
 from energyopt.sim.lanes import LANES
 from energyopt.sim.simulate import (_reference_channels, _reference_matrix, study_setup, lane_runner, reference_for, run_steps,
                                     step_function)
-from energyopt.sweep import read_sweep, run_sweep
+from energyopt.sweeps import read_sweep, run_sweep
 
 REPO = Path(__file__).resolve().parent.parent
 STUDY = REPO / "studies" / "pick_and_place" / "study.toml"

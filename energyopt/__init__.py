@@ -26,9 +26,9 @@ from .errors import ArgumentError, EnergyoptError, InputError, SimulationError, 
 from .study import Study, load_study, shipped_studies, study_from_dict
 from .sim.result import AxisSummary, BusSummary, Fault, SimulationResult
 from .sim.simulate import simulate
-from .optimise.core import Decision, OptimisationResult, Savings
-from .optimise.registry import optimise
-from .sweep import sweep
+from .optimisers.core import Decision, OptimisationResult, Savings
+from .optimisers.registry import optimise
+from .sweeps import sweep
 from .report import optimisation as _report  # noqa: F401  (registers OptimisationResult.save's writer)
 
 __all__ = ["__version__", "load_study", "study_from_dict", "shipped_studies", "Study", "simulate",

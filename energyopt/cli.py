@@ -50,7 +50,7 @@ def _parser() -> argparse.ArgumentParser:
     opt = sub.add_parser("optimise", help="choose per-move v/a/j limits (or path timings, or trajectories) that "
                          "minimise energy / peak supply current")
     opt.add_argument("study", help="study TOML file")
-    from .optimise.registry import KINDS
+    from .optimisers.registry import KINDS
     opt.add_argument("--vary", default="limits", metavar="KIND",
                      help=f"what to optimise, one of {', '.join(KINDS)}: "
                           + "; ".join(f"{k.name}: {k.summary}" for k in KINDS.values()))
@@ -246,7 +246,7 @@ def cmd_optimise(args) -> int:
     import inspect
 
     from .study import load_study
-    from .optimise.registry import check_options, kind, optimise
+    from .optimisers.registry import check_options, kind, optimise
 
     entry = kind(args.vary)
     options = _optimise_options(args)
@@ -321,7 +321,7 @@ def cmd_sweep(args) -> int:
 
     from .progress import Progress
     from .stopping import Stopped, stop_reason
-    from .sweep import case_ids, check_run_options, figures, finished_case_ids, read_sweep, run_sweep, summarise
+    from .sweeps import case_ids, check_run_options, figures, finished_case_ids, read_sweep, run_sweep, summarise
 
     check_run_options(args.workers, args.scheduler)
     sweep = read_sweep(Path(args.sweep))

@@ -628,7 +628,7 @@ def _large_sweep(args: list[str]) -> int:
     if args[0] != "sweep":
         return 0
     from energyopt.errors import InputError
-    from energyopt.sweep import read_sweep
+    from energyopt.sweeps import read_sweep
     try:
         with warnings_ignored():
             cases = len(read_sweep(Path(args[1]))["cases"])

@@ -12,8 +12,8 @@ import energyopt
 from conftest import REFERENCE_STUDY, single_axis_document, write_study
 from energyopt.cli import main
 from energyopt.sim.fast import FastEvaluator, reference_with, study_limits
-from energyopt.optimise.core import cycle_energy, peak_supply_current
-from energyopt.optimise.limits import SearchSpace, _Problem, optimise
+from energyopt.optimisers.core import cycle_energy, peak_supply_current
+from energyopt.optimisers.limits import SearchSpace, _Problem, optimise
 
 
 def test_fast_tier_agrees_with_closed_loop(reference_result):

@@ -20,8 +20,8 @@ import energyopt
 from conftest import REPO, pendulum_document, write_study
 from energyopt.cli import main
 from energyopt.errors import InputError
-from energyopt.optimise.core import cycle_energy
-from energyopt.optimise.registry import KINDS
+from energyopt.optimisers.core import cycle_energy
+from energyopt.optimisers.registry import KINDS
 from energyopt.report.optimisation import write_result
 
 PACKAGE = REPO / "energyopt"
@@ -85,15 +85,15 @@ def test_the_cycle_finder_finds_a_cycle():
 def test_report_imports_only_the_optimiser_core_and_optimisers_write_no_files():
     edges = _module_imports()
     for module in [m for m in edges if m.startswith("energyopt.report")]:
-        assert {t for t in edges[module] if t.startswith("energyopt.optimise")} <= {"energyopt.optimise.core"}, module
-    for module in [m for m in edges if m.startswith("energyopt.optimise")]:
+        assert {t for t in edges[module] if t.startswith("energyopt.optimisers")} <= {"energyopt.optimisers.core"}, module
+    for module in [m for m in edges if m.startswith("energyopt.optimisers")]:
         assert not {t for t in edges[module] if t.startswith("energyopt.report")}, module
 
 
 def test_the_optimise_package_is_the_dispatcher_and_its_modules_import():
-    code = "import energyopt.optimise.timing as t, energyopt; print(t.__name__, callable(energyopt.optimise))"
+    code = "import energyopt.optimisers.timing as t, energyopt; print(t.__name__, callable(energyopt.optimise))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=120)
-    assert out.returncode == 0 and out.stdout.split() == ["energyopt.optimise.timing", "True"], out.stderr
+    assert out.returncode == 0 and out.stdout.split() == ["energyopt.optimisers.timing", "True"], out.stderr
 
 
 def test_help_lists_every_registered_kind(capsys):
@@ -261,7 +261,7 @@ def test_a_trajectory_that_does_not_converge_keeps_its_uniform_stretch_and_the_r
     """ipopt stopped after 3 iterations: no move converges, each keeps the drive's profile stretched into its
     budget, the run reports the status per move and its optimum re-simulates; a SolverError only when nothing
     valid is left."""
-    from energyopt.optimise import trajectory_problem
+    from energyopt.optimisers import trajectory_problem
     real = trajectory_problem.MAX_ITERATIONS
     monkeypatch.setattr(trajectory_problem, "MAX_ITERATIONS", 3)
     study = energyopt.load_study(write_study(tmp_path, _pendulum("not_converging")))
@@ -279,7 +279,7 @@ def test_a_trajectory_that_does_not_converge_keeps_its_uniform_stretch_and_the_r
 
 def test_solver_error_names_kind_move_solver_and_status_and_exits_1(tmp_path, capsys, monkeypatch):
     from energyopt.errors import SolverError
-    from energyopt.optimise import trajectory
+    from energyopt.optimisers import trajectory
     path = write_study(tmp_path, _pendulum("no_valid"))
 
     def nothing_valid(*args, **kwargs):
@@ -296,7 +296,7 @@ def test_solver_error_names_kind_move_solver_and_status_and_exits_1(tmp_path, ca
 
 def test_layers_import_only_downwards_and_no_private_names_cross_modules():
     """data files -> model -> motion -> study -> sim -> optimise / sweep / online -> report (DEVELOPERS.md)."""
-    order = ["model", "motion", "study", "sim", "optimise", "report"]
+    order = ["model", "motion", "study", "sim", "optimisers", "report"]
     edges = _module_imports()
 
     def layer(module: str) -> int | None:
@@ -315,7 +315,7 @@ def test_layers_import_only_downwards_and_no_private_names_cross_modules():
 
 
 def test_trajectory_problems_solved_side_by_side_give_the_numbers_of_one_at_a_time(tmp_path, monkeypatch):
-    from energyopt.optimise import trajectory
+    from energyopt.optimisers import trajectory
     study = energyopt.load_study(write_study(tmp_path, _pendulum("side_by_side")))
     monkeypatch.setattr(trajectory, "WORKERS", 1)
     alone = energyopt.optimise(study, vary="trajectory")

@@ -10,7 +10,7 @@ import tomli_w
 import energyopt
 from conftest import REFERENCE_STUDY, REPO
 from energyopt.cli import main
-from energyopt.optimise.core import cycle_energy
+from energyopt.optimisers.core import cycle_energy
 
 PATH_STUDY = REPO / "studies" / "path_following" / "study.toml"
 

@@ -13,11 +13,11 @@ from energyopt.report.optimisation import write_result
 from conftest import IDEAL_GEAR, LOSSLESS_MOTOR, REFERENCE_STUDY, pendulum_document, single_axis_document, write_study
 from energyopt.cli import main
 from energyopt.errors import InputError
-from energyopt.optimise.core import cycle_energy
-from energyopt.optimise.trajectory import optimise_trajectory
+from energyopt.optimisers.core import cycle_energy
+from energyopt.optimisers.trajectory import optimise_trajectory
 from energyopt.sim.simulate import axis_parameters
 from energyopt.study import initial_positions
-from energyopt.optimise.trajectory_problem import minimum_energy_trajectory, shortest_duration
+from energyopt.optimisers.trajectory_problem import minimum_energy_trajectory, shortest_duration
 
 NO_INVERTER_LOSS = {"igbt_threshold_voltage_v": 0.0, "diode_threshold_voltage_v": 0.0, "igbt_slope_resistance_ohm": 0.0,
                     "diode_slope_resistance_ohm": 0.0, "switching_energy_j": 0.0, "recovery_energy_j": 0.0}

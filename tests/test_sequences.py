@@ -13,8 +13,8 @@ import energyopt
 from energyopt.report.optimisation import write_result
 from conftest import REPO, write_study
 from energyopt.cli import main
-from energyopt.optimise.core import cycle_energy, peak_supply_current
-from energyopt.optimise.sequence import OffsetEvaluator, _starts, _with_starts, optimise_sequence
+from energyopt.optimisers.core import cycle_energy, peak_supply_current
+from energyopt.optimisers.sequence import OffsetEvaluator, _starts, _with_starts, optimise_sequence
 from energyopt.sim.simulate import SETTLED_V
 
 CELL = REPO / "studies" / "cell_sequencing" / "study.toml"
@@ -203,7 +203,7 @@ def test_bad_sequences_are_clear_errors(tmp_path, capsys, change, phrase):
 def test_the_limit_optimiser_works_on_a_periodic_steady_cycle(tmp_path):
     """The reference study run periodically at its own cycle (1.944 s): the optimum costs less steady-cycle
     energy than the baseline, keeps the cycle and re-simulates exactly from its file."""
-    from energyopt.optimise.limits import optimise
+    from energyopt.optimisers.limits import optimise
     study = energyopt.load_study(REPO / "studies" / "pick_and_place" / "study.toml", ["simulation.cycle_time_s=1.944"])
     result = optimise(study, generations=10)
     base, opt = result.baseline.summary(), result.optimised.summary()
@@ -230,7 +230,7 @@ def test_limits_and_sequence_jointly_beat_the_sequence_alone_and_re_simulate_exa
     """--vary limits,sequence on the shipped cell (2.8 s cycle with slack): slower sequences where they fit,
     offsets searched again; the steady cycle costs less than with the offsets alone, and the written study
     (the chosen speeds as its moves' limits) reproduces it."""
-    from energyopt.optimise.sequence import optimise_limits_and_sequence
+    from energyopt.optimisers.sequence import optimise_limits_and_sequence
     study = energyopt.load_study(CELL)
     joint = optimise_limits_and_sequence(study, objective="energy")
     alone = optimise_sequence(study, objective="energy")

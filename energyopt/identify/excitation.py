@@ -59,7 +59,7 @@ def _bodies(study: Study, what: tuple[str, ...]) -> list[int]:
 
 def _motion(study: Study, targets: np.ndarray, limits: list[tuple[np.ndarray, np.ndarray, np.ndarray]]):
     """q, qd, qdd (T, n) of the moves from the study's start (each with its v, a, j limits), every SAMPLE_S."""
-    from ..optimise.trajectory_problem import ruckig_rest_to_rest
+    from ..optimisers.trajectory_problem import ruckig_rest_to_rest
     q = np.array([a.initial_position for a in study.axes])
     rows = []
     for target, (v, acc, jerk) in zip(targets, limits):

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..optimise.core import MOTION_BLOCK_UNITS, RESULT_WRITERS, cycle_energy
+from ..optimisers.core import MOTION_BLOCK_UNITS, RESULT_WRITERS, cycle_energy
 from .decisions import decision_tables
 from .plots import pyplot
 

@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import energyopt  # noqa: E402
-from energyopt.optimise.core import cycle_energy, peak_supply_current  # noqa: E402
+from energyopt.optimisers.core import cycle_energy, peak_supply_current  # noqa: E402
 from energyopt.motion.path_moves import path_stream  # noqa: E402
 from energyopt.study import regeneration_credit_and_voltage  # noqa: E402
 

@@ -11,7 +11,7 @@ stream of that motion. Candidates, all simulated in closed loop, with the closed
   slows the drive's own jerk-limited profile by exactly 1/k (what a practitioner does with spare time),
 - the minimum-energy trajectories.
 
-The result is an :class:`energyopt.optimise.core.OptimisationResult` like the other optimisers'; its study
+The result is an :class:`energyopt.optimisers.core.OptimisationResult` like the other optimisers'; its study
 re-simulates exactly, and the optimum's setpoint streams are written beside it.
 """
 

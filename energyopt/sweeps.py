@@ -54,8 +54,8 @@ SWEEP_DEFAULTS = {"generations": 20, "population": 6}
 def _optimise_options(ot: Table) -> dict[str, Any]:
     """``[sweep.optimise]``: vary, objective and the kind's options by their keyword names (registry.KINDS), each
     checked before any case runs; an option the kind does not take is an error naming it."""
-    from .optimise.core import OBJECTIVES, OPTIONS
-    from .optimise.registry import check_options, kind
+    from .optimisers.core import OBJECTIVES, OPTIONS
+    from .optimisers.registry import check_options, kind
     try:
         entry = kind(ot.string("vary", "limits"))
     except InputError as exc:
@@ -257,7 +257,7 @@ def run_case(study_path: str, case: dict, action: str, options: dict) -> dict[st
         if action == "simulate":
             from .sim.simulate import simulate
             return _row(simulate(study))
-        from .optimise.registry import optimise
+        from .optimisers.registry import optimise
         return _row(optimise(study, **options).optimised)
     except EnergyoptError as exc:
         return _invalid(exc)
@@ -268,7 +268,7 @@ def _invalid(exc: Exception) -> dict[str, Any]:
 
 
 def _row(result) -> dict[str, Any]:
-    from .optimise.core import cycle_energy, peak_supply_current
+    from .optimisers.core import cycle_energy, peak_supply_current
     summary = result.summary()
     row: dict[str, Any] = {"status": "ok", "message": "", "fault_axis": "", "fault_cause": "", "fault_time_s": None}
     if summary["faults"]:

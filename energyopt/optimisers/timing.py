@@ -9,7 +9,7 @@ all simulated in closed loop, with the closed loop deciding:
 - the uniform stretch of each path move into its budget (what a practitioner would do with spare time),
 - the energy-optimal timing of each path move in its budget (path_moves.energy_optimal_sd).
 
-The result is an :class:`energyopt.optimise.core.OptimisationResult` like the limit optimiser's; its study
+The result is an :class:`energyopt.optimisers.core.OptimisationResult` like the limit optimiser's; its study
 re-simulates exactly, and the streams of the optimum are written beside it as CSV files.
 """
 
