@@ -10,7 +10,7 @@ from __future__ import annotations
 import copy
 import math
 import re
-from collections.abc import Iterable, Mapping, Sequence
+from collections import abc
 from dataclasses import FrozenInstanceError, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -113,11 +113,11 @@ class Study:
                 return a
         raise KeyError(f"no axis {name!r} in study {self.name}; axes: {', '.join(self.axis_names)}")
 
-    def with_changes(self, changes: Mapping[str, Any]) -> "Study":
+    def with_changes(self, changes: abc.Mapping[str, Any]) -> "Study":
         """A new study: this one with ``changes`` applied, each a dotted field of the study document and its new
         value (``{"robot.payload.mass_kg": 7.0, "moves.0.dwell_s": 0.3}``; integer parts index arrays), checked
         as the file and ``--set`` are (an error names the field by its dotted path). This study is unchanged."""
-        if not isinstance(changes, Mapping):
+        if not isinstance(changes, abc.Mapping):
             raise TypeError(f"with_changes takes a mapping of dotted field -> value, e.g. {{'moves.0.dwell_s': 0.3}}; "
                             f"got {type(changes).__name__}")
         return _changed(thaw(self.document), self.path, dict(self.origins), override_items(changes, "changes"),
@@ -167,11 +167,12 @@ def _refuse_assignment(self: Study, name: str, value: Any = None) -> None:
                               f"study.with_changes({{'<dotted field>': value}}), e.g. {{'moves.0.dwell_s': 0.3}}")
 
 
-Study.__setattr__ = _refuse_assignment      # type: ignore[method-assign,assignment]  (the generated __init__
-Study.__delattr__ = _refuse_assignment      # type: ignore[method-assign,assignment]   sets fields through object)
+# the generated __init__ sets the fields through object.__setattr__, so only later assignments are refused
+setattr(Study, "__setattr__", _refuse_assignment)
+setattr(Study, "__delattr__", _refuse_assignment)
 
 
-def load_study(path: str | Path, overrides: Sequence[str] | Mapping[str, Any] | None = None) -> Study:
+def load_study(path: str | Path, overrides: abc.Sequence[str] | abc.Mapping[str, Any] | None = None) -> Study:
     """Read a study TOML, apply overrides, validate everything; a study shipped with energyopt by its name.
 
     Parameters
@@ -220,11 +221,11 @@ def shipped_studies() -> tuple[str, ...]:
     return tuple(shipped_study_files())
 
 
-def study_from_dict(document: Mapping[str, Any], base_dir: str | Path | None = None) -> Study:
+def study_from_dict(document: abc.Mapping[str, Any], base_dir: str | Path | None = None) -> Study:
     """A study from a document built in code (the same tables and fields as a study file, docs/study-format.md),
     validated as a file is. Relative data-file paths are relative to ``base_dir`` (default: the current folder);
     shipped names (``kr10_r1100_2``, ``msk050b_0600``) need none. Messages name the field by its dotted path."""
-    if not isinstance(document, Mapping):
+    if not isinstance(document, abc.Mapping):
         raise TypeError(f"study_from_dict takes a mapping (the study's tables), got {type(document).__name__}")
     base = Path.cwd() if base_dir is None else Path(base_dir)
     doc = thaw(dict(document))
@@ -301,12 +302,12 @@ def override_items(overrides: Any, parameter: str = "overrides") -> list[tuple[s
     anything else (a lone string would be read character by character)."""
     if overrides is None:
         return []
-    if isinstance(overrides, Mapping):
+    if isinstance(overrides, abc.Mapping):
         for key in overrides:
             if not isinstance(key, str):
                 raise TypeError(f"{parameter}: each key is a dotted field name (str), got {type(key).__name__}")
         return [(k, _toml_literal(v, parameter, k)) for k, v in overrides.items()]
-    if isinstance(overrides, (str, bytes)) or not isinstance(overrides, Iterable):
+    if isinstance(overrides, (str, bytes)) or not isinstance(overrides, abc.Iterable):
         raise TypeError(f"{parameter} takes a list of 'KEY=VALUE' strings or a dict of KEY -> value; got "
                         f"{type(overrides).__name__} (for one override: [{str(overrides)[:60]!r}])")
     items = []
@@ -330,7 +331,7 @@ def _toml_literal(value: Any, parameter: str = "overrides", key: str = "") -> st
         return _toml_literal(str(value))
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_toml_literal(v, parameter, key) for v in value) + "]"
-    if isinstance(value, Mapping):
+    if isinstance(value, abc.Mapping):
         return "{" + ", ".join(f"{_toml_literal(str(k))} = {_toml_literal(v, parameter, key)}" for k, v in value.items()) + "}"
     if isinstance(value, (int, np.integer)):
         return str(int(value))
@@ -521,7 +522,7 @@ def _read_time_grid(top: _StudyTable) -> _TimeGrid:
     bus_cycle_s = sim_t.number("bus_cycle_s", 2e-3, gt=0.0, le=0.1)
     if abs(bus_cycle_s / step_s - round(bus_cycle_s / step_s)) > 1e-6 or round(bus_cycle_s / step_s) < 1:
         raise sim_t.error("bus_cycle_s", f"is {bus_cycle_s:g} s; allowed: a whole multiple of step_s ({step_s:g} s)")
-    timing = dict(
+    timing: dict[str, Any] = dict(
         start_delay_s=sim_t.number("start_delay_s", 0.1, ge=0.0, le=60.0),
         initial_thermal_load=sim_t.number("initial_thermal_load", 0.0, ge=0.0, lt=1.0),
         min_duration_s=sim_t.number("min_duration_s", 0.0, ge=0.0, le=3600.0),
@@ -547,7 +548,7 @@ def _read_robot(top: _StudyTable) -> _Robot:
     gear_path = urdf.parent / "gearboxes.toml"
     if robot_t.has("gearboxes"):  # a path relative to the study; default: beside the URDF
         gear_path = data_file(robot_t, "gearboxes", "gearboxes", top.base_of("robot"))
-    gravity = robot_t.vector("gravity_m_s2", 3, (0.0, 0.0, -9.81), ge=-1e3, le=1e3)
+    gravity = _xyz(robot_t.vector("gravity_m_s2", 3, (0.0, 0.0, -9.81), ge=-1e3, le=1e3))
     strict_inertia = robot_t.boolean("strict_inertia", False)
     locked_t = robot_t.table("locked_configuration", {})
     locked = {k: locked_t.number(k, ge=-1e3, le=1e3) for k in locked_t.keys()}
@@ -565,10 +566,15 @@ def _read_robot(top: _StudyTable) -> _Robot:
     return _Robot(urdf, gear_path, gravity, strict_inertia, locked, payload, full_model, urdf_info, corrections)
 
 
+def _xyz(values: tuple[float, ...]) -> tuple[float, float, float]:
+    """A vector of three read by Table.vector (which checked its length)."""
+    return (values[0], values[1], values[2])
+
+
 def _read_payload(pt: Table) -> Payload:
     payload = Payload(frame=pt.string("frame"), mass_kg=pt.number("mass_kg", ge=0.0, le=1e4),
-                      center_of_mass_m=pt.vector("center_of_mass_m", 3, (0.0, 0.0, 0.0), ge=-100.0, le=100.0),
-                      inertia_kg_m2=pt.vector("inertia_kg_m2", 3, (0.0, 0.0, 0.0), ge=0.0, le=1e5))
+                      center_of_mass_m=_xyz(pt.vector("center_of_mass_m", 3, (0.0, 0.0, 0.0), ge=-100.0, le=100.0)),
+                      inertia_kg_m2=_xyz(pt.vector("inertia_kg_m2", 3, (0.0, 0.0, 0.0), ge=0.0, le=1e5)))
     moments = sorted(payload.inertia_kg_m2)
     if moments[0] + moments[1] < moments[2] * (1 - 1e-9):
         raise pt.error("inertia_kg_m2", f"is {list(payload.inertia_kg_m2)}; allowed: principal moments a rigid "
@@ -661,7 +667,7 @@ def _read_motion(top: _StudyTable, sim_t: Table, axes: list[Axis], mechanics: Me
                               "cycle time [s]")
         return _read_sequences(top, axes, mechanics, simulation, buses)
     moves = tuple(_read_moves(top, axes, mechanics, simulation.bus_cycle_s, buses))
-    sequences = ()
+    sequences: tuple[Sequence, ...] = ()
     if simulation.cycle_time_s is not None:      # periodic operation of a plain move list: one sequence
         sequences = (Sequence("moves", tuple(a.name for a in axes), simulation.start_delay_s,
                               tuple(range(len(moves))), tuple(str(k) for k in range(len(moves))),
@@ -743,7 +749,7 @@ def _read_sequences(top, axes: list[Axis], mechanics: Mechanics, simulation: Sim
             index[(seq_name, move_name)] = k
     sequences = []
     for st, seq_name, seq_axes, offset, flat, links, free in raw:
-        after = []
+        after: list[tuple[int, float] | None] = []
         for i, (_, text, delay) in enumerate(links):
             if text is None:
                 after.append(None)
@@ -823,7 +829,8 @@ def _move_of(mt: Table, targets: dict[str, float], axes: list[Axis], **motion) -
                 for attr in ("max_velocity", "max_acceleration", "max_jerk")}
     dwell = mt.number("dwell_s", 0.0, ge=0.0, le=3600.0)
     move = Move(targets=targets, dwell_s=dwell, min_dwell_s=mt.number("min_dwell_s", dwell, ge=0.0, le=dwell),
-                **defaults, **motion)
+                max_velocity=defaults["max_velocity"], max_acceleration=defaults["max_acceleration"],
+                max_jerk=defaults["max_jerk"], **motion)
     mt.finish()
     return move
 
@@ -886,7 +893,7 @@ def _waypoint(pt: Table, k: int, row, moving: list[str], columns: list[int], mec
     return out
 
 
-def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle_s: float, buses=(),
+def _read_moves(top: "_StudyTable | _SequenceTable", axes: list[Axis], mechanics: Mechanics, bus_cycle_s: float, buses=(),
                 sequence_fields: list | None = None) -> list[Move]:
     """The move list of ``top``; ``sequence_fields``, when given, receives per move (name, after, after_delay_s),
     the fields a sequence's moves may have besides a move's."""
@@ -951,7 +958,9 @@ def _read_moves(top: Table, axes: list[Axis], mechanics: Mechanics, bus_cycle_s:
             limits[attr] = values
         dwell = mt.number("dwell_s", 0.0, ge=0.0, le=3600.0)
         moves.append(Move(targets=targets, dwell_s=dwell, synchronized=mt.boolean("synchronized", True),
-                          min_dwell_s=mt.number("min_dwell_s", dwell, ge=0.0, le=dwell), **limits))
+                          min_dwell_s=mt.number("min_dwell_s", dwell, ge=0.0, le=dwell),
+                          max_velocity=limits["max_velocity"], max_acceleration=limits["max_acceleration"],
+                          max_jerk=limits["max_jerk"]))
         mt.finish()
         for name, value in targets.items():
             position[[a.name for a in axes].index(name)] = value

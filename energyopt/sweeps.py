@@ -228,15 +228,17 @@ def case_ids(sweep: dict) -> list[str]:
 
         from .model.schema import apply_override
         from .study import override_items, read_with_base
+        failure: EnergyoptError | None = None
+        base: dict[str, Any] = {}
         try:
             base, _ = read_with_base(sweep["study"], ())
         except EnergyoptError as exc:
-            base = exc
+            failure = exc
         ids = []
         for case in sweep["cases"]:
             try:
-                if isinstance(base, EnergyoptError):
-                    raise base
+                if failure is not None:
+                    raise failure
                 document = copy.deepcopy(base)
                 for key, text in override_items(case):
                     apply_override(document, key, text)
@@ -304,7 +306,7 @@ def _simulated_rows(study_path: str, cases: list[dict]) -> list[dict]:
                     rows[k] = _row(simulate(study))
                 except EnergyoptError as exc:
                     rows[k] = _invalid(exc)
-    return rows
+    return [row for row in rows if row is not None]      # every case has its row (ok, fault or invalid)
 
 
 def _scalars(summary: dict, prefix: str = "") -> dict[str, float]:

@@ -100,3 +100,55 @@ def with_default_sigint() -> None:
     that sends SIGINT must not inherit that from how the test run was started.)"""
     import signal
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+class Wheel:
+    """energyopt as a user gets it: built into a wheel from a copy of the checkout, installed into a fresh virtual
+    environment, run from a folder outside the checkout."""
+
+    def __init__(self, venv: Path, work: Path, wheel: Path):
+        self.venv, self.work, self.wheel = venv, work, wheel
+        self.python = venv / "bin" / "python"
+        self.command = venv / "bin" / "energyopt"
+
+    def run(self, args: list[str], timeout: float = 600, cwd: Path | None = None) -> "subprocess.CompletedProcess[str]":
+        """``args`` in ``cwd`` (default: the work folder), both outside the checkout."""
+        import subprocess
+        env = {**os.environ, "PYTHONPATH": ""}
+        return subprocess.run(args, cwd=cwd or self.work, capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def _copy_of_checkout(target: Path) -> Path:
+    import shutil
+    ignore = shutil.ignore_patterns(".git", ".venv", "out", "build", "dist", "*.egg-info", "__pycache__",
+                                    ".pytest_cache")
+    shutil.copytree(REPO, target, ignore=ignore)
+    return target
+
+
+@pytest.fixture(scope="session")
+def installed_wheel(tmp_path_factory) -> Wheel:
+    """The wheel of this checkout in a fresh virtual environment. Its dependencies are the test environment's
+    (a .pth file adds that site-packages after the venv's own, written after the wheel is installed so that pip
+    sees no energyopt there): nothing is downloaded, and the venv's own energyopt is the wheel's."""
+    import site
+    import subprocess
+    root = tmp_path_factory.mktemp("wheel")
+    source = _copy_of_checkout(root / "source")
+    built = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w",
+                            str(root / "dist"), str(source)], capture_output=True, text=True, timeout=600)
+    assert built.returncode == 0, built.stderr[-3000:]
+    wheel = next((root / "dist").glob("energyopt-*.whl"))
+    venv = root / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=300)
+    installed = subprocess.run([sys.executable, "-m", "pip", "--python", str(venv / "bin" / "python"), "install", "-q",
+                                "--no-deps", "--no-index", str(wheel)], capture_output=True, text=True, timeout=600)
+    assert installed.returncode == 0, installed.stderr[-3000:]
+    purelib = subprocess.run([str(venv / "bin" / "python"), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
+                             capture_output=True, text=True, check=True).stdout.strip()
+    # addsitedir: the test environment's own .pth files count too (pinocchio's cmeel prefix is one)
+    Path(purelib, "test-environment.pth").write_text("".join(f"import site; site.addsitedir({p!r})\n"
+                                                             for p in site.getsitepackages()))
+    work = root / "work"
+    work.mkdir()
+    return Wheel(venv, work, wheel)

@@ -82,7 +82,6 @@ URDF_CASES = {
     "inertia_negative": (lambda t: t.replace(IXX, 'ixx="-1"'), "link 'link_2': inertia", "semi-definite"),
     "inertia_indefinite": (lambda t: t.replace(IXX + ' ixy="0.0"', IXX + ' ixy="10"'), "link 'link_2': inertia",
                            "semi-definite"),
-    "limits_reversed": (_reverse_limits, "joint 'joint_2': limit", "lower <= upper"),
     "zero_axis": (_zero_axis, "joint 'joint_2': axis xyz", "non-zero"),
     # joint_2 hung below link_3, whose joint hangs below link_2: a loop the root does not reach
     "loop": (lambda t: t.replace(_joint_2(t), _joint_2(t).replace('<parent link="link_1"', '<parent link="link_3"')),
@@ -337,12 +336,30 @@ GEOMETRY_CASES = {
 
 
 @pytest.mark.parametrize("case", sorted(GEOMETRY_CASES))
-def test_urdf_parts_energyopt_ignores_are_checked_too(tmp_path, capsys, case):
-    """urdfdom parses visual/collision numbers and prints its own error on a bad one: checked before it."""
-    element, field = GEOMETRY_CASES[case]
+def test_urdf_geometry_is_never_judged_and_never_reaches_urdfdom(tmp_path, capfd, case):
+    """Visual and collision numbers do not change the dynamics: a bad one neither refuses the robot nor makes
+    urdfdom print (it never sees them), and the run is the unchanged robot's to the last bit."""
+    element, _ = GEOMETRY_CASES[case]
     urdf = _kr10_copy(tmp_path, lambda t: t.replace('<link name="tool0" />', f'<link name="tool0">{element}</link>', 1))
-    _rejects(["simulate", str(REFERENCE_STUDY), "--set", f"robot.model={urdf}"], capsys, tmp_path / "out", str(urdf),
-             "link 'tool0'", field)
+    import energyopt
+    odd = energyopt.simulate(energyopt.load_study(REFERENCE_STUDY, [f"robot.model={urdf}"]))
+    printed = capfd.readouterr()
+    assert "rror" not in printed.err + printed.out
+    assert odd.cycle_energy_j == energyopt.simulate(energyopt.load_study(REFERENCE_STUDY)).cycle_energy_j
+
+
+def test_urdf_limits_written_lower_above_upper_are_no_limit_with_a_warning(tmp_path):
+    import warnings
+
+    import energyopt
+    urdf = _kr10_copy(tmp_path, _reverse_limits)
+    with pytest.warns(RuntimeWarning, match="joint 'joint_2': limit lower = .* is above upper .* no position limit"):
+        study = energyopt.load_study(REFERENCE_STUDY, [f"robot.model={urdf}"])
+    k = study.mechanics.joint_names.index("joint_2")
+    assert study.mechanics.lower_limits[k] == -np.inf and study.mechanics.upper_limits[k] == np.inf
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert energyopt.simulate(study).ok
 
 
 @pytest.mark.parametrize("files, accepted", [(16, True), (17, False)])

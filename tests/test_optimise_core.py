@@ -90,10 +90,12 @@ def test_report_imports_only_the_optimiser_core_and_optimisers_write_no_files():
         assert not {t for t in edges[module] if t.startswith("energyopt.report")}, module
 
 
-def test_the_optimise_package_is_the_dispatcher_and_its_modules_import():
-    code = "import energyopt.optimisers.timing as t, energyopt; print(t.__name__, callable(energyopt.optimise))"
+def test_energyopt_optimise_is_the_dispatcher_function_and_the_modules_import():
+    code = ("import inspect, energyopt.optimisers.timing as t, energyopt.sweeps as s, energyopt; "
+            "print(t.__name__, s.__name__, inspect.isfunction(energyopt.optimise), inspect.isfunction(energyopt.sweep))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO, timeout=120)
-    assert out.returncode == 0 and out.stdout.split() == ["energyopt.optimisers.timing", "True"], out.stderr
+    assert out.returncode == 0 and out.stdout.split() == ["energyopt.optimisers.timing", "energyopt.sweeps", "True",
+                                                          "True"], out.stderr
 
 
 def test_help_lists_every_registered_kind(capsys):
@@ -107,17 +109,21 @@ def test_an_option_a_kind_does_not_take_is_an_error_naming_it(tmp_path, capsys):
     study = energyopt.load_study(write_study(tmp_path, pendulum_document()))
     with pytest.raises(InputError) as info:
         energyopt.optimise(study, vary="timing", seed=3)
-    assert info.value.file == "--seed" and "--vary timing does not take" in str(info.value)
+    assert info.value.file == "seed" and 'vary="timing" does not take' in str(info.value)
     with pytest.raises(InputError, match="allowed: limits, timing, trajectory, sequence, limits,sequence"):
         energyopt.optimise(study, vary="speed")
-    with pytest.raises(InputError, match="--generations"):
+    with pytest.raises(InputError, match="^generations: is 0"):
         energyopt.optimise(study, vary="limits", generations=0)
+    path = write_study(tmp_path, pendulum_document(), "cli.toml")
+    assert main(["optimise", str(path), "--vary", "timing", "--seed", "3", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "error: --seed: --vary timing does not take this option" in err and "seed=" not in err
     sweep = tmp_path / "sweep.toml"
     sweep.write_text('[sweep]\nstudy = "study.toml"\naction = "optimise"\n[sweep.optimise]\nvary = "sequence"\n'
                      'population = 4\n[[parameters]]\npath = "moves.0.dwell_s"\nvalues = [0.2]\n')
     assert main(["sweep", str(sweep), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
-    assert "sweep.optimise.population" in err and "--vary sequence does not take" in err
+    assert "sweep.optimise.population" in err and 'vary="sequence" does not take' in err   # the file's own words
     assert main(["optimise", str(tmp_path / "study.toml"), "--vary", "sequence,limits", "--generations", "3",
                  "--out", str(tmp_path / "o")]) == 2
     assert "--generations" in capsys.readouterr().err
@@ -332,7 +338,9 @@ def test_solver_error_survives_a_process_boundary():
     from energyopt.errors import SolverError
     error = pickle.loads(pickle.dumps(SolverError("trajectory", 3, "ipopt", "Maximum_Iterations_Exceeded", "try")))
     assert (error.kind, error.move, error.status) == ("trajectory", 3, "Maximum_Iterations_Exceeded")
-    assert str(error).startswith("--vary trajectory: move 3: ipopt failed")
+    assert str(error).startswith('vary="trajectory": move 3: ipopt failed')
+    from energyopt.cli import FLAGS
+    assert error.spelled(FLAGS).startswith("--vary trajectory: move 3: ipopt failed")
 
 
 def test_input_error_survives_a_process_boundary():

@@ -86,7 +86,7 @@ def cycle_time_of(study: Study, result: SimulationResult) -> float:
     return float(result.duration_s - study.simulation.start_delay_s)
 
 
-def life_cost(study: Study, energy_j: float, cycle_time_s: float, hardware_price: float) -> dict[str, float]:
+def life_cost(study: Study, energy_j: float, cycle_time_s: float, hardware_price: float) -> dict[str, Any]:
     """The cost over the machine's life (study.economics): hardware price + the energy of every cycle at the
     energy price; its split and the figures it comes from."""
     e = study.economics
@@ -117,7 +117,7 @@ def priced(result: "OptimisationResult") -> "OptimisationResult":
 def pareto_front(points) -> list[int]:
     """Indices of the non-dominated points (each a tuple of figures, all minimised), in input order."""
     pts = np.asarray(points, dtype=float)
-    keep = []
+    keep: list[int] = []
     for k, p in enumerate(pts):
         dominated = np.any(np.all(pts <= p, axis=1) & np.any(pts < p, axis=1))
         duplicate = any(np.array_equal(pts[j], p) for j in keep)

@@ -18,6 +18,9 @@ from ..frozen import FrozenDict
 if TYPE_CHECKING:
     import pandas
 
+    from ..motion.interpolator import Reference
+    from ..study import Study
+
 from ..model.bus import BS, BUS_PARAMS, supply_flow
 from ..model.losses import NUMPY
 from .closed_loop import FAULT, FAULT_CODES, S
@@ -165,7 +168,8 @@ class SimulationResult:
     periodic_cycles: int | None = None
 
     @classmethod
-    def from_run(cls, study, ref, x0, x_all, y_all, params, xb0, xb_all, bus_params,
+    def from_run(cls, study: "Study", ref: "Reference", x0: np.ndarray, x_all: np.ndarray, y_all: np.ndarray,
+                 params: dict[str, np.ndarray], xb0: np.ndarray, xb_all: np.ndarray, bus_params: np.ndarray,
                  periodic_cycles: int | None = None) -> "SimulationResult":
         """The result of one closed-loop run: the states ``x0``, ``x_all`` (per step, axis, state) and outputs
         ``y_all`` of the compiled step, the links' states ``xb0``, ``xb_all``, and the parameters it ran with."""
@@ -238,8 +242,10 @@ class SimulationResult:
     def buses(self) -> Mapping[str, BusSummary]:
         """Each DC link's totals by name (``result.buses["bus"].chopper_energy_j``), read-only; their time series
         in :attr:`bus_series`."""
-        return FrozenDict({name: BusSummary(name=name, **{k: tuple(v) if k == "axes" else v for k, v in b.items()})
-                           for name, b in self.summary()["buses"].items()})
+        def typed(name: str, b: dict[str, Any]) -> BusSummary:
+            values: dict[str, Any] = {k: tuple(v) if k == "axes" else v for k, v in b.items()}
+            return BusSummary(name=name, **values)
+        return FrozenDict({name: typed(name, b) for name, b in self.summary()["buses"].items()})
 
     def axis_summary(self, axis: int | str) -> dict[str, Any]:
         """One axis' totals as in summary.json, by its index or name (typed: :attr:`axes`)."""
@@ -255,7 +261,7 @@ class SimulationResult:
         final = {key: float(v[-1, k]) for key, v in self.energies.items()}
         energy = final["consumed_energy_j"] - final["recovered_energy_j"]
         rms = math.sqrt(max(final["copper_loss_j"], 0.0) / (3.0 * self.phase_resistance_ohm[k] * self.duration_s))
-        out = {"energy_j": energy}
+        out: dict[str, Any] = {"energy_j": energy}
         out.update({key: final[key] for key in _ENERGY_MAP})
         # generic user model: motor torque x motor speed + I^2 R, i.e. everything but the inverter
         # (and the stored magnetic energy); the air-gap power is mechanical + friction + iron + gear
@@ -272,7 +278,7 @@ class SimulationResult:
     def summary(self) -> dict[str, Any]:
         """The content of summary.json (see docs/output-format.md)."""
         axes = {name: self.axis_summary(k) for k, name in enumerate(self.axis_names)}
-        summary = {
+        summary: dict[str, Any] = {
             "study": self.study_name,
             "duration_s": self.duration_s,
             "step_s": self.step_s,
@@ -299,7 +305,7 @@ class SimulationResult:
             return NotImplemented
         return self is other or _fields_equal(self, other)
 
-    __hash__ = None  # type: ignore[assignment]   (it holds arrays)
+    __hash__ = None  # type: ignore[assignment]
 
     def __repr__(self) -> str:
         state = "ok" if self.ok else f"{len(self.faults)} fault(s): " + ", ".join(f"{f.axis} {f.cause}" for f in self.faults)
@@ -423,7 +429,7 @@ class BusResult:
         v0, v1 = float(self.voltage_v[0]), float(self.voltage_v[-1])
         capacitor = 0.5 * self.capacitance_f * (v1 * v1 - v0 * v0)
         drives = sum(axes_summary[a]["energy_j"] for a in self.axes)
-        out = {
+        out: dict[str, Any] = {
             "supply": self.supply,
             "axes": list(self.axes),
             "capacitance_f": self.capacitance_f,
@@ -449,7 +455,7 @@ class BusResult:
 
 
 def _axis_summary(name: str, a: Mapping[str, Any]) -> AxisSummary:
-    values = {k: v for k, v in a.items() if k not in ("faults", "max_following_error")}
+    values: dict[str, Any] = {k: v for k, v in a.items() if k not in ("faults", "max_following_error")}
     return AxisSummary(name=name, max_following_error_rad=a["max_following_error"],
                        faults=tuple(Fault(**f) for f in a["faults"]), **values)
 

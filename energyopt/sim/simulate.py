@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 import os
 import weakref
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
@@ -217,7 +217,7 @@ def reference_for(study: Study) -> Reference:
 #: chunk lengths of the cached multi-step functions; building a casadi mapaccum costs ~70 us per
 #: step, so a few fixed lengths are built once and a run is split into them
 _CHUNKS = (512, 64, 8, 1)
-_RUNNERS: dict[tuple[int, int], object] = {}
+_RUNNERS: dict[tuple[int, int], tuple[Any, Any]] = {}
 
 
 def step_runner(step, size: int):
@@ -408,6 +408,7 @@ def check_cycle_length(study: Study) -> None:
     at most :data:`MAX_CYCLE_AXIS_STEPS` axis steps, and its reference at the controller cycle within the
     memory limit of one run (:func:`max_samples`); else an InputError naming simulation.cycle_time_s."""
     sim = study.simulation
+    assert sim.cycle_time_s is not None, "a periodic study"
     n = len(study.axes)
     longest = min(MAX_CYCLE_AXIS_STEPS / n * sim.step_s, max_samples(study, sim.substep_s) * sim.substep_s)
     if sim.cycle_time_s > longest + 1e-9:
@@ -423,6 +424,7 @@ def _periodic_setup(study: Study, reference: Reference | None):
     the cycles that follow settle what this start does not match (controller integrators, link voltage)."""
     from ..motion.sequences import plan_cycle
     sim = study.simulation
+    assert sim.cycle_time_s is not None, "a periodic study"
     n_steps = int(round(sim.cycle_time_s / sim.step_s))
     check_cycle_length(study)
     ref = reference if reference is not None else plan_cycle(study)
