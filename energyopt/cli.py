@@ -204,6 +204,7 @@ def _write_atomically(out: Path, write) -> list[Path]:
 
 
 def cmd_simulate(args) -> int:
+    """``energyopt simulate``: run the study in closed loop, write its files, print the energy table."""
     from .sim.simulate import simulate
     from .study import load_study
 
@@ -243,6 +244,7 @@ def _optimise_options(args) -> dict:
 
 
 def cmd_optimise(args) -> int:
+    """``energyopt optimise``: the dispatcher with the command's options, the result's files and a summary."""
     import inspect
 
     from .study import load_study
@@ -276,6 +278,7 @@ def cmd_optimise(args) -> int:
 
 
 def cmd_validate(args) -> int:
+    """``energyopt validate``: the validation cases, their table and files; exit 1 when a case fails."""
     import json
 
     from .validation import check_measured, format_table, run_validation
@@ -317,6 +320,7 @@ def cmd_validate(args) -> int:
 
 
 def cmd_sweep(args) -> int:
+    """``energyopt sweep``: the sweep's cases into results.parquet, its summary, figures and report."""
     import json
 
     from .progress import Progress
@@ -420,6 +424,7 @@ def _opcua_address(text: str) -> tuple[str, int, str]:
 
 
 def cmd_online(args) -> int:
+    """``energyopt online``: the twin beside a machine's command stream (UDP or a replay file), its log and figures."""
     import json
 
     from .online import ParquetLog, Twin, listen_udp, read_replay, run_frames
@@ -482,6 +487,7 @@ def cmd_online(args) -> int:
 
 
 def cmd_emulate(args) -> int:
+    """``energyopt emulate``: play the machine: send a study's frames (with deviations and noise) to a twin."""
     from .online import emulated_frames, replay_rows, send_udp, write_replay
     from .study import load_study
 
@@ -534,6 +540,7 @@ def _injection(text: str, study) -> list[dict]:
 
 
 def cmd_identify(args) -> int:
+    """``energyopt identify``: calibrate the study to a machine's logs and write the calibrated study."""
     import json
 
     import tomli_w
@@ -639,6 +646,7 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command line's entry point: parse ``argv``, run the command; 0 ok, 1 failed its purpose, 2 bad input."""
     import warnings
     previous = warnings.showwarning
     warnings.showwarning = _show_warning

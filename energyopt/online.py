@@ -115,10 +115,12 @@ class FrameError(Exception):
 
 
 def frame_size(n_axes: int, n_buses: int) -> int:
+    """The bytes of one command frame for ``n_axes`` axes and ``n_buses`` DC links (docs/online.md)."""
     return HEADER.size + n_axes * AXIS.size + n_buses * BUS.size
 
 
 def encode(frame: Frame) -> bytes:
+    """A frame as the wire's bytes (docs/online.md: header, one block per axis, one per link)."""
     parts = [HEADER.pack(MAGIC, frame.sequence, frame.time_s, len(frame.mode), 0, 0)]
     for k in range(len(frame.mode)):
         parts.append(AXIS.pack(int(frame.mode[k]), int(frame.toggle[k]), *frame.command[k], *frame.measured[k]))
@@ -268,6 +270,7 @@ class ResidualBaseline:
 
     @property
     def learning(self) -> bool:
+        """Whether the baseline still learns (fewer frames seen than it learns from)."""
         return self.seen < self.frames
 
     def learn(self, features: np.ndarray, residual: np.ndarray, deviation: np.ndarray) -> None:
@@ -358,6 +361,7 @@ class Twin:
     events: list = field(default_factory=list)
 
     def note(self, kind: str, count: int = 1) -> None:
+        """Count an event of ``kind`` (a bad frame, a resync, ...), kept with its time up to MAX_EVENTS."""
         self.counts[kind] += count
         if len(self.events) < MAX_EVENTS:
             self.events.append((self.last_time, kind, count))
@@ -747,6 +751,7 @@ def listen_udp(twin: Twin, host: str, port: int, *, idle_s: float | None = None,
 
 
 def send_udp(frames: list[bytes], host: str, port: int, realtime_period_s: float | None = None) -> None:
+    """Send ``frames`` to HOST:PORT over UDP, one per ``realtime_period_s`` of wall time when given."""
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         start = time.perf_counter()
         for k, data in enumerate(frames):
@@ -773,6 +778,7 @@ class ParquetLog:
         self.count = 0
 
     def add(self, row: dict) -> None:
+        """Add one row of the twin's results (written to a part file when the buffer is full)."""
         if self.columns is None:
             self.columns = {key: np.empty(self.rows_per_file, dtype=bool if isinstance(value, (bool, np.bool_))
                                           else np.int64 if isinstance(value, int) else np.float64)
@@ -784,6 +790,7 @@ class ParquetLog:
             self.flush()
 
     def flush(self) -> None:
+        """Write the buffered rows as a whole part file (written aside, then renamed)."""
         import os
 
         import pyarrow as pa
@@ -926,6 +933,7 @@ class UdpPublisher:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 
     def publish(self, row: dict) -> None:
+        """Send one row of results as a result datagram (docs/online.md)."""
         t = self.twin
         parts = [RESULT_HEADER.pack(RESULT_MAGIC, row["sequence"], row["time_s"], t.n, 0)]
         for a in t.study.axis_names:
@@ -936,4 +944,5 @@ class UdpPublisher:
         self.sock.sendto(b"".join(parts), self.address)
 
     def close(self) -> None:
+        """Close the publisher's socket."""
         self.sock.close()

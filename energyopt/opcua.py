@@ -179,6 +179,7 @@ class OpcUaPublisher:
         time.sleep(3 * self.period_s)
 
     def close(self) -> None:
+        """Stop the OPC UA server process (terminated when it does not end within 10 s)."""
         self._stop.set()
         self._process.join(10.0)
         if self._process.is_alive():

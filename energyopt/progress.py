@@ -18,6 +18,7 @@ class Progress:
             self.bar = tqdm(total=total, unit=unit, file=self.stream, dynamic_ncols=True, leave=True)
 
     def step(self, label: str, detail: str = "", to: int | None = None) -> None:
+        """Advance by one step labelled ``label`` (or to step ``to``), with ``detail`` beside it."""
         if self.quiet:
             return
         if self.bar is not None:
@@ -29,6 +30,7 @@ class Progress:
             print(f"  {label}" + (f": {detail}" if detail else ""), file=self.stream, flush=True)
 
     def close(self) -> None:
+        """End the progress display."""
         if self.bar is not None:
             self.bar.close()
 

@@ -24,10 +24,12 @@ class Stopped(BaseException):
 
     @property
     def name(self) -> str:
+        """The signal's name (SIGINT, SIGTERM)."""
         return signal.Signals(self.signum).name
 
     @property
     def exit_status(self) -> int:
+        """The exit status a process stopped by this signal reports (128 + its number)."""
         return 128 + self.signum
 
 

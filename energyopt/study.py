@@ -64,6 +64,7 @@ class SimulationSettings:
 
     @property
     def substep_s(self) -> float:
+        """The current controller's cycle [s]: the step over the substeps."""
         return self.step_s / self.substeps
 
 
@@ -146,9 +147,11 @@ class Study:
         return path
 
     def __eq__(self, other: object) -> bool:
+        """Equal documents (:meth:`to_dict`) and equal parsed content (axes, moves, links, ...), wherever the files
+        lie; never raises."""
         if not isinstance(other, Study):
             return NotImplemented
-        return self is other or self.to_dict() == other.to_dict()
+        return self is other or (self.to_dict() == other.to_dict() and _content(self) == _content(other))
 
     def __hash__(self) -> int:
         import json
@@ -160,6 +163,21 @@ class Study:
         source = f"from {self.path}" if self.path.is_file() else "built in code"
         return (f"Study({self.name!r}: axes {', '.join(self.axis_names)}; {motion}{len(self.moves)} moves; {links}; "
                 f"step {self.simulation.step_s * 1e3:g} ms; {source})")
+
+
+def _move_content(move: Move) -> tuple[Any, ...]:
+    """What a move commands, comparable with ``==`` (a stream by its values; a path move by its plan's document,
+    which :meth:`Study.to_dict` holds)."""
+    stream = None if move.stream is None else (move.stream.axes, move.stream.values.tobytes(), move.stream.bus_cycle_s,
+                                               move.stream.interpolation)
+    return (dict(move.targets), dict(move.max_velocity), dict(move.max_acceleration), dict(move.max_jerk),
+            move.dwell_s, move.synchronized, move.min_dwell_s, stream, move.path is not None)
+
+
+def _content(study: Study) -> tuple[Any, ...]:
+    """The parsed study beyond its document (an optimiser's in-memory variant differs here, not there)."""
+    return (study.simulation, study.axes, tuple(_move_content(m) for m in study.moves), study.sequences, study.buses,
+            study.economics, study.hardware)
 
 
 def _refuse_assignment(self: Study, name: str, value: Any = None) -> None:
@@ -375,6 +393,7 @@ MAX_FREE_ORDER = 5
 
 
 def check_name(table: Table, name: str, what: str) -> str:
+    """``name`` when it is a valid axis, link or sequence name; else an error naming it."""
     if not NAME_PATTERN.fullmatch(name):
         raise table.error(name if len(name) <= 64 else name[:64] + "...",
                           f"is not a valid {what} name; allowed: a letter or _, then letters, digits, _ or -, "
@@ -978,4 +997,5 @@ def bus_membership(study: Study) -> np.ndarray:
 
 
 def initial_positions(study: Study) -> np.ndarray:
+    """The axes' start positions [rad or m], in the study's order."""
     return np.array([a.initial_position for a in study.axes], dtype=float)

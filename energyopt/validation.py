@@ -49,12 +49,14 @@ class Case:
 
     @property
     def relative_error(self) -> float | None:
+        """|simulated - reference| / |reference| (None without both figures or for a zero reference)."""
         if self.reference is None or self.simulated is None or self.reference == 0:
             return None
         return abs(self.simulated - self.reference) / abs(self.reference)
 
     @property
     def passed(self) -> bool | None:
+        """The case's verdict: True, False, or None when it only reports or was skipped."""
         if self.skipped or self.comparison == "report":
             return None
         if self.comparison == "relative":
@@ -66,6 +68,7 @@ class Case:
         return bool(0.0 < self.simulated < self.reference)
 
     def to_dict(self) -> dict[str, Any]:
+        """The case as a row of validation.json."""
         return {"name": self.name, "reference": self.reference, "simulated": self.simulated,
                 "relative_error": self.relative_error, "tolerance": self.tolerance, "passed": self.passed,
                 "skipped": self.skipped, "comparison": self.comparison, "unit": self.unit,
@@ -103,6 +106,7 @@ IDEAL_GEAR = {"efficiency_forward": 1.0, "efficiency_backward": 1.0}
 
 # --------------------------------------------------------------------------- closed form
 def closed_form_cases(tmp: Path) -> list[Case]:
+    """The cases held against closed-form physics (flywheel, pendulum, ...), their studies in ``tmp``."""
     cases = []
     # flywheel: disc 20 kg, r 0.2 m -> 0.4 kg m^2 (robots/flywheel/robot.urdf); gear 10
     distance, v, a, j = 20.0, 10.0, 40.0, 400.0
@@ -183,6 +187,7 @@ def _mujoco_model(study):
 
 
 def mujoco_cases(tmp: Path) -> list[Case]:
+    """The cases held against MuJoCo's inverse dynamics of the same robots (skipped without mujoco)."""
     try:
         import mujoco
     except ImportError:
@@ -232,6 +237,7 @@ def mujoco_cases(tmp: Path) -> list[Case]:
 
 # --------------------------------------------------------------------------- voraus
 def default_measured_path() -> Path:
+    """Where the voraus-AD sample is looked for (../shared/validation/voraus-ad/test.parquet)."""
     for base in (Path.cwd(), REPO):
         candidate = (base / ".." / "shared" / "validation" / "voraus-ad" / "test.parquet").resolve()
         if candidate.is_file():
@@ -373,6 +379,7 @@ def voraus_cases(measured: Path | None) -> list[Case]:
 
 # --------------------------------------------------------------------------- seed findings
 def seed_cases(tmp: Path) -> list[Case]:
+    """The cases of the seed paper's findings, checked on the reference study."""
     import energyopt
 
     study = energyopt.load_study(studies_dir() / "pick_and_place" / "study.toml")
@@ -438,6 +445,7 @@ def run_validation(measured: Path | None = None, progress: Callable[[str], None]
 
 
 def format_table(cases: list[Case]) -> str:
+    """The cases as the table ``energyopt validate`` prints."""
     rows = [f"{'case':<58}{'reference':>14}{'simulated':>14}{'rel. error':>12}{'tolerance':>11}  result"]
     for c in cases:
         ref = "—" if c.reference is None else f"{c.reference:.5g}"

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+
 import json
 
 import pytest
@@ -28,7 +30,7 @@ def test_timing_optimum_re_simulates_exactly_and_its_streams_reproduce_it(optimu
     again = energyopt.simulate(energyopt.load_study(out / "optimised_study.toml"))
     assert cycle_energy(again.summary()) == pytest.approx(result["optimised"]["cycle_energy_j"], rel=1e-12)
     # the written setpoints, streamed as they are (CSP), give the same closed loop: they are the deployable result
-    document = energyopt.load_study(out / "optimised_study.toml").document
+    document = copy.deepcopy(energyopt.load_study(out / "optimised_study.toml").document)   # a plain, mutable copy
     move = document["moves"][0]
     document["moves"][0] = {"setpoints": str(out / "move_0_setpoints.csv"), "dwell_s": move["dwell_s"]}
     (tmp_path / "streamed.toml").write_text(tomli_w.dumps(document))

@@ -31,6 +31,7 @@ MECHANICAL = ("friction", "payload", "inertia")
 
 
 def parse_what(text: str) -> tuple[str, ...]:
+    """``what`` as the tuple of things to identify (a comma-separated text); ArgumentError naming the unknown."""
     parts = tuple(dict.fromkeys(p.strip() for p in str(text).split(",") if p.strip()))
     bad = [p for p in parts if p not in WHAT]
     if bad or not parts:
@@ -49,6 +50,7 @@ class AxisFigures:
 
     @property
     def energy_error_percent(self) -> float:
+        """The predicted energy's error against the measured one [%] (0 when nothing was measured)."""
         return 100.0 * (self.predicted_energy_j - self.measured_energy_j) / abs(self.measured_energy_j) \
             if self.measured_energy_j else 0.0
 
@@ -73,6 +75,7 @@ class Identification:
     link_energies: dict[str, dict[str, tuple[float, float, float]]] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
+        """The content of identification.json: what was fitted, its statistics and the residuals before and after."""
         out = {"study": self.study.name, "what": list(self.what), "logs": [str(p) for p in self.logs],
                "hold_out": [str(p) for p in self.hold_out]}
         if self.fit is not None:

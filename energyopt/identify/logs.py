@@ -46,6 +46,7 @@ class Log:
 
     @property
     def step_s(self) -> float:
+        """The log's row interval [s] (the median of its time steps)."""
         return float(np.median(np.diff(self.time_s)))
 
 
@@ -57,10 +58,12 @@ class ColumnMap:
     fields: dict[str, tuple[str, float]]
 
     def column(self, field: str) -> tuple[str, float]:
+        """The log's column and unit factor of an energyopt field (the field itself, factor 1, when not mapped)."""
         return self.fields.get(field, (field, 1.0))
 
 
 def read_column_map(path: str | Path | None) -> ColumnMap:
+    """Another logger's column names and units (``--columns MAP.toml``, docs/identify.md); none: the replay format."""
     if path is None:
         return ColumnMap(None, {})
     path = Path(path)

@@ -62,6 +62,7 @@ class LinearFit:
     condition_number: float
 
     def value(self, name: str) -> float:
+        """The fitted value of the parameter ``name``."""
         return float(self.values[self.names.index(name)])
 
 
@@ -96,6 +97,7 @@ class LinkBalance:
     study: np.ndarray
 
     def predicted_j(self, factors: np.ndarray) -> float:
+        """The link's predicted energy [J] with the loss ``factors``: the known part plus the factors' columns."""
         return float(np.sum(self.known_j) + np.sum(self.columns_j @ factors))
 
 

@@ -59,10 +59,14 @@ class AxisTrain:
 
     @property
     def viscous_total_nm_s(self) -> float:
+        """The axis' viscous friction at the joint [N m s/rad]: the motor's through the gear squared plus the
+        joint's."""
         return self.gear_ratio ** 2 * self.motor_viscous_nm_s + self.joint_viscous_nm_s
 
 
 def trains(study) -> list[AxisTrain]:
+    """Each axis' drive-train constants the identification needs (gear, motor constants, friction), in the
+    study's order."""
     out = []
     for axis in study.axes:
         dt = axis.drivetrain

@@ -136,6 +136,7 @@ def _section(path: Path, name: str) -> SourcedTable:
 
 
 def load_supply(path: Path, overrides: Table | None) -> tuple[Supply, dict]:
+    """A supply file (``robots/supplies/``) with its overrides: the Supply and each value's source."""
     table = _section(path, "supply")
     kind = table.string("type", choices=tuple(SUPPLY_TYPES))
     ranges = {name: _SUPPLY_RANGES[name] for name in _SUPPLY_FIELDS[kind] + _COMMON_FIELDS}
@@ -151,6 +152,7 @@ def load_supply(path: Path, overrides: Table | None) -> tuple[Supply, dict]:
 
 
 def load_chopper(path: Path, overrides: Table | None) -> tuple[Chopper, dict]:
+    """A brake chopper file with its overrides: the Chopper and each value's source."""
     table = _section(path, "chopper")
     values, sources = _parameters(table, _CHOPPER_RANGES, overrides, "a brake chopper")
     return Chopper(**values), sources

@@ -74,6 +74,7 @@ class Catalogue:
         return next((s for s in self.supplies.values() if s.file.resolve() == Path(file).resolve()), None)
 
     def resistor_named(self, file: Path) -> BrakeResistor | None:
+        """The catalogue's brake resistor whose file is ``file`` (None when the catalogue has no such one)."""
         return next((r for r in self.brake_resistors.values() if r.file.resolve() == Path(file).resolve()), None)
 
 
@@ -137,6 +138,7 @@ class Economics:
     currency: str = "EUR"
 
     def cycles_over_life(self, cycle_time_s: float) -> float:
+        """Cycles over the machine's life at ``cycle_time_s`` [s] (or the stated cycles per hour)."""
         per_hour = self.cycles_per_hour if self.cycles_per_hour is not None else 3600.0 / cycle_time_s
         return per_hour * self.operating_hours_per_year * self.years
 
@@ -146,6 +148,7 @@ class Economics:
 
 
 def read_economics(top: Table) -> Economics:
+    """The study's ``[economics]`` table (defaults when it has none, docs/study-format.md)."""
     if not top.has("economics"):
         return Economics()
     et = top.table("economics")

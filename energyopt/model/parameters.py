@@ -282,6 +282,7 @@ def _builds(cls: type, values: dict, origin: str) -> bool:
 
 
 def load_motor(path: Path, overrides: Table | None = None) -> tuple[Motor, dict]:
+    """A motor file (``robots/drives/``) with its overrides: the Motor and each value's source."""
     doc = read_toml(path)
     top = Table(doc, path)
     motor, sources = _read_sourced(top.raw("motor"), Motor, str(path), "motor", overrides)
@@ -291,6 +292,7 @@ def load_motor(path: Path, overrides: Table | None = None) -> tuple[Motor, dict]
 
 def load_drive(path: Path, inverter_overrides: Table | None = None,
                controller_overrides: Table | None = None) -> tuple[Inverter, Controller, dict]:
+    """A drive file with its overrides: its Inverter and Controller and each value's source."""
     doc = read_toml(path)
     top = Table(doc, path)
     inverter, s1 = _read_sourced(top.raw("inverter"), Inverter, str(path), "inverter", inverter_overrides)

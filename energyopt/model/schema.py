@@ -127,17 +127,21 @@ class Table:
 
     # -- helpers ---------------------------------------------------------
     def field(self, name: str) -> str:
+        """The dotted path of ``name`` inside the file (the table's own path for an empty name)."""
         if not name:
             return self.path
         return f"{self.path}.{name}" if self.path else name
 
     def error(self, name: str, problem: str) -> InputError:
+        """An InputError naming the file, the field ``name`` and ``problem``."""
         return InputError(self.file, self.field(name), problem)
 
     def has(self, name: str) -> bool:
+        """Whether the table has the field ``name``."""
         return name in self.data
 
     def keys(self) -> list[str]:
+        """The table's field names, in file order."""
         return list(self.data.keys())
 
     def _get(self, name: str, default: Any) -> Any:
@@ -150,10 +154,12 @@ class Table:
 
     # -- typed readers ---------------------------------------------------
     def number(self, name: str, default: Any = MISSING, *, gt=None, ge=None, lt=None, le=None) -> float:
+        """The finite number ``name`` within the given bounds (``default`` when missing; else an error)."""
         value = self._get(name, default)
         return check_number(value, self.file, self.field(name), gt=gt, ge=ge, lt=lt, le=le)
 
     def integer(self, name: str, default: Any = MISSING, *, ge=None, le=None) -> int:
+        """The integer ``name`` within the given bounds (``default`` when missing)."""
         value = self._get(name, default)
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.error(name, f"must be an integer, got {short_text(value)}")
@@ -163,6 +169,7 @@ class Table:
         return value
 
     def string(self, name: str, default: Any = MISSING, *, choices: tuple[str, ...] | None = None) -> str:
+        """The string ``name``, one of ``choices`` when given (``default`` when missing)."""
         value = self._get(name, default)
         if not isinstance(value, str):
             raise self.error(name, f"must be a string, got {short_text(value)}")
@@ -171,28 +178,33 @@ class Table:
         return value
 
     def boolean(self, name: str, default: Any = MISSING) -> bool:
+        """The boolean ``name`` (``default`` when missing)."""
         value = self._get(name, default)
         if not isinstance(value, bool):
             raise self.error(name, f"must be true or false, got {short_text(value)}")
         return value
 
     def vector(self, name: str, length: int, default: Any = MISSING, **limits) -> tuple[float, ...]:
+        """The list of ``length`` numbers ``name``, each within ``limits`` (``default`` when missing)."""
         value = self._get(name, default)
         if not isinstance(value, (list, tuple)) or len(value) != length:
             raise self.error(name, f"must be a list of {length} numbers, got {short_text(value)}")
         return tuple(check_number(v, self.file, f"{self.field(name)}[{k}]", **limits) for k, v in enumerate(value))
 
     def table(self, name: str, default: Any = MISSING) -> "Table":
+        """The sub-table ``name`` as a Table of its own (``default`` when missing)."""
         value = self._get(name, default)
         return Table(value, self.file, self.field(name))
 
     def list_of_tables(self, name: str, default: Any = MISSING) -> list["Table"]:
+        """The array of tables ``name``, each as a Table (``default`` when missing)."""
         value = self._get(name, default)
         if not isinstance(value, list):
             raise self.error(name, f"must be an array of tables, got {type(value).__name__}")
         return [Table(item, self.file, f"{self.field(name)}[{k}]") for k, item in enumerate(value)]
 
     def raw(self, name: str, default: Any = MISSING) -> Any:
+        """The value of ``name`` unchecked (``default`` when missing); marks it read."""
         return self._get(name, default)
 
     def finish(self) -> None:
@@ -244,6 +256,7 @@ class SourcedTable(Table):
         return entry["value"]
 
     def table(self, name: str, default: Any = MISSING) -> "Table":  # pragma: no cover - not used on sourced tables
+        """Not available: a sourced table holds parameters only."""
         raise TypeError("SourcedTable holds parameters only")
 
 

@@ -19,6 +19,7 @@ import pinocchio as pin
 
 
 def joint_axis_and_kind(joint: pin.JointModel) -> tuple[np.ndarray, str]:
+    """A pinocchio joint's axis (unit vector) and kind (``revolute`` or ``prismatic``); ValueError for others."""
     kind = joint.shortname()
     unit = {"X": np.array([1.0, 0, 0]), "Y": np.array([0, 1.0, 0]), "Z": np.array([0, 0, 1.0])}
     if kind.startswith("JointModelR") and kind[-1] in unit and len(kind) == len("JointModelRX"):

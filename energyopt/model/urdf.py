@@ -76,6 +76,7 @@ class InertiaNote:
     kind: str = "triangle"
 
     def describe(self) -> str:
+        """What is wrong with the link's inertia, in a message's words."""
         moments = ", ".join(f"{p:.4g}" for p in self.principal_kg_m2)
         if self.kind == "indefinite":
             return f"principal moments {moments} kg m^2; allowed: a positive semi-definite tensor (no negative " \
@@ -135,6 +136,7 @@ def _where(path: Path, element: str, name: str) -> str:
 
 
 def decimal_number(text: str | None, path: Path, where: str, attribute: str, *, default: float | None = None) -> float:
+    """A URDF attribute as a finite decimal number (``default`` when missing); InputError naming the attribute."""
     if text is None:
         if default is None:
             raise InputError(str(path), f"{where}: {attribute}", "missing; allowed: a finite number")

@@ -63,6 +63,7 @@ class Stream:
         return "\n".join(rows) + "\n"
 
     def final(self, column: int) -> float:
+        """The stream's last setpoint of ``column`` [rad or m]."""
         return float(self.values[-1, column])
 
     def sample(self, column: int, t_rel: np.ndarray):

@@ -47,6 +47,7 @@ class Scorer:
         self.cost0 = self.cost(study, baseline)
 
     def cost(self, study: Study, result) -> float:
+        """A run's cost over the machine's life (hardware price + energy), the cost objective's figure."""
         return life_cost(study, cycle_energy(result.summary()), cycle_time_of(study, result), study_price(study))["total"]
 
     def __call__(self, study: Study, result) -> float:

@@ -19,7 +19,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..errors import ArgumentError, InputError, spell
+from ..errors import ArgumentError, InputError
 from ..frozen import FrozenDict, freeze
 from ..study import Study, portable_document, study_from_document
 from ..sim.closed_loop import cache_dir
@@ -156,13 +156,14 @@ def reject_periodic(study: Study, vary: str) -> None:
     periodic one, none (yet) on a cell of several sequences: a clear error instead of figures on the wrong
     horizon."""
     if vary == "limits" and len(study.sequences) > 1:
-        raise InputError(str(study.path), "sequences", spell("{{vary=limits}} optimises one move list; this study is "
-                         "a cell of several sequences; allowed: {{vary=sequence}}, or a study with one [[moves]] list"))
+        raise InputError(str(study.path), "sequences", "{{vary=limits}} optimises one move list; this study is "
+                         "a cell of several sequences; allowed: {{vary=sequence}}, or a study with one [[moves]] list")
     if vary != "limits" and study.simulation.cycle_time_s is not None:
         cell = f", {{{{vary={vary},sequence}}}}" if study.sequences and vary in ("timing", "trajectory") else ""
-        raise InputError(str(study.path), "simulation.cycle_time_s", spell(
-            f"{{{{vary={vary}}}}} optimises one run of a move list; this study runs periodically (cycle_time_s, "
-            f"sequences); allowed: {{{{vary=sequence}}}}{cell}, or the study without cycle_time_s"))
+        raise InputError(str(study.path), "simulation.cycle_time_s",
+                         f"{{{{vary={vary}}}}} optimises one run of a move list; this study runs periodically "
+                         f"(cycle_time_s, sequences); allowed: {{{{vary=sequence}}}}{cell}, or the study without "
+                         "cycle_time_s")
 
 
 def chosen_cycle_time(own_cycle_s: float, max_cycle_time_s: float | None, vary: str) -> float:

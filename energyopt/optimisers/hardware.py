@@ -39,6 +39,7 @@ MAX_ROUNDS = 3
 
 
 def setup_of(study: Study, vary: str = "hardware") -> HardwareSetup:
+    """The study's hardware decision setup (``[hardware]``); InputError when the study has none."""
     if study.hardware is None:
         raise InputError(str(study.path), "hardware", f"{{{{vary={vary}}}}} chooses DC-link hardware from a catalogue; this "
                          "study has no [hardware] table; allowed: [hardware] catalogue = \"dc_link_400v\" (a file of "
@@ -128,6 +129,7 @@ def hardware_document(study: Study, choices: dict[str, LinkHardware]) -> dict[st
 
 
 def describe(setup: HardwareSetup, choice: LinkHardware) -> dict[str, Any]:
+    """A link's hardware choice as written in the results: supply, brake resistor, capacitor modules, price."""
     c = setup.catalogue
     return {"supply": choice.supply, "brake_resistor": choice.resistor, "capacitor_modules": list(choice.modules),
             "extra_capacitance_f": float(sum(c.capacitor_modules[m].capacitance_f for m in choice.modules)),
@@ -161,6 +163,7 @@ class HardwareSearch:
         self.norm = (b.energy_j, b.peak_a, b.cost)
 
     def evaluate(self, choices: dict[str, LinkHardware]) -> Candidate | None:
+        """The closed-loop candidate of the links' ``choices`` (cached; None when the combination is refused)."""
         key = tuple(sorted(choices.items()))
         if key in self.seen:
             return self.seen[key]
@@ -178,6 +181,7 @@ class HardwareSearch:
         return candidate
 
     def score(self, c: Candidate | None) -> float:
+        """A candidate's objective (inf when it faulted or was refused)."""
         if c is None or c.faults:
             return math.inf
         if self.objective == "cost":

@@ -63,6 +63,7 @@ class SearchSpace:
         self.dim = len(self.entries) + len(self.flexible)
 
     def encode(self, limits: tuple[MoveLimits, ...]) -> np.ndarray:
+        """A limit set as the search's decision vector (log-scaled limits, dwell shares) in [0, 1]."""
         x = []
         for m, a, kind, lo, hi in self.entries:
             value = getattr(limits[m], f"max_{kind}")[a]

@@ -35,6 +35,7 @@ class Kind:
 
     @property
     def parts(self) -> frozenset[str]:
+        """The kinds this entry composes (itself alone for an atomic kind)."""
         return frozenset(self.name.split(","))
 
 
@@ -95,6 +96,7 @@ def optimise(study: Study, *, vary: str = "limits", objective: str = "energy", m
              weight: float | None = None, seed: int | None = None, population: int | None = None,
              generations: int | None = None, pareto: bool | None = None, moves: Sequence[int] | None = None,
              progress: Callable[..., Any] | None = None, **unknown: Any) -> OptimisationResult:
+    """Optimise ``study`` (the full text is set below from the registry's kinds)."""
     entry = kind(vary)
     if objective not in OBJECTIVES:
         raise ArgumentError("objective", f"is {objective!r}; allowed: {', '.join(OBJECTIVES)}")
@@ -118,7 +120,7 @@ def optimise(study: Study, *, vary: str = "limits", objective: str = "energy", m
 
 def _documented(kinds: dict[str, Kind]) -> str:
     """The dispatcher's docstring, its kinds and their options from the registry (one list of them)."""
-    lines = "\n".join(f"    ``{name}``\n        {entry.summary}; options: "
+    lines = "\n".join(f"        ``{name}``\n            {entry.summary}; options: "
                        f"{', '.join(o for o in entry.options if o != 'progress') or 'none'}"
                        for name, entry in kinds.items())
     return f"""Optimise ``study``: the one entry point of planning scripts, the CLI (``energyopt optimise``) and the

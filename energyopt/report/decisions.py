@@ -74,6 +74,7 @@ def _payback(p: dict) -> str:
 
 
 def decision_label(point: dict) -> str:
+    """A Pareto point's hardware choice as one line (link: supply, resistor, modules)."""
     return "; ".join(f"{link}: {h['supply']}, {h['brake_resistor']}, {', '.join(h['capacitor_modules']) or 'no module'}"
                      for link, h in point.get("hardware", {}).items())
 

@@ -34,6 +34,7 @@ def _series(t: np.ndarray, y: np.ndarray) -> tuple[list[float], list[float]]:
 
 
 def trace(t, y, name: str, dash: str = "solid", color: str | None = None) -> dict:
+    """A plotly line trace of ``y`` over ``t`` (thinned to what a page can draw)."""
     x, yy = _series(np.asarray(t), np.asarray(y))
     line = {"dash": dash}
     if color:
@@ -151,6 +152,7 @@ def _time_plots(runs: list[tuple[str, Any, str]]) -> list[dict]:
 
 
 def simulation_page(study, result) -> dict:
+    """The report page of one simulation: headline figures, tables, plots and the energy flows."""
     s = result.summary()
     headline = [["study", study.name], ["duration [s]", f"{s['duration_s']:.3f}"],
                 ["drives' net energy [J]", f"{s['total_energy_j']:.2f}"],
@@ -166,6 +168,7 @@ def simulation_page(study, result) -> dict:
 
 
 def optimisation_page(result, motion_blocks: list[dict] | None = None) -> dict:
+    """The report page of an optimisation: baseline and optimum, decisions, plots, solver statistics."""
     d = result.to_dict()
     sv = d["savings"]
     summary = {"title": "Baseline and optimum (closed loop)", "columns": ["", "baseline", "optimised", "saving"],
@@ -283,6 +286,7 @@ def _cell(value) -> str:
 
 
 def validation_page(cases) -> dict:
+    """The report page of the validation cases."""
     rows, names, errors, tolerances = [], [], [], []
     for c in cases:
         verdict = "skipped" if c.skipped else {True: "passed", False: "FAILED", None: "reported"}[c.passed]
@@ -307,6 +311,7 @@ def validation_page(cases) -> dict:
 
 
 def sweep_page(sweep: dict, results, summary: dict) -> dict:
+    """The report page of a sweep: its cases, the best ones, the Pareto set and the parameter plots."""
     import pyarrow.parquet as pq
     rows = pq.read_table(results).to_pylist()
     params = [f"parameter.{p}" for p in sweep["parameters"]]
@@ -342,6 +347,7 @@ def sweep_page(sweep: dict, results, summary: dict) -> dict:
 
 # ------------------------------------------------------------------------------------------ rendering
 def render(page: dict) -> str:
+    """A report page as one self-contained HTML document."""
     import plotly.offline
 
     data = json.dumps(page, default=_plain).replace("</", "<\\/")
@@ -367,6 +373,7 @@ def _table_html(table: dict) -> str:
 
 
 def write_report(page: dict, out_dir: Path) -> Path:
+    """Write a report page as ``out_dir/report.html``; returns its path."""
     path = Path(out_dir) / "report.html"
     path.write_text(render(page), encoding="utf-8")
     return path

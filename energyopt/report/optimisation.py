@@ -132,6 +132,7 @@ def _gantt(result, out_dir: Path) -> Path:
 
 
 def cycle_energy_of(result) -> float:
+    """A result's cycle energy [J] (sim.result.cycle_energy of its summary)."""
     return cycle_energy(result.summary())
 
 
@@ -141,6 +142,7 @@ def _markdown(table: dict) -> list[str]:
 
 
 def write_report(result, out_dir: Path) -> list[Path]:
+    """report.md and the figures of an optimisation result; returns the files."""
     out_dir = Path(out_dir)
     figures = [_before_after(result, out_dir)]
     if result.study.sequences:

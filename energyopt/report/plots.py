@@ -8,6 +8,7 @@ import numpy as np
 
 
 def pyplot():
+    """matplotlib.pyplot on the Agg backend (no screen needed)."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -55,6 +55,7 @@ def study_limits(study: Study) -> tuple[MoveLimits, ...]:
 
 
 def moves_with(study: Study, limits: tuple[MoveLimits, ...]) -> list[Move]:
+    """The study's moves with the given limits and dwells."""
     return [Move(targets=m.targets, max_velocity=l.max_velocity, max_acceleration=l.max_acceleration,
                  max_jerk=l.max_jerk, dwell_s=l.dwell_s, synchronized=m.synchronized)
             for m, l in zip(study.moves, limits)]
@@ -62,6 +63,7 @@ def moves_with(study: Study, limits: tuple[MoveLimits, ...]) -> list[Move]:
 
 def reference_with(study: Study, limits: tuple[MoveLimits, ...], sample_s: float, min_duration_s: float = 0.0,
                    trajectories=None) -> Reference:
+    """The interpolator's reference of the study's moves with these limits, sampled every ``sample_s``."""
     sim = study.simulation
     return plan(study.axis_names, initial_positions(study), moves_with(study, limits), start_delay_s=sim.start_delay_s,
                 bus_cycle_s=sim.bus_cycle_s, sample_s=sample_s, min_duration_s=max(min_duration_s, sim.min_duration_s),

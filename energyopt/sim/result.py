@@ -425,6 +425,7 @@ class BusResult:
                    duration_s=float(t[-1]))
 
     def summary(self, axes_summary: dict[str, dict]) -> dict[str, Any]:
+        """The link's totals as in summary.json; ``axes_summary`` gives the drives' energies for its books."""
         e = {k: float(v[-1]) for k, v in self.energies.items()}
         v0, v1 = float(self.voltage_v[0]), float(self.voltage_v[-1])
         capacitor = 0.5 * self.capacitance_f * (v1 * v1 - v0 * v0)

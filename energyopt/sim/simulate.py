@@ -555,18 +555,20 @@ class StudySetup(NamedTuple):
     membership: np.ndarray
 
 
-#: set-ups by study object: pure functions of the (immutable) study, computed once per study and dropped with it
-_SETUPS: "weakref.WeakKeyDictionary[Study, StudySetup]" = weakref.WeakKeyDictionary()
+#: set-ups by study object (its id: equal studies are not one object, and an optimiser's in-memory variants share
+#: a document): pure functions of the (immutable) study, computed once per study and dropped with it
+_SETUPS: dict[int, StudySetup] = {}
 
 
 def study_setup(study: Study) -> StudySetup:
     """The :class:`StudySetup` of a study, computed once per study object (a study simulated again, e.g. by the
     online twin, skips it)."""
-    cached = _SETUPS.get(study)
+    cached = _SETUPS.get(id(study))
     if cached is None:
         params = axis_parameters(study)
         x0 = initial_state(study, params)
         cached = StudySetup(params, parameter_matrix(params), x0, initial_bus_state(study, params, x0),
                             bus_parameter_matrix(study.buses), bus_membership(study))
-        _SETUPS[study] = cached
+        _SETUPS[id(study)] = cached
+        weakref.finalize(study, _SETUPS.pop, id(study), None)
     return cached
