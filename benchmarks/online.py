@@ -36,13 +36,13 @@ REPO = Path(__file__).resolve().parent.parent
 
 def share(study_path: Path, cycles: int, opcua: bool = False) -> None:
     """Compute per frame as a share of the frame period; ``opcua``: with the OPC UA server publishing each row
-    (energyopt.opcua: its own writer thread), to show the frame loop does not wait for it."""
+    (energyopt.online.opcua: its own writer thread), to show the frame loop does not wait for it."""
     study = energyopt.load_study(study_path)
     frames = emulated_frames(study, noise_a=0.01, cycles=cycles)
     twin = Twin(study, mode="tracking", learn_frames=200)
     server = None
     if opcua:
-        from energyopt.opcua import OpcUaPublisher
+        from energyopt.online.opcua import OpcUaPublisher
         server = OpcUaPublisher("opc.tcp://127.0.0.1:48499/energyopt/", twin)
     times = []
     try:

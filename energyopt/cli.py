@@ -404,7 +404,7 @@ def _opcua_security(args):
     if not args.opcua_users:
         raise InputError("--opcua-users", "", "missing; a secure server takes no anonymous session: a users file "
                          "(docs/online.md) names who may connect")
-    from .opcua import OpcUaSecurity, read_users
+    from .online.opcua import OpcUaSecurity, read_users
     for option, path in (("--opcua-certificate", args.opcua_certificate), ("--opcua-key", args.opcua_key),
                          ("--opcua-users", args.opcua_users)):
         if not Path(path).is_file():
@@ -442,7 +442,7 @@ def cmd_online(args) -> int:
         from .online import UdpPublisher
         publishers.append(UdpPublisher(*_udp_address(args.publish, "--publish"), twin))
     if args.opcua:
-        from .opcua import OpcUaPublisher
+        from .online.opcua import OpcUaPublisher
         publishers.append(OpcUaPublisher(args.opcua, twin, security))
     log = ParquetLog(out / "log")
     flagged: dict[str, float] = {}

@@ -165,7 +165,7 @@ def test_results_are_published_over_udp_and_an_opc_ua_client_reads_the_energy(st
     pytest.importorskip("asyncua", reason="the OPC UA server is the optional extra energyopt[online]")
     from asyncua.sync import Client
 
-    from energyopt.opcua import OpcUaPublisher
+    from energyopt.online.opcua import OpcUaPublisher
     server = OpcUaPublisher("opc.tcp://127.0.0.1:48431/energyopt/", twin)
     try:
         server.publish(rows[-1])
@@ -477,7 +477,7 @@ def test_the_secure_opc_ua_server_takes_only_encrypted_sessions_of_its_users(stu
     from asyncua.crypto.security_policies import SecurityPolicyBasic256Sha256
     from asyncua.sync import Client
 
-    from energyopt.opcua import OpcUaPublisher, OpcUaSecurity, make_certificate, password_hash, read_users
+    from energyopt.online.opcua import OpcUaPublisher, OpcUaSecurity, make_certificate, password_hash, read_users
     certificate, key = make_certificate(tmp_path / "server", "127.0.0.1")
     client_certificate, client_key = make_certificate(tmp_path / "client", "127.0.0.1")
     users = tmp_path / "users.toml"

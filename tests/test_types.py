@@ -76,3 +76,19 @@ def test_every_public_name_method_and_property_has_a_docstring_and_annotations()
 def test_the_error_classes_are_documented():
     for name in ("EnergyoptError", "InputError", "ArgumentError", "SimulationError", "SolverError"):
         assert (getattr(energyopt, name).__doc__ or "").strip(), name
+
+
+def test_every_public_function_of_the_package_has_a_docstring():
+    """Not only the API's face: every function and method without a leading underscore, in every module."""
+    import ast
+    missing = []
+    for file in sorted((REPO / "energyopt").rglob("*.py")):
+        def visit(node, prefix):
+            for n in ast.iter_child_nodes(node):
+                if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef)) and not n.name.startswith("_"):
+                    if not ast.get_docstring(n):
+                        missing.append(f"{file.relative_to(REPO)}:{n.lineno} {prefix}{n.name}")
+                elif isinstance(n, ast.ClassDef) and not n.name.startswith("_"):
+                    visit(n, f"{prefix}{n.name}.")
+        visit(ast.parse(file.read_text()), "")
+    assert not missing, missing

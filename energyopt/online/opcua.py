@@ -20,7 +20,7 @@ import secrets
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import InputError
+from ..errors import InputError
 
 #: PBKDF2-SHA256 iterations of a new password hash (a users file may name others)
 HASH_ITERATIONS = 200_000
@@ -46,19 +46,19 @@ def read_users(path: Path) -> dict[str, str]:
     """A users file: TOML ``[users]`` with ``name = "pbkdf2_sha256$..."`` per user (see :func:`password_hash`)."""
     import re
 
-    from .model.schema import read_toml
+    from ..model.schema import read_toml
     document = read_toml(Path(path))
     users = document.get("users")
     if not isinstance(users, dict) or not users:
         raise InputError(str(path), "users", "missing; allowed: a [users] table, name = \"pbkdf2_sha256$...\" per user "
-                         "(python -m energyopt.opcua hash makes one)")
+                         "(python -m energyopt.online.opcua hash makes one)")
     for name, stored in users.items():
         if not re.fullmatch(r"[A-Za-z0-9_.@-]{1,64}", name):
             raise InputError(str(path), f"users.{name[:40]}", "allowed: a user name of letters, digits, _.@- (1-64)")
         if not isinstance(stored, str) or not re.fullmatch(r"pbkdf2_sha256\$\d{4,7}\$[0-9a-f]{16,128}\$[0-9a-f]{64}",
                                                           stored):
             raise InputError(str(path), f"users.{name}", "allowed: a password hash pbkdf2_sha256$<iterations>$<salt "
-                             "hex>$<hash hex> (python -m energyopt.opcua hash makes one), never a password")
+                             "hex>$<hash hex> (python -m energyopt.online.opcua hash makes one), never a password")
     return dict(users)
 
 
@@ -233,8 +233,8 @@ def make_certificate(folder: Path, host: str, days: int = 825) -> tuple[Path, Pa
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m energyopt.opcua hash``: read a password (twice, not echoed) and print its users-file hash;
-    ``python -m energyopt.opcua certificate DIR HOST``: write a self-signed certificate and key (make_certificate)."""
+    """``python -m energyopt.online.opcua hash``: read a password (twice, not echoed) and print its users-file hash;
+    ``python -m energyopt.online.opcua certificate DIR HOST``: write a self-signed certificate and key (make_certificate)."""
     import getpass
     import sys
     args = sys.argv[1:] if argv is None else argv
@@ -242,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
         print("\n".join(str(p) for p in make_certificate(Path(args[1]), args[2])))
         return 0
     if args != ["hash"]:
-        print("usage: python -m energyopt.opcua hash | certificate DIR HOST", file=sys.stderr)
+        print("usage: python -m energyopt.online.opcua hash | certificate DIR HOST", file=sys.stderr)
         return 2
     first, second = getpass.getpass("password: "), getpass.getpass("again: ")
     if not first or first != second:

@@ -30,11 +30,11 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .model.bus import BS, BUS_STATE
-from .sim.closed_loop import REF_CHANNELS, BufferedCall, S
-from .caches import remember
-from .errors import ArgumentError, InputError
-from .motion.interpolator import ruckig_trajectory
+from ..model.bus import BS, BUS_STATE
+from ..sim.closed_loop import REF_CHANNELS, BufferedCall, S
+from ..caches import remember
+from ..errors import ArgumentError, InputError
+from ..motion.interpolator import ruckig_trajectory
 
 MAGIC = b"EOF1"
 HEADER = struct.Struct("<4sIdHHI")
@@ -160,7 +160,7 @@ def default_learn_frames(study) -> int:
     if sim.cycle_time_s is not None:
         cycle = sim.cycle_time_s
     else:
-        from .sim.simulate import reference_for
+        from ..sim.simulate import reference_for
         cycle = reference_for(study).duration_s
     return max(MIN_LEARN_FRAMES, int(math.ceil(LEARN_CYCLES * cycle / sim.bus_cycle_s)))
 
@@ -367,7 +367,7 @@ class Twin:
             self.events.append((self.last_time, kind, count))
 
     def __post_init__(self):
-        from .sim.simulate import step_function, study_setup
+        from ..sim.simulate import step_function, study_setup
         if self.mode not in ("free", "tracking"):
             raise ArgumentError("mode", f"is {self.mode!r}; allowed: free, tracking")
         sim = self.study.simulation
@@ -610,8 +610,8 @@ def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, 
     energy of all its drives after each frame [J] (what a meter would read).
     ``command = "positioning"``: the study's moves as positioning commands instead (mode 1: each move's
     targets and limits, its axes' start toggles flipped when the move starts), the drives interpolating."""
-    from .sim.closed_loop import P
-    from .sim.simulate import reference_for
+    from ..sim.closed_loop import P
+    from ..sim.simulate import reference_for
     sim = study.simulation
     ref = reference_for(study)
     per_bus = int(round(sim.bus_cycle_s / sim.substep_s))
@@ -683,7 +683,7 @@ def _injected(machine: Twin, inject: dict, P: dict) -> Twin:
     if "payload_kg" in inject or "link_mass_kg" in inject:
         import copy
 
-        from .study import study_from_document
+        from ..study import study_from_document
         document = copy.deepcopy(machine.study.document)      # (the study as loaded, its --set included)
         robot = document.setdefault("robot", {})
         if "payload_kg" in inject:
