@@ -168,25 +168,9 @@ def _move_indices(text: str | None) -> list[int] | None:
 
 
 def _print_table(summary: dict) -> None:
-    head = f"{'axis':<8}{'energy [J]':>12}{'consumed [J]':>14}{'recovered [J]':>15}{'user model [J]':>16}" \
-           f"{'peak I [A]':>12}{'rms I [A]':>11}{'max FE [rad]':>14}"
-    print(head)
-    for name, a in summary["axes"].items():
-        print(f"{name:<8}{a['energy_j']:>12.3f}{a['consumed_energy_j']:>14.3f}{a['recovered_energy_j']:>15.3f}"
-              f"{a['user_model_energy_j']:>16.3f}{a['peak_current_a']:>12.3f}{a['rms_current_a']:>11.3f}"
-              f"{a['max_following_error']:>14.2e}")
-    print(f"total energy {summary['total_energy_j']:.3f} J over {summary['duration_s']:.3f} s")
-    buses = summary["buses"]
-    for name, b in buses.items():
-        print(f"DC link {name} ({b['supply']}): grid import {b['grid_import_energy_j']:.2f} J, export "
-              f"{b['grid_export_energy_j']:.2f} J, chopper {b['chopper_energy_j']:.2f} J, capacitor change "
-              f"{b['capacitor_energy_change_j']:+.2f} J, peak supply current {b['peak_supply_current_a']:.3f} A, "
-              f"voltage {b['min_voltage_v']:.1f}..{b['max_voltage_v']:.1f} V")
-    if "periodic" in summary:
-        print(f"periodic steady cycle after {summary['periodic']['cycles_to_settle']} cycles: grid energy "
-              f"{summary['total_grid_energy_j']:.2f} J a cycle")
-    for fault in summary["faults"]:
-        print(f"FAULT {fault['axis']} at {fault['time_s']:.3f} s: {fault['cause']}")
+    from .report.text import simulation_lines
+    for line in simulation_lines(summary):
+        print(line)
 
 
 def _write_atomically(out: Path, write) -> list[Path]:
@@ -425,10 +409,8 @@ def _opcua_address(text: str) -> tuple[str, int, str]:
 
 def cmd_online(args) -> int:
     """``energyopt online``: the twin beside a machine's command stream (UDP or a replay file), its log and figures."""
-    import json
-
-    from .online import ParquetLog, Twin, listen_udp, read_replay, run_frames
-    from .stopping import Stopped, signals_held, stop_reason
+    from .online import Twin, read_replay
+    from .online.service import serve
     from .study import load_study
 
     security = _check_online_options(args)
@@ -444,45 +426,18 @@ def cmd_online(args) -> int:
     if args.opcua:
         from .online.opcua import OpcUaPublisher
         publishers.append(OpcUaPublisher(args.opcua, twin, security))
-    log = ParquetLog(out / "log")
-    flagged: dict[str, float] = {}
-
-    def on_row(row):
-        log.add(row)
-        for publisher in publishers:
-            publisher.publish(row)
-        for a in study.axis_names:
-            if row[f"{a}.anomaly"] and a not in flagged:
-                flagged[a] = row["time_s"]
-                if not args.quiet:
-                    print(f"anomaly on {a} at {row['time_s']:.3f} s (score {row[f'{a}.score']:.1f})", file=sys.stderr)
-        if not args.quiet and sys.stderr.isatty() and twin.counts["frames"] % 500 == 0:
-            print(f"\r{twin.counts['frames']} frames, t = {row['time_s']:.2f} s", end="", file=sys.stderr)
-    stopped_by = None
-    try:
-        if frames is not None:
-            for row in run_frames(twin, frames):
-                on_row(row)
-        else:
-            print(f"listening on udp://{address[0]}:{address[1]} "
-                  f"({'until stopped' if args.idle is None else f'until {args.idle:g} s without a frame'}) ...",
-                  file=sys.stderr)
-            listen_udp(twin, *address, idle_s=args.idle, on_row=on_row)
-    except (KeyboardInterrupt, Stopped) as exc:        # a service's stop: keep everything, end normally
-        stopped_by = stop_reason(exc)[0]
-    with signals_held():
-        twin.finish()
-        log.flush()
-        for publisher in publishers:
-            publisher.close()
-        summary = {"frames": twin.counts, "anomalies_first_s": flagged, "log_files": [str(p) for p in log.files],
-                   "stopped_by": stopped_by,
-                   "events": [{"after_s": t, "kind": kind, "count": c} for t, kind, c in twin.events]}
-        (out / "online.json").write_text(json.dumps(summary, indent=2) + "\n")
-    bad = {k: v for k, v in twin.counts.items() if k != "frames" and v}
-    print(f"{twin.counts['frames']} frames, bad: {bad or 'none'}; anomalies: "
-          + (", ".join(f"{a} from {t:.3f} s" for a, t in flagged.items()) or "none"))
-    print(f"wrote {out / 'online.json'} and {len(log.files)} log file(s) in {out / 'log'}")
+    if frames is None:
+        print(f"listening on udp://{address[0]}:{address[1]} "
+              f"({'until stopped' if args.idle is None else f'until {args.idle:g} s without a frame'}) ...",
+              file=sys.stderr)
+    quiet = args.quiet
+    summary = serve(twin, out, frames=frames, address=address, idle_s=args.idle, publishers=publishers,
+                    tell=None if quiet else lambda text: print(text, file=sys.stderr),
+                    progress=None if quiet or not sys.stderr.isatty() else
+                    lambda n, t: print(f"\r{n} frames, t = {t:.2f} s", end="", file=sys.stderr))
+    from .report.text import online_lines
+    for line in online_lines(summary, out):
+        print(line)
     return 0
 
 

@@ -14,7 +14,6 @@ Every failure is an InputError naming the file, the row and the column.
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -84,21 +83,18 @@ def read_column_map(path: str | Path | None) -> ColumnMap:
 
 
 def _columns(path: Path) -> dict[str, list]:
-    """The file's columns as lists (CSV text cells or Parquet values); InputError when it is neither."""
+    """The file's columns as lists (online.replay.read_columns: the replay files' reader); InputError when it is
+    neither CSV nor Parquet, or empty."""
+    from ..online.replay import UnreadableTable, read_columns
     if not path.is_file():
         raise InputError("logs", str(path), "no such file; allowed: a CSV or Parquet log (the online replay format)")
     try:
-        if path.suffix.lower() in (".parquet", ".pq"):
-            import pyarrow.parquet as pq
-            return pq.read_table(path).to_pydict()
-        with path.open(newline="") as fh:
-            rows = list(csv.reader(fh))
-    except (OSError, ValueError, UnicodeDecodeError, csv.Error) as exc:
-        raise InputError(str(path), "", f"not a readable log ({type(exc).__name__}); allowed: CSV or Parquet") from None
-    if not rows:
+        columns = read_columns(path)
+    except UnreadableTable as exc:
+        raise InputError(str(path), "", f"not a readable log ({exc}); allowed: CSV or Parquet") from None
+    if not columns:
         raise InputError(str(path), "", "is empty; allowed: a header row and one row per sample")
-    head, body = rows[0], rows[1:]
-    return {name: [r[k] if k < len(r) else "" for r in body] for k, name in enumerate(head)}
+    return columns
 
 
 def _number(value, path: Path, row: int, column: str) -> float:

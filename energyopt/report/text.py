@@ -1,0 +1,36 @@
+"""What the commands print: their results as lines of text (the files are written elsewhere in report/)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Iterator
+
+
+def simulation_lines(summary: dict[str, Any]) -> Iterator[str]:
+    """A simulation's table: per axis its energies, currents and following error; per DC link its books."""
+    yield (f"{'axis':<8}{'energy [J]':>12}{'consumed [J]':>14}{'recovered [J]':>15}{'user model [J]':>16}"
+           f"{'peak I [A]':>12}{'rms I [A]':>11}{'max FE [rad]':>14}")
+    for name, a in summary["axes"].items():
+        yield (f"{name:<8}{a['energy_j']:>12.3f}{a['consumed_energy_j']:>14.3f}{a['recovered_energy_j']:>15.3f}"
+               f"{a['user_model_energy_j']:>16.3f}{a['peak_current_a']:>12.3f}{a['rms_current_a']:>11.3f}"
+               f"{a['max_following_error']:>14.2e}")
+    yield f"total energy {summary['total_energy_j']:.3f} J over {summary['duration_s']:.3f} s"
+    for name, b in summary["buses"].items():
+        yield (f"DC link {name} ({b['supply']}): grid import {b['grid_import_energy_j']:.2f} J, export "
+               f"{b['grid_export_energy_j']:.2f} J, chopper {b['chopper_energy_j']:.2f} J, capacitor change "
+               f"{b['capacitor_energy_change_j']:+.2f} J, peak supply current {b['peak_supply_current_a']:.3f} A, "
+               f"voltage {b['min_voltage_v']:.1f}..{b['max_voltage_v']:.1f} V")
+    if "periodic" in summary:
+        yield (f"periodic steady cycle after {summary['periodic']['cycles_to_settle']} cycles: grid energy "
+               f"{summary['total_grid_energy_j']:.2f} J a cycle")
+    for fault in summary["faults"]:
+        yield f"FAULT {fault['axis']} at {fault['time_s']:.3f} s: {fault['cause']}"
+
+
+def online_lines(summary: dict[str, Any], out: Path) -> Iterator[str]:
+    """The twin's run: its frames, the bad ones by kind, the first anomaly per axis, and where it wrote."""
+    counts, flagged = summary["frames"], summary["anomalies_first_s"]
+    bad = {k: v for k, v in counts.items() if k != "frames" and v}
+    yield (f"{counts['frames']} frames, bad: {bad or 'none'}; anomalies: "
+           + (", ".join(f"{a} from {t:.3f} s" for a, t in flagged.items()) or "none"))
+    yield f"wrote {Path(out) / 'online.json'} and {len(summary['log_files'])} log file(s) in {Path(out) / 'log'}"
