@@ -242,8 +242,8 @@ def cmd_optimise(args) -> int:
     print(f"optimising {study.name} for {args.objective} ({entry.name}) ...", file=sys.stderr)
     from .progress import optimiser_progress
     bar = None                                     # a bar over the generations of the limit search, else lines
-    if entry.name == "limits" and not args.pareto:
-        bar = options.get("generations", inspect.signature(entry.function).parameters["generations"].default)
+    if entry.report.bar and not args.pareto:        # the kind says what counts its bar (core.Report)
+        bar = options.get(entry.report.bar, inspect.signature(entry.function).parameters[entry.report.bar].default)
     progress = optimiser_progress(bar, args.quiet)
     result = optimise(study, vary=entry.name, objective=args.objective, progress=progress, **options)
     progress.close()

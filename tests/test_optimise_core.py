@@ -19,7 +19,7 @@ import tomli_w
 import energyopt
 from conftest import REPO, pendulum_document, write_study
 from energyopt.cli import main
-from energyopt.errors import InputError
+from energyopt.errors import InputError, SolverError
 from energyopt.optimisers.core import cycle_energy
 from energyopt.optimisers.registry import KINDS
 from energyopt.report.optimisation import write_result
@@ -394,3 +394,23 @@ def test_sigterm_ends_a_trajectory_optimisation_and_its_pool(tmp_path):
         time.sleep(0.05)
     assert not any(alive(pid) for pid in workers)
     assert not (tmp_path / "out").exists()
+
+
+#: the kinds whose closed loop picks among candidates (core.select_closed_loop)
+SELECTING = ["limits", "trajectory", "timing", "sequence", "limits,sequence", "trajectory,sequence", "timing,sequence"]
+
+
+@pytest.mark.parametrize("vary", SELECTING)
+def test_when_nothing_survives_the_closed_loop_every_kind_says_so_with_one_solver_error(tmp_path, vary):
+    """A following-error window no motion fits (0.1 urad): every closed-loop run trips its drives, so no candidate
+    survives, and each kind ends in a SolverError naming the closed loop (never a bare min() of nothing)."""
+    document, options = CASES[vary]
+    document = copy.deepcopy(document())
+    for axis in document["axes"].values():
+        axis.setdefault("controller_overrides", {})["following_error_limit_rad"] = 1e-7
+    study = energyopt.load_study(write_study(tmp_path, document))
+    assert energyopt.simulate(study).faults                        # the study itself trips
+    with pytest.raises(SolverError) as info:
+        energyopt.optimise(study, vary=vary, **options)
+    assert info.value.solver == "closed loop" and set(info.value.kind.split(",")) <= set(vary.split(","))
+    assert "none of" in str(info.value) and "without a fault" in str(info.value)

@@ -27,12 +27,17 @@ import math
 import time
 from typing import Any
 
-from ..errors import ArgumentError, InputError, SolverError
+from ..errors import InputError, SolverError
 from ..study import Study, study_from_document
 from ..sim.simulate import axis_parameters
-from .core import OptimisationResult, cycle_energy, move_budgets, peak_supply_current, score
+from .core import (OptimisationResult, Report, cycle_energy, move_budgets, peak_supply_current, score,
+                   select_closed_loop)
 from .sequence import rigid_schedule, optimise_sequence
 from .trajectory import drive_profiles, move_starts, solve_moves, uniform_stretch
+
+#: the reports of this module's kinds (core.Report; the registry's Kinds carry them)
+TRAJECTORY_REPORT = Report("Trajectories and sequencing", ("sequences",))
+TIMING_REPORT = Report("Path timing and sequencing", ("sequences",))
 
 
 def cell_budgets(study: Study) -> tuple[dict[int, float], dict[int, float]]:
@@ -122,10 +127,9 @@ def optimise_cell_trajectory(study: Study, *, objective: str = "energy", weight:
             runs[name] = (exc, patch)
         if progress:
             progress(f"{name} sequenced", math.nan, len(runs), time.perf_counter() - t_start)
-    valid = {n: r for n, r in runs.items() if isinstance(r[0], OptimisationResult)
-             and not r[0].optimised.summary()["faults"]}
-    best = min(valid, key=lambda n: score(valid[n][0].optimised, motion_objective, norm, weight))
-    result, patch = valid[best]
+    best, (result, patch) = select_closed_loop(
+        "trajectory,sequence", runs, lambda r: r[0].optimised if isinstance(r[0], OptimisationResult) else None,
+        lambda n, r: score(r[0].optimised, motion_objective, norm, weight))
     written, extra = cell_document(study, result, patch, uniform, streams)
     figures = _figures({n: r for n, (r, _) in runs.items()})
     per_move = [{"move": k, "present_duration_s": present[k], "budget_s": budget[k],
@@ -140,7 +144,7 @@ def optimise_cell_trajectory(study: Study, *, objective: str = "energy", weight:
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=result.cycle_time_s,
                               baseline=baseline, optimised=result.optimised, baseline_limits=result.baseline_limits,
                               limits=result.limits, optimised_document=written, stats=stats, vary="trajectory,sequence",
-                              extra_files=extra)
+                              extra_files=extra, report=TRAJECTORY_REPORT)
 
 
 def cell_document(study: Study, result: OptimisationResult, patch: dict[int, str], uniform, streams):
@@ -208,9 +212,9 @@ def optimise_cell_timing(study: Study, *, objective: str = "energy", weight: flo
             runs[timing] = exc
         if progress:
             progress(f"{timing} timing sequenced", math.nan, len(runs), time.perf_counter() - t_start)
-    valid = {n: r for n, r in runs.items() if isinstance(r, OptimisationResult) and not r.optimised.summary()["faults"]}
-    best = min(valid, key=lambda n: score(valid[n].optimised, motion_objective, norm, weight))
-    result = valid[best]
+    best, result = select_closed_loop(
+        "timing,sequence", runs, lambda r: r.optimised if isinstance(r, OptimisationResult) else None,
+        lambda n, r: score(r.optimised, motion_objective, norm, weight))
     figures = _figures(runs)
     stats = dict(result.stats)
     stats.update({"method": "energy-optimal path timing (clarabel) in each sequence's spare time against the uniform "
@@ -221,7 +225,7 @@ def optimise_cell_timing(study: Study, *, objective: str = "energy", weight: flo
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=result.cycle_time_s,
                               baseline=baseline, optimised=result.optimised, baseline_limits=result.baseline_limits,
                               limits=result.limits, optimised_document=result.optimised_document, stats=stats,
-                              vary="timing,sequence")
+                              vary="timing,sequence", report=TIMING_REPORT)
 
 
 def _path_budgets(study: Study, paths: dict[int, tuple[str, int]]) -> dict[int, float]:

@@ -23,8 +23,8 @@ from pathlib import Path
 from typing import Any, Callable
 
 from ..study import Study, study_from_document
-from .core import (OptimisationResult, cycle_energy, cycle_time_of, life_cost, objective_value, pareto_front,
-                   peak_supply_current, study_price)
+from .core import (OptimisationResult, Report, cycle_energy, cycle_time_of, life_cost, objective_value,
+                   pareto_front, peak_supply_current, study_price)
 from .hardware import HardwareSearch, describe, optimise_hardware, payback as hardware_payback, setup_of, with_hardware
 
 #: rounds of motion stage then hardware stage
@@ -122,6 +122,11 @@ def _figures_step(name: str, study: Study, figures: dict[str, float], base, cycl
             "cost": life_cost(study, e, cycle, price)["total"], "faults": list(faults)}
 
 
+def composed_report(motion: str) -> Report:
+    """The report of the hardware composed with the motion kind ``motion``."""
+    return Report(f"DC-link hardware with {motion}", ("method",))
+
+
 def compose(study: Study, motion: Callable[..., OptimisationResult], motion_name: str, vary: str, *,
             objective: str = "energy", weight: float = 1.0, pareto: bool = False, progress=None,
             **motion_options) -> OptimisationResult:
@@ -207,7 +212,7 @@ def compose(study: Study, motion: Callable[..., OptimisationResult], motion_name
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=alone_motion.cycle_time_s,
                               baseline=base, optimised=optimised, baseline_limits=alone_motion.baseline_limits,
                               limits=alone_motion.limits, optimised_document=document, stats=stats, pareto=front,
-                              vary=vary, extra_files=files)
+                              vary=vary, extra_files=files, report=composed_report(motion_name))
 
 
 def _decision(point: dict[str, Any]) -> str:

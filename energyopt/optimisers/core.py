@@ -15,11 +15,11 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, TypeVar
 
 import numpy as np
 
-from ..errors import ArgumentError, InputError
+from ..errors import ArgumentError, InputError, SolverError
 from ..frozen import FrozenDict, freeze
 from ..study import Study, portable_document, study_from_document
 from ..sim.closed_loop import cache_dir
@@ -143,6 +143,30 @@ def score(result: SimulationResult, objective: str, norm: tuple[float, float], w
                                  weight))
 
 
+T = TypeVar("T")
+
+#: the hint of a SolverError when no candidate of a decision kind survives its closed loop
+NOTHING_SURVIVED = ("the study's own motion faults or overruns at this cycle time; check it with energyopt simulate, "
+                    "or give the kind more time ({{max_cycle_time_s}}, longer dwells)")
+
+
+def select_closed_loop(kind: str, candidates: Mapping[str, T], result: Callable[[T], SimulationResult | None],
+                       score: Callable[[str, T], float], *, limit_s: float | None = None) -> tuple[str, T]:
+    """The closed loop decides, the one place every decision kind picks its answer: of ``candidates`` (by name,
+    in the order they are tried), those whose ``result`` is None (not planned), faulted, or ran beyond
+    ``limit_s`` [s] are out; of the others the least ``score`` (the first of equals). SolverError naming the kind
+    when none is left."""
+    def valid(candidate: T) -> bool:
+        run = result(candidate)
+        return run is not None and not run.faults and (limit_s is None or run.duration_s <= limit_s)
+    alive = [name for name, candidate in candidates.items() if valid(candidate)]
+    if not alive:
+        raise SolverError(kind, None, "closed loop", f"none of {len(candidates)} candidates ran without a fault "
+                          "within the cycle", NOTHING_SURVIVED)
+    best = min(alive, key=lambda name: score(name, candidates[name]))
+    return best, candidates[best]
+
+
 def stretched(move, factor: float):
     """A positioning move slowed uniformly by ``factor`` (< 1: slower): velocity, acceleration and jerk limits
     times factor, factor^2, factor^3, so the drive's profile keeps its shape and takes 1 / factor as long."""
@@ -233,6 +257,18 @@ class Decision:
     hardware: Mapping[str, Mapping[str, Any]]
 
 
+@dataclass(frozen=True)
+class Report:
+    """How a decision kind's result is presented: its title, the report sections its statistics fill (each
+    rendered by report/optimisation.py: ``method``, ``limits``, ``path_moves``, ``trajectory_moves``,
+    ``candidates``, ``sequences``) and the option whose value counts the steps of a progress bar (None: one line
+    per step). A kind sets it in its own module; the registry's Kind carries it."""
+
+    title: str = "Optimisation"
+    sections: tuple[str, ...] = ("method",)
+    bar: str | None = None
+
+
 #: writes an optimisation result's files (energyopt.report.optimisation registers it when imported, as
 #: energyopt's package does: the optimisers themselves write no files and import no report)
 RESULT_WRITERS: dict[str, Callable[..., list[Path]]] = {}
@@ -265,6 +301,8 @@ class OptimisationResult:
     vary: str = "limits"
     #: further files of the optimum, name -> text (the setpoint streams of a timing or trajectory optimum)
     extra_files: dict[str, str] = field(default_factory=dict)
+    #: how the kind's result is presented (its title and report sections)
+    report: Report = field(default_factory=Report)
 
     @property
     def savings(self) -> Savings:

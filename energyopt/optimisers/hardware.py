@@ -23,14 +23,17 @@ import math
 import time
 from typing import Any
 
-from ..errors import ArgumentError, InputError
+from ..errors import InputError
 from ..model.bus import Bus, check_link
 from ..model.hardware import HardwareSetup, LinkHardware
 from ..sim.fast import study_limits
 from ..sim.simulate import simulate
 from ..study import Study, portable_document
-from .core import (OptimisationResult, cycle_energy, cycle_time_of, life_cost, objective_value, pareto_front,
-                   peak_supply_current)
+from .core import (OptimisationResult, Report, cycle_energy, cycle_time_of, life_cost, objective_value,
+                   pareto_front, peak_supply_current)
+
+#: the report of this kind (core.Report; the registry's Kind carries it)
+REPORT = Report("DC-link hardware", ("method",))
 
 #: the most closed-loop runs one link's options may take (the product of supplies, resistors and module sets)
 MAX_LINK_OPTIONS = 2000
@@ -228,7 +231,7 @@ def optimise_hardware(study: Study, *, objective: str = "energy", weight: float 
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=cycle,
                               baseline=search.baseline.result, optimised=best.result, baseline_limits=limits,
                               limits=limits, optimised_document=copy.deepcopy(optimised_study.document), stats=stats,
-                              pareto=front(search) if pareto else [], vary="hardware")
+                              pareto=front(search) if pareto else [], vary="hardware", report=REPORT)
 
 
 def cost_table(study: Study, baseline: Candidate, best: Candidate, cycle_time_s: float) -> dict[str, Any]:

@@ -26,9 +26,13 @@ from ..sim.fast import FastEvaluator, MoveLimits, moves_with, reference_with, st
 from ..motion.interpolator import interpolate, schedule
 from ..sim.simulate import max_samples, simulate
 from ..study import Study, initial_positions
-from .core import (MAX_CANDIDATES_PER_GENERATION, MAX_VARIABLES, OBJECTIVES, OptimisationResult, check_options,
-                   cycle_energy, objective_value, peak_supply_current, reject_periodic, study_document)
+from .core import (MAX_CANDIDATES_PER_GENERATION, MAX_VARIABLES, OBJECTIVES, OptimisationResult, Report,
+                   check_options, cycle_energy, objective_value, peak_supply_current, reject_periodic,
+                   select_closed_loop, study_document)
 
+
+#: the report of this kind (core.Report; the registry's Kind carries it)
+REPORT = Report("Limit optimisation", ("limits",), bar="generations")
 
 #: constraint margins in the fast tier (the closed loop needs a little more than the reference)
 FAST_MARGIN = 0.95
@@ -286,16 +290,15 @@ def optimise(study: Study, *, objective: str = "energy", max_cycle_time_s: float
     x0 = space.encode(baseline_limits)
     stats = _search(problem, x0, seed, population, generations, progress)
     tried = _closed_loop_candidates(study, problem, cycle_time_s, closed_loop_top)
-    valid = [(score, limits, result) for score, ok, limits, result in tried if ok]
+    candidates = {f"candidate {k + 1}": (score, limits, result) if ok else (score, limits, None)
+                  for k, (score, ok, limits, result) in enumerate(tried)}
     if cycle_time_s >= own_cycle - 1e-9:
         # the baseline's own limits (with the extra time as dwell) stay a candidate: if nothing beats
         # them in closed loop, that is the honest answer
         padded = baseline if cycle_time_s <= own_cycle + 1e-9 else simulate(study_with(study, baseline_limits, cycle_time_s))
-        valid.append((problem.score(cycle_energy(padded.summary()), peak_supply_current(padded)), baseline_limits, padded))
-    if not valid:
-        raise ArgumentError("max_cycle_time_s",
-                            f"no candidate met the cycle time of {cycle_time_s:.3f} s without a fault in closed loop")
-    _, limits, optimised = min(valid, key=lambda t: t[0])
+        candidates["baseline"] = (problem.score(cycle_energy(padded.summary()), peak_supply_current(padded)),
+                                  baseline_limits, padded)
+    _, (_, limits, optimised) = select_closed_loop("limits", candidates, lambda c: c[2], lambda name, c: c[0])
     stats.pop("x")
     stats.update({"closed_loop_candidates": len(tried), "closed_loop_valid": sum(1 for t in tried if t[1]),
                   "wall_time_s": time.perf_counter() - t_start,
@@ -303,7 +306,8 @@ def optimise(study: Study, *, objective: str = "energy", max_cycle_time_s: float
     front = pareto_front(study, space, evaluator, own_cycle, fastest_cycle, norm, seed, progress) if pareto else []
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=cycle_time_s,
                               baseline=baseline, optimised=optimised, baseline_limits=baseline_limits, limits=limits,
-                              optimised_document=study_document(study, limits, cycle_time_s), stats=stats, pareto=front)
+                              optimised_document=study_document(study, limits, cycle_time_s), stats=stats, pareto=front,
+                              report=REPORT)
 
 
 def pareto_front(study, space, evaluator, own_cycle, fastest_cycle, norm, seed, progress, points: int = 8):

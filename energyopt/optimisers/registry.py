@@ -20,8 +20,8 @@ from typing import Any, Callable
 from ..errors import ArgumentError
 from ..study import Study
 from . import cell_motion, hardware, limits, sequence, timing, trajectory
-from .compose import compose
-from .core import OBJECTIVES, OPTIONS, OptimisationResult, check_options as check_values, priced
+from .compose import compose, composed_report
+from .core import OBJECTIVES, OPTIONS, OptimisationResult, Report, check_options as check_values, priced
 
 
 @dataclass(frozen=True)
@@ -32,6 +32,8 @@ class Kind:
     function: Callable[..., OptimisationResult]
     options: tuple[str, ...]
     summary: str
+    #: its report's title and sections, and what counts a progress bar (the kind's module sets it)
+    report: Report = Report()
 
     @property
     def parts(self) -> frozenset[str]:
@@ -49,26 +51,29 @@ def _composed(motion: str) -> Callable[..., OptimisationResult]:
 KINDS: dict[str, Kind] = {k.name: k for k in (
     Kind("limits", limits.optimise, ("max_cycle_time_s", "weight", "pareto", "seed", "population", "generations",
                                      "progress"),
-         "v/a/j limits and dwell split of positioning moves (default)"),
+         "v/a/j limits and dwell split of positioning moves (default)", limits.REPORT),
     Kind("timing", timing.optimise_timing, ("max_cycle_time_s", "progress"),
-         "the energy-optimal timing of path moves (a convex program)"),
+         "the energy-optimal timing of path moves (a convex program)", timing.REPORT),
     Kind("trajectory", trajectory.optimise_trajectory, ("max_cycle_time_s", "moves", "weight", "progress"),
-         "minimum-energy trajectories of positioning moves, streamed in CSP mode (casadi + ipopt)"),
+         "minimum-energy trajectories of positioning moves, streamed in CSP mode (casadi + ipopt)", trajectory.REPORT),
     Kind("sequence", sequence.optimise_sequence, ("weight", "seed", "progress"),
-         "when each sequence of a cell starts in the cycle (and the order of free moves)"),
+         "when each sequence of a cell starts in the cycle (and the order of free moves)", sequence.SEQUENCE_REPORT),
     Kind("limits,sequence", sequence.optimise_limits_and_sequence, ("weight", "seed", "progress"),
-         "both: each sequence's speed with the offsets, by coordinate descent"),
+         "both: each sequence's speed with the offsets, by coordinate descent", sequence.SPEEDS_REPORT),
     Kind("hardware", hardware.optimise_hardware, ("weight", "pareto", "progress"),
-         "each DC link's supply, brake resistor and capacitor modules from the study's [hardware] catalogue"),
+         "each DC link's supply, brake resistor and capacitor modules from the study's [hardware] catalogue",
+         hardware.REPORT),
     Kind("trajectory,sequence", cell_motion.optimise_cell_trajectory, ("weight", "seed", "progress"),
-         "a cell's moves as minimum-energy trajectories in their sequence's spare time, the offsets searched again"),
+         "a cell's moves as minimum-energy trajectories in their sequence's spare time, the offsets searched again",
+         cell_motion.TRAJECTORY_REPORT),
     Kind("timing,sequence", cell_motion.optimise_cell_timing, ("weight", "seed", "progress"),
-         "a cell's path moves timed energy-optimally in their sequence's spare time, the offsets searched again"),
+         "a cell's path moves timed energy-optimally in their sequence's spare time, the offsets searched again",
+         cell_motion.TIMING_REPORT),
 )}
 KINDS.update({f"hardware,{motion}": Kind(
     f"hardware,{motion}", _composed(motion),
     tuple(dict.fromkeys(("weight", "pareto") + tuple(o for o in KINDS[motion].options if o != "pareto"))),
-    f"the hardware with {motion}, alternated until the closed loop gains nothing")
+    f"the hardware with {motion}, alternated until the closed loop gains nothing", composed_report(motion))
     for motion in ("sequence", "trajectory,sequence", "timing,sequence", "limits,sequence", "limits", "trajectory",
                    "timing")})
 

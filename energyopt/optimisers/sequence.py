@@ -27,11 +27,16 @@ import numpy as np
 
 from ..errors import ArgumentError, InputError
 from ..sim.fast import periodic_link_totals, study_limits
-from .core import (OptimisationResult, cycle_energy, objective_value, peak_supply_current, score, stretched,
-                   study_document)
+from .core import (OptimisationResult, Report, cycle_energy, objective_value, peak_supply_current, score,
+                   select_closed_loop, stretched, study_document)
 from ..motion.sequences import move_durations, returns_to_start, schedule_cell
 from ..sim.simulate import simulate
 from ..study import Study
+
+
+#: the reports of this module's kinds (core.Report; the registry's Kinds carry them)
+SEQUENCE_REPORT = Report("Sequencing", ("sequences",))
+SPEEDS_REPORT = Report("Sequencing and speeds", ("sequences",))
 
 #: above this many offset combinations on the bus grid the search is differential evolution, not exhaustive
 EXHAUSTIVE_LIMIT = 20_000
@@ -194,9 +199,8 @@ def optimise_sequence(study: Study, *, objective: str = "energy", weight: float 
     runs = {"baseline": (0, list(base_starts), baseline)}
     for n_cand, (_, v, st) in enumerate(chosen):
         runs[f"candidate {n_cand + 1}"] = (v, list(st), simulate(_with_starts(variants[v][1], list(st))))
-    valid = {name: run for name, run in runs.items() if not run[2].summary()["faults"]}
-    best = min(valid, key=lambda name: score(valid[name][2], objective, norm, weight))
-    v_best, starts, optimised = valid[best]
+    best, (v_best, starts, optimised) = select_closed_loop(
+        "sequence", runs, lambda run: run[2], lambda name, run: score(run[2], objective, norm, weight))
     figures = {}
     for name, (v, st, r) in runs.items():
         fast_figures = evaluators[v].evaluate(np.array([st]))
@@ -225,7 +229,7 @@ def optimise_sequence(study: Study, *, objective: str = "energy", weight: float 
             table["moves"] = [table["moves"][k - first] for k in chosen_seq.moves]
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=T, baseline=baseline,
                               optimised=optimised, baseline_limits=limits, limits=limits, optimised_document=written,
-                              stats=stats, vary="sequence")
+                              stats=stats, vary="sequence", report=SEQUENCE_REPORT)
 
 
 class OffsetEvaluator:
@@ -402,7 +406,8 @@ def optimise_limits_and_sequence(study: Study, *, objective: str = "energy", wei
                   "speed_trials": tried, "wall_time_s": time.perf_counter() - t_start})
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=best.cycle_time_s,
                               baseline=baseline, optimised=best.optimised, baseline_limits=best.baseline_limits, limits=best.limits,
-                              optimised_document=written, stats=stats, vary="limits,sequence")
+                              optimised_document=written, stats=stats, vary="limits,sequence",
+                              report=SPEEDS_REPORT)
 
 
 def _speed_document(study: Study, document: dict, factors: dict[str, float], move_factors: dict[int, float]) -> dict:

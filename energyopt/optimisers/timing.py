@@ -21,10 +21,14 @@ import time
 
 from ..errors import ArgumentError, InputError
 from ..sim.fast import study_limits
-from .core import (OptimisationResult, baseline_and_cycle, cycle_energy, move_budgets, peak_supply_current,
-                   reject_periodic, study_document)
+from .core import (OptimisationResult, Report, baseline_and_cycle, cycle_energy, move_budgets,
+                   peak_supply_current, reject_periodic, select_closed_loop, study_document)
 from ..sim.simulate import simulate
 from ..study import Study, study_from_document
+
+
+#: the report of this kind (core.Report; the registry's Kind carries it)
+REPORT = Report("Path timing optimisation", ("path_moves", "candidates"))
 
 
 def _path_moves(study: Study) -> list[int]:
@@ -77,11 +81,9 @@ def optimise_timing(study: Study, *, objective: str = "energy", max_cycle_time_s
         candidates[timing] = (document, simulate(candidate))
         if progress:
             progress(f"{timing} timing", cycle_energy(candidates[timing][1].summary()), len(candidates), 0.0)
-    limit = sim.start_delay_s + cycle + sim.step_s + 1e-9
-    valid = {name: (doc, r) for name, (doc, r) in candidates.items()
-             if not r.summary()["faults"] and r.duration_s <= limit}
-    chosen = min(valid, key=lambda name: cycle_energy(valid[name][1].summary()))
-    document, optimised = valid[chosen]
+    chosen, (document, optimised) = select_closed_loop(
+        "timing", candidates, lambda c: c[1], lambda name, c: cycle_energy(c[1].summary()),
+        limit_s=sim.start_delay_s + cycle + sim.step_s + 1e-9)
     figures = {name: {"cycle_energy_j": cycle_energy(r.summary()), "peak_supply_current_a": peak_supply_current(r),
                       "faults": r.summary()["faults"]} for name, (_, r) in candidates.items()}
     stats = {"method": "energy-optimal path timing (second-order cone program, clarabel) against the uniform stretch "
@@ -96,4 +98,4 @@ def optimise_timing(study: Study, *, objective: str = "energy", max_cycle_time_s
     streams = {f"move_{k}_setpoints.csv": optimised_study.moves[k].setpoints().to_csv() for k in moves}
     return OptimisationResult(study=study, objective=objective, weight=0.0, cycle_time_s=cycle, baseline=baseline,
                               optimised=optimised, baseline_limits=limits, limits=limits, optimised_document=written,
-                              stats=stats, vary="timing", extra_files=streams)
+                              stats=stats, vary="timing", extra_files=streams, report=REPORT)

@@ -28,13 +28,16 @@ import numpy as np
 
 from ..errors import ArgumentError, InputError, SolverError
 from ..sim.fast import study_limits
-from .core import (OptimisationResult, baseline_and_cycle, cycle_energy, move_budgets, peak_supply_current,
-                   reject_periodic, score, stretched, study_document)
+from .core import (OptimisationResult, Report, baseline_and_cycle, cycle_energy, move_budgets,
+                   peak_supply_current, reject_periodic, score, select_closed_loop, stretched, study_document)
 from ..sim.simulate import axis_parameters, simulate
 from ..stopping import worker_initializer
 from ..study import Study, initial_positions, regeneration_credit_and_voltage
 from .trajectory_problem import INTERVAL_S, ruckig_rest_to_rest, minimum_energy_trajectory
 
+
+#: the report of this kind (core.Report; the registry's Kind carries it)
+REPORT = Report("Trajectory optimisation", ("trajectory_moves", "candidates"))
 
 def positioning_moves(study: Study, chosen: list[int] | None) -> list[int]:
     """The moves to optimise: ``chosen`` (checked) or every positioning move."""
@@ -207,14 +210,10 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
     }
     if solutions:
         candidates["trajectory"] = simulate(variant(stream_move))
-    limit = sim.start_delay_s + cycle + sim.step_s + 1e-9
-    valid = {name: r for name, r in candidates.items() if not r.summary()["faults"] and r.duration_s <= limit}
-    if not valid:
-        raise SolverError("trajectory", None, "closed loop", "every candidate faulted or overran the cycle",
-                          "the study's own motion faults at this cycle time; check it with energyopt simulate")
     norm = (cycle_energy(baseline.summary()), peak_supply_current(baseline))
-    chosen_name = min(valid, key=lambda name: score(valid[name], objective, norm, weight))
-    optimised = valid[chosen_name]
+    chosen_name, optimised = select_closed_loop("trajectory", candidates, lambda r: r,
+                                                lambda name, r: score(r, objective, norm, weight),
+                                                limit_s=sim.start_delay_s + cycle + sim.step_s + 1e-9)
     figures = {name: {"cycle_energy_j": cycle_energy(r.summary()), "peak_supply_current_a": peak_supply_current(r),
                       "faults": r.summary()["faults"], "duration_s": r.duration_s} for name, r in candidates.items()}
     per_move = [{"move": k, "present_duration_s": present[k], "budget_s": budget[k], "status": exc.status,
@@ -254,4 +253,4 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=cycle, baseline=baseline,
                               optimised=optimised, baseline_limits=limits, limits=limits,
                               optimised_document=copy.deepcopy(written), stats=stats, vary="trajectory",
-                              extra_files=extra)
+                              extra_files=extra, report=REPORT)

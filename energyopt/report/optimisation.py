@@ -142,92 +142,107 @@ def _markdown(table: dict) -> list[str]:
 
 
 def write_report(result, out_dir: Path) -> list[Path]:
-    """report.md and the figures of an optimisation result; returns the files."""
+    """report.md and the figures of an optimisation result; returns the files. What it holds besides the
+    headline and the decision tables is the kind's to say (result.report.sections, core.Report)."""
     out_dir = Path(out_dir)
+    sections = result.report.sections
     figures = [_before_after(result, out_dir)]
     if result.study.sequences:
         figures.append(_gantt(result, out_dir))
-    if result.vary == "trajectory":
+    if "trajectory_moves" in sections:
         figures.append(_trajectories(result, out_dir))
     pareto = _pareto(result, out_dir)
     if pareto:
         figures.append(pareto)
     d = result.to_dict()
-    s = d["savings"]
-    title = {"limits": "Limit optimisation", "timing": "Path timing optimisation",
-             "trajectory": "Trajectory optimisation", "sequence": "Sequencing",
-             "limits,sequence": "Sequencing and speeds", "hardware": "DC-link hardware",
-             "trajectory,sequence": "Trajectories and sequencing"}.get(result.vary, "Optimisation")
-    lines = [f"# {title}: {result.study.name}", "",
-             f"Objective **{result.objective}**" + (f" (weight {result.weight:g})" if result.objective == "weighted" else "")
-             + f", cycle time {result.cycle_time_s:.3f} s. All numbers are closed-loop simulations.", "",
-             "| | baseline | optimised | saving |", "|---|---|---|---|",
-             f"| cycle grid energy [J] | {d['baseline']['cycle_energy_j']:.2f} | {d['optimised']['cycle_energy_j']:.2f} | "
-             f"{s['energy_j']:.2f} J ({s['energy_percent']:.1f} %) |",
-             f"| peak supply current [A] | {d['baseline']['peak_supply_current_a']:.3f} | "
-             f"{d['optimised']['peak_supply_current_a']:.3f} | {s['peak_supply_current_percent']:.1f} % |",
-             f"| drives' net energy [J] | {d['baseline']['total_energy_j']:.2f} | {d['optimised']['total_energy_j']:.2f} | |"]
-    st = d["solver"]
+    lines = _headline(result, d)
     for table in decision_tables(result):
         lines += _markdown(table)
-    if "sequence" not in st and result.vary not in ("trajectory", "timing", "limits"):
-        lines += ["", f"{st.get('method', '')}; wall time {st.get('wall_time_s', float('nan')):.1f} s.", ""]
-        lines += [f"![{f.stem}]({f.name})" for f in figures]
-        path = out_dir / "report.md"
-        path.write_text("\n".join(lines) + "\n")
-        return figures + [path]
-    if result.vary == "trajectory":
-        lines += ["", "## Moves", "", f"Chosen in closed loop: **{st['chosen']}**.", "",
-                  "| move | present [s] | budget [s] | motion [s] | ipopt | iterations | solve [s] | predicted [J] | "
-                  "closed loop [J] |", "|---|---|---|---|---|---|---|---|---|"]
-        lines += [f"| {m['move']} | {m['present_duration_s']:.3f} | {m['budget_s']:.3f} | {m['motion_s']:.3f} | "
-                  f"{m['status']} | {m['iterations']} | {m['solve_s']:.2f} | {m['predicted_energy_j']:.2f} | "
-                  f"{m['closed_loop_energy_j']:.2f} |" if "motion_s" in m else
-                  f"| {m['move']} | {m['present_duration_s']:.3f} | {m['budget_s']:.3f} | - | {m['status']} | - | - | "
-                  f"- | kept its {m['kept']} |" for m in st["trajectory"]]
-    if "sequence" in st:
-        seq = st["sequence"]
-        lines += ["", "## Sequences", "", f"Chosen in closed loop: **{st['chosen']}**.", "",
-                  "| sequence | first move at [s] (was) | moves in order |", "|---|---|---|"]
-        lines += [f"| {name} | {t:.3f} ({seq['baseline_offsets_s'][name]:.3f}) | {', '.join(seq['order'][name])} |"
-                  for name, t in seq["offsets_s"].items()]
-        lines += ["", "| candidate | cycle grid energy [J] | peak supply current [A] | chopper [J] |", "|---|---|---|---|"]
-        lines += [f"| {name} | {c['cycle_energy_j']:.2f} | {c['peak_supply_current_a']:.3f} | {c['chopper_energy_j']:.2f} |"
-                  for name, c in st["candidates"].items()]
-        if "motions" in st:
-            lines += ["", f"Motion chosen in closed loop: **{st['chosen_motion']}**.", "",
-                      "| motion (each sequenced) | cycle grid energy [J] | peak supply current [A] | chopper [J] |",
-                      "|---|---|---|---|"]
-            lines += [f"| {name} | {m['cycle_energy_j']:.2f} | {m['peak_supply_current_a']:.3f} | "
-                      f"{m['chopper_energy_j']:.2f} |" if "cycle_energy_j" in m else f"| {name} | {m['refused']} | | |"
-                      for name, m in st["motions"].items()]
-        if "speed_factors" in st:
-            lines += ["", "Speed of each sequence (its v, a, j limits times k, k², k³): "
-                      + ", ".join(f"{name} {k:g}" for name, k in st["speed_factors"].items()) + "."]
-        lines += ["", f"{st['method']}; {st['fast_tier_candidates']} fast-tier candidates in "
-                  f"{st['fast_tier_seconds']:.2f} s ({st['candidates_per_second']:.0f} per second); wall time "
-                  f"{st['wall_time_s']:.1f} s.", ""]
-        lines += [f"![{f.stem}]({f.name})" for f in figures]
-        path = out_dir / "report.md"
-        path.write_text("\n".join(lines) + "\n")
-        return figures + [path]
-    if result.vary in ("timing", "trajectory"):
-        if result.vary == "timing":
-            lines += ["", "## Path moves", "", f"Chosen in closed loop: **{st['chosen']}**.", "",
-                      "| move | present timing [s] | budget [s] | dwell after [s] |", "|---|---|---|---|"]
-            lines += [f"| {m['move']} | {m['present_duration_s']:.3f} | {m['duration_s']:.3f} | {m['dwell_s']:.3f} |"
-                      for m in st["path_moves"]]
-        lines += ["", "| candidate | cycle grid energy [J] | peak supply current [A] |", "|---|---|---|"]
-        lines += [f"| {name} | {c['cycle_energy_j']:.2f} | {c['peak_supply_current_a']:.3f} |"
-                  for name, c in st["candidates"].items()]
-        lines += ["", f"{st['method']}; wall time {st['wall_time_s']:.1f} s.", ""]
-        lines += [f"![{f.stem}]({f.name})" for f in figures]
-        path = out_dir / "report.md"
-        path.write_text("\n".join(lines) + "\n")
-        return figures + [path]
-    lines += ["", "## Limits (deployable parameter set)", "",
-              "| move | axis | v [rad/s] (was) | a [rad/s²] (was) | j [rad/s³] (was) | dwell after [s] (was) |",
-              "|---|---|---|---|---|---|"]
+    for section in sections:
+        lines += SECTIONS[section](result, d, d["solver"])
+    lines += [f"![{f.stem}]({f.name})" for f in figures]
+    path = out_dir / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return figures + [path]
+
+
+def _headline(result, d: dict) -> list[str]:
+    """The report's title, objective and the baseline-against-optimum table."""
+    s = d["savings"]
+    return [f"# {result.report.title}: {result.study.name}", "",
+            f"Objective **{result.objective}**" + (f" (weight {result.weight:g})" if result.objective == "weighted" else "")
+            + f", cycle time {result.cycle_time_s:.3f} s. All numbers are closed-loop simulations.", "",
+            "| | baseline | optimised | saving |", "|---|---|---|---|",
+            f"| cycle grid energy [J] | {d['baseline']['cycle_energy_j']:.2f} | {d['optimised']['cycle_energy_j']:.2f} | "
+            f"{s['energy_j']:.2f} J ({s['energy_percent']:.1f} %) |",
+            f"| peak supply current [A] | {d['baseline']['peak_supply_current_a']:.3f} | "
+            f"{d['optimised']['peak_supply_current_a']:.3f} | {s['peak_supply_current_percent']:.1f} % |",
+            f"| drives' net energy [J] | {d['baseline']['total_energy_j']:.2f} | {d['optimised']['total_energy_j']:.2f} | |"]
+
+
+def _method(result, d: dict, st: dict) -> list[str]:
+    """The method and the wall time."""
+    return ["", f"{st.get('method', '')}; wall time {st.get('wall_time_s', float('nan')):.1f} s.", ""]
+
+
+def _trajectory_moves(result, d: dict, st: dict) -> list[str]:
+    """Per move: its budget, its trajectory's solve and its predicted and closed-loop energy."""
+    lines = ["", "## Moves", "", f"Chosen in closed loop: **{st['chosen']}**.", "",
+             "| move | present [s] | budget [s] | motion [s] | ipopt | iterations | solve [s] | predicted [J] | "
+             "closed loop [J] |", "|---|---|---|---|---|---|---|---|---|"]
+    return lines + [f"| {m['move']} | {m['present_duration_s']:.3f} | {m['budget_s']:.3f} | {m['motion_s']:.3f} | "
+                    f"{m['status']} | {m['iterations']} | {m['solve_s']:.2f} | {m['predicted_energy_j']:.2f} | "
+                    f"{m['closed_loop_energy_j']:.2f} |" if "motion_s" in m else
+                    f"| {m['move']} | {m['present_duration_s']:.3f} | {m['budget_s']:.3f} | - | {m['status']} | - | - | "
+                    f"- | kept its {m['kept']} |" for m in st["trajectory"]]
+
+
+def _path_moves(result, d: dict, st: dict) -> list[str]:
+    """Per path move: its present timing, its budget and the dwell after it."""
+    lines = ["", "## Path moves", "", f"Chosen in closed loop: **{st['chosen']}**.", "",
+             "| move | present timing [s] | budget [s] | dwell after [s] |", "|---|---|---|---|"]
+    return lines + [f"| {m['move']} | {m['present_duration_s']:.3f} | {m['duration_s']:.3f} | {m['dwell_s']:.3f} |"
+                    for m in st["path_moves"]]
+
+
+def _candidates(result, d: dict, st: dict) -> list[str]:
+    """The closed loop's candidates and the method."""
+    lines = ["", "| candidate | cycle grid energy [J] | peak supply current [A] |", "|---|---|---|"]
+    lines += [f"| {name} | {c['cycle_energy_j']:.2f} | {c['peak_supply_current_a']:.3f} |"
+              for name, c in st["candidates"].items()]
+    return lines + ["", f"{st['method']}; wall time {st['wall_time_s']:.1f} s.", ""]
+
+
+def _sequences(result, d: dict, st: dict) -> list[str]:
+    """Each sequence's start and order, the closed loop's candidates and motions, the fast tier's figures."""
+    seq = st["sequence"]
+    lines = ["", "## Sequences", "", f"Chosen in closed loop: **{st['chosen']}**.", "",
+             "| sequence | first move at [s] (was) | moves in order |", "|---|---|---|"]
+    lines += [f"| {name} | {t:.3f} ({seq['baseline_offsets_s'][name]:.3f}) | {', '.join(seq['order'][name])} |"
+              for name, t in seq["offsets_s"].items()]
+    lines += ["", "| candidate | cycle grid energy [J] | peak supply current [A] | chopper [J] |", "|---|---|---|---|"]
+    lines += [f"| {name} | {c['cycle_energy_j']:.2f} | {c['peak_supply_current_a']:.3f} | {c['chopper_energy_j']:.2f} |"
+              for name, c in st["candidates"].items()]
+    if "motions" in st:
+        lines += ["", f"Motion chosen in closed loop: **{st['chosen_motion']}**.", "",
+                  "| motion (each sequenced) | cycle grid energy [J] | peak supply current [A] | chopper [J] |",
+                  "|---|---|---|---|"]
+        lines += [f"| {name} | {m['cycle_energy_j']:.2f} | {m['peak_supply_current_a']:.3f} | "
+                  f"{m['chopper_energy_j']:.2f} |" if "cycle_energy_j" in m else f"| {name} | {m['refused']} | | |"
+                  for name, m in st["motions"].items()]
+    if "speed_factors" in st:
+        lines += ["", "Speed of each sequence (its v, a, j limits times k, k², k³): "
+                  + ", ".join(f"{name} {k:g}" for name, k in st["speed_factors"].items()) + "."]
+    return lines + ["", f"{st['method']}; {st['fast_tier_candidates']} fast-tier candidates in "
+                    f"{st['fast_tier_seconds']:.2f} s ({st['candidates_per_second']:.0f} per second); wall time "
+                    f"{st['wall_time_s']:.1f} s.", ""]
+
+
+def _limits(result, d: dict, st: dict) -> list[str]:
+    """The deployable limits against the study's, the solver's figures and the Pareto front."""
+    lines = ["", "## Limits (deployable parameter set)", "",
+             "| move | axis | v [rad/s] (was) | a [rad/s²] (was) | j [rad/s³] (was) | dwell after [s] (was) |",
+             "|---|---|---|---|---|---|"]
     for new, old in zip(d["limits"], d["baseline_limits"]):
         for axis, lim in new["axes"].items():
             o = old["axes"][axis]
@@ -245,10 +260,12 @@ def write_report(result, out_dir: Path) -> list[Path]:
         lines += [f"| {p['cycle_time_s']:.3f} | {p['cycle_energy_j']:.2f} | {p['peak_supply_current_a']:.3f} |"
                   for p in result.pareto]
         lines.append("")
-    lines += [f"![{f.stem}]({f.name})" for f in figures]
-    path = out_dir / "report.md"
-    path.write_text("\n".join(lines) + "\n")
-    return figures + [path]
+    return lines
+
+
+#: the report sections a kind may name (core.Report.sections), each rendered from the result's statistics
+SECTIONS = {"method": _method, "trajectory_moves": _trajectory_moves, "path_moves": _path_moves,
+            "candidates": _candidates, "sequences": _sequences, "limits": _limits}
 
 
 def write_result(result, out_dir: Path, html: bool = True) -> list[Path]:
