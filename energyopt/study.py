@@ -21,7 +21,8 @@ from .errors import ArgumentError, InputError
 from .frozen import freeze, thaw
 from .model.bus import Bus, read_buses
 from .model.hardware import Economics, HardwareSetup, read_economics, read_hardware
-from .motion.interpolator import MAX_ACCELERATION, MAX_JERK, MIN_ACCELERATION, MIN_JERK, MIN_VELOCITY, Move
+from .motion.interpolator import Move
+from .motion.limits import MAX_ACCELERATION, MAX_JERK, MIN_ACCELERATION, MIN_JERK, MIN_VELOCITY
 from .model.mechanics import Mechanics, Payload, load_robot
 from .model.parameters import DriveTrain, check_gearbox_file, load_drive, load_gearbox, load_motor
 from .paths import PUBLISHED_PREFIX, is_shipped_name, resolve, studies_dir

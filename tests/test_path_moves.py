@@ -105,7 +105,8 @@ def test_energy_optimal_timing_matches_the_closed_form_minimum_copper_motion(tmp
     linear acceleration, whose copper energy is k J^2 12 D^2 / T^3 (k = 3R / (K_T N)^2)."""
     import toppra as ta
     from conftest import IDEAL_GEAR, LOSSLESS_MOTOR, single_axis_document, write_study
-    from energyopt.motion.path_moves import GRID_POINTS, energy_optimal_sd
+    from energyopt.motion.energy_timing import energy_optimal_sd
+    from energyopt.motion.path_moves import GRID_POINTS
     no_inverter = {"igbt_threshold_voltage_v": 0.0, "diode_threshold_voltage_v": 0.0, "igbt_slope_resistance_ohm": 0.0,
                    "diode_slope_resistance_ohm": 0.0, "switching_energy_j": 0.0, "recovery_energy_j": 0.0}
     doc = single_axis_document("flywheel", "shaft", 0.0, [], motor_overrides=LOSSLESS_MOTOR, gearbox_overrides=IDEAL_GEAR,

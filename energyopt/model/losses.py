@@ -155,6 +155,19 @@ DERIVED_PARAMETERS = ("gear_loss_forward", "gear_loss_backward", "gear_sign", "i
                       "inverse_inverter_continuous_current")
 
 
+def inverter_parameters(inv) -> dict[str, float]:
+    """An inverter's (model/parameters.Inverter) loss data by the names the loss formulas read: the devices'
+    threshold voltages and slope resistances, the switching energy per event (E_on + E_off + E_rec) at its
+    reference current and voltage, the voltage exponent, the switching frequency and the standby power."""
+    return {"igbt_v0": inv.igbt_threshold_voltage_v, "igbt_r": inv.igbt_slope_resistance_ohm,
+            "diode_v0": inv.diode_threshold_voltage_v, "diode_r": inv.diode_slope_resistance_ohm,
+            "switching_energy_j": inv.switching_energy_j + inv.recovery_energy_j,
+            "switching_reference_current_a": inv.switching_reference_current_a,
+            "switching_reference_voltage_v": inv.switching_reference_voltage_v,
+            "switching_voltage_exponent": inv.switching_voltage_exponent,
+            "switching_frequency_hz": inv.switching_frequency_hz, "standby_power_w": inv.standby_power_w}
+
+
 def derived_parameters(p: dict) -> dict:
     """The :data:`DERIVED_PARAMETERS` of per-axis parameter arrays ``p`` (numpy), with their meaning:
     gear loss factors (1 - eta_f) and (1/eta_b - 1), sgn(N), 1/U_ref, the inverter's conduction coefficients

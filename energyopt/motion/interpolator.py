@@ -22,12 +22,9 @@ from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
 
 from ..errors import ArgumentError, InputError
 from ..frozen import FrozenDict
+from .limits import ruckig_input
 from .setpoints import Stream
 
-#: documented bounds of the joint-side move limits (docs/study-format.md); ruckig itself fails on
-#: values far outside them (1e-300, 1e300) with errors of its own
-MIN_VELOCITY, MIN_ACCELERATION, MIN_JERK = 1e-3, 1e-3, 1e-3        # [rad/s, rad/s^2, rad/s^3]
-MAX_ACCELERATION, MAX_JERK = 1e5, 1e8                               # [rad/s^2, rad/s^3]
 #: the longest single move [s]
 MAX_MOVE_DURATION_S = 3600.0
 
@@ -193,15 +190,9 @@ def interpolate(axes: list[str], initial: np.ndarray, moves: list[Move], origin:
                 state[k] = stream.final(column)
             continue
         dofs = [index[a] for a in move.targets]
-        inp = InputParameter(len(dofs))
-        inp.current_position = [state[k] for k in dofs]
-        inp.current_velocity = [0.0] * len(dofs)
-        inp.current_acceleration = [0.0] * len(dofs)
-        inp.target_position = [move.targets[a] for a in move.targets]
-        inp.target_velocity = [0.0] * len(dofs)
-        inp.max_velocity = [move.max_velocity[a] for a in move.targets]
-        inp.max_acceleration = [move.max_acceleration[a] for a in move.targets]
-        inp.max_jerk = [move.max_jerk[a] for a in move.targets]
+        inp = ruckig_input([state[k] for k in dofs], [move.targets[a] for a in move.targets],
+                           [move.max_velocity[a] for a in move.targets],
+                           [move.max_acceleration[a] for a in move.targets], [move.max_jerk[a] for a in move.targets])
         inp.synchronization = Synchronization.Time if move.synchronized else Synchronization.No
         try:
             result, traj = ruckig_trajectory(inp, len(dofs))

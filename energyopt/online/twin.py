@@ -22,6 +22,7 @@ import numpy as np
 from ..caches import remember
 from ..errors import ArgumentError
 from ..motion.interpolator import ruckig_trajectory
+from ..motion.limits import ruckig_input
 from ..sim.closed_loop import REF_CHANNELS, BufferedCall, S
 from .baseline import SMOOTHINGS, ResidualBaseline, default_learn_frames
 from .kernels import VALUE_KEYS, frame_function, plausibility_function, tracking_function
@@ -288,15 +289,12 @@ class Twin:
 
     def _positioning(self, k: int, frame: Frame, dt: float) -> float:
         """Axis k's positioning setpoint at the frame's end: its profile, new when the toggle changed."""
-        from ruckig import InputParameter, Result
+        from ruckig import Result
         if frame.toggle[k] != self._toggle[k] or self._profiles[k] is None:
             self._toggle[k] = frame.toggle[k]
             target, v, a, j = frame.command[k]
-            inp = InputParameter(1)
-            inp.current_position, inp.current_velocity, inp.current_acceleration = [self.setpoint[k]], \
-                [float(np.clip(self._velocity[k], -v, v))], [0.0]
-            inp.target_position, inp.target_velocity, inp.target_acceleration = [target], [0.0], [0.0]
-            inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
+            inp = ruckig_input([self.setpoint[k]], [target], [v], [a], [j],
+                               velocity=[float(np.clip(self._velocity[k], -v, v))])
             try:
                 result, profile = ruckig_trajectory(inp, 1)
                 ok = result in (Result.Working, Result.Finished)

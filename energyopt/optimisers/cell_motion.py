@@ -187,7 +187,7 @@ def _cell_path_moves(study: Study) -> dict[int, tuple[str, int]]:
 def optimise_cell_timing(study: Study, *, objective: str = "energy", weight: float = 1.0, seed: int = 0,
                          progress=None) -> OptimisationResult:
     """``--vary timing,sequence``: the cell's path moves timed energy-optimally in their sequence's spare time
-    (each sequence's budgets as for its positioning moves under trajectory,sequence, path_moves.energy_optimal_sd
+    (each sequence's budgets as for its positioning moves under trajectory,sequence, energy_timing.energy_optimal_sd
     in each), the offsets searched again; against the uniform stretch of each path move into its budget and the
     study's own timing, each sequenced, the closed loop deciding."""
     _require_cell(study, "timing,sequence", "timing")

@@ -7,7 +7,7 @@ all simulated in closed loop, with the closed loop deciding:
 
 - the baseline (the study as it is, padded to the cycle time),
 - the uniform stretch of each path move into its budget (what a practitioner would do with spare time),
-- the energy-optimal timing of each path move in its budget (path_moves.energy_optimal_sd).
+- the energy-optimal timing of each path move in its budget (energy_timing.energy_optimal_sd).
 
 The result is an :class:`energyopt.optimisers.core.OptimisationResult` like the limit optimiser's; its study
 re-simulates exactly, and the streams of the optimum are written beside it as CSV files.

@@ -37,13 +37,13 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-from ruckig import InputParameter, Result, Trajectory
+from ruckig import Result, Trajectory
 
 from ..motion.interpolator import ruckig_trajectory
+from ..motion.limits import ACCELERATION_SHARE, TORQUE_SHARE, VELOCITY_SHARE, ruckig_input
 
 from ..errors import ArgumentError, InputError, SolverError
 from ..model.losses import CASADI, drive_dc_power, motor_current
-from ..motion.path_moves import ACCELERATION_SHARE, TORQUE_SHARE, VELOCITY_SHARE
 from ..motion.setpoints import Stream
 
 #: the optimal-control problem's interval [s] (the jerk is constant over one)
@@ -101,11 +101,7 @@ class TrajectorySolution:
 def ruckig_rest_to_rest(start: np.ndarray, target: np.ndarray, v: np.ndarray, a: np.ndarray, j: np.ndarray) -> Trajectory:
     """Synchronised jerk-limited rest-to-rest motion (the drive interpolator's own kind)."""
     n = len(start)
-    inp = InputParameter(n)
-    inp.current_position, inp.target_position = list(start), list(target)
-    inp.current_velocity = inp.current_acceleration = inp.target_velocity = inp.target_acceleration = [0.0] * n
-    inp.max_velocity, inp.max_acceleration, inp.max_jerk = list(v), list(a), list(j)
-    result, trajectory = ruckig_trajectory(inp, n)
+    result, trajectory = ruckig_trajectory(ruckig_input(start, target, v, a, j), n)
     if result not in (Result.Working, Result.Finished):
         raise InputError("trajectory", "", "ruckig cannot plan the warm start of this move")
     return trajectory

@@ -24,7 +24,8 @@ from ..caches import remember
 from ..errors import InputError
 from .lanes import LANES, compiled_runner
 from ..motion.interpolator import Reference, plan
-from ..model.losses import DERIVED_PARAMETERS, NUMPY, derived_parameters, inverter_loss, switching_voltage_factor
+from ..model.losses import (DERIVED_PARAMETERS, NUMPY, derived_parameters, inverter_loss, inverter_parameters,
+                             switching_voltage_factor)
 from .result import SimulationResult
 from ..study import Study, bus_membership, initial_positions
 
@@ -86,14 +87,7 @@ def axis_parameters(study: Study) -> dict[str, np.ndarray]:
             "motor_continuous_current": m.continuous_torque_nm / m.torque_constant_nm_per_a,
             "motor_thermal_tau": m.thermal_time_constant_s,
             "inverter_continuous_current": inv.continuous_current_a, "inverter_overload_tau": inv.overload_time_constant_s,
-            "igbt_v0": inv.igbt_threshold_voltage_v, "igbt_r": inv.igbt_slope_resistance_ohm,
-            "diode_v0": inv.diode_threshold_voltage_v, "diode_r": inv.diode_slope_resistance_ohm,
-            "switching_energy_j": inv.switching_energy_j + inv.recovery_energy_j,
-            "switching_reference_current_a": inv.switching_reference_current_a,
-            "switching_reference_voltage_v": inv.switching_reference_voltage_v,
-            "switching_voltage_exponent": inv.switching_voltage_exponent,
-            "switching_frequency_hz": inv.switching_frequency_hz, "standby_power_w": inv.standby_power_w,
-            "max_modulation": inv.max_modulation,
+            **inverter_parameters(inv), "max_modulation": inv.max_modulation,
             "kp_current": m.phase_inductance_h * w_c, "ki_current": m.phase_resistance_ohm * w_c,
             "kp_velocity": kp_v, "ki_velocity": kp_v / c.velocity_integral_time_s,
             "kv_position": c.position_loop_gain_per_s, "ff_velocity": c.velocity_feedforward,
