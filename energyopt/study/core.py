@@ -17,19 +17,19 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ArgumentError, InputError
-from .frozen import freeze, thaw
-from .model.bus import Bus, read_buses
-from .model.hardware import Economics, HardwareSetup, read_economics, read_hardware
-from .motion.interpolator import Move
-from .motion.limits import MAX_ACCELERATION, MAX_JERK, MIN_ACCELERATION, MIN_JERK, MIN_VELOCITY
-from .model.mechanics import Mechanics, Payload, load_robot
-from .model.parameters import DriveTrain, check_gearbox_file, load_drive, load_gearbox, load_motor
-from .paths import PUBLISHED_PREFIX, is_shipped_name, resolve, studies_dir
-from .motion.path_moves import MAX_WAYPOINTS, TIMINGS, PathPlan
-from .motion.sequences import Sequence, schedule_cell
-from .motion.setpoints import INTERPOLATIONS, read_stream
-from .model.schema import MISSING, Table, short_text, apply_override, check_depth, check_number, cut, read_toml
+from ..errors import ArgumentError, InputError
+from ..frozen import freeze, thaw
+from ..model.bus import Bus, read_buses
+from ..model.hardware import Economics, HardwareSetup, read_economics, read_hardware
+from ..motion.interpolator import Move
+from ..motion.limits import MAX_ACCELERATION, MAX_JERK, MIN_ACCELERATION, MIN_JERK, MIN_VELOCITY
+from ..model.mechanics import Mechanics, Payload, load_robot
+from ..model.parameters import DriveTrain, check_gearbox_file, load_drive, load_gearbox, load_motor
+from ..paths import PUBLISHED_PREFIX, is_shipped_name, resolve, studies_dir
+from ..motion.path_moves import MAX_WAYPOINTS, TIMINGS, PathPlan
+from ..motion.sequences import Sequence, schedule_cell
+from ..motion.setpoints import INTERPOLATIONS, read_stream
+from ..model.schema import MISSING, Table, short_text, apply_override, check_depth, check_number, cut, read_toml
 
 
 @dataclass(frozen=True)
