@@ -155,7 +155,7 @@ def test_the_convex_programs_predicted_energy_is_within_3_percent_of_the_closed_
     program's own energy model of its solution against the closed-loop re-simulation of the stream it gives,
     both for the same motion, so every approximation of the program (and of its timing grid) shows."""
     from energyopt.motion.path_moves import path_stream
-    from energyopt.study import regeneration_credit_and_voltage
+    from energyopt.model.bus import regeneration_credit_and_voltage
     study = energyopt.load_study(_path_study(tmp_path, "energy-optimal", f"duration_s = {duration}\n"))
     result = energyopt.simulate(study)
     assert result.summary()["faults"] == []

@@ -31,7 +31,7 @@ import numpy as np
 from scipy import sparse
 from scipy.linalg import qr
 
-from ..errors import ArgumentError, InputError, SolverError
+from ..errors import ArgumentError, SolverError
 from .model import AxisTrain, Samples, joint_torque, pseudo_inertia
 
 BASE_TOLERANCE = 1e-6

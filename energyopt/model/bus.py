@@ -288,3 +288,14 @@ def steady_voltage(bus: Bus, load_power_w: float) -> float:
     gain = bus.capacitance_f * 2.0 * math.pi * s.voltage_loop_bandwidth_hz
     disc = s.nominal_voltage_v ** 2 - 4.0 * load_power_w / gain
     return 0.5 * (s.nominal_voltage_v + math.sqrt(max(disc, 0.0)))
+
+
+def regeneration_credit_and_voltage(buses, axis_name: str) -> tuple[float, float]:
+    """Share of braking energy the DC link of ``axis_name`` returns, for the energy-optimal timing: an ideal
+    supply all of it, a regenerative one its efficiency, a diode supply none (what the capacitor can store
+    is not counted: the timing does not rely on it); and the link's nominal voltage [V] (540 V without one)."""
+    for bus in buses:
+        if axis_name in bus.axes:
+            return ({"ideal": 1.0, "regenerative": bus.supply.efficiency}.get(bus.supply.type, 0.0),
+                    bus.supply.nominal_voltage_v)
+    return 0.0, 540.0

@@ -32,7 +32,8 @@ from .core import (OptimisationResult, Report, baseline_and_cycle, cycle_energy,
                    peak_supply_current, reject_periodic, score, select_closed_loop, stretched, study_document)
 from ..sim.simulate import axis_parameters, simulate
 from ..stopping import worker_initializer
-from ..study import Study, initial_positions, regeneration_credit_and_voltage
+from ..model.bus import regeneration_credit_and_voltage
+from ..study import Study, initial_positions
 from .trajectory_problem import INTERVAL_S, ruckig_rest_to_rest, minimum_energy_trajectory
 
 

@@ -256,7 +256,7 @@ def _build(study, move_index: int, start: np.ndarray, duration_s: float, params:
            columns: list[int], shortest: float) -> _Problem:
     """The move's problem (module docstring): variables, motion, the DC power at every node and midpoint,
     the energy and every limit."""
-    from ..study import regeneration_credit_and_voltage
+    from ..model.bus import regeneration_credit_and_voltage
 
     move, names = study.moves[move_index], study.axis_names
     m, n = len(columns), len(names)
