@@ -1,4 +1,4 @@
-"""``energyopt identify``: a study calibrated to a machine from its logs (docs/identify.md).
+"""The calibration of ``energyopt identify``: a study calibrated to a machine from its logs (docs/identify.md).
 
 logs.py reads and checks the logs, model.py is the measurement equation (the drive train backwards, linear in
 what is identified, pinocchio's joint torque regressor for the bodies), fit.py the base parameters and the
@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ArgumentError, InputError
-from ..study import Study, portable_document
+from ..study import Study, portable_document, study_from_document
 from .fit import Fit, fit
 from .logs import Log
 from .losses import LossFit, fit_losses, link_energies
@@ -186,23 +186,19 @@ def identify(study: Study, logs: list[Log], hold_out: list[Log] = (), what: tupl
 
 
 def _identify_losses(ident: Identification, logs: list[Log], hold_out: list[Log]) -> None:
-    """The loss chain (losses.py) on the study with its mechanics identified (written and loaded in a temporary
-    folder), and every log's link energies before and after: the twin of the study, of the calibrated study."""
-    import tempfile
+    """The loss chain (losses.py) on the study with its mechanics identified (applied in memory), and every log's
+    link energies before and after: the twin of the study, of the calibrated study."""
+    mechanics = calibrated_study(ident)
+    ident.losses = fit_losses(mechanics, logs)
+    calibrated = calibrated_study(ident)
+    for log in list(logs) + list(hold_out):
+        old, new = link_energies(ident.study, log), link_energies(calibrated, log)
+        ident.link_energies[str(log.path)] = {b: (old[b][0], old[b][1], new[b][1]) for b in old}
 
-    import tomli_w
 
-    from ..study import load_study
-    with tempfile.TemporaryDirectory() as folder:
-        path = Path(folder) / "mechanics_calibrated.toml"
-        path.write_text(tomli_w.dumps(calibrated_document(ident)))
-        mechanics = load_study(path)
-        ident.losses = fit_losses(mechanics, logs)
-        path.write_text(tomli_w.dumps(calibrated_document(ident)))
-        calibrated = load_study(path)
-        for log in list(logs) + list(hold_out):
-            old, new = link_energies(ident.study, log), link_energies(calibrated, log)
-            ident.link_energies[str(log.path)] = {b: (old[b][0], old[b][1], new[b][1]) for b in old}
+def calibrated_study(ident: Identification) -> Study:
+    """The calibrated study (calibrated_document), validated in memory as a file of it would be."""
+    return study_from_document(calibrated_document(ident), ident.study.path.with_name("<calibrated>"))
 
 
 def _payload_frame(study: Study) -> str | None:

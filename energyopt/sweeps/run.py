@@ -33,11 +33,11 @@ import numpy as np
 if TYPE_CHECKING:
     import pandas
 
-from ._version import __version__
-from .errors import ArgumentError, EnergyoptError, InputError
-from .model.schema import Table, check_depth, read_toml, short_text
-from .study import Study, shipped_study_files
-from .stopping import Stopped, worker_initializer
+from .._version import __version__
+from ..errors import ArgumentError, EnergyoptError, InputError
+from ..model.schema import Table, check_depth, read_toml, short_text
+from ..study import Study, shipped_study_files
+from ..stopping import Stopped, worker_initializer
 
 DESIGNS = ("grid", "zip", "sobol", "lhs")
 ACTIONS = ("simulate", "optimise")
@@ -54,8 +54,8 @@ SWEEP_DEFAULTS = {"generations": 20, "population": 6}
 def _optimise_options(ot: Table) -> dict[str, Any]:
     """``[sweep.optimise]``: vary, objective and the kind's options by their keyword names (registry.KINDS), each
     checked before any case runs; an option the kind does not take is an error naming it."""
-    from .optimisers.core import OBJECTIVES, OPTIONS
-    from .optimisers.registry import check_options, kind
+    from ..optimisers.core import OBJECTIVES, OPTIONS
+    from ..optimisers.registry import check_options, kind
     try:
         entry = kind(ot.string("vary", "limits"))
     except InputError as exc:
@@ -154,7 +154,7 @@ def _check_paths(path: Path, base: Path, params: list[dict]) -> None:
     has (an override would create a new one) and a move index it has, and the base with each path set alone to
     its first value must not be rejected for an unknown field (a value out of range is the case's own error:
     an invalid row)."""
-    from .study import load_study, read_with_base
+    from ..study import load_study, read_with_base
     try:
         load_study(base)
         document, _ = read_with_base(base, ())
@@ -226,8 +226,8 @@ def case_ids(sweep: dict) -> list[str]:
     if "ids" not in sweep:
         import copy
 
-        from .model.schema import apply_override
-        from .study import override_items, read_with_base
+        from ..model.schema import apply_override
+        from ..study import override_items, read_with_base
         failure: EnergyoptError | None = None
         base: dict[str, Any] = {}
         try:
@@ -253,13 +253,13 @@ def case_ids(sweep: dict) -> list[str]:
 
 def run_case(study_path: str, case: dict, action: str, options: dict) -> dict[str, Any]:
     """One case's row: status, message, fault, and the outputs (every scalar of the summary)."""
-    from .study import load_study
+    from ..study import load_study
     try:
         study = load_study(study_path, case)
         if action == "simulate":
-            from .sim.simulate import simulate
+            from ..sim.simulate import simulate
             return _row(simulate(study))
-        from .optimisers.registry import optimise
+        from ..optimisers.registry import optimise
         return _row(optimise(study, **options).optimised)
     except EnergyoptError as exc:
         return _invalid(exc)
@@ -270,7 +270,7 @@ def _invalid(exc: Exception) -> dict[str, Any]:
 
 
 def _row(result) -> dict[str, Any]:
-    from .optimisers.core import cycle_energy, peak_supply_current
+    from ..optimisers.core import cycle_energy, peak_supply_current
     summary = result.summary()
     row: dict[str, Any] = {"status": "ok", "message": "", "fault_axis": "", "fault_cause": "", "fault_time_s": None}
     if summary["faults"]:
@@ -285,8 +285,8 @@ def _row(result) -> dict[str, Any]:
 def _simulated_rows(study_path: str, cases: list[dict]) -> list[dict]:
     """Rows of simulate cases: the studies that share a compiled step simulated together (simulate_batch:
     the same numbers as one by one), a group that fails one by one, so each error is its own case's row."""
-    from .sim.simulate import simulate, simulate_batch, step_key
-    from .study import load_study
+    from ..sim.simulate import simulate, simulate_batch, step_key
+    from ..study import load_study
     rows: list[dict | None] = [None] * len(cases)
     groups: dict[tuple, list[tuple[int, Any]]] = {}
     for k, case in enumerate(cases):
@@ -362,7 +362,7 @@ def run_chunk(study_path: str, chunk: list[tuple[int, str, dict]], action: str, 
 def run_packed_chunk(packed, chunk: list[tuple[int, str, dict]], action: str, options: dict) -> list[dict]:
     """Rows of a chunk run from a packed study (energyopt.shipped: on a cluster's worker, which need not see the
     client's files): the rows the local pool gives, messages naming the client's files."""
-    from .shipped import unpack
+    from .packing import unpack
 
     study = unpack(packed)
     return packed.messages_as_sent(run_chunk(str(study), chunk, action, options), study.parent)
@@ -454,7 +454,7 @@ def _run_on_cluster(scheduler: str, chunks: list, args: tuple, store) -> None:
     the others cancelled."""
     from distributed import Client, as_completed as dask_completed
 
-    from .shipped import pack
+    from .packing import pack
     packed = pack(args[0])              # the workers need not see this machine's files (energyopt.shipped)
     with Client(scheduler, timeout="20s") as client:
         [sent] = client.scatter([packed], broadcast=False, hash=False)

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from .caches import remember
+from ..caches import remember
 
 
 @dataclass(frozen=True)
@@ -65,7 +65,7 @@ class PackedStudy:
 
 def pack(study_path: str | Path) -> PackedStudy:
     """Pack the study at ``study_path`` (loaded and checked here, on the client)."""
-    from .study import data_file_fields, load_study, portable_document
+    from ..study import data_file_fields, load_study, portable_document
 
     study = load_study(study_path)
     document = portable_document(study)
