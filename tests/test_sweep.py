@@ -284,7 +284,7 @@ def test_sweep_study_that_is_no_study_is_an_error_naming_the_field(tmp_path, cap
 def test_a_grid_too_large_is_refused_from_its_counts_before_it_is_built(tmp_path, capsys, monkeypatch):
     import itertools
 
-    import energyopt.sweeps.run as sweep_module
+    import energyopt.sweeps.spec as sweep_module
     monkeypatch.setattr(sweep_module.itertools, "product", lambda *a: pytest.fail("the grid was built"))
     path = _sweep(tmp_path, '[[parameters]]\npath = "robot.payload.mass_kg"\nrange = [0.0, 8.0]\ncount = 1000000\n'
                             '[[parameters]]\npath = "bus.extra_capacitance_f"\nrange = [0.0, 0.01]\ncount = 1000000\n')

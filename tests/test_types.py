@@ -17,7 +17,8 @@ from conftest import REPO
 PUBLIC_MODULES = ["energyopt/__init__.py", "energyopt/errors.py", "energyopt/frozen.py", "energyopt/study/__init__.py", "energyopt/study/core.py", "energyopt/study/types.py",
                   "energyopt/study/files.py",
                   "energyopt/sim/result.py", "energyopt/sim/simulate.py", "energyopt/optimisers/core.py",
-                  "energyopt/optimisers/registry.py", "energyopt/sweeps/__init__.py", "energyopt/sweeps/run.py"]
+                  "energyopt/optimisers/registry.py", "energyopt/sweeps/__init__.py", "energyopt/sweeps/run.py",
+                  "energyopt/sweeps/spec.py"]
 
 
 def _mypy(tmp_path, *files: str):

@@ -22,16 +22,20 @@ class StudyTable(Table):
         self.origins = origins
 
     def file_of(self, name: str) -> str:
+        """The file that defined the top-level table ``name`` (``extends``), else this one."""
         return str(self.origins.get(name, self.file))
 
     def base_of(self, name: str) -> Path:
+        """The folder relative data-file paths in the table ``name`` start from."""
         return Path(self.file_of(name)).parent
 
     def table(self, name: str, default: Any = MISSING) -> Table:
+        """The sub-table ``name``, read with the file that defined it (``default`` when missing)."""
         value = self._get(name, default)
         return Table(value, self.file_of(name), name)
 
     def list_of_tables(self, name: str, default: Any = MISSING) -> list[Table]:
+        """The array of tables ``name``, each read with the file that defined it (``default`` when missing)."""
         value = self._get(name, default)
         if not isinstance(value, list):
             raise InputError(self.file_of(name), name, f"must be an array of tables, got {type(value).__name__}")

@@ -50,9 +50,11 @@ class SequenceTable(Table):
         self._base = base
 
     def file_of(self, name: str) -> str:
+        """The file that defined the top-level table ``name`` (``extends``), else this one."""
         return self.file
 
     def base_of(self, name: str) -> Path:
+        """The folder relative data-file paths in the table ``name`` start from."""
         return self._base
 
 

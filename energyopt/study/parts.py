@@ -44,6 +44,8 @@ class Robot:
 
 
 def read_head(top: StudyTable, path: Path) -> tuple[str, str]:
+    """The ``[study]`` table: the study's name (default: its file's, or its folder's for study.toml) and
+    description."""
     head = top.table("study", {})
     name = head.string("name", path.parent.name if path.stem == "study" else path.stem)
     if not name.strip() or len(name) > 200 or not name.isprintable():
@@ -54,6 +56,8 @@ def read_head(top: StudyTable, path: Path) -> tuple[str, str]:
 
 
 def read_time_grid(top: StudyTable) -> TimeGrid:
+    """The ``[simulation]`` table's time grid and timing, checked against each other (the drives set the default
+    substeps)."""
     sim_t = top.table("simulation", {})
     step_s = sim_t.number("step_s", 1e-3, ge=1e-5, le=0.01)
     substeps = sim_t.integer("substeps", ge=1, le=64) if sim_t.has("substeps") else None
@@ -81,6 +85,8 @@ def read_time_grid(top: StudyTable) -> TimeGrid:
 
 
 def read_robot(top: StudyTable) -> Robot:
+    """The ``[robot]`` table: the robot file and its model, gearboxes, gravity, locked joints, payload, inertia
+    corrections."""
     robot_t = top.table("robot")
     urdf = data_file(robot_t, "model", "robot", top.base_of("robot"))
     gear_path = urdf.parent / "gearboxes.toml"
@@ -122,6 +128,7 @@ def _read_payload(pt: Table) -> Payload:
 
 
 def read_axes(top: StudyTable, robot: Robot) -> list[Axis]:
+    """The ``[axes]`` tables, each with its drive train (motor, drive, gearbox and their overrides)."""
     axes_t = top.table("axes")
     if not axes_t.keys():
         raise axes_t.error("", "at least one axis is required")
