@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ArgumentError, InputError
-from ..study import Study, portable_document, study_from_document
+from ..study import Study, extended, portable_document, study_from_document
 from .fit import Fit, fit
 from .logs import Log
 from .losses import LossFit, fit_losses, link_energies
@@ -197,8 +197,10 @@ def _identify_losses(ident: Identification, logs: list[Log], hold_out: list[Log]
 
 
 def calibrated_study(ident: Identification) -> Study:
-    """The calibrated study (calibrated_document), validated in memory as a file of it would be."""
-    return study_from_document(calibrated_document(ident), ident.study.path.with_name("<calibrated>"))
+    """The calibrated study (calibrated_document: the study it extends with its identified tables), validated in
+    memory as a file of it would be."""
+    document = extended(portable_document(ident.study), calibrated_document(ident))
+    return study_from_document(document, ident.study.path.with_name("<calibrated>"))
 
 
 def _payload_frame(study: Study) -> str | None:

@@ -3,11 +3,11 @@ immutable :class:`Study` (docs/study-format.md), one room a concern: the study a
 types (types), data files and names (files), the parts before the motion (parts) and the motion (motion). This
 face only re-exports."""
 
-from .core import (Study, bus_membership, initial_positions, load_study, override_items, read_with_base,
+from .core import (Study, bus_membership, extended, initial_positions, load_study, override_items, read_with_base,
                    shipped_studies, shipped_study_files, study_from_dict, study_from_document)
 from .files import data_file_fields, portable_document
 from .types import Axis, SimulationSettings
 
-__all__ = ["Axis", "SimulationSettings", "Study", "bus_membership", "data_file_fields", "initial_positions",
+__all__ = ["Axis", "SimulationSettings", "Study", "bus_membership", "data_file_fields", "extended", "initial_positions",
            "load_study", "override_items", "portable_document", "read_with_base", "shipped_studies",
            "shipped_study_files", "study_from_dict", "study_from_document"]

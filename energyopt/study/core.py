@@ -269,13 +269,22 @@ def read_with_base(path: Path, chain: tuple[Path, ...]) -> tuple[dict[str, Any],
     if not exists:
         raise InputError(str(path), "extends", f"base study {short_text(reference)} ({base_path}) does not exist")
     merged, origins = read_with_base(base_path, chain + (path.resolve(),))
-    if "bus" in document or "buses" in document:  # a variant's DC links replace the base's in either form
-        for key in ("bus", "buses"):
-            merged.pop(key, None)
-            origins.pop(key, None)
-    merged.update(document)
+    merged = extended(merged, document)
+    for key in set(origins) - set(merged):
+        origins.pop(key)
     origins.update({key: path for key in document})
     return merged, origins
+
+
+def extended(base: dict[str, Any], variant: dict[str, Any]) -> dict[str, Any]:
+    """``extends``' rule: the base document with every top-level table (or value) the variant defines replacing
+    the base's one whole (a variant's DC links replace the base's in either form, ``bus`` or ``buses``)."""
+    merged = dict(base)
+    if "bus" in variant or "buses" in variant:
+        for key in ("bus", "buses"):
+            merged.pop(key, None)
+    merged.update({key: value for key, value in variant.items() if key != "extends"})
+    return merged
 
 
 def override_items(overrides: Any, parameter: str = "overrides") -> list[tuple[str, str]]:
