@@ -14,8 +14,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from .errors import EnergyoptError, InputError, spell
-from .paths import safe_file_name
+from ..errors import EnergyoptError, InputError, spell
+from ..paths import safe_file_name
 
 #: the library's parameters as this command line spells them, the one table of it: an error the library raises
 #: names a parameter of its call (``max_cycle_time_s``), and the command shows it with the flag (``--max-cycle-time``)
@@ -50,7 +50,7 @@ def _parser() -> argparse.ArgumentParser:
     opt = sub.add_parser("optimise", help="choose per-move v/a/j limits (or path timings, or trajectories) that "
                          "minimise energy / peak supply current")
     opt.add_argument("study", help="study TOML file")
-    from .optimisers.registry import KINDS
+    from ..optimisers.registry import KINDS
     opt.add_argument("--vary", default="limits", metavar="KIND",
                      help=f"what to optimise, one of {', '.join(KINDS)}: "
                           + "; ".join(f"{k.name}: {k.summary}" for k in KINDS.values()))
@@ -168,7 +168,7 @@ def _move_indices(text: str | None) -> list[int] | None:
 
 
 def _print_table(summary: dict) -> None:
-    from .report.text import simulation_lines
+    from ..report.text import simulation_lines
     for line in simulation_lines(summary):
         print(line)
 
@@ -189,8 +189,8 @@ def _write_atomically(out: Path, write) -> list[Path]:
 
 def cmd_simulate(args) -> int:
     """``energyopt simulate``: run the study in closed loop, write its files, print the energy table."""
-    from .sim.simulate import simulate
-    from .study import load_study
+    from ..sim.simulate import simulate
+    from ..study import load_study
 
     study = load_study(args.study, args.overrides)
     out = Path(args.out) if args.out else Path("out") / safe_file_name(study.name)
@@ -200,10 +200,10 @@ def cmd_simulate(args) -> int:
     def write(folder):
         files = result.write(folder)
         if not args.no_plots:
-            from .report.plots import plot_result
+            from ..report.plots import plot_result
             files.extend(plot_result(result, folder))
         if args.report:
-            from .report.html import simulation_page, write_report
+            from ..report.html import simulation_page, write_report
             files.append(write_report(simulation_page(study, result), folder))
         return files
     files = _write_atomically(out, write)
@@ -231,8 +231,8 @@ def cmd_optimise(args) -> int:
     """``energyopt optimise``: the dispatcher with the command's options, the result's files and a summary."""
     import inspect
 
-    from .study import load_study
-    from .optimisers.registry import check_options, kind, optimise
+    from ..study import load_study
+    from ..optimisers.registry import check_options, kind, optimise
 
     entry = kind(args.vary)
     options = _optimise_options(args)
@@ -240,14 +240,14 @@ def cmd_optimise(args) -> int:
     study = load_study(args.study, args.overrides)
     out = Path(args.out) if args.out else Path("out") / f"{safe_file_name(study.name)}_optimised"
     print(f"optimising {study.name} for {args.objective} ({entry.name}) ...", file=sys.stderr)
-    from .progress import optimiser_progress
+    from ..progress import optimiser_progress
     bar = None                                     # a bar over the generations of the limit search, else lines
     if entry.report.bar and not args.pareto:        # the kind says what counts its bar (core.Report)
         bar = options.get(entry.report.bar, inspect.signature(entry.function).parameters[entry.report.bar].default)
     progress = optimiser_progress(bar, args.quiet)
     result = optimise(study, vary=entry.name, objective=args.objective, progress=progress, **options)
     progress.close()
-    from .report.optimisation import write_result
+    from ..report.optimisation import write_result
     files = _write_atomically(out, lambda folder: write_result(result, folder, html=args.report))
     d = result.to_dict()
     s = d["savings"]
@@ -265,14 +265,14 @@ def cmd_validate(args) -> int:
     """``energyopt validate``: the validation cases, their table and files; exit 1 when a case fails."""
     import json
 
-    from .validation import check_measured, format_table, run_validation
+    from ..validation import check_measured, format_table, run_validation
 
     if args.measured is not None:
         if not Path(args.measured).is_file():
             raise InputError("--measured", "", f"{args.measured} does not exist; allowed: the path of a voraus-AD "
                              "parquet file")
         check_measured(Path(args.measured))
-    from .progress import Progress
+    from ..progress import Progress
     progress = Progress(4, "group", args.quiet)
     cases = run_validation(Path(args.measured) if args.measured else None,
                            progress=lambda label: progress.step(f"validating: {label}"))
@@ -289,7 +289,7 @@ def cmd_validate(args) -> int:
             (folder / "validation.md").write_text("```\n" + table + "\n```\n")
             files = [folder / "validation.json", folder / "validation.md"]
             if args.report:
-                from .report.html import validation_page, write_report
+                from ..report.html import validation_page, write_report
                 files.append(write_report(validation_page(cases), folder))
             return files
         files = _write_atomically(Path(args.out) if args.out else Path("out") / "validation", write)
@@ -307,9 +307,9 @@ def cmd_sweep(args) -> int:
     """``energyopt sweep``: the sweep's cases into results.parquet, its summary, figures and report."""
     import json
 
-    from .progress import Progress
-    from .stopping import Stopped, stop_reason
-    from .sweeps import case_ids, check_run_options, figures, finished_case_ids, read_sweep, run_sweep, summarise
+    from ..progress import Progress
+    from ..stopping import Stopped, stop_reason
+    from ..sweeps import case_ids, check_run_options, figures, finished_case_ids, read_sweep, run_sweep, summarise
 
     check_run_options(args.workers, args.scheduler)
     sweep = read_sweep(Path(args.sweep))
@@ -333,7 +333,7 @@ def cmd_sweep(args) -> int:
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=str) + "\n")
     files = [results, out / "summary.json"] + figures(sweep, results, out)
     if args.report:
-        from .report.html import sweep_page, write_report
+        from ..report.html import sweep_page, write_report
         files.append(write_report(sweep_page(sweep, results, summary), out))
     print(f"{summary['cases']} cases: {summary['by_status']['ok']} ok, {summary['by_status']['fault']} with a fault, "
           f"{summary['by_status']['invalid']} invalid")
@@ -388,7 +388,7 @@ def _opcua_security(args):
     if not args.opcua_users:
         raise InputError("--opcua-users", "", "missing; a secure server takes no anonymous session: a users file "
                          "(docs/online.md) names who may connect")
-    from .online.opcua import OpcUaSecurity, read_users
+    from ..online.opcua import OpcUaSecurity, read_users
     for option, path in (("--opcua-certificate", args.opcua_certificate), ("--opcua-key", args.opcua_key),
                          ("--opcua-users", args.opcua_users)):
         if not Path(path).is_file():
@@ -409,9 +409,9 @@ def _opcua_address(text: str) -> tuple[str, int, str]:
 
 def cmd_online(args) -> int:
     """``energyopt online``: the twin beside a machine's command stream (UDP or a replay file), its log and figures."""
-    from .online import Twin, read_replay
-    from .online.service import serve
-    from .study import load_study
+    from ..online import Twin, read_replay
+    from ..online.service import serve
+    from ..study import load_study
 
     security = _check_online_options(args)
     study = load_study(args.study)
@@ -421,10 +421,10 @@ def cmd_online(args) -> int:
     twin = Twin(study, mode=args.mode, learn_frames=args.learn_frames, threshold=args.threshold)
     publishers = []
     if args.publish:
-        from .online import UdpPublisher
+        from ..online import UdpPublisher
         publishers.append(UdpPublisher(*_udp_address(args.publish, "--publish"), twin))
     if args.opcua:
-        from .online.opcua import OpcUaPublisher
+        from ..online.opcua import OpcUaPublisher
         publishers.append(OpcUaPublisher(args.opcua, twin, security))
     if frames is None:
         print(f"listening on udp://{address[0]}:{address[1]} "
@@ -435,7 +435,7 @@ def cmd_online(args) -> int:
                     tell=None if quiet else lambda text: print(text, file=sys.stderr),
                     progress=None if quiet or not sys.stderr.isatty() else
                     lambda n, t: print(f"\r{n} frames, t = {t:.2f} s", end="", file=sys.stderr))
-    from .report.text import online_lines
+    from ..report.text import online_lines
     for line in online_lines(summary, out):
         print(line)
     return 0
@@ -443,8 +443,8 @@ def cmd_online(args) -> int:
 
 def cmd_emulate(args) -> int:
     """``energyopt emulate``: play the machine: send a study's frames (with deviations and noise) to a twin."""
-    from .online import emulated_frames, replay_rows, send_udp, write_replay
-    from .study import load_study
+    from ..online import emulated_frames, replay_rows, send_udp, write_replay
+    from ..study import load_study
 
     study = load_study(args.study, args.overrides)
     host, port = _udp_address(args.send, "--send")
@@ -500,9 +500,9 @@ def cmd_identify(args) -> int:
 
     import tomli_w
 
-    from .identify import calibrated_document, identify, parse_what
-    from .identify.logs import read_column_map, read_log
-    from .study import load_study
+    from ..identify import calibrated_document, identify, parse_what
+    from ..identify.logs import read_column_map, read_log
+    from ..study import load_study
 
     what = parse_what(args.what)
     if not args.design_excitation and not args.log:
@@ -511,7 +511,7 @@ def cmd_identify(args) -> int:
         raise InputError("--seed", "", f"is {args.seed}; allowed: an integer from 0 to {2 ** 32 - 1}")
     study = load_study(args.study)
     if args.design_excitation:
-        from .identify import MECHANICAL
+        from ..identify import MECHANICAL
         if not any(w in MECHANICAL for w in what):
             raise InputError("--what", "", f"is {args.what!r} with --design-excitation; allowed: one or more of "
                              f"{', '.join(MECHANICAL)} (the excitation is designed for what the current shows)")
@@ -532,7 +532,7 @@ def cmd_identify(args) -> int:
                             + tomli_w.dumps(document))
         load_study(files[1])                       # it loads (else nothing is written)
         if args.report:
-            from .report.html import identification_page, write_report
+            from ..report.html import identification_page, write_report
             files.append(write_report(identification_page(ident), folder))
         return files
     files = _write_atomically(out, write)
@@ -563,8 +563,8 @@ def _design_excitation(args, study, what) -> int:
 
     import tomli_w
 
-    from .identify.excitation import design_excitation
-    from .study import load_study
+    from ..identify.excitation import design_excitation
+    from ..study import load_study
 
     out = Path(args.out) if args.out else Path("out") / f"{safe_file_name(study.name)}_excitation"
     print(f"designing an excitation of {study.name} for {', '.join(what)} (seed {args.seed}) ...", file=sys.stderr)
@@ -617,7 +617,7 @@ def _main(argv: list[str] | None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse already printed usage; its status 2 is ours too
         return int(exc.code or 0)
-    from .stopping import Stopped, stop_on_signals, stop_reason
+    from ..stopping import Stopped, stop_on_signals, stop_reason
     try:
         with stop_on_signals():
             return _command(args)
