@@ -98,11 +98,22 @@ def test_energyopt_optimise_is_the_dispatcher_function_and_the_modules_import():
                                                           "True"], out.stderr
 
 
-def test_help_lists_every_registered_kind(capsys):
+def test_help_lists_the_atomic_kinds_one_line_each_and_the_rule_they_compose_by(capsys):
+    from energyopt.optimisers.registry import atomic_kinds, composition_rule
     assert main(["optimise", "--help"]) == 0
-    text = "".join(capsys.readouterr().out.split())           # argparse wraps lines, also after hyphens
-    for name, entry in KINDS.items():
-        assert "".join(f"{name}: {entry.summary}".split()) in text
+    text = capsys.readouterr().out
+    atomic = atomic_kinds()
+    assert {k.name for k in atomic} == {"limits", "timing", "trajectory", "sequence", "hardware"}
+    for entry in atomic:
+        assert any(line.split() == [entry.name] + entry.summary.split() for line in text.splitlines()), entry.name
+    assert " ".join(f"compositions: {composition_rule()}.".split()) in " ".join(text.split())
+    # every composition the registry forms is one the rule says: sequence with one kind, or hardware with another
+    names = {k.parts for k in KINDS.values()}
+    for entry in KINDS.values():
+        parts = entry.parts
+        if len(parts) > 1:
+            assert ("hardware" in parts and parts - {"hardware"} in names) or (
+                "sequence" in parts and len(parts) == 2 and "hardware" not in parts), entry.name
 
 
 def test_an_option_a_kind_does_not_take_is_an_error_naming_it(tmp_path, capsys):
@@ -300,19 +311,33 @@ def test_solver_error_names_kind_move_solver_and_status_and_exits_1(tmp_path, ca
     assert not (tmp_path / "out").exists()
 
 
+#: the rooms' levels (docs/architecture.md): a module imports only from its own level or below; the shared
+#: utilities (errors, frozen, paths, caches, progress, stopping, _version) sit under all of them
+LEVELS = {"model": 0, "motion": 1, "study": 2, "sim": 3, "optimisers": 4, "report": 5, "online": 6, "sweeps": 6,
+          "identify": 7, "validation": 7, "cli": 8}
+UTILITIES = {"errors", "frozen", "paths", "caches", "progress", "stopping", "_version"}
+
+
+def test_every_room_of_the_package_has_a_level():
+    rooms = {module.split(".")[1] for module in _module_imports() if module.count(".") >= 1}
+    assert rooms - {"__main__"} <= set(LEVELS) | UTILITIES, sorted(rooms - set(LEVELS) - UTILITIES)
+
+
 def test_layers_import_only_downwards_and_no_private_names_cross_modules():
-    """data files -> model -> motion -> study -> sim -> optimise / sweep / online -> report (DEVELOPERS.md)."""
-    order = ["model", "motion", "study", "sim", "optimisers", "report"]
+    """data files -> model -> motion -> study -> sim -> optimisers -> report -> online / sweeps -> identify /
+    validation -> cli (docs/architecture.md); utilities below everything."""
     edges = _module_imports()
 
     def layer(module: str) -> int | None:
         part = module.split(".")[1] if module.count(".") >= 1 else None
-        return order.index(part) if part in order else None
+        return -1 if part in UTILITIES else LEVELS.get(part)
     for module, targets in edges.items():
         here = layer(module)
         for target in targets:
             there = layer(target)
             assert here is None or there is None or there <= here, f"{module} imports {target}"
+            if here == -1:
+                assert there == -1 or there is None, f"the utility {module} imports {target}"
     for file in PACKAGE.rglob("*.py"):
         for node in ast.walk(ast.parse(file.read_text())):
             if isinstance(node, ast.ImportFrom) and node.level and node.module:
@@ -414,3 +439,30 @@ def test_when_nothing_survives_the_closed_loop_every_kind_says_so_with_one_solve
         energyopt.optimise(study, vary=vary, **options)
     assert info.value.solver == "closed loop" and set(info.value.kind.split(",")) <= set(vary.split(","))
     assert "none of" in str(info.value) and "without a fault" in str(info.value)
+
+
+def test_package_faces_only_re_export():
+    """Every package's __init__.py is a face: its docstring, imports and __all__, no logic."""
+    for face in PACKAGE.rglob("__init__.py"):
+        for node in ast.parse(face.read_text()).body:
+            allowed = isinstance(node, (ast.Import, ast.ImportFrom)) or (
+                isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant)) or (
+                isinstance(node, ast.Assign) and [t.id for t in node.targets if isinstance(t, ast.Name)] == ["__all__"])
+            assert allowed, f"{face.relative_to(REPO)}:{node.lineno} is logic in a package face"
+
+
+def test_no_module_over_500_lines_and_no_function_over_60():
+    """One room, one concern, readable in a sitting: modules of at most 500 lines, functions of at most 60 (the
+    generated C of the lane-parallel step excepted: it is a template, not code to read)."""
+    generated = {"energyopt/sim/lanes.py:step_runner_source"}
+    big, long = [], []
+    for file in PACKAGE.rglob("*.py"):
+        text = file.read_text()
+        if len(text.splitlines()) > 500:
+            big.append(f"{file.relative_to(REPO)} ({len(text.splitlines())})")
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.end_lineno - node.lineno + 1 > 60:
+                name = f"{file.relative_to(REPO)}:{node.name}"
+                if name not in generated:
+                    long.append(f"{name} ({node.end_lineno - node.lineno + 1})")
+    assert not big and not long, (big, long)

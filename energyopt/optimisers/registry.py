@@ -78,6 +78,23 @@ KINDS.update({f"hardware,{motion}": Kind(
                    "timing")})
 
 
+def atomic_kinds() -> list[Kind]:
+    """The kinds that are no composition, in the registry's order."""
+    return [k for k in KINDS.values() if len(k.parts) == 1]
+
+
+def composition_rule() -> str:
+    """How the registry composes kinds, in words, from its entries: which kinds ``sequence`` joins, and that
+    ``hardware`` joins every other kind and composition."""
+    with_sequence = [next(iter(k.parts - {"sequence"})) for k in KINDS.values()
+                     if "sequence" in k.parts and "hardware" not in k.parts and len(k.parts) == 2]
+    others = [k for k in KINDS.values() if "hardware" not in k.parts]
+    hardware = all(frozenset({"hardware"}) | k.parts in {e.parts for e in KINDS.values()} for k in others)
+    rule = f"kinds join with commas, in any order: sequence with {', '.join(with_sequence[:-1])} or {with_sequence[-1]}"
+    return rule + ("; hardware with any other kind or composition (e.g. hardware,trajectory,sequence)" if hardware
+                   else "")
+
+
 def kind(vary: str) -> Kind:
     """The registered kind of ``vary`` ("limits", "sequence,limits", ...); InputError listing the kinds."""
     parts = frozenset(p.strip() for p in str(vary).split(","))

@@ -34,3 +34,49 @@ def online_lines(summary: dict[str, Any], out: Path) -> Iterator[str]:
     yield (f"{counts['frames']} frames, bad: {bad or 'none'}; anomalies: "
            + (", ".join(f"{a} from {t:.3f} s" for a, t in flagged.items()) or "none"))
     yield f"wrote {Path(out) / 'online.json'} and {len(summary['log_files'])} log file(s) in {Path(out) / 'log'}"
+
+
+def identification_lines(d: dict[str, Any]) -> Iterator[str]:
+    """A calibration's figures (identification.json): the regressor's conditioning, the loss chain, and per log the
+    residuals before and after."""
+    if "condition_number" in d:
+        yield f"condition number of the base regressor {d['condition_number']:.3g}, {len(d['base_parameters'])} base " \
+              "parameters"
+    if d.get("losses") is not None:
+        chain = d["losses"]
+        yield ("copper factor " + ", ".join(f"{a} {v:.4g} +- {chain['copper_factor_standard_error'][a]:.2g}"
+                                            for a, v in chain["copper_factor"].items())
+               + "; standby " + ", ".join(f"{b} {v:.4g} W" for b, v in chain["standby_w"].items()))
+        for log, links in d["link_energies"].items():
+            yield f"DC energy {Path(log).name}: " + ", ".join(
+                f"{b} before {v['before_error_percent']:+.2f} %, after {v['after_error_percent']:+.2f} %"
+                for b, v in links.items())
+    for tag in ("before", "after"):
+        for log, axes in d["residuals"][tag].items():
+            cells = ", ".join(f"{a} {v['rms_error_a']:.4f} A rms, energy {v['energy_error_percent']:+.2f} %"
+                              for a, v in axes.items())
+            yield f"{tag:6s} {Path(log).name}: {cells}"
+
+
+def optimisation_lines(d: dict[str, Any]) -> Iterator[str]:
+    """An optimisation's headline (optimisation.json): the cycle time, and the cycle energy and peak supply current
+    of the baseline and the optimum."""
+    s = d["savings"]
+    yield f"cycle time {d['cycle_time_s']:.3f} s (closed loop)"
+    energy, current = s["energy_percent"], s["peak_supply_current_percent"]
+    yield (f"cycle grid energy     {d['baseline']['cycle_energy_j']:10.2f} J -> {d['optimised']['cycle_energy_j']:10.2f} J "
+           f"({abs(energy):.1f} % {'less' if energy >= 0 else 'more'})")
+    yield (f"peak supply current   {d['baseline']['peak_supply_current_a']:10.3f} A -> "
+           f"{d['optimised']['peak_supply_current_a']:10.3f} A ({abs(current):.1f} % "
+           f"{'lower' if current >= 0 else 'higher'})")
+
+
+def sweep_lines(summary: dict[str, Any]) -> Iterator[str]:
+    """A sweep's counts by status and its best cases."""
+    by = summary["by_status"]
+    yield f"{summary['cases']} cases: {by['ok']} ok, {by['fault']} with a fault, {by['invalid']} invalid"
+    for key in ("least_cycle_energy", "least_peak_supply_current"):
+        if key in summary:
+            best = summary[key]
+            yield (f"{key.replace('_', ' ')}: case {best['case']}, {best['cycle_energy_j']:.2f} J, "
+                   f"{best['peak_supply_current_a']:.3f} A")
