@@ -23,8 +23,8 @@ import pinocchio as pin
 
 import energyopt
 from energyopt.sim.lanes import LANES
-from energyopt.sim.simulate import (_reference_channels, _reference_matrix, study_setup, lane_runner, reference_for, run_steps,
-                                    step_function)
+from energyopt.sim.setup import reference_channels, reference_for, reference_matrix, step_function, study_setup
+from energyopt.sim.simulate import lane_runner, run_steps
 from energyopt.sweeps import read_sweep, run_sweep
 
 REPO = Path(__file__).resolve().parent.parent
@@ -40,13 +40,13 @@ def step_cost(study, scenarios: int, repeats: int = 3, casadi: bool = False) -> 
     params, pm, x0, xb0, pbm, membership = study_setup(study)
     sim = study.simulation
     if casadi:
-        ref_matrix = _reference_matrix(study, ref, n_steps)
+        ref_matrix = reference_matrix(study, ref, n_steps)
         step = step_function(study)
         def run():
             run_steps(step, x0, xb0, ref_matrix, pm, pbm, membership, sim.substep_s, n_steps)
     else:
         runner = lane_runner(study, lanes=1 if scenarios == 1 else LANES)
-        channels = _reference_channels(study, ref, n_steps)
+        channels = reference_channels(study, ref, n_steps)
         def run():
             runner.simulate([x0] * scenarios, [xb0] * scenarios, [channels] * scenarios, [pm] * scenarios,
                             [pbm] * scenarios, membership, sim.substep_s, n_steps)

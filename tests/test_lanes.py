@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import energyopt
-from energyopt.sim.closed_loop import compiled
+from energyopt.sim.compile import compiled
 from energyopt.sim.lanes import LANES, KernelFunction
 from energyopt.sim.simulate import simulate_batch
 

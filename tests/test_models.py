@@ -201,7 +201,7 @@ def test_enable_after_the_first_command_is_rejected(tmp_path, capsys):
 def test_compiled_by_key_skips_the_build_only_for_the_same_key(tmp_path, monkeypatch):
     """A library compiled for a key is loaded without building the expression; another key builds anew."""
     import casadi as ca
-    from energyopt.sim import closed_loop
+    from energyopt.sim import compile
     monkeypatch.setenv("ENERGYOPT_CACHE_DIR", str(tmp_path))
     monkeypatch.delenv("ENERGYOPT_NO_COMPILE", raising=False)
     builds = []
@@ -213,9 +213,9 @@ def test_compiled_by_key_skips_the_build_only_for_the_same_key(tmp_path, monkeyp
             return ca.Function("energyopt_keytest", [x], [scale * x * x])
         return make
 
-    first = closed_loop.compiled_by_key("energyopt_keytest", "k1", build(2.0))
-    again = closed_loop.compiled_by_key("energyopt_keytest", "k1", build(2.0))
-    other = closed_loop.compiled_by_key("energyopt_keytest", "k2", build(3.0))
+    first = compile.compiled_by_key("energyopt_keytest", "k1", build(2.0))
+    again = compile.compiled_by_key("energyopt_keytest", "k1", build(2.0))
+    other = compile.compiled_by_key("energyopt_keytest", "k2", build(3.0))
     assert builds == [2.0, 3.0]
     assert float(first(1.5)) == float(again(1.5)) == 4.5 and float(other(1.5)) == 6.75
 

@@ -15,7 +15,7 @@ from energyopt.cli import main
 from energyopt.errors import InputError
 from energyopt.optimisers.core import cycle_energy
 from energyopt.optimisers.trajectory import optimise_trajectory
-from energyopt.sim.simulate import axis_parameters
+from energyopt.sim.setup import axis_parameters
 from energyopt.study import initial_positions
 from energyopt.optimisers.trajectory_problem import minimum_energy_trajectory, shortest_duration
 

@@ -15,7 +15,7 @@ from conftest import REPO, write_study
 from energyopt.cli import main
 from energyopt.optimisers.core import cycle_energy, peak_supply_current
 from energyopt.optimisers.sequence import OffsetEvaluator, _starts, _with_starts, optimise_sequence
-from energyopt.sim.simulate import SETTLED_V
+from energyopt.sim.setup import SETTLED_V
 
 CELL = REPO / "studies" / "cell_sequencing" / "study.toml"
 

@@ -28,7 +28,7 @@ def default_learn_frames(study) -> int:
     if sim.cycle_time_s is not None:
         cycle = sim.cycle_time_s
     else:
-        from ..sim.simulate import reference_for
+        from ..sim.setup import reference_for
         cycle = reference_for(study).duration_s
     return max(MIN_LEARN_FRAMES, int(math.ceil(LEARN_CYCLES * cycle / sim.bus_cycle_s)))
 

@@ -31,7 +31,7 @@ def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, 
     energy of all its drives after each frame [J] (what a meter would read).
     ``command = "positioning"``: the study's moves as positioning commands instead (mode 1: each move's
     targets and limits, its axes' start toggles flipped when the move starts), the drives interpolating."""
-    from ..sim.simulate import reference_for
+    from ..sim.setup import reference_for
     sim = study.simulation
     ref = reference_for(study)
     per_bus = int(round(sim.bus_cycle_s / sim.substep_s))

@@ -23,7 +23,8 @@ from ..caches import remember
 from ..errors import ArgumentError
 from ..motion.interpolator import ruckig_trajectory
 from ..motion.limits import ruckig_input
-from ..sim.closed_loop import REF_CHANNELS, BufferedCall, S
+from ..sim.closed_loop import REF_CHANNELS, S
+from ..sim.compile import BufferedCall
 from .baseline import SMOOTHINGS, ResidualBaseline, default_learn_frames
 from .kernels import VALUE_KEYS, frame_function, plausibility_function, tracking_function
 from .protocol import BAD_KINDS, CSP, POSITIONING, SEQUENCE_MODULUS, Frame, FrameError, decode
@@ -44,7 +45,7 @@ class StepChain:
     """A frame's controller cycles: the compiled step called once per cycle through its own buffers
     (closed_loop.BufferedCall), the state handed on from its outputs to its inputs, each cycle's reference
     written in place: the setpoint from the last to the target, linearly over the frame's substeps, its rate as
-    the velocity, no acceleration, tracking and enabled (the layout of simulate._reference_matrix). One call per
+    the velocity, no acceleration, tracking and enabled (the layout of setup.reference_matrix). One call per
     cycle costs less than casadi's chained map of them (benchmarks/online.py). The step's parameters are given
     as arrays that are replaced, never changed in place (_injected copies them): each is copied in when it is a
     new one."""
@@ -212,7 +213,7 @@ class Twin:
         self.pm = pm
 
     def __post_init__(self):
-        from ..sim.simulate import step_function, study_setup
+        from ..sim.setup import step_function, study_setup
         if self.mode not in ("free", "tracking"):
             raise ArgumentError("mode", f"is {self.mode!r}; allowed: free, tracking")
         sim = self.study.simulation

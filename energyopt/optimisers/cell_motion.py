@@ -29,7 +29,7 @@ from typing import Any
 
 from ..errors import InputError, SolverError
 from ..study import Study, study_from_document
-from ..sim.simulate import axis_parameters
+from ..sim.setup import axis_parameters
 from .core import (OptimisationResult, Report, cycle_energy, move_budgets, peak_supply_current, score,
                    select_closed_loop)
 from .sequence import rigid_schedule, optimise_sequence

@@ -22,7 +22,7 @@ import numpy as np
 from ..errors import ArgumentError, InputError, SolverError
 from ..frozen import FrozenDict, freeze
 from ..study import Study, portable_document, study_from_document
-from ..sim.closed_loop import cache_dir
+from ..sim.compile import cache_dir
 from ..sim.fast import MoveLimits
 from ..sim.result import SimulationResult, cycle_energy, peak_supply_current
 from ..sim.simulate import simulate

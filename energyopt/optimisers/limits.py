@@ -24,7 +24,8 @@ from scipy.optimize import differential_evolution
 from ..errors import ArgumentError, InputError
 from ..sim.fast import FastEvaluator, MoveLimits, moves_with, reference_with, study_limits
 from ..motion.interpolator import interpolate, schedule
-from ..sim.simulate import max_samples, simulate
+from ..sim.setup import max_samples
+from ..sim.simulate import simulate
 from ..study import Study, initial_positions
 from .core import (MAX_CANDIDATES_PER_GENERATION, MAX_VARIABLES, OBJECTIVES, OptimisationResult, Report,
                    check_options, cycle_energy, objective_value, peak_supply_current, reject_periodic,

@@ -30,7 +30,8 @@ from ..errors import ArgumentError, InputError, SolverError
 from ..sim.fast import study_limits
 from .core import (OptimisationResult, Report, baseline_and_cycle, cycle_energy, move_budgets,
                    peak_supply_current, reject_periodic, score, select_closed_loop, stretched, study_document)
-from ..sim.simulate import axis_parameters, simulate
+from ..sim.setup import axis_parameters
+from ..sim.simulate import simulate
 from ..stopping import worker_initializer
 from ..model.bus import regeneration_credit_and_voltage
 from ..study import Study, initial_positions

@@ -25,10 +25,10 @@ import casadi as ca
 import numpy as np
 
 from ..model.bus import BS, RECTIFIER_FACTOR
-from .closed_loop import call_in_place, compiled
+from .compile import call_in_place, compiled
 from ..motion.interpolator import Move, Reference, plan
 from ..model.losses import NUMPY, drive_dc_power, motor_current
-from .simulate import axis_parameters, initial_bus_state, initial_state, max_samples
+from .setup import axis_parameters, initial_bus_state, initial_state, max_samples
 from ..study import Study, bus_membership, initial_positions
 
 #: samples per call of the compiled inverse dynamics

@@ -162,7 +162,7 @@ def step_runner_source(mechanics: ca.Function, cycle: ca.Function, substeps: int
     state (n, nstate) and link state (nb, nbstate), column-major; the parameter matrices, column-major. The
     reference per scenario and channel (``ref[k * channels + c]``): a row-major table of ``ref_rows`` controller
     cycles by ``ref_width`` (n, or 1 for one value for all axes), a run longer than its table holding the last
-    row (what simulate._reference_matrix makes of it for casadi's step). The link membership and the controller
+    row (what setup.reference_matrix makes of it for casadi's step). The link membership and the controller
     cycle h [s] are one for all. Per scenario the results after every step, row-major: axis states
     (n, n_steps * nstate), link states (nb, n_steps * nbstate), outputs (ny, n_steps) - the layouts simulate's
     run_steps returns."""
@@ -317,7 +317,8 @@ def compiled_runner(make_dynamics, substeps: int, supply_types: tuple[str, ...],
     generated."""
     import os
 
-    from .closed_loop import StepBuilder, library_by_key
+    from .closed_loop import StepBuilder
+    from .compile import library_by_key
     if os.environ.get("ENERGYOPT_NO_COMPILE"):
         return None
     if (key, lanes) not in _RUNNERS:
@@ -340,7 +341,7 @@ class KernelFunction:
     row), returns the outputs as (S, nnz) arrays."""
 
     def __init__(self, fn: ca.Function, shared: frozenset[int] = frozenset(), lanes: int = LANES):
-        from .closed_loop import compile_source
+        from .compile import compile_source
         self.fn, self.shared, self.lanes = fn, shared, lanes
         source = (prelude(lanes) + kernel_source(fn, "kernel", shared, lanes) +
                   "void energyopt_kernel(const double** arg, double** res) { kernel(arg, res); }\n")

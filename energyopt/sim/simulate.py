@@ -11,201 +11,22 @@ from __future__ import annotations
 
 import math
 import os
-import weakref
-from typing import Any, NamedTuple
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from ..model.bus import BS, BUS_STATE, bus_parameter_matrix, steady_voltage
-from .closed_loop import (DISABLED, PARAMS, READY, REF_CHANNELS, STATE, S, call_in_place, compiled_step,
-                          parameter_matrix, ENERGY_STATES, BUS_ENERGY_STATES, FAULT)
+from ..model.bus import BS, BUS_STATE
+from .closed_loop import REF_CHANNELS, STATE, S, ENERGY_STATES, BUS_ENERGY_STATES, FAULT
+from .compile import call_in_place
 from ..caches import remember
 from ..errors import InputError
 from .lanes import LANES, compiled_runner
-from ..motion.interpolator import Reference, plan
-from ..model.losses import (DERIVED_PARAMETERS, NUMPY, derived_parameters, inverter_loss, inverter_parameters,
-                             switching_voltage_factor)
+from ..motion.interpolator import Reference
 from .result import SimulationResult
-from ..study import Study, bus_membership, initial_positions
-
-_STEP_CACHE: dict[tuple, object] = {}
-
-
-
-class StepKey(NamedTuple):
-    """What the compiled step of a study depends on: studies with equal keys share one step (and may be
-    simulated together, :func:`simulate_batch`)."""
-
-    model: str
-    substeps: int
-    supply_types: tuple[str, ...]
-    integrator: str
-
-
-def step_key(study: Study) -> StepKey:
-    """The study's :class:`StepKey`."""
-    supply_types = tuple(bus.supply.type for bus in study.buses)
-    return StepKey(study.mechanics.fingerprint, study.simulation.substeps, supply_types, study.simulation.integrator)
-
-
-def step_function(study: Study):
-    """The compiled closed-loop step for this study's mechanics (built once per process)."""
-    key = step_key(study)
-    supply_types = key.supply_types
-    if key not in _STEP_CACHE:
-        remember(_STEP_CACHE, key, compiled_step(study.mechanics.symbolic(), study.simulation.substeps,
-                                                 supply_types, study.simulation.integrator, key=repr(key)))
-    return _STEP_CACHE[key]
-
-
-def axis_parameters(study: Study) -> dict[str, np.ndarray]:
-    """Per-axis values of every step parameter (see closed_loop.PARAMS), SI units.
-
-    The velocity-loop gains are set the way a commissioning tool does: from the velocity-loop
-    bandwidth and the axis' own inertia at the start configuration, motor side,
-    J = M_kk(q0) / N^2 (links and rotor). Current loop: pole-zero cancellation, Kp = L w_c, Ki = R w_c.
-    """
-    q0 = initial_positions(study)
-    M0 = study.mechanics.mass_matrix(q0)
-    values: dict[str, list[float]] = {name: [] for name in PARAMS}
-    for k, axis in enumerate(study.axes):
-        dt = axis.drivetrain
-        m, inv, c, g = dt.motor, dt.inverter, dt.controller, dt.gearbox
-        N = g.gear_ratio
-        inertia_motor_side = M0[k, k] / N ** 2
-        w_c = 2 * math.pi * c.current_loop_bandwidth_hz
-        kp_v = inertia_motor_side * 2 * math.pi * c.velocity_loop_bandwidth_hz
-        row = {
-            "gear_ratio": N, "efficiency_forward": g.efficiency_forward, "efficiency_backward": g.efficiency_backward,
-            "joint_coulomb_nm": g.coulomb_friction_nm, "joint_viscous_nm_s": g.viscous_friction_nm_s_per_rad,
-            "torque_constant": m.torque_constant_nm_per_a, "back_emf": m.back_emf_v_s_per_rad,
-            "resistance": m.phase_resistance_ohm, "inductance": m.phase_inductance_h, "pole_pairs": m.pole_pairs,
-            "motor_coulomb_nm": m.coulomb_friction_nm, "motor_viscous_nm_s": m.viscous_friction_nm_s_per_rad,
-            "iron_hysteresis_nm": m.iron_hysteresis_coefficient_nm, "iron_eddy_nm_s": m.iron_eddy_coefficient_nm_s_per_rad,
-            "current_limit": dt.current_limit_a, "torque_limit": dt.torque_limit_nm,
-            "motor_continuous_current": m.continuous_torque_nm / m.torque_constant_nm_per_a,
-            "motor_thermal_tau": m.thermal_time_constant_s,
-            "inverter_continuous_current": inv.continuous_current_a, "inverter_overload_tau": inv.overload_time_constant_s,
-            **inverter_parameters(inv), "max_modulation": inv.max_modulation,
-            "kp_current": m.phase_inductance_h * w_c, "ki_current": m.phase_resistance_ohm * w_c,
-            "kp_velocity": kp_v, "ki_velocity": kp_v / c.velocity_integral_time_s,
-            "kv_position": c.position_loop_gain_per_s, "ff_velocity": c.velocity_feedforward,
-            "ff_inertia": c.acceleration_feedforward * inertia_motor_side,
-            "following_error_limit": c.following_error_limit_rad,
-            "overspeed_limit": c.overspeed_factor * m.max_speed_rad_s,
-            "overcurrent_limit": c.overcurrent_factor * dt.current_limit_a,
-            "fault_deceleration": c.fault_deceleration_rad_s2,
-            "lower_limit": study.mechanics.lower_limits[k], "upper_limit": study.mechanics.upper_limits[k],
-        }
-        for name in PARAMS:
-            if name not in DERIVED_PARAMETERS:
-                values[name].append(float(row[name]))
-    out = {name: np.array(v) for name, v in values.items() if name not in DERIVED_PARAMETERS}
-    out.update(derived_parameters(out))
-    return out
-
-
-def initial_state(study: Study, params: dict[str, np.ndarray], q0: np.ndarray | None = None,
-                  v0: np.ndarray | None = None) -> np.ndarray:
-    """Drives enabled and holding the start configuration in steady state (ready), or, with
-    ``simulation.enable_time_s`` > 0, disabled with the brakes holding (no current). ``q0``, ``v0``: another
-    start (the reference at a periodic cycle's start, where axes may be moving) [rad, rad/s]."""
-    q0 = initial_positions(study) if q0 is None else np.asarray(q0, dtype=float)
-    n = len(q0)
-    if study.simulation.enable_time_s > 0:
-        x = np.zeros((n, len(STATE)))
-        x[:, S["q"]] = q0
-        x[:, S["drive_state"]] = DISABLED
-        x[:, S["hold_position"]] = q0
-        x[:, S["motor_load"]] = study.simulation.initial_thermal_load
-        x[:, S["inverter_load"]] = study.simulation.initial_thermal_load
-        return x
-    holding_joint = study.mechanics.gravity_torque(q0)
-    shaft = holding_joint / params["gear_ratio"]       # no gear loss at standstill (see losses.py)
-    current = shaft / params["torque_constant"]
-    for k, axis in enumerate(study.axes):
-        if abs(current[k]) > params["current_limit"][k]:
-            raise InputError(str(study.path), f"axes.{axis.name}.initial_position_rad",
-                             f"holding this position needs {abs(current[k]):.3g} A, above the current limit "
-                             f"{params['current_limit'][k]:.3g} A; allowed: a position the drive can hold")
-    x = np.zeros((n, len(STATE)))
-    x[:, S["q"]] = q0
-    x[:, S["i"]] = current
-    x[:, S["vel_integral"]] = shaft
-    x[:, S["cur_integral"]] = params["resistance"] * current
-    x[:, S["motor_load"]] = study.simulation.initial_thermal_load
-    x[:, S["inverter_load"]] = study.simulation.initial_thermal_load
-    x[:, S["drive_state"]] = READY
-    x[:, S["hold_position"]] = q0
-    if v0 is not None:
-        x[:, S["v"]] = v0
-    return x
-
-
-def initial_bus_state(study: Study, params: dict[str, np.ndarray], x0: np.ndarray) -> np.ndarray:
-    """Each DC link in steady state with the drives' holding power and its standby drawn."""
-    current = x0[:, S["i"]]
-    voltage_q = x0[:, S["cur_integral"]]
-    A = bus_membership(study)
-    xb = np.zeros((len(study.buses), len(BUS_STATE)))
-    for b, bus in enumerate(study.buses):
-        on_bus = A[b] > 0
-        voltage = bus.supply.nominal_voltage_v
-        for _ in range(4):  # fixed point: the inverter loss depends on the DC voltage
-            p_inv = inverter_loss(NUMPY, current, voltage_q, 0.0, voltage, switching_voltage_factor(NUMPY, voltage, params),
-                                  params)
-            load = float(np.sum((3.0 * voltage_q * current + p_inv)[on_bus])) + bus.supply.standby_power_w
-            voltage = steady_voltage(bus, load)
-        xb[b, BS["voltage"]] = voltage
-        xb[b, BS["min_voltage"]] = voltage
-        xb[b, BS["max_voltage"]] = voltage
-    return xb
-
-
-#: a periodic cycle has settled when every DC link ends it within this of the voltage it started with [V]
-SETTLED_V = 0.1
-
-#: the most memory the time series of one run may take [bytes] (docs/study-format.md); the run's
-#: length is checked against it before anything is allocated. ENERGYOPT_MAX_RUN_MB changes it.
-DEFAULT_MAX_RUN_BYTES = 2 * 1024 ** 3
-
-
-def max_run_bytes() -> float:
-    """The memory limit of one run [bytes]: $ENERGYOPT_MAX_RUN_MB (megabytes) or 2 GiB."""
-    text = os.environ.get("ENERGYOPT_MAX_RUN_MB")
-    if not text:
-        return DEFAULT_MAX_RUN_BYTES
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not 1.0 <= value <= 1e7:
-        raise InputError("ENERGYOPT_MAX_RUN_MB", "", f"is {text!r}; allowed: a number of megabytes from 1 to 1e7")
-    return value * 1024 ** 2
-
-
-def bytes_per_sample(study: Study, sample_s: float) -> float:
-    """Memory one sample of the run costs [bytes], counting the planner's reference (t, position, velocity,
-    acceleration, target, tracking, move index: 3 + 4n values), the step's input channels and their
-    copies (~16n), and per 1 ms step the states, outputs and result arrays (~60n + 30 per DC link)."""
-    n, nb = len(study.axes), len(study.buses)
-    per_step = 60.0 * n + 30.0 * nb
-    samples_per_step = max(study.simulation.step_s / sample_s, 1.0)
-    return 8.0 * (3.0 + 20.0 * n + per_step / samples_per_step)
-
-
-def max_samples(study: Study, sample_s: float, copies: int = 1) -> int:
-    """How many samples at ``sample_s`` one run (``copies`` runs at once) may have within :func:`max_run_bytes`."""
-    return int(max_run_bytes() / (bytes_per_sample(study, sample_s) * max(copies, 1)))
-
-
-def reference_for(study: Study) -> Reference:
-    """The drives' interpolator output for the study's move sequence, at the controller cycle."""
-    sim = study.simulation
-    return plan(study.axis_names, initial_positions(study), list(study.moves), start_delay_s=sim.start_delay_s,
-                bus_cycle_s=sim.bus_cycle_s, sample_s=sim.substep_s, min_duration_s=sim.min_duration_s,
-                origin=str(study.path), max_samples=max_samples(study, sim.substep_s))
+from .setup import (SETTLED_V, initial_state, max_samples, reference_channels, reference_for, reference_matrix,
+                    step_function, step_key, study_setup)
+from ..study import Study
 
 
 #: chunk lengths of the cached multi-step functions; building a casadi mapaccum costs ~70 us per
@@ -293,9 +114,9 @@ def _run(study: Study, x0: np.ndarray, xb0: np.ndarray, ref: Reference, n_steps:
     h = study.simulation.substep_s
     runner = lane_runner(study, lanes=1)
     if runner is None:
-        return run_steps(step_function(study), x0, xb0, _reference_matrix(study, ref, n_steps), pm, pbm, membership,
+        return run_steps(step_function(study), x0, xb0, reference_matrix(study, ref, n_steps), pm, pbm, membership,
                          h, n_steps)
-    x_all, xb_all, y_all = runner.simulate([x0], [xb0], [_reference_channels(study, ref, n_steps)], [pm], [pbm],
+    x_all, xb_all, y_all = runner.simulate([x0], [xb0], [reference_channels(study, ref, n_steps)], [pm], [pbm],
                                            membership, h, n_steps)
     return x_all[0], xb_all[0], y_all[0]
 
@@ -331,11 +152,11 @@ def simulate_batch(studies: list[Study]) -> list[SimulationResult]:
     runner = lane_runner(studies[0])
     if runner is not None:      # one stream of vector instructions for a block of scenarios (energyopt.sim.lanes)
         runs = runner.simulate([s.initial_state for s in setups], [s.initial_bus_state for s in setups],
-                               [_reference_channels(st, r, N) for st, r in zip(studies, refs)],
+                               [reference_channels(st, r, N) for st, r in zip(studies, refs)],
                                [s.parameter_matrix for s in setups], [s.bus_parameters for s in setups],
                                setups[0].membership, sim.substep_s, N)
     else:                       # no C compiler: casadi's map of the step over the scenarios
-        runs = _mapped_run(studies[0], setups, [_reference_matrix(st, r, N) for st, r in zip(studies, refs)], N)
+        runs = _mapped_run(studies[0], setups, [reference_matrix(st, r, N) for st, r in zip(studies, refs)], N)
     n, nb = len(studies[0].axes), len(studies[0].buses)
     results = []
     for s_idx, (st, ref, setup, steps) in enumerate(zip(studies, refs, setups, lengths)):
@@ -484,7 +305,7 @@ def _simulate_periodic_batch(studies: list[Study], runner) -> list[SimulationRes
         N = max(runs[k][1] for k in active)
         for k in active:
             _cycle_start(runs[k][2], runs[k][3])
-        refs = [_reference_channels(studies[k], runs[k][0], N) for k in active]
+        refs = [reference_channels(studies[k], runs[k][0], N) for k in active]
         outs = runner.simulate([runs[k][2] for k in active], [runs[k][3] for k in active], refs,
                                [setups[k].parameter_matrix for k in active],
                                [setups[k].bus_parameters for k in active], setups[0].membership, h, N)
@@ -505,64 +326,3 @@ def _simulate_periodic_batch(studies: list[Study], runner) -> list[SimulationRes
     return [result if result is not None else _simulate_periodic(st, None) for result, st in zip(results, studies)]
 
 
-def _reference_channels(study: Study, ref: Reference, n_steps: int) -> list[np.ndarray]:
-    """The reference channels per controller cycle (position, velocity, acceleration, start trigger, enable;
-    REF_CHANNELS), as the lane-parallel run reads them: (cycles, n) or (cycles,) tables, a run longer than a
-    table holding its last row; the enable channel for the run's n_steps steps. The same values
-    :func:`_reference_matrix` lays out for casadi's step."""
-    sim = study.simulation
-    enabled = (np.arange(n_steps * sim.substeps) * sim.substep_s >= sim.enable_time_s - 1e-12).astype(float)
-    return [np.ascontiguousarray(c, dtype=float)
-            for c in (ref.position, ref.velocity, ref.acceleration, ref.tracking, enabled)]
-
-
-def _reference_matrix(study: Study, ref: Reference, n_steps: int) -> np.ndarray:
-    """The step's reference input for n_steps steps from the reference at the controller cycle."""
-    sim = study.simulation
-    n, ns = len(study.axes), sim.substeps
-    needed = n_steps * ns
-    # layout per step: n x (REF_CHANNELS * ns), channel-major, substep-minor; steps stacked horizontally.
-    # Filled through a (n, steps, channels, ns) view, each channel written once (a reference shorter than
-    # the run holds its last sample)
-    ref_matrix = np.empty((n, n_steps * REF_CHANNELS * ns))
-    view = ref_matrix.reshape(n, n_steps, REF_CHANNELS, ns)
-    enabled = (np.arange(needed) * sim.substep_s >= sim.enable_time_s - 1e-12).astype(float)
-    for c, source in enumerate((ref.position, ref.velocity, ref.acceleration, ref.tracking, enabled)):
-        source = np.asarray(source, dtype=float)
-        if source.ndim == 1:
-            source = source[:, None]
-        if len(source) < needed:                 # a reference shorter than the run holds its last sample
-            source = np.concatenate([source, np.repeat(source[-1:], needed - len(source), axis=0)])
-        view[:, :, c, :] = np.broadcast_to(source[:needed], (needed, n)).reshape(n_steps, ns, n).transpose(2, 0, 1)
-    return ref_matrix
-
-
-class StudySetup(NamedTuple):
-    """What a run of a study starts from: its per-axis parameters (by name and as the step's matrix), the
-    initial plant and DC-link states, the links' parameter matrix and the axis-to-link membership."""
-
-    params: dict
-    parameter_matrix: np.ndarray
-    initial_state: np.ndarray
-    initial_bus_state: np.ndarray
-    bus_parameters: np.ndarray
-    membership: np.ndarray
-
-
-#: set-ups by study object (its id: equal studies are not one object, and an optimiser's in-memory variants share
-#: a document): pure functions of the (immutable) study, computed once per study and dropped with it
-_SETUPS: dict[int, StudySetup] = {}
-
-
-def study_setup(study: Study) -> StudySetup:
-    """The :class:`StudySetup` of a study, computed once per study object (a study simulated again, e.g. by the
-    online twin, skips it)."""
-    cached = _SETUPS.get(id(study))
-    if cached is None:
-        params = axis_parameters(study)
-        x0 = initial_state(study, params)
-        cached = StudySetup(params, parameter_matrix(params), x0, initial_bus_state(study, params, x0),
-                            bus_parameter_matrix(study.buses), bus_membership(study))
-        _SETUPS[id(study)] = cached
-        weakref.finalize(study, _SETUPS.pop, id(study), None)
-    return cached
