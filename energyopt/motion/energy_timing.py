@@ -3,7 +3,43 @@ second-order cone program (Verscheure et al. 2009, with energyopt's loss model a
 with clarabel (:func:`energy_optimal_sd`). A study's ``timing = "energy-optimal"`` path move is planned with it
 (path_moves.PathPlan), and so are the path moves ``energyopt optimise --vary timing`` times: it lives here, in the
 motion layer, because a study's own motion asks for it when it is planned (docs/architecture.md). Its loss
-coefficients are the closed loop's (model/losses.py: one copy of each formula)."""
+coefficients are the closed loop's (model/losses.py: one copy of each formula).
+
+The program. Variables: b = s'^2 and d <= sqrt(b) at the grid points, a = s'' per interval, joint torques tau at the
+interval midpoints; w = (d_i + d_i+1) / 2 stands for the interval's s', so ds / w is its exact time.
+Exact: b' = 2a; tau = m(s) a + cc(s) b + g(s) from the inverse dynamics (the same the time-optimal
+timing uses); the limits of velocity (b q'^2 <= v^2), acceleration (|q' a + q'' b| <= a_max) and
+torque; time = sum ds / w <= duration. Loss model per axis and interval, with the power direction
+known from the sign of q' along the path:
+
+- the motor torque (in joint units, N tau_m) the gear model of docs/model.md asks for, exactly: with
+  sigma = sgn q', the gear passes x = sigma tau + c_joint + f_joint |q'| forward at eta_f or back at
+  eta_b, and the motor adds its own drag D = N (c_motor + k_hyst) + N^2 (f_motor + k_eddy) |q'|, so
+  |N tau_m| = u = max(x / eta_f + D, |x eta_b + D|), three affine pieces (|tau| where the axis stands);
+- copper and the inverter's i^2 conduction, (3R + 2 r_cond) i^2 with i = u / (K_T N), as u^2 / w cones;
+- the inverter's |i| losses (conduction V0, switching at ``dc_voltage``), h u / w, not convex:
+  majorised by (h / 2)(u^2 / (r w) + r / w) with r = u of the current iterate (equal there);
+- the motor's shaft work, the gear's work max(x / eta_f, x eta_b) |dq| (convex) plus the drag's D |dq|,
+  which holds mechanical work, friction and iron losses, |q'| = |dq/ds| w linear in w;
+- regeneration: the interval's net DC energy of all the axes, work plus losses, is credited at
+  ``credit`` when it is negative (1: the link returns it, 0: it is lost), max(E, credit E), convex
+  and nondecreasing in every term.
+
+Torque-rate limits (``torque_rate_max`` [N m/s] per axis, none when None): |tau_i+1 - tau_i| <= rate *
+dt between the two interval midpoints, and from the standing torque before the move and to the one
+after it; linear, with dt taken from the current iterate's timing (an approximation: the new timing's
+dt differs by what one iteration changes).
+
+- the drives' standby power, P_sb ds / w (it takes braking energy before the link does).
+
+Finishing early: the motion may take less than ``duration_s``; the rest is spent holding the end, at
+the power P_end of the end's gravity torque (copper and |i| terms) and standby. Its energy P_end (T - T(b)) is
+concave in b (T(b) is convex), so it enters by the convex-concave procedure: linearised around the
+current timing (a lower bound of T, so the surrogate majorises the true cost) and solved again,
+``iterations`` times from ``start_sd`` (the uniform timing), together with the |i| majoriser. Two by
+default: the first majorises at the uniform timing, the second at the first's optimum. The
+linearisation is in b itself, the true kinematics, so the solver cannot gain by slack in its time bounds.
+"""
 
 from __future__ import annotations
 
@@ -20,46 +56,9 @@ def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_
                       selected, v_max: np.ndarray, a_max: np.ndarray, tau_max: np.ndarray, credit: float,
                       start_sd: np.ndarray | None = None, iterations: int = 2, dc_voltage: float = 540.0,
                       report: dict | None = None, torque_rate_max: np.ndarray | None = None) -> np.ndarray:
-    """The path velocity s' on the grid that minimises the DC-side energy of the path in ``duration_s``: a
-    second-order cone program (Verscheure et al. 2009, extended with energyopt's loss model as far as it
-    stays convex), solved with clarabel.
-
-    Variables: b = s'^2 and d <= sqrt(b) at the grid points, a = s'' per interval, joint torques tau at the
-    interval midpoints; w = (d_i + d_i+1) / 2 stands for the interval's s', so ds / w is its exact time.
-    Exact: b' = 2a; tau = m(s) a + cc(s) b + g(s) from the inverse dynamics (the same the time-optimal
-    timing uses); the limits of velocity (b q'^2 <= v^2), acceleration (|q' a + q'' b| <= a_max) and
-    torque; time = sum ds / w <= duration. Loss model per axis and interval, with the power direction
-    known from the sign of q' along the path:
-
-    - the motor torque (in joint units, N tau_m) the gear model of docs/model.md asks for, exactly: with
-      sigma = sgn q', the gear passes x = sigma tau + c_joint + f_joint |q'| forward at eta_f or back at
-      eta_b, and the motor adds its own drag D = N (c_motor + k_hyst) + N^2 (f_motor + k_eddy) |q'|, so
-      |N tau_m| = u = max(x / eta_f + D, |x eta_b + D|), three affine pieces (|tau| where the axis stands);
-    - copper and the inverter's i^2 conduction, (3R + 2 r_cond) i^2 with i = u / (K_T N), as u^2 / w cones;
-    - the inverter's |i| losses (conduction V0, switching at ``dc_voltage``), h u / w, not convex:
-      majorised by (h / 2)(u^2 / (r w) + r / w) with r = u of the current iterate (equal there);
-    - the motor's shaft work, the gear's work max(x / eta_f, x eta_b) |dq| (convex) plus the drag's D |dq|,
-      which holds mechanical work, friction and iron losses, |q'| = |dq/ds| w linear in w;
-    - regeneration: the interval's net DC energy of all the axes, work plus losses, is credited at
-      ``credit`` when it is negative (1: the link returns it, 0: it is lost), max(E, credit E), convex
-      and nondecreasing in every term.
-
-    Torque-rate limits (``torque_rate_max`` [N m/s] per axis, none when None): |tau_i+1 - tau_i| <= rate *
-    dt between the two interval midpoints, and from the standing torque before the move and to the one
-    after it; linear, with dt taken from the current iterate's timing (an approximation: the new timing's
-    dt differs by what one iteration changes).
-
-    - the drives' standby power, P_sb ds / w (it takes braking energy before the link does).
-
-    Finishing early: the motion may take less than ``duration_s``; the rest is spent holding the end, at
-    the power P_end of the end's gravity torque (copper and |i| terms) and standby. Its energy P_end (T - T(b)) is
-    concave in b (T(b) is convex), so it enters by the convex-concave procedure: linearised around the
-    current timing (a lower bound of T, so the surrogate majorises the true cost) and solved again,
-    ``iterations`` times from ``start_sd`` (the uniform timing), together with the |i| majoriser. Two by
-    default: the first majorises at the uniform timing, the second at the first's optimum. The
-    linearisation is in b itself, the true kinematics, so the solver cannot gain by slack in its time bounds.
-    ``report``, when given, receives the model's energy of the solution by term [J], every term evaluated
-    exactly as modelled. Returns s' on the grid (sqrt(b))."""
+    """The path velocity s' on the grid that minimises the DC-side energy of the path in ``duration_s`` (the
+    module docstring: the program, its loss model, its iterations). ``report``, when given, receives the model's
+    energy of the solution by term [J]. Returns s' on the grid (sqrt(b))."""
     import clarabel
 
     m = len(selected)
@@ -79,6 +78,19 @@ def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_
     # about 35 interior-point iterations without them, same solution to the tolerance)
     settings.equilibrate_enable = False
     settings.iterative_refinement_enable = False
+    b, tau_ref = _iterate(origin, field, along, losses, layout, limits, program, settings, hold_power, credit,
+                          tau_max, b_ref, tau_ref, u_ref, duration_s, iterations)
+    if report is not None:
+        report.update(_modelled_energy(along, losses, tau_ref, b, credit, duration_s, hold_power))
+    return np.sqrt(b)
+
+
+def _iterate(origin, field, along, losses, layout, limits, program, settings, hold_power: float, credit: float,
+             tau_max: np.ndarray, b_ref, tau_ref, u_ref, duration_s: float, iterations: int):
+    """The convex-concave iterations (module docstring): each solves the program majorised at the last iterate,
+    until the timing moves by less than 0.1 % of its largest s'^2; (b, the torques) of the last solved one."""
+    import clarabel
+
     b = None
     for _ in range(max(iterations, 1)):
         q = np.zeros(layout.size)
@@ -100,9 +112,7 @@ def energy_optimal_sd(origin: str, field: str, path, grid: np.ndarray, duration_
         b, b_ref = b_new, b_new
         if converged:
             break
-    if report is not None:
-        report.update(_modelled_energy(along, losses, tau_ref, b, credit, duration_s, hold_power))
-    return np.sqrt(b)
+    return b, tau_ref
 
 
 @dataclass(frozen=True)
