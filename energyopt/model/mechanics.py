@@ -117,6 +117,44 @@ def _check_locked_follower(origin: str, robot_file: str, follower: str, rule: tu
                          f"{locked.get(leader, 0.0):.10g} + {offset:g}); allowed: {expected:.10g}, or leave it out")
 
 
+def _checked_joints(model: pin.Model, mimic: dict, actuated_joints: list[str], locked_positions: dict[str, float],
+                    origin: str, robot_file: str) -> dict[str, float]:
+    """The driven and locked joints checked against the model (names, types, mimic joints); the locked positions
+    without the mimic joints the study lists where their leader puts them (_check_locked_follower)."""
+    for follower, (leader, _, _) in mimic.items():
+        if follower in actuated_joints:
+            raise InputError(origin, follower, f"this joint mimics {leader!r} in {robot_file or 'the URDF'} and "
+                             f"cannot have a drive of its own; allowed: drive {leader!r}, which it follows")
+        if follower in locked_positions:
+            _check_locked_follower(origin, robot_file, follower, mimic[follower], locked_positions, actuated_joints)
+            locked_positions = {j: v for j, v in locked_positions.items() if j != follower}
+        if leader in mimic:
+            raise InputError(origin, follower, f"mimics {leader!r}, which mimics {mimic[leader][0]!r} itself; "
+                             "allowed: a leader that is not a mimic joint")
+    names = list(model.names)
+    for joint in list(actuated_joints) + list(locked_positions):
+        if joint not in names or joint == "universe":
+            movable = [n for n, j in zip(names[1:], list(model.joints)[1:])]
+            raise InputError(origin, joint, f"no such joint in the robot; its joints are: {', '.join(movable)}")
+    for jid in range(1, model.njoints):
+        kind = model.joints[jid].shortname()
+        if kind not in SUPPORTED_JOINTS:   # check_urdf admits only revolute, continuous, prismatic, fixed
+            raise InputError(origin, model.names[jid], f"joint type {kind} is not supported; allowed: revolute, "
+                             "continuous, prismatic")
+    return locked_positions
+
+
+def _add_payload(model: pin.Model, payload: Payload, origin: str) -> None:
+    """The payload's inertia added to the body of its frame (its frame's placement applied)."""
+    if not model.existFrame(payload.frame):
+        frames = [f.name for f in model.frames]
+        raise InputError(origin, "robot.payload.frame", f"no frame {payload.frame!r}; frames are: {', '.join(frames)}")
+    frame = model.frames[frame_id(model, payload.frame)]
+    inertia = pin.Inertia(payload.mass_kg, np.array(payload.center_of_mass_m, dtype=float),
+                          np.diag(np.array(payload.inertia_kg_m2, dtype=float)))
+    model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + frame.placement.act(inertia)
+
+
 def frame_id(model: pin.Model, name: str) -> int:
     """The frame called ``name``: the link's where a fixed joint has the same name (its frame is where the joint's
     child link starts), the moving joint's where one has it (it is where its child link is), else the one frame."""
@@ -205,49 +243,12 @@ class Mechanics:
                  robot_file: str = "", inertia_corrections: dict[str, tuple[float, ...]] | None = None):
         model = full_model.copy()
         mimic = dict(mimic or {})
-        for follower, (leader, _, _) in mimic.items():
-            if follower in actuated_joints:
-                raise InputError(origin, follower, f"this joint mimics {leader!r} in {robot_file or 'the URDF'} and "
-                                 f"cannot have a drive of its own; allowed: drive {leader!r}, which it follows")
-            if follower in locked_positions:
-                _check_locked_follower(origin, robot_file, follower, mimic[follower], locked_positions,
-                                       actuated_joints)
-                locked_positions = {j: v for j, v in locked_positions.items() if j != follower}
-            if leader in mimic:
-                raise InputError(origin, follower, f"mimics {leader!r}, which mimics {mimic[leader][0]!r} itself; "
-                                 "allowed: a leader that is not a mimic joint")
-        names = list(model.names)
-        for joint in list(actuated_joints) + list(locked_positions):
-            if joint not in names or joint == "universe":
-                movable = [n for n, j in zip(names[1:], list(model.joints)[1:])]
-                raise InputError(origin, joint, f"no such joint in the robot; its joints are: {', '.join(movable)}")
-        for jid in range(1, model.njoints):
-            kind = model.joints[jid].shortname()
-            if kind not in SUPPORTED_JOINTS:   # check_urdf admits only revolute, continuous, prismatic, fixed
-                raise InputError(origin, model.names[jid], f"joint type {kind} is not supported; allowed: revolute, "
-                                 "continuous, prismatic")
+        locked_positions = _checked_joints(model, mimic, actuated_joints, locked_positions, origin, robot_file)
         model.gravity = pin.Motion(np.array(gravity_m_s2, dtype=float), np.zeros(3))
         if payload is not None:
-            if not model.existFrame(payload.frame):
-                frames = [f.name for f in model.frames]
-                raise InputError(origin, "robot.payload.frame", f"no frame {payload.frame!r}; frames are: {', '.join(frames)}")
-            frame = model.frames[frame_id(model, payload.frame)]
-            inertia = pin.Inertia(payload.mass_kg, np.array(payload.center_of_mass_m, dtype=float),
-                                  np.diag(np.array(payload.inertia_kg_m2, dtype=float)))
-            model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + frame.placement.act(inertia)
+            _add_payload(model, payload, origin)
         self.full_model = model
-        q_full = pin.neutral(model)
-        for joint, value in locked_positions.items():
-            jid = model.getJointId(joint)
-            self._check_limit(model, jid, value, origin, f"robot.locked_configuration.{joint}")
-            q_full[model.joints[jid].idx_q] = value
-        # a mimic joint whose leader is locked is locked where the leader puts it
-        for follower, (leader, multiplier, offset) in mimic.items():
-            if leader not in actuated_joints:
-                value = multiplier * q_full[model.joints[model.getJointId(leader)].idx_q] + offset
-                self._check_limit(model, model.getJointId(follower), value, origin,
-                                  f"robot.locked_configuration.{leader} (joint {follower!r} mimics it)")
-                q_full[model.joints[model.getJointId(follower)].idx_q] = value
+        q_full = self._locked_configuration(model, mimic, actuated_joints, locked_positions, origin)
         self.q_full_reference = q_full
         actuated_ids = sorted(model.getJointId(j) for j in actuated_joints)
         followers = {f: m for f, m in mimic.items() if m[0] in actuated_joints}
@@ -264,8 +265,33 @@ class Mechanics:
         for joint, change in (inertia_corrections or {}).items():   # on the moving bodies as they are here
             apply_inertia_correction(self.model, joint, np.asarray(change, dtype=float), origin)
         self.data = self.model.createData()
-        # driven coordinates -> model coordinates: q_model = selection q + offset (identity without mimic joints)
         kept = [model.names[jid] for jid in kept_ids]
+        self._couple(kept, followers, armature_kg_m2)
+        driven = [kept.index(j) for j in self.joint_names]
+        self.lower_limits = np.array(self.model.lowerPositionLimit, dtype=float)[driven]
+        self.upper_limits = np.array(self.model.upperPositionLimit, dtype=float)[driven]
+        self.velocity_limits = np.array(self.model.velocityLimit, dtype=float)[driven]
+
+    def _locked_configuration(self, model: pin.Model, mimic: dict, actuated_joints: list[str],
+                              locked_positions: dict[str, float], origin: str) -> np.ndarray:
+        """The full model's configuration with the locked joints where the study puts them, and each mimic joint
+        whose leader is locked where the leader puts it (each within its limits)."""
+        q_full = pin.neutral(model)
+        for joint, value in locked_positions.items():
+            jid = model.getJointId(joint)
+            self._check_limit(model, jid, value, origin, f"robot.locked_configuration.{joint}")
+            q_full[model.joints[jid].idx_q] = value
+        for follower, (leader, multiplier, offset) in mimic.items():
+            if leader not in actuated_joints:
+                value = multiplier * q_full[model.joints[model.getJointId(leader)].idx_q] + offset
+                self._check_limit(model, model.getJointId(follower), value, origin,
+                                  f"robot.locked_configuration.{leader} (joint {follower!r} mimics it)")
+                q_full[model.joints[model.getJointId(follower)].idx_q] = value
+        return q_full
+
+    def _couple(self, kept: list[str], followers: dict, armature_kg_m2: dict[str, float]) -> None:
+        """Driven coordinates -> model coordinates, q_model = selection q + offset (identity without mimic
+        joints), and each kept joint's armature."""
         self.selection = np.zeros((len(kept), len(self.joint_names)))
         self.offset = np.zeros(len(kept))
         for row, joint in enumerate(kept):
@@ -277,10 +303,6 @@ class Mechanics:
                 self.selection[row, self.joint_names.index(joint)] = 1.0
             self.model.armature[row] = float(armature_kg_m2.get(joint, 0.0))
         self.coupled = bool(followers)
-        driven = [kept.index(j) for j in self.joint_names]
-        self.lower_limits = np.array(self.model.lowerPositionLimit, dtype=float)[driven]
-        self.upper_limits = np.array(self.model.upperPositionLimit, dtype=float)[driven]
-        self.velocity_limits = np.array(self.model.velocityLimit, dtype=float)[driven]
 
     @staticmethod
     def _check_limit(model: pin.Model, jid: int, value: float, origin: str, field: str) -> None:

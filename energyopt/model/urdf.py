@@ -242,6 +242,14 @@ def _check_joint(joint: ET.Element, path: Path, links: set[str]) -> UrdfJoint:
     axis = _vector(axis_el.get("xyz") if axis_el is not None else None, path, where, "axis xyz", (1.0, 0.0, 0.0), 1e6)
     if kind in ("revolute", "continuous", "prismatic") and not np.linalg.norm(axis) > 1e-9:
         raise InputError(str(path), f"{where}: axis xyz", "is the zero vector; allowed: a non-zero direction")
+    _check_extras(joint, path, where)
+    unlimited = _check_limits(joint, path, where, name, kind)
+    damping, friction, mimic = _dynamics_and_mimic(joint, path, where)
+    return UrdfJoint(name, kind, ends["parent"], ends["child"], damping, friction, mimic, unlimited)
+
+
+def _check_extras(joint: ET.Element, path: Path, where: str) -> None:
+    """The numbers urdfdom reads from <calibration> and <safety_controller>."""
     for element, attributes in (("calibration", ("rising", "falling")),
                                 ("safety_controller", ("soft_lower_limit", "soft_upper_limit", "k_position",
                                                        "k_velocity"))):
@@ -250,6 +258,11 @@ def _check_joint(joint: ET.Element, path: Path, links: set[str]) -> UrdfJoint:
             for attribute in attributes:
                 if found.get(attribute) is not None:
                     decimal_number(found.get(attribute), path, where, f"{element} {attribute}")
+
+
+def _check_limits(joint: ET.Element, path: Path, where: str, name: str, kind: str) -> bool:
+    """A joint's <limit>: required of a revolute or prismatic joint, every number checked (urdfdom parses a
+    <limit> of any joint type); True where lower > upper (read as no position limit, with a warning)."""
     unlimited = False
     if kind in ("revolute", "prismatic"):
         limit = joint.find("limit")
@@ -271,6 +284,11 @@ def _check_joint(joint: ET.Element, path: Path, links: set[str]) -> UrdfJoint:
             if value < 0.0:
                 raise InputError(str(path), f"{where}: limit {attribute}", f"is {value:g}; allowed: >= 0 "
                                  "(0: no limit)")
+    return unlimited
+
+
+def _dynamics_and_mimic(joint: ET.Element, path: Path, where: str):
+    """A joint's <dynamics> (damping, friction: None without one) and <mimic> (leader, multiplier, offset)."""
     damping = friction = None
     dynamics = joint.find("dynamics")
     if dynamics is not None:
@@ -287,7 +305,7 @@ def _check_joint(joint: ET.Element, path: Path, links: set[str]) -> UrdfJoint:
             raise InputError(str(path), f"{where}: mimic joint", "missing; allowed: the name of the leading joint")
         mimic = (leader, decimal_number(mimic_el.get("multiplier"), path, where, "mimic multiplier", default=1.0),
                  decimal_number(mimic_el.get("offset"), path, where, "mimic offset", default=0.0))
-    return UrdfJoint(name, kind, ends["parent"], ends["child"], damping, friction, mimic, unlimited)
+    return damping, friction, mimic
 
 
 def read_xml(path: Path, kind: str, root_tag: str) -> ET.Element:
