@@ -145,18 +145,8 @@ def path_stream(origin: str, field: str, axis_names: list[str], columns: list[in
                              f"jerk smoothing's {smoothing_s:.3f} s)")
         stretch = (duration_s - (window - 1) * bus_cycle_s) / optimal
     if timing == "energy-optimal":
-        clock = time.perf_counter()
-        predicted = {}
-        build_up_s = smoothing_samples(selected, bus_cycle_s) * bus_cycle_s
-        sd = energy_optimal_sd(origin, field, path, grid, duration_s, inverse_dynamics, selected, limits.velocity[:, 1],
-                               limits.acceleration[:, 1], limits.torque, credit, start_sd=sd / stretch,
-                               dc_voltage=dc_voltage, report=predicted, torque_rate_max=limits.torque / build_up_s)
-        info["predicted"] = predicted
-        info["energy_solve_s"] = time.perf_counter() - clock
-        # the solver meets the duration to its tolerance: a timing a hair longer is sped up onto it (s' scaled
-        # by the ratio), so that the stream does not grow by a bus cycle
-        overshoot = float(np.sum(2.0 * ds / np.maximum(sd[:-1] + sd[1:], 1e-12))) / duration_s
-        sd = sd * max(1.0, overshoot)
+        sd = _energy_optimal(origin, field, path, grid, duration_s, inverse_dynamics, selected, limits, credit,
+                             sd / stretch, dc_voltage, bus_cycle_s, info)
         dt, t_grid = _times(ds, sd)
         optimal, stretch = float(t_grid[-1]), 1.0
     info["s_grid"], info["sd"] = grid, sd / stretch      # the timing before smoothing: s' over s
@@ -166,6 +156,24 @@ def path_stream(origin: str, field: str, axis_names: list[str], columns: list[in
     values = _sampled(path, grid, sd, dt, t_grid, optimal, stretch, span, window, bus_cycle_s)
     values[0], values[-1] = waypoints[0], waypoints[-1]
     return Stream(tuple(names), values, bus_cycle_s, "cubic", origin), info
+
+
+def _energy_optimal(origin: str, field: str, path, grid: np.ndarray, duration_s: float, inverse_dynamics, selected,
+                    limits: "_PathLimits", credit: float, start_sd: np.ndarray, dc_voltage: float, bus_cycle_s: float,
+                    info: dict) -> np.ndarray:
+    """The energy-optimal timing's s' on the grid (energy_timing), its torque rate limited to the axes' build-up
+    time, met to the duration (a timing a hair longer than the solver's tolerance is sped up onto it, s' scaled by
+    the ratio, so that the stream does not grow by a bus cycle); its predicted energy and solve time in ``info``."""
+    clock = time.perf_counter()
+    predicted: dict = {}
+    build_up_s = smoothing_samples(selected, bus_cycle_s) * bus_cycle_s
+    sd = energy_optimal_sd(origin, field, path, grid, duration_s, inverse_dynamics, selected, limits.velocity[:, 1],
+                           limits.acceleration[:, 1], limits.torque, credit, start_sd=start_sd,
+                           dc_voltage=dc_voltage, report=predicted, torque_rate_max=limits.torque / build_up_s)
+    info["predicted"] = predicted
+    info["energy_solve_s"] = time.perf_counter() - clock
+    overshoot = float(np.sum(2.0 * np.diff(grid) / np.maximum(sd[:-1] + sd[1:], 1e-12))) / duration_s
+    return sd * max(1.0, overshoot)
 
 
 def _path(origin: str, field: str, names: list[str], columns: list[int], start: np.ndarray, waypoints: np.ndarray):
