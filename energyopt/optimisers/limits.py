@@ -256,18 +256,8 @@ def optimise(study: Study, *, objective: str = "energy", max_cycle_time_s: float
     progress :
         ``callable(generation, best, evaluations, elapsed_s)``, e.g. :func:`energyopt.progress.optimiser_progress`.
     """
-    if objective not in OBJECTIVES:
-        raise ArgumentError("objective", f"is {objective!r}; allowed: {', '.join(OBJECTIVES)}")
-    check_options(seed=seed, population=population, generations=generations, max_cycle_time_s=max_cycle_time_s,
-                  weight=weight)
-    if not study.moves:
-        raise InputError(str(study.path), "moves", "the study has no moves to optimise")
-    streamed = [k for k, move in enumerate(study.moves) if move.streamed]
-    if streamed:
-        raise InputError(str(study.path), f"moves[{streamed[0]}]", "the limit optimiser chooses the limits of "
-                         "positioning moves; this move is a setpoint stream (CSP) or a path; allowed: a study whose "
-                         "moves all have targets_rad (path moves are timed by {{vary=timing}})")
-    reject_periodic(study, "limits")
+    _check_study(study, objective, seed=seed, population=population, generations=generations,
+                 max_cycle_time_s=max_cycle_time_s, weight=weight)
     t_start = time.perf_counter()
     baseline_limits = study_limits(study)
     baseline = simulate(study)
@@ -291,15 +281,7 @@ def optimise(study: Study, *, objective: str = "energy", max_cycle_time_s: float
     x0 = space.encode(baseline_limits)
     stats = _search(problem, x0, seed, population, generations, progress)
     tried = _closed_loop_candidates(study, problem, cycle_time_s, closed_loop_top)
-    candidates = {f"candidate {k + 1}": (score, limits, result) if ok else (score, limits, None)
-                  for k, (score, ok, limits, result) in enumerate(tried)}
-    if cycle_time_s >= own_cycle - 1e-9:
-        # the baseline's own limits (with the extra time as dwell) stay a candidate: if nothing beats
-        # them in closed loop, that is the honest answer
-        padded = baseline if cycle_time_s <= own_cycle + 1e-9 else simulate(study_with(study, baseline_limits, cycle_time_s))
-        candidates["baseline"] = (problem.score(cycle_energy(padded.summary()), peak_supply_current(padded)),
-                                  baseline_limits, padded)
-    _, (_, limits, optimised) = select_closed_loop("limits", candidates, lambda c: c[2], lambda name, c: c[0])
+    limits, optimised = _chosen(study, problem, tried, baseline, baseline_limits, cycle_time_s, own_cycle)
     stats.pop("x")
     stats.update({"closed_loop_candidates": len(tried), "closed_loop_valid": sum(1 for t in tried if t[1]),
                   "wall_time_s": time.perf_counter() - t_start,
@@ -309,6 +291,34 @@ def optimise(study: Study, *, objective: str = "energy", max_cycle_time_s: float
                               baseline=baseline, optimised=optimised, baseline_limits=baseline_limits, limits=limits,
                               optimised_document=study_document(study, limits, cycle_time_s), stats=stats, pareto=front,
                               report=REPORT)
+
+
+def _check_study(study: Study, objective: str, **options) -> None:
+    """The objective, the options and the study fit the limit optimiser (positioning moves, one move list)."""
+    if objective not in OBJECTIVES:
+        raise ArgumentError("objective", f"is {objective!r}; allowed: {', '.join(OBJECTIVES)}")
+    check_options(**options)
+    if not study.moves:
+        raise InputError(str(study.path), "moves", "the study has no moves to optimise")
+    streamed = [k for k, move in enumerate(study.moves) if move.streamed]
+    if streamed:
+        raise InputError(str(study.path), f"moves[{streamed[0]}]", "the limit optimiser chooses the limits of "
+                         "positioning moves; this move is a setpoint stream (CSP) or a path; allowed: a study whose "
+                         "moves all have targets_rad (path moves are timed by {{vary=timing}})")
+    reject_periodic(study, "limits")
+
+
+def _chosen(study: Study, problem, tried: list, baseline, baseline_limits, cycle_time_s: float, own_cycle: float):
+    """The closed loop's choice among the re-simulated candidates and the study's own limits (with the extra
+    time as dwell: if nothing beats them in closed loop, that is the honest answer): (limits, result)."""
+    candidates = {f"candidate {k + 1}": (score, limits, result) if ok else (score, limits, None)
+                  for k, (score, ok, limits, result) in enumerate(tried)}
+    if cycle_time_s >= own_cycle - 1e-9:
+        padded = baseline if cycle_time_s <= own_cycle + 1e-9 else simulate(study_with(study, baseline_limits, cycle_time_s))
+        candidates["baseline"] = (problem.score(cycle_energy(padded.summary()), peak_supply_current(padded)),
+                                  baseline_limits, padded)
+    _, (_, limits, optimised) = select_closed_loop("limits", candidates, lambda c: c[2], lambda name, c: c[0])
+    return limits, optimised
 
 
 def pareto_front(study, space, evaluator, own_cycle, fastest_cycle, norm, seed, progress, points: int = 8):

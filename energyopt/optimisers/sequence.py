@@ -183,33 +183,14 @@ def optimise_sequence(study: Study, *, objective: str = "energy", weight: float 
         pool += [(float(sc), v, tuple(c)) for sc, c in zip(scores, candidates) if sc < 10.0]
     if progress:
         progress("fast tier", min(p[0] for p in pool) if pool else math.inf, evaluated, fast_s)
-    # closed loop: the best distinct feasible candidates (and the best of each other order), and the study
-    pool.sort(key=lambda p: p[0])
-    chosen, seen = [], set()
-    for sc, v, st in pool:
-        key = (v, tuple(np.round(np.array(st) / bus).astype(int)))
-        if key in seen:
-            continue
-        if len(chosen) < CLOSED_LOOP_CANDIDATES or all(c[1] != v for c in chosen):
-            seen.add(key)
-            chosen.append((sc, v, st))
-        if len(chosen) >= CLOSED_LOOP_CANDIDATES + len(variants) - 1:
-            break
+    chosen = _distinct_best(pool, bus, len(variants))     # closed loop: these, and the study
     base_starts = evaluators[0].base_starts
     runs = {"baseline": (0, list(base_starts), baseline)}
     for n_cand, (_, v, st) in enumerate(chosen):
         runs[f"candidate {n_cand + 1}"] = (v, list(st), simulate(_with_starts(variants[v][1], list(st))))
     best, (v_best, starts, optimised) = select_closed_loop(
         "sequence", runs, lambda run: run[2], lambda name, run: score(run[2], objective, norm, weight))
-    figures = {}
-    for name, (v, st, r) in runs.items():
-        fast_figures = evaluators[v].evaluate(np.array([st]))
-        figures[name] = {"first_move_starts_s": {seq.name: float(t) for seq, t in zip(study.sequences, st)},
-                         "order": {k: list(names) for k, names in variants[v][0].items()},
-                         "cycle_energy_j": cycle_energy(r.summary()), "peak_supply_current_a": peak_supply_current(r),
-                         "chopper_energy_j": _chopper(r), "faults": r.summary()["faults"],
-                         "fast_tier": {k: float(x[0]) for k, x in zip(("score", "energy_j", "peak_supply_current_a"),
-                                                                       fast_figures[:3])}}
+    figures = _run_figures(study, runs, evaluators, variants)
     order = variants[v_best][0]
     stats = {"method": method + "; the best distinct candidates re-simulated in closed loop, the closed loop deciding",
              "seed": seed, "chosen": best, "candidates": figures, "orders_evaluated": len(variants),
@@ -220,16 +201,54 @@ def optimise_sequence(study: Study, *, objective: str = "energy", weight: float 
              "fast_tier_candidates": evaluated, "fast_tier_seconds": fast_s,
              "candidates_per_second": evaluated / max(fast_s, 1e-9), "wall_time_s": time.perf_counter() - t_start}
     limits = study_limits(study)
+    written = _written(study, limits, variants[v_best][1], starts)
+    return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=T, baseline=baseline,
+                              optimised=optimised, baseline_limits=limits, limits=limits, optimised_document=written,
+                              stats=stats, vary="sequence", report=SEQUENCE_REPORT)
+
+
+def _distinct_best(pool: list, bus: float, orders: int) -> list:
+    """The best distinct feasible fast-tier candidates (on the bus grid), and the best of each other order."""
+    pool = sorted(pool, key=lambda p: p[0])
+    chosen, seen = [], set()
+    for sc, v, st in pool:
+        key = (v, tuple(np.round(np.array(st) / bus).astype(int)))
+        if key in seen:
+            continue
+        if len(chosen) < CLOSED_LOOP_CANDIDATES or all(c[1] != v for c in chosen):
+            seen.add(key)
+            chosen.append((sc, v, st))
+        if len(chosen) >= CLOSED_LOOP_CANDIDATES + orders - 1:
+            break
+    return chosen
+
+
+def _run_figures(study: Study, runs: dict, evaluators: list, variants: list) -> dict:
+    """Each closed-loop run's starts, order and figures, beside the fast tier's for the same candidate."""
+    figures = {}
+    for name, (v, st, r) in runs.items():
+        fast_figures = evaluators[v].evaluate(np.array([st]))
+        figures[name] = {"first_move_starts_s": {seq.name: float(t) for seq, t in zip(study.sequences, st)},
+                         "order": {k: list(names) for k, names in variants[v][0].items()},
+                         "cycle_energy_j": cycle_energy(r.summary()), "peak_supply_current_a": peak_supply_current(r),
+                         "chopper_energy_j": _chopper(r), "faults": r.summary()["faults"],
+                         "fast_tier": {k: float(x[0]) for k, x in zip(("score", "energy_j", "peak_supply_current_a"),
+                                                                       fast_figures[:3])}}
+    return figures
+
+
+def _written(study: Study, limits, chosen: Study, starts) -> dict:
+    """The optimum as a study document: each sequence's offset on the bus grid, a free order by the moves' names."""
+    sim = study.simulation
+    T, bus = sim.cycle_time_s, sim.bus_cycle_s
     written = study_document(study, limits, T, keep_moves=True)
-    for seq, chosen_seq, t in zip(study.sequences, variants[v_best][1].sequences, starts):
+    for seq, chosen_seq, t in zip(study.sequences, chosen.sequences, starts):
         table = written["sequences"][seq.name]
         table["offset_s"] = float(round(t / bus) * bus % T)
         if chosen_seq.moves != seq.moves:          # the chosen order of the free moves, by their names
             first = min(seq.moves)
             table["moves"] = [table["moves"][k - first] for k in chosen_seq.moves]
-    return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=T, baseline=baseline,
-                              optimised=optimised, baseline_limits=limits, limits=limits, optimised_document=written,
-                              stats=stats, vary="sequence", report=SEQUENCE_REPORT)
+    return written
 
 
 class OffsetEvaluator:
