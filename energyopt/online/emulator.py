@@ -59,35 +59,51 @@ def emulated_frames(study, *, inject: dict | None = None, noise_a: float = 0.0, 
             if f % len(setpoints) == 0:               # a new run: its moves, at their command times
                 pending = sorted(zip((s + (f // len(setpoints)) * run_s for s in ref.move_starts_s), study.moves),
                                  key=lambda p: p[0])
-            while pending and pending[0][0] <= t - sim.bus_cycle_s + 1e-9:
-                _, move = pending.pop(0)
-                for axis, value in move.targets.items():
-                    k = names.index(axis)
-                    positioning[k] = (value, move.max_velocity[axis], move.max_acceleration[axis], move.max_jerk[axis])
-                    toggles[k] ^= 1
+            _command_moves(pending, t - sim.bus_cycle_s, names, positioning, toggles)
             cmd, modes = positioning.copy(), np.full(n, POSITIONING)
         else:
             cmd, modes = np.column_stack([setpoints[f % len(setpoints)], np.full((n, 3), math.nan)]), np.full(n, CSP)
         frame = Frame(f, t, modes, toggles.copy(), cmd, np.full((n, 3), math.nan), np.full((nb, 2), math.nan))
-        delivered0, voltage0 = machine.xb @ _LINK_ENERGY, machine.xb[:, BS["voltage"]].copy()
-        machine.advance(frame)
-        position = machine.x[:, S["q"]].copy()
-        stuck = next((d for d in active if d.get("encoder") == "stuck"), None)
-        if stuck is not None:                                   # that axis' measured position frozen
-            k = study.axis_names.index(stuck["axis"])
-            frozen = float(position[k]) if frozen is None else frozen
-            position[k] = frozen
-        frame.measured = np.column_stack([position, machine.x[:, S["v"]],
-                                          machine.x[:, S["i"]] + noise_a * rng.standard_normal(n)])
-        # each link's supply current on its DC side, averaged over the frame (the energy the supply delivered
-        # into the link over the frame's mean voltage), as a drive's filtered DC-link measurement
-        voltage = machine.xb[:, BS["voltage"]]
-        supply_current = (machine.xb @ _LINK_ENERGY - delivered0) / (sim.bus_cycle_s * 0.5 * (voltage + voltage0))
-        frame.bus = np.column_stack([voltage, supply_current])
+        frozen = _measured(machine, frame, active, frozen, noise_a, rng)
         frames.append(encode(frame))
         if energy_out is not None:
             energy_out.append(float(np.sum(machine.x[:, S["e_consumed"]] - machine.x[:, S["e_recovered"]])))
     return frames
+
+
+def _command_moves(pending: list, until_s: float, names: list[str], positioning: np.ndarray,
+                   toggles: np.ndarray) -> None:
+    """The positioning commands of the moves due by ``until_s``: each moving axis' target and limits, its start
+    toggle flipped (in place)."""
+    while pending and pending[0][0] <= until_s + 1e-9:
+        _, move = pending.pop(0)
+        for axis, value in move.targets.items():
+            k = names.index(axis)
+            positioning[k] = (value, move.max_velocity[axis], move.max_acceleration[axis], move.max_jerk[axis])
+            toggles[k] ^= 1
+
+
+def _measured(machine: Twin, frame: Frame, active: list[dict], frozen: float | None, noise_a: float, rng) -> float | None:
+    """The machine advanced by ``frame``, and the frame's measurements filled in: positions (a stuck encoder's
+    frozen), velocities, currents with noise, each link's voltage and its supply current on its DC side averaged
+    over the frame (the energy the supply delivered into the link over the frame's mean voltage, as a drive's
+    filtered DC-link measurement). Returns the stuck encoder's frozen position."""
+    delivered0, voltage0 = machine.xb @ _LINK_ENERGY, machine.xb[:, BS["voltage"]].copy()
+    machine.advance(frame)
+    position = machine.x[:, S["q"]].copy()
+    stuck = next((d for d in active if d.get("encoder") == "stuck"), None)
+    if stuck is not None:                                   # that axis' measured position frozen
+        k = machine.study.axis_names.index(stuck["axis"])
+        frozen = float(position[k]) if frozen is None else frozen
+        position[k] = frozen
+    n = len(position)
+    frame.measured = np.column_stack([position, machine.x[:, S["v"]],
+                                      machine.x[:, S["i"]] + noise_a * rng.standard_normal(n)])
+    voltage = machine.xb[:, BS["voltage"]]
+    bus_cycle_s = machine.study.simulation.bus_cycle_s
+    supply_current = (machine.xb @ _LINK_ENERGY - delivered0) / (bus_cycle_s * 0.5 * (voltage + voltage0))
+    frame.bus = np.column_stack([voltage, supply_current])
+    return frozen
 
 
 #: the step parameters a deviation changes in place (friction, resistance): kept when the mechanics change

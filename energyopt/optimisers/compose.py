@@ -172,47 +172,61 @@ def compose(study: Study, motion: Callable[..., OptimisationResult], motion_name
         candidates.append((scorer(hardware_study, alone_hardware.optimised), steps[-1]["step"], hardware_study,
                            alone_hardware.optimised, alone_hardware))
         note(steps[-1]["step"], candidates[-1][0])
-        current, current_score = motion_study, candidates[0][0]
-        for round_ in range(MAX_ROUNDS):
-            label = f"{motion_name}" if round_ == 0 else f"round {round_ + 1}: {motion_name} again"
-            if round_ > 0:                         # the motion again from the study's own, with this hardware
-                chosen_hardware = {link: current.hardware.fitted[link] for link in study.hardware.links}
-                r = run_motion(with_hardware(study, chosen_hardware))
-                current = stages.load(r)
-                steps.append(_step(label, current, r.optimised, base))
-                candidates.append((scorer(current, r.optimised), label, current, r.optimised, r))
-            r = run_hardware(current, label)
-            current, label = stages.load(r), f"{label} + hardware"
-            steps.append(_step(label, current, r.optimised, base))
-            candidates.append((scorer(current, r.optimised), label, current, r.optimised, r))
-            note(label, candidates[-1][0])
-            gain = current_score - candidates[-1][0]
-            current_score = min(current_score, candidates[-1][0])
-            if gain <= ROUND_TOLERANCE * abs(current_score):
-                break
+        _alternate(study, motion_name, motion_study, candidates[0][0], stages, scorer, run_motion, run_hardware, note,
+                   steps, candidates, base)
         best = min(candidates, key=lambda c: c[0])
         chosen_score, chosen_name, chosen_study, optimised, _ = best
         document, files = stages.files(chosen_study.document)
         search = HardwareSearch(study, objective, weight)
-    setup = study.hardware
-    stats = {"method": f"each decision alone on the study as written, then {motion_name} and hardware alternated "
-                       "from each other's optima until a round gains nothing; every optimum a candidate, the closed "
-                       "loop deciding", "chosen": chosen_name, "steps": steps + [dict(_step(
-                           f"chosen: {chosen_name}", chosen_study, optimised, base), step="chosen")],
-             "hardware": {link: describe(setup, h) for link, h in chosen_study.hardware.fitted.items()},
-             "baseline_hardware": {link: describe(setup, h) for link, h in setup.fitted.items()},
-             "cost": {"baseline": life_cost(study, cycle_energy(base.summary()), cycle_time_of(study, base),
-                                            study_price(study)),
-                      "optimised": life_cost(chosen_study, cycle_energy(optimised.summary()),
-                                             cycle_time_of(chosen_study, optimised), study_price(chosen_study))},
-             "payback": hardware_payback(search, {link: h for link, h in chosen_study.hardware.fitted.items()
-                                                  if link in setup.links}, cycle_time_of(study, base)),
-             "wall_time_s": time.perf_counter() - t_start}
+    stats = _composition_stats(study, motion_name, chosen_name, steps, chosen_study, optimised, base, search)
+    stats["wall_time_s"] = time.perf_counter() - t_start
     front = _front(candidates, hardware_points) if pareto else []
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=alone_motion.cycle_time_s,
                               baseline=base, optimised=optimised, baseline_limits=alone_motion.baseline_limits,
                               limits=alone_motion.limits, optimised_document=document, stats=stats, pareto=front,
                               vary=vary, extra_files=files, report=composed_report(motion_name))
+
+
+def _alternate(study: Study, motion_name: str, current: Study, current_score: float, stages, scorer, run_motion,
+               run_hardware, note, steps: list, candidates: list, base) -> None:
+    """The motion and the hardware alternated from each other's optima until a round gains less than
+    ROUND_TOLERANCE (at most MAX_ROUNDS): each stage a step and a candidate."""
+    for round_ in range(MAX_ROUNDS):
+        label = f"{motion_name}" if round_ == 0 else f"round {round_ + 1}: {motion_name} again"
+        if round_ > 0:                         # the motion again from the study's own, with this hardware
+            chosen_hardware = {link: current.hardware.fitted[link] for link in study.hardware.links}
+            r = run_motion(with_hardware(study, chosen_hardware))
+            current = stages.load(r)
+            steps.append(_step(label, current, r.optimised, base))
+            candidates.append((scorer(current, r.optimised), label, current, r.optimised, r))
+        r = run_hardware(current, label)
+        current, label = stages.load(r), f"{label} + hardware"
+        steps.append(_step(label, current, r.optimised, base))
+        candidates.append((scorer(current, r.optimised), label, current, r.optimised, r))
+        note(label, candidates[-1][0])
+        gain = current_score - candidates[-1][0]
+        current_score = min(current_score, candidates[-1][0])
+        if gain <= ROUND_TOLERANCE * abs(current_score):
+            break
+
+
+def _composition_stats(study: Study, motion_name: str, chosen_name: str, steps: list, chosen_study: Study,
+                       optimised, base, search) -> dict[str, Any]:
+    """The composition's statistics: its method, the steps one change at a time, the hardware chosen and as
+    written, the cost over the machine's life of both, and the payback of each link's change."""
+    setup = study.hardware
+    return {"method": f"each decision alone on the study as written, then {motion_name} and hardware alternated "
+                      "from each other's optima until a round gains nothing; every optimum a candidate, the closed "
+                      "loop deciding", "chosen": chosen_name, "steps": steps + [dict(_step(
+                          f"chosen: {chosen_name}", chosen_study, optimised, base), step="chosen")],
+            "hardware": {link: describe(setup, h) for link, h in chosen_study.hardware.fitted.items()},
+            "baseline_hardware": {link: describe(setup, h) for link, h in setup.fitted.items()},
+            "cost": {"baseline": life_cost(study, cycle_energy(base.summary()), cycle_time_of(study, base),
+                                           study_price(study)),
+                     "optimised": life_cost(chosen_study, cycle_energy(optimised.summary()),
+                                            cycle_time_of(chosen_study, optimised), study_price(chosen_study))},
+            "payback": hardware_payback(search, {link: h for link, h in chosen_study.hardware.fitted.items()
+                                                 if link in setup.links}, cycle_time_of(study, base))}
 
 
 def _decision(point: dict[str, Any]) -> str:

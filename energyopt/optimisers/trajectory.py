@@ -218,9 +218,24 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
                                                 limit_s=sim.start_delay_s + cycle + sim.step_s + 1e-9)
     figures = {name: {"cycle_energy_j": cycle_energy(r.summary()), "peak_supply_current_a": peak_supply_current(r),
                       "faults": r.summary()["faults"], "duration_s": r.duration_s} for name, r in candidates.items()}
+    per_move = _move_figures(study, chosen, solutions, failed, present, budget, streams, candidates.get("trajectory"))
+    stats = {"method": "minimum-energy trajectories (optimal control, casadi Opti + ipopt) against the uniform "
+                       "stretch and the baseline, closed loop deciding", "chosen": chosen_name,
+             "candidates": figures, "trajectory": per_move, "wall_time_s": time.perf_counter() - t_start,
+             "baseline_cycle_time_s": own_cycle}
+    limits = study_limits(study)
+    written, extra = _written(study, limits, cycle, chosen, chosen_name, solutions, streams, uniform_move)
+    return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=cycle, baseline=baseline,
+                              optimised=optimised, baseline_limits=limits, limits=limits,
+                              optimised_document=copy.deepcopy(written), stats=stats, vary="trajectory",
+                              extra_files=extra, report=REPORT)
+
+def _move_figures(study: Study, chosen: list[int], solutions: dict, failed: dict, present: dict, budget: dict,
+                  streams: dict, trajectory) -> list[dict]:
+    """Per move: its budget and its solve (or why it kept its uniform stretch), the program's predicted energy
+    beside the closed loop's (``trajectory``: the run with the trajectories streamed)."""
     per_move = [{"move": k, "present_duration_s": present[k], "budget_s": budget[k], "status": exc.status,
                  "solver": exc.solver, "kept": "uniform stretch"} for k, exc in failed.items()]
-    trajectory = candidates.get("trajectory")
     for k in [k for k in chosen if k in solutions]:
         sol = solutions[k]
         t0 = trajectory.move_starts_s[k] + streams[k].latency_s
@@ -232,11 +247,13 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
                          "closed_loop_energy_j": closed,
                          "predicted_error_percent": 100.0 * (sol.predicted_energy_j - closed) / abs(closed)
                          if closed else 0.0, "predicted_peak_supply_current_a": sol.predicted_peak_current_a})
-    stats = {"method": "minimum-energy trajectories (optimal control, casadi Opti + ipopt) against the uniform "
-                       "stretch and the baseline, closed loop deciding", "chosen": chosen_name,
-             "candidates": figures, "trajectory": per_move, "wall_time_s": time.perf_counter() - t_start,
-             "baseline_cycle_time_s": own_cycle}
-    limits = study_limits(study)
+    return per_move
+
+
+def _written(study: Study, limits, cycle: float, chosen: list[int], chosen_name: str, solutions: dict,
+             streams: dict, uniform_move) -> tuple[dict, dict]:
+    """The optimum as a study document, each move as the chosen candidate runs it (a stream, or the uniform
+    stretch's limits), and its setpoint files by name."""
     written = study_document(study, limits, cycle, keep_moves=True)
     extra = {}
     # the written study: each move as the chosen candidate runs it (a stream, or the uniform stretch's limits)
@@ -252,7 +269,5 @@ def optimise_trajectory(study: Study, *, objective: str = "energy", max_cycle_ti
         written["moves"][k] = {"setpoints": name, "dwell_s": study.moves[k].min_dwell_s,
                                "min_dwell_s": study.moves[k].min_dwell_s}
         extra[name] = streams[k].to_csv()
-    return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=cycle, baseline=baseline,
-                              optimised=optimised, baseline_limits=limits, limits=limits,
-                              optimised_document=copy.deepcopy(written), stats=stats, vary="trajectory",
-                              extra_files=extra, report=REPORT)
+    return written, extra
+

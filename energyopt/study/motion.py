@@ -92,18 +92,7 @@ def _read_sequences(top, axes: list[Axis], mechanics: Mechanics, simulation: Sim
             if strangers:
                 raise InputError(st.file, f"{st.field('moves')}[{k}]", f"moves axis {strangers[0]}, which is not in "
                                  f"this sequence ({', '.join(seq_axes)}); allowed: the sequence's own axes")
-        names_here = [l[0] for l in links]
-        if not isinstance(free_names, list) or len(free_names) == 1 or len(set(map(str, free_names))) != len(free_names) \
-                or any(not isinstance(f, str) or f not in names_here for f in free_names):
-            raise st.error("free_order", f"is {short_text(free_names)}; allowed: two or more distinct names of this "
-                           f"sequence's moves ({', '.join(names_here)})")
-        if any(f.isdigit() for f in free_names):
-            raise st.error("free_order", "names a move by its index; allowed: moves with a name (name = \"...\", not "
-                           "digits only), which stays the same when the order changes")
-        if len(free_names) > MAX_FREE_ORDER:
-            raise st.error("free_order", f"has {len(free_names)} moves; allowed: at most {MAX_FREE_ORDER} "
-                           f"({math.factorial(MAX_FREE_ORDER)} orders)")
-        free = tuple(sorted(names_here.index(f) for f in free_names))
+        free = _free_order(st, free_names, [l[0] for l in links])
         st.finish()
         first = len(moves)
         moves.extend(seq_moves)
@@ -117,22 +106,7 @@ def _read_sequences(top, axes: list[Axis], mechanics: Mechanics, simulation: Sim
             index[(seq_name, move_name)] = k
     sequences = []
     for st, seq_name, seq_axes, offset, flat, links, free in raw:
-        after: list[tuple[int, float] | None] = []
-        for i, (_, text, delay) in enumerate(links):
-            if text is None:
-                after.append(None)
-                continue
-            field = f"{st.field('moves')}[{i}].after"
-            seq_part, _, move_part = text.partition(".")
-            if seq_part not in all_t.keys():
-                raise InputError(st.file, field, f"is {short_text(text)}: no sequence {seq_part!r}; allowed: "
-                                 f"\"<sequence>.<move index or name>\" of the sequences {', '.join(all_t.keys())}")
-            if (seq_part, move_part) not in index:
-                raise InputError(st.file, field, f"is {short_text(text)}: sequence {seq_part} has no move {move_part!r}")
-            if seq_part in free_sequences and move_part.isdigit():
-                raise InputError(st.file, field, f"is {short_text(text)}: sequence {seq_part} has a free order, so its moves "
-                                 "are named by name, not by index; allowed: \"<sequence>.<move name>\"")
-            after.append((index[(seq_part, move_part)], delay))
+        after = _precedence(st, links, index, free_sequences, list(all_t.keys()))
         sequence = Sequence(seq_name, seq_axes, offset, flat, tuple(l[0] for l in links), tuple(after), free)
         _check_periodic(st.file, st.path, sequence, moves, axes)
         sequences.append(sequence)
@@ -140,6 +114,45 @@ def _read_sequences(top, axes: list[Axis], mechanics: Mechanics, simulation: Sim
     # precedence without cycles, checked now (the schedule itself needs the moves' durations: at planning)
     schedule_cell(sequences, [0.0] * len(moves), [0.0] * len(moves), simulation.bus_cycle_s, top.file_of("sequences"))
     return tuple(moves), tuple(sequences)
+
+
+def _free_order(st: Table, free_names, names_here: list[str]) -> tuple[int, ...]:
+    """``free_order``: two or more distinct names of the sequence's moves (names, not indices), at most
+    MAX_FREE_ORDER; their positions in the sequence."""
+    if not isinstance(free_names, list) or len(free_names) == 1 or len(set(map(str, free_names))) != len(free_names) \
+            or any(not isinstance(f, str) or f not in names_here for f in free_names):
+        raise st.error("free_order", f"is {short_text(free_names)}; allowed: two or more distinct names of this "
+                       f"sequence's moves ({', '.join(names_here)})")
+    if any(f.isdigit() for f in free_names):
+        raise st.error("free_order", "names a move by its index; allowed: moves with a name (name = \"...\", not "
+                       "digits only), which stays the same when the order changes")
+    if len(free_names) > MAX_FREE_ORDER:
+        raise st.error("free_order", f"has {len(free_names)} moves; allowed: at most {MAX_FREE_ORDER} "
+                       f"({math.factorial(MAX_FREE_ORDER)} orders)")
+    return tuple(sorted(names_here.index(f) for f in free_names))
+
+
+def _precedence(st: Table, links: list, index: dict, free_sequences: set[str],
+                sequence_names: list[str]) -> list[tuple[int, float] | None]:
+    """Each move's ``after = "<sequence>.<move>"`` as (the flat index of the move it waits for, the delay [s]),
+    or None."""
+    after: list[tuple[int, float] | None] = []
+    for i, (_, text, delay) in enumerate(links):
+        if text is None:
+            after.append(None)
+            continue
+        field = f"{st.field('moves')}[{i}].after"
+        seq_part, _, move_part = text.partition(".")
+        if seq_part not in sequence_names:
+            raise InputError(st.file, field, f"is {short_text(text)}: no sequence {seq_part!r}; allowed: "
+                             f"\"<sequence>.<move index or name>\" of the sequences {', '.join(sequence_names)}")
+        if (seq_part, move_part) not in index:
+            raise InputError(st.file, field, f"is {short_text(text)}: sequence {seq_part} has no move {move_part!r}")
+        if seq_part in free_sequences and move_part.isdigit():
+            raise InputError(st.file, field, f"is {short_text(text)}: sequence {seq_part} has a free order, so its moves "
+                             "are named by name, not by index; allowed: \"<sequence>.<move name>\"")
+        after.append((index[(seq_part, move_part)], delay))
+    return after
 
 
 def _check_periodic(file: str, field: str, sequence: Sequence, moves, axes: list[Axis]) -> None:
@@ -237,7 +250,6 @@ def _read_moves(top: "StudyTable | SequenceTable", axes: list[Axis], mechanics: 
                 sequence_fields: list | None = None) -> list[Move]:
     """The move list of ``top``; ``sequence_fields``, when given, receives per move (name, after, after_delay_s),
     the fields a sequence's moves may have besides a move's."""
-    by_name = {a.name: a for a in axes}
     moves = []
     tables = top.list_of_tables("moves", [])
     if len(tables) > MAX_MOVES:
@@ -245,63 +257,78 @@ def _read_moves(top: "StudyTable | SequenceTable", axes: list[Axis], mechanics: 
     position = np.array([a.initial_position for a in axes], dtype=float)   # where each move starts
     for k, mt in enumerate(tables):
         if sequence_fields is not None:
-            after = mt.string("after") if mt.has("after") else None
-            delay = mt.number("after_delay_s", 0.0, ge=0.0, le=3600.0)
-            if delay and after is None:
-                raise mt.error("after_delay_s", "goes with after = \"<sequence>.<move>\"")
-            move_name = mt.string("name", str(k))
-            if not move_name or len(move_name) > 100 or not move_name.isprintable() or "." in move_name:
-                raise mt.error("name", f"is {short_text(move_name)}; allowed: up to 100 printable characters without '.'")
-            if move_name in [f[0] for f in sequence_fields]:     # after = "<sequence>.<name>" would be ambiguous
-                raise mt.error("name", f"is {short_text(move_name)}, the name (or index) of another move of this sequence; "
-                               "allowed: a name no other move of the sequence has")
-            sequence_fields.append((move_name, after, delay))
-        if mt.has("setpoints") or mt.has("path"):
-            move = (_read_stream_move(mt, axes, mechanics, bus_cycle_s, top.base_of("moves")) if mt.has("setpoints")
-                    else _read_path_move(mt, axes, mechanics, bus_cycle_s, position, buses))
-            moves.append(move)
-            for name, value in move.targets.items():
-                position[[a.name for a in axes].index(name)] = value
-            continue
-        targets_t = mt.table("targets_rad")
-        if not targets_t.keys():
-            raise mt.error("targets_rad", "at least one axis target is required")
-        targets = {}
-        for axis_name in targets_t.keys():
-            if axis_name not in by_name:
-                raise targets_t.error(axis_name, f"unknown axis; axes are: {', '.join(by_name)}")
-            value = targets_t.number(axis_name)
-            k = mechanics.joint_names.index(by_name[axis_name].joint)
-            lo, hi = mechanics.lower_limits[k], mechanics.upper_limits[k]
-            if not lo <= value <= hi:
-                raise targets_t.error(axis_name, f"is {value:g} rad; allowed: within the joint limits [{lo:g}, {hi:g}] rad")
-            targets[axis_name] = value
-        targets_t.finish()
-        limits = {}
-        for key, attr in (("max_velocity_rad_s", "max_velocity"), ("max_acceleration_rad_s2", "max_acceleration"),
-                          ("max_jerk_rad_s3", "max_jerk")):
-            lt = mt.table(key, {})
-            values = {}
-            for axis_name in targets:
-                default = getattr(by_name[axis_name], attr)
-                upper = by_name[axis_name].velocity_limit if attr == "max_velocity" else None
-                if upper is not None:
-                    values[axis_name] = lt.number(axis_name, default, ge=MIN_VELOCITY, le=upper * (1 + 1e-12))
-                elif attr == "max_acceleration":
-                    values[axis_name] = lt.number(axis_name, default, ge=MIN_ACCELERATION, le=MAX_ACCELERATION)
-                else:
-                    values[axis_name] = lt.number(axis_name, default, ge=MIN_JERK, le=MAX_JERK)
-            for extra in lt.keys():
-                if extra not in targets:
-                    raise lt.error(extra, f"no target for this axis in this move; moving axes: {', '.join(targets)}")
-            lt.finish()
-            limits[attr] = values
-        dwell = mt.number("dwell_s", 0.0, ge=0.0, le=3600.0)
-        moves.append(Move(targets=targets, dwell_s=dwell, synchronized=mt.boolean("synchronized", True),
-                          min_dwell_s=mt.number("min_dwell_s", dwell, ge=0.0, le=dwell),
-                          max_velocity=limits["max_velocity"], max_acceleration=limits["max_acceleration"],
-                          max_jerk=limits["max_jerk"]))
-        mt.finish()
-        for name, value in targets.items():
+            sequence_fields.append(_sequence_fields(mt, k, sequence_fields))
+        if mt.has("setpoints"):
+            move = _read_stream_move(mt, axes, mechanics, bus_cycle_s, top.base_of("moves"))
+        elif mt.has("path"):
+            move = _read_path_move(mt, axes, mechanics, bus_cycle_s, position, buses)
+        else:
+            move = _read_positioning_move(mt, axes, mechanics)
+        moves.append(move)
+        for name, value in move.targets.items():
             position[[a.name for a in axes].index(name)] = value
     return moves
+
+
+def _sequence_fields(mt: Table, k: int, earlier: list) -> tuple[str, str | None, float]:
+    """A sequence's move's own fields: its name (default its index), ``after`` and ``after_delay_s``."""
+    after = mt.string("after") if mt.has("after") else None
+    delay = mt.number("after_delay_s", 0.0, ge=0.0, le=3600.0)
+    if delay and after is None:
+        raise mt.error("after_delay_s", "goes with after = \"<sequence>.<move>\"")
+    move_name = mt.string("name", str(k))
+    if not move_name or len(move_name) > 100 or not move_name.isprintable() or "." in move_name:
+        raise mt.error("name", f"is {short_text(move_name)}; allowed: up to 100 printable characters without '.'")
+    if move_name in [f[0] for f in earlier]:     # after = "<sequence>.<name>" would be ambiguous
+        raise mt.error("name", f"is {short_text(move_name)}, the name (or index) of another move of this sequence; "
+                       "allowed: a name no other move of the sequence has")
+    return move_name, after, delay
+
+
+def _read_positioning_move(mt: Table, axes: list[Axis], mechanics: Mechanics) -> Move:
+    """A positioning move: targets within the joint limits, its v/a/j limits per axis (default the axis'), dwell."""
+    by_name = {a.name: a for a in axes}
+    targets_t = mt.table("targets_rad")
+    if not targets_t.keys():
+        raise mt.error("targets_rad", "at least one axis target is required")
+    targets = {}
+    for axis_name in targets_t.keys():
+        if axis_name not in by_name:
+            raise targets_t.error(axis_name, f"unknown axis; axes are: {', '.join(by_name)}")
+        value = targets_t.number(axis_name)
+        k = mechanics.joint_names.index(by_name[axis_name].joint)
+        lo, hi = mechanics.lower_limits[k], mechanics.upper_limits[k]
+        if not lo <= value <= hi:
+            raise targets_t.error(axis_name, f"is {value:g} rad; allowed: within the joint limits [{lo:g}, {hi:g}] rad")
+        targets[axis_name] = value
+    targets_t.finish()
+    limits = {attr: _move_limits(mt, key, attr, targets, by_name) for key, attr in (
+        ("max_velocity_rad_s", "max_velocity"), ("max_acceleration_rad_s2", "max_acceleration"),
+        ("max_jerk_rad_s3", "max_jerk"))}
+    dwell = mt.number("dwell_s", 0.0, ge=0.0, le=3600.0)
+    move = Move(targets=targets, dwell_s=dwell, synchronized=mt.boolean("synchronized", True),
+                min_dwell_s=mt.number("min_dwell_s", dwell, ge=0.0, le=dwell),
+                max_velocity=limits["max_velocity"], max_acceleration=limits["max_acceleration"],
+                max_jerk=limits["max_jerk"])
+    mt.finish()
+    return move
+
+
+def _move_limits(mt: Table, key: str, attr: str, targets: dict[str, float], by_name: dict[str, Axis]) -> dict:
+    """One of a positioning move's limit tables (``key``), per moving axis within its documented range."""
+    lt = mt.table(key, {})
+    values = {}
+    for axis_name in targets:
+        default = getattr(by_name[axis_name], attr)
+        upper = by_name[axis_name].velocity_limit if attr == "max_velocity" else None
+        if upper is not None:
+            values[axis_name] = lt.number(axis_name, default, ge=MIN_VELOCITY, le=upper * (1 + 1e-12))
+        elif attr == "max_acceleration":
+            values[axis_name] = lt.number(axis_name, default, ge=MIN_ACCELERATION, le=MAX_ACCELERATION)
+        else:
+            values[axis_name] = lt.number(axis_name, default, ge=MIN_JERK, le=MAX_JERK)
+    for extra in lt.keys():
+        if extra not in targets:
+            raise lt.error(extra, f"no target for this axis in this move; moving axes: {', '.join(targets)}")
+    lt.finish()
+    return values
