@@ -306,12 +306,29 @@ def _integrate(t, p):
     return float(np.sum(0.5 * (p[1:] + p[:-1]) * np.diff(t)))
 
 
+def _voraus_fit(cycles: dict, train: list) -> tuple[list, list, np.ndarray]:
+    """The loss chain fitted on the ``train`` cycles: per motor P_el - P_mech = R_eq i² + k_h |w| + k_e w² (copper
+    + iron/drag, energyopt's structure) and the user model's R alone; the inverter and standby
+    P_dc - Σ P_el = Σ (V0 |i| + r i²) + P_standby (conduction/switching ∝ |i|, i²)."""
+    from .identify.losses import nonnegative_fit
+
+    motor_fit, user_fit = [], []
+    for j in range(6):
+        X = np.vstack([np.column_stack([c["axes"][j]["i"] ** 2, np.abs(c["axes"][j]["w"]), c["axes"][j]["w"] ** 2])
+                       for c in (cycles[k] for k in train)])
+        y = np.concatenate([cycles[k]["axes"][j]["el"] - cycles[k]["axes"][j]["mech"] for k in train])
+        motor_fit.append(nonnegative_fit(X, y, ("R_eq", "k_h", "k_e")).values)
+        user_fit.append(nonnegative_fit(X[:, :1], y, ("R",)).values)   # the generic user model: mechanical + I²R only
+    X = np.vstack([np.column_stack([sum(ax["i"] for ax in c["axes"]), sum(ax["i"] ** 2 for ax in c["axes"]),
+                                    np.ones_like(c["t"])]) for c in (cycles[k] for k in train)])
+    y = np.concatenate([c["dc_power"] - sum(ax["el"] for ax in c["axes"]) for c in (cycles[k] for k in train)])
+    return motor_fit, user_fit, nonnegative_fit(X, y, ("V0", "r", "standby")).values
+
+
 def voraus_cases(measured: Path | None) -> list[Case]:
     """The loss chain of a real robot identified on two of its cycles, its electrical and DC energy predicted on
     the others, with the non-negative fit of ``energyopt identify --what losses`` (identify.losses): the sample
     has no URDF, so the chain is fitted on its own measured powers rather than through a study's twin."""
-    from .identify.losses import nonnegative_fit
-
     path = Path(measured) if measured else default_measured_path()
     source = f"voraus-AD sample ({path.name}): measured DC input and per-axis electrical power of a 6-axis robot"
     try:
@@ -323,19 +340,7 @@ def voraus_cases(measured: Path | None) -> list[Case]:
     cycles = _voraus_cycles(path)
     ids = sorted(cycles)
     train, test = ids[:2], ids[2:]
-    # motor: P_el - P_mech = R_eq i² + k_h |w| + k_e w² (copper + iron/drag, energyopt's structure)
-    motor_fit, user_fit = [], []
-    for j in range(6):
-        X = np.vstack([np.column_stack([c["axes"][j]["i"] ** 2, np.abs(c["axes"][j]["w"]), c["axes"][j]["w"] ** 2])
-                       for c in (cycles[k] for k in train)])
-        y = np.concatenate([cycles[k]["axes"][j]["el"] - cycles[k]["axes"][j]["mech"] for k in train])
-        motor_fit.append(nonnegative_fit(X, y, ("R_eq", "k_h", "k_e")).values)
-        user_fit.append(nonnegative_fit(X[:, :1], y, ("R",)).values)   # the generic user model: mechanical + I²R only
-    # inverter + standby: P_dc - Σ P_el = Σ (V0 |i| + r i²) + P_standby (conduction/switching ∝ |i|, i²)
-    X = np.vstack([np.column_stack([sum(ax["i"] for ax in c["axes"]), sum(ax["i"] ** 2 for ax in c["axes"]),
-                                    np.ones_like(c["t"])]) for c in (cycles[k] for k in train)])
-    y = np.concatenate([c["dc_power"] - sum(ax["el"] for ax in c["axes"]) for c in (cycles[k] for k in train)])
-    inverter = nonnegative_fit(X, y, ("V0", "r", "standby")).values
+    motor_fit, user_fit, inverter = _voraus_fit(cycles, train)
     cases = []
     note = (f"identified on cycles {train}; motor R_eq [Ω-equiv.] = "
             + ", ".join(f"{f[0]:.2f}" for f in motor_fit)

@@ -218,6 +218,22 @@ def _pareto_plot(result) -> dict:
                                    "showscale": True, "size": 10, "colorbar": {"title": cur}}}]}
 
 
+def _prediction_table(d: dict) -> dict:
+    """Per log and axis the measured energy, the study's and the calibrated study's prediction."""
+    rows = []
+    for log in d["residuals"]["after"]:
+        held = "held out" if log in d["hold_out"] else "fitted"
+        for axis, after in d["residuals"]["after"][log].items():
+            before = d["residuals"]["before"][log][axis]
+            rows.append([Path(log).name, held, axis, f"{after['measured_energy_j']:.2f}",
+                         f"{before['predicted_energy_j']:.2f} ({before['energy_error_percent']:+.2f} %)",
+                         f"{after['predicted_energy_j']:.2f} ({after['energy_error_percent']:+.2f} %)",
+                         f"{before['rms_error_a']:.4f}", f"{after['rms_error_a']:.4f}"])
+    return {"title": "Prediction before and after calibration",
+            "columns": ["log", "", "axis", "measured energy [J]", "before [J]", "after [J]",
+                        "rms current error before [A]", "after [A]"], "rows": rows}
+
+
 def identification_page(ident) -> dict:
     """``energyopt identify``: the identified values, and per log and axis measured current against the
     study's prediction before and after calibration, with the energies."""
@@ -255,18 +271,7 @@ def identification_page(ident) -> dict:
                        "rows": [["mass [kg]", f"{p['mass_kg']:.4g}", f"{p['study_mass_kg']:.4g}"],
                                 ["centre of mass [m]", ", ".join(f"{x:.4g}" for x in p["center_of_mass_m"]),
                                  ", ".join(f"{x:.4g}" for x in p["study_center_of_mass_m"])]]})
-    rows = []
-    for log in d["residuals"]["after"]:
-        held = "held out" if log in d["hold_out"] else "fitted"
-        for axis, after in d["residuals"]["after"][log].items():
-            before = d["residuals"]["before"][log][axis]
-            rows.append([Path(log).name, held, axis, f"{after['measured_energy_j']:.2f}",
-                         f"{before['predicted_energy_j']:.2f} ({before['energy_error_percent']:+.2f} %)",
-                         f"{after['predicted_energy_j']:.2f} ({after['energy_error_percent']:+.2f} %)",
-                         f"{before['rms_error_a']:.4f}", f"{after['rms_error_a']:.4f}"])
-    tables.append({"title": "Prediction before and after calibration",
-                   "columns": ["log", "", "axis", "measured energy [J]", "before [J]", "after [J]",
-                               "rms current error before [A]", "after [A]"], "rows": rows})
+    tables.append(_prediction_table(d))
     plots = []
     for log, series in ident.series.items():
         for k, axis in enumerate(ident.study.axis_names):

@@ -77,38 +77,10 @@ def sweep_from_document(document: dict[str, Any], path: Path) -> dict[str, Any]:
         ot = st.table("optimise")
         options = _optimise_options(ot)
     st.finish()
-    params = []
     tables = top.list_of_tables("parameters")
     if not tables:
         raise top.error("parameters", "at least one [[parameters]] table is required")
-    for k, pt in enumerate(tables):
-        name = pt.string("path")
-        if not name or any(not part for part in name.split(".")):
-            raise pt.error("path", f"is {name!r}; allowed: a dotted field path of the study, e.g. bus.extra_capacitance_f")
-        kinds = [kind for kind in ("values", "range") if pt.has(kind)]
-        if len(kinds) != 1:
-            raise pt.error("values", "give either values = [...] or range = [low, high] (with count, or sampled)")
-        if kinds[0] == "values":
-            values = pt.raw("values")
-            if not isinstance(values, list) or not values:
-                raise pt.error("values", "allowed: a non-empty list of values")
-            _check_one_kind(pt, values)
-            params.append({"path": name, "values": values})
-        else:
-            low, high = pt.vector("range", 2)
-            if not low < high:
-                raise pt.error("range", f"is [{low:g}, {high:g}]: empty; allowed: low < high")
-            scale = pt.string("scale", "linear", choices=("linear", "log"))
-            if scale == "log" and low <= 0:
-                raise pt.error("range", f"starts at {low:g}; allowed: a positive low end on a log scale")
-            entry = {"path": name, "range": (low, high), "scale": scale}
-            if design in ("grid", "zip"):
-                count = pt.integer("count", ge=1, le=MAX_CASES) if pt.has("count") else None
-                if count is None:
-                    raise pt.error("count", "missing; a range on a grid or zip design needs count = <number of values>")
-                entry["values"] = list(np.geomspace(low, high, count) if scale == "log" else np.linspace(low, high, count))
-            params.append(entry)
-        pt.finish()
+    params = [_parameter(pt, design) for pt in tables]
     outputs_t = top.table("outputs", {})
     keep = outputs_t.raw("keep", None)
     if keep is not None and (not isinstance(keep, list) or not all(isinstance(x, str) for x in keep)):
@@ -121,6 +93,38 @@ def sweep_from_document(document: dict[str, Any], path: Path) -> dict[str, Any]:
         raise InputError(str(path), "parameters", f"give {len(cases)} cases; allowed: at most {MAX_CASES}")
     return {"path": path, "study": base, "design": design, "action": action, "options": options,
             "parameters": [p["path"] for p in params], "cases": cases, "keep": keep}
+
+
+def _parameter(pt: Table, design: str) -> dict[str, Any]:
+    """One ``[[parameters]]`` table: its dotted path and its values, or its range (with a count on a grid or
+    zip design: the values; sampled otherwise)."""
+    name = pt.string("path")
+    if not name or any(not part for part in name.split(".")):
+        raise pt.error("path", f"is {name!r}; allowed: a dotted field path of the study, e.g. bus.extra_capacitance_f")
+    kinds = [kind for kind in ("values", "range") if pt.has(kind)]
+    if len(kinds) != 1:
+        raise pt.error("values", "give either values = [...] or range = [low, high] (with count, or sampled)")
+    if kinds[0] == "values":
+        values = pt.raw("values")
+        if not isinstance(values, list) or not values:
+            raise pt.error("values", "allowed: a non-empty list of values")
+        _check_one_kind(pt, values)
+        pt.finish()
+        return {"path": name, "values": values}
+    low, high = pt.vector("range", 2)
+    if not low < high:
+        raise pt.error("range", f"is [{low:g}, {high:g}]: empty; allowed: low < high")
+    scale = pt.string("scale", "linear", choices=("linear", "log"))
+    if scale == "log" and low <= 0:
+        raise pt.error("range", f"starts at {low:g}; allowed: a positive low end on a log scale")
+    entry = {"path": name, "range": (low, high), "scale": scale}
+    if design in ("grid", "zip"):
+        count = pt.integer("count", ge=1, le=MAX_CASES) if pt.has("count") else None
+        if count is None:
+            raise pt.error("count", "missing; a range on a grid or zip design needs count = <number of values>")
+        entry["values"] = list(np.geomspace(low, high, count) if scale == "log" else np.linspace(low, high, count))
+    pt.finish()
+    return entry
 
 
 def _check_paths(path: Path, base: Path, params: list[dict]) -> None:
