@@ -17,7 +17,7 @@ import pytest
 import tomli_w
 
 import energyopt
-from conftest import REPO, pendulum_document, write_study
+from conftest import REFERENCE_STUDY, REPO, pendulum_document, write_study
 from energyopt.cli import main
 from energyopt.errors import InputError, SolverError
 from energyopt.optimisers.core import cycle_energy
@@ -466,3 +466,24 @@ def test_no_module_over_500_lines_and_no_function_over_60():
                 if name not in generated:
                     long.append(f"{name} ({node.end_lineno - node.lineno + 1})")
     assert not big and not long, (big, long)
+
+
+def test_a_new_kind_is_its_module_and_one_registry_entry(tmp_path, capsys, monkeypatch):
+    """docs/architecture.md: a kind's own module (tests/example_kind.py) and one entry in the registry, and the
+    dispatcher, the command line, its --help and the report know it."""
+    import example_kind
+    from energyopt.optimisers.registry import Kind
+    monkeypatch.setitem(KINDS, "example", Kind("example", example_kind.optimise_example, ("weight", "progress"),
+                                               "each move's axes synchronised or each at its own pace", example_kind.REPORT))
+    study = energyopt.load_study(REFERENCE_STUDY)
+    result = energyopt.optimise(study, vary="example")
+    assert result.decision.kind == "example" and result.report.title == "Synchronisation choice"
+    assert result.optimised.duration_s == result.baseline.duration_s          # the same cycle, as every kind
+    assert energyopt.simulate(result.optimised_study).cycle_energy_j == result.optimised.cycle_energy_j
+    with pytest.raises(InputError, match="seed"):
+        energyopt.optimise(study, vary="example", seed=1)        # an option it does not take, named
+    assert main(["optimise", str(study.path), "--vary", "example", "--out", str(tmp_path / "out"), "--quiet"]) == 0
+    assert (tmp_path / "out" / "report.md").read_text().startswith("# Synchronisation choice: pick_and_place")
+    capsys.readouterr()
+    assert main(["optimise", "--help"]) == 0
+    assert "each move's axes synchronised or each at its own pace" in " ".join(capsys.readouterr().out.split())
