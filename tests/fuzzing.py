@@ -648,13 +648,14 @@ def warnings_ignored():
 def _trim_caches() -> None:
     """Each mutated robot builds its own step; keep the in-process caches from growing without bound."""
     import importlib
-    closed_loop = importlib.import_module("energyopt.sim.closed_loop")
+    compile_ = importlib.import_module("energyopt.sim.compile")
+    setup = importlib.import_module("energyopt.sim.setup")
     simulate = importlib.import_module("energyopt.sim.simulate")   # the module, not the function of that name
     lanes = importlib.import_module("energyopt.sim.lanes")
-    if len(simulate._STEP_CACHE) > 4:
-        simulate._STEP_CACHE.clear()
+    if len(setup._STEP_CACHE) > 4:
+        setup._STEP_CACHE.clear()
         simulate._RUNNERS.clear()
-        closed_loop._LOADED.clear()
+        compile_._LOADED.clear()
     if len(lanes._RUNNERS) > 4:
         lanes._RUNNERS.clear()
 

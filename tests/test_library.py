@@ -233,7 +233,7 @@ def test_every_parameter_the_cli_can_reach_has_its_flag_in_one_table():
 def test_no_message_outside_the_cli_names_a_flag():
     """A library call's error says max_cycle_time_s, not --max-cycle-time (the CLI spells it, FLAGS)."""
     for file in (REPO / "energyopt").rglob("*.py"):
-        if file.name == "cli.py":
+        if "cli" in file.relative_to(REPO / "energyopt").parts[:1]:       # the command line speaks in flags
             continue
         for node in ast.walk(ast.parse(file.read_text())):
             if isinstance(node, ast.Raise) and node.exc is not None:

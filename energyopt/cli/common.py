@@ -24,6 +24,7 @@ def write_atomically(out: Path, write) -> list[Path]:
 
 
 def udp_address(text: str, option: str) -> tuple[str, int]:
+    """HOST and PORT of ``udp://HOST:PORT`` given as ``option``; an error naming the option otherwise."""
     import re
     match = re.fullmatch(r"udp://([A-Za-z0-9.\-]+):(\d{1,5})", text or "")
     if not match or not 1 <= int(match.group(2)) <= 65535:
