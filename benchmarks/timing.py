@@ -16,7 +16,7 @@ import numpy as np
 
 import energyopt
 from energyopt.motion.path_moves import GRID_POINTS, path_stream, smoothing_samples
-from energyopt.study import regeneration_credit_and_voltage
+from energyopt.model.bus import regeneration_credit_and_voltage
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -19,7 +19,7 @@ import numpy as np  # noqa: E402
 import energyopt  # noqa: E402
 from energyopt.optimisers.core import cycle_energy, peak_supply_current  # noqa: E402
 from energyopt.motion.path_moves import path_stream  # noqa: E402
-from energyopt.study import regeneration_credit_and_voltage  # noqa: E402
+from energyopt.model.bus import regeneration_credit_and_voltage  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 STRETCH = 1.3
