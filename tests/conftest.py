@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -113,7 +114,6 @@ class Wheel:
 
     def run(self, args: list[str], timeout: float = 600, cwd: Path | None = None) -> "subprocess.CompletedProcess[str]":
         """``args`` in ``cwd`` (default: the work folder), both outside the checkout."""
-        import subprocess
         env = {**os.environ, "PYTHONPATH": ""}
         return subprocess.run(args, cwd=cwd or self.work, capture_output=True, text=True, timeout=timeout, env=env)
 
@@ -132,7 +132,6 @@ def installed_wheel(tmp_path_factory) -> Wheel:
     (a .pth file adds that site-packages after the venv's own, written after the wheel is installed so that pip
     sees no energyopt there): nothing is downloaded, and the venv's own energyopt is the wheel's."""
     import site
-    import subprocess
     root = tmp_path_factory.mktemp("wheel")
     source = _copy_of_checkout(root / "source")
     built = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w",

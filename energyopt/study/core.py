@@ -61,7 +61,7 @@ class Study:
 
     def __post_init__(self) -> None:
         for name in ("document", "origins"):
-            object.__setattr__(self, name, freeze(dict(getattr(self, name))))
+            object.__setattr__(self, name, freeze(getattr(self, name)))
         for name in ("axes", "moves", "buses", "sequences"):
             object.__setattr__(self, name, tuple(getattr(self, name)))
 

@@ -63,8 +63,8 @@ def sweep_from_document(document: dict[str, Any], path: Path) -> dict[str, Any]:
     st = top.table("sweep")
     study = st.string("study")
     base = (path.parent / study).resolve()
-    if not base.is_file() and not Path(study).suffix and study in shipped_study_files():
-        base = shipped_study_files()[study]
+    if not base.is_file() and not Path(study).suffix:
+        base = shipped_study_files().get(study, base)
     if not base.is_file():
         raise st.error("study", f"is {study!r}: no such file (relative to {path.name}); allowed: a study TOML file "
                        "or a shipped study's name")
