@@ -203,6 +203,54 @@ class Gearbox:
 
 
 @dataclass(frozen=True)
+class Brake:
+    """A motor's fail-safe holding brake (electrically releasing: it holds while its coil is off), motor side.
+
+    ``coil_power_w`` is drawn from the 24 V control supply whenever the brake is released; ``engage_time_s``
+    (the data sheets' connection time t1, "close") runs from the coil switched off until the brake holds,
+    ``release_time_s`` (disconnection time t2, "open") from the coil switched on until the shaft is free."""
+
+    holding_torque_nm: float
+    coil_power_w: float
+    engage_time_s: float
+    release_time_s: float
+    origin: str = "brake"
+
+    def __post_init__(self):
+        _validate(self, self.origin, {
+            "holding_torque_nm": {"gt": 0.0, "le": 1e5}, "coil_power_w": {"ge": 0.0, "le": 1e4},
+            "engage_time_s": {"ge": 0.0, "le": 10.0}, "release_time_s": {"ge": 0.0, "le": 10.0},
+        })
+
+
+@dataclass(frozen=True)
+class ControlSupply:
+    """A drive's 24 V side: its control electronics, the power-saving levels a fieldbus energy profile
+    (PROFIenergy, Sercos Energy) can command, and the supply that feeds it (and the motor's brake) from the mains."""
+
+    electronics_power_w: float
+    off_power_w: float
+    power_stage_enable_time_s: float
+    wake_time_s: float
+    supply_efficiency: float
+    origin: str = "control"
+
+    def __post_init__(self):
+        _validate(self, self.origin, {
+            "electronics_power_w": {"ge": 0.0, "le": 1e4}, "off_power_w": {"ge": 0.0, "le": 1e4},
+            "power_stage_enable_time_s": {"ge": 0.0, "le": 10.0}, "wake_time_s": {"ge": 0.0, "le": 600.0},
+            "supply_efficiency": {"gt": 0.0, "le": 1.0},
+        })
+        if self.off_power_w > self.electronics_power_w:
+            raise InputError(self.origin, "off_power_w", f"is {self.off_power_w:g} W; allowed: at most "
+                             f"electronics_power_w ({self.electronics_power_w:g} W)")
+
+
+#: the 24 V side of a drive whose file has no [control] table: nothing counted, no power-saving mode but brake
+NO_CONTROL_DATA = ControlSupply(0.0, 0.0, 0.0, 0.0, 1.0, "no [control] table")
+
+
+@dataclass(frozen=True)
 class DriveTrain:
     """Everything between the DC link and one joint."""
 
@@ -211,6 +259,10 @@ class DriveTrain:
     controller: Controller
     gearbox: Gearbox
     sources: dict[str, str] = field(default_factory=dict, compare=False)
+    #: the motor's holding brake (None: the motor file has no [brake] table)
+    brake: Brake | None = None
+    #: the drive's 24 V side (the drive file's [control] table)
+    control: ControlSupply = NO_CONTROL_DATA
 
     @property
     def current_limit_a(self) -> float:
@@ -286,8 +338,29 @@ def load_motor(path: Path, overrides: Table | None = None) -> tuple[Motor, dict]
     doc = read_toml(path)
     top = Table(doc, path)
     motor, sources = _read_sourced(top.raw("motor"), Motor, str(path), "motor", overrides)
+    top.raw("brake", None)              # read by load_brake
     top.finish()
     return motor, sources
+
+
+def load_brake(path: Path, overrides: Table | None = None) -> tuple[Brake | None, dict]:
+    """The ``[brake]`` table of a motor file (None when the motor has none) and each value's source."""
+    doc = read_toml(path)
+    if "brake" not in doc:
+        if overrides is not None and overrides.keys():
+            raise overrides.error(overrides.keys()[0], f"the motor {path} has no [brake] table to override")
+        return None, {}
+    return _read_sourced(doc["brake"], Brake, str(path), "brake", overrides)
+
+
+def load_control(path: Path, overrides: Table | None = None) -> tuple[ControlSupply, dict]:
+    """The ``[control]`` table of a drive file (:data:`NO_CONTROL_DATA` when it has none) and the sources."""
+    doc = read_toml(path)
+    if "control" not in doc:
+        if overrides is not None and overrides.keys():
+            raise overrides.error(overrides.keys()[0], f"the drive {path} has no [control] table to override")
+        return NO_CONTROL_DATA, {}
+    return _read_sourced(doc["control"], ControlSupply, str(path), "control", overrides)
 
 
 def load_drive(path: Path, inverter_overrides: Table | None = None,
@@ -297,6 +370,7 @@ def load_drive(path: Path, inverter_overrides: Table | None = None,
     top = Table(doc, path)
     inverter, s1 = _read_sourced(top.raw("inverter"), Inverter, str(path), "inverter", inverter_overrides)
     controller, s2 = _read_sourced(top.raw("controller"), Controller, str(path), "controller", controller_overrides)
+    top.raw("control", None)            # read by load_control
     top.finish()
     return inverter, controller, {**s1, **s2}
 

@@ -100,7 +100,7 @@ def _setpoint_tables(doc: dict[str, Any]):
                 yield move
 
 
-def _step(name: str, study: Study, result, base) -> dict[str, Any]:
+def step_row(name: str, study: Study, result, base) -> dict[str, Any]:
     """One row of the steps table: a closed-loop run on ``study``'s hardware, against the study as written."""
     return _figures_step(name, study, {"cycle_energy_j": cycle_energy(result.summary()),
                                        "peak_supply_current_a": peak_supply_current(result),
@@ -157,18 +157,18 @@ def compose(study: Study, motion: Callable[..., OptimisationResult], motion_name
         alone_motion = run_motion(study)
         base = alone_motion.baseline
         scorer = Scorer(study, base, objective, weight)
-        steps = [_step("as written", study, base, base)]
+        steps = [step_row("as written", study, base, base)]
         if "study's motion" in alone_motion.stats.get("motions", {}):      # the sequencing alone, inside the motion
             steps.append(_figures_step("sequence alone", study, alone_motion.stats["motions"]["study's motion"], base))
         candidates = []                            # (score, name, study, closed-loop run, result)
         motion_study = stages.load(alone_motion)
-        steps.append(_step(f"{motion_name} alone", motion_study, alone_motion.optimised, base))
+        steps.append(step_row(f"{motion_name} alone", motion_study, alone_motion.optimised, base))
         candidates.append((scorer(motion_study, alone_motion.optimised), steps[-1]["step"], motion_study,
                            alone_motion.optimised, alone_motion))
         note(steps[-1]["step"], candidates[-1][0])
         alone_hardware = run_hardware(study, "as written")
         hardware_study = stages.load(alone_hardware)
-        steps.append(_step("hardware alone", hardware_study, alone_hardware.optimised, base))
+        steps.append(step_row("hardware alone", hardware_study, alone_hardware.optimised, base))
         candidates.append((scorer(hardware_study, alone_hardware.optimised), steps[-1]["step"], hardware_study,
                            alone_hardware.optimised, alone_hardware))
         note(steps[-1]["step"], candidates[-1][0])
@@ -197,11 +197,11 @@ def _alternate(study: Study, motion_name: str, current: Study, current_score: fl
             chosen_hardware = {link: current.hardware.fitted[link] for link in study.hardware.links}
             r = run_motion(with_hardware(study, chosen_hardware))
             current = stages.load(r)
-            steps.append(_step(label, current, r.optimised, base))
+            steps.append(step_row(label, current, r.optimised, base))
             candidates.append((scorer(current, r.optimised), label, current, r.optimised, r))
         r = run_hardware(current, label)
         current, label = stages.load(r), f"{label} + hardware"
-        steps.append(_step(label, current, r.optimised, base))
+        steps.append(step_row(label, current, r.optimised, base))
         candidates.append((scorer(current, r.optimised), label, current, r.optimised, r))
         note(label, candidates[-1][0])
         gain = current_score - candidates[-1][0]
@@ -217,7 +217,7 @@ def _composition_stats(study: Study, motion_name: str, chosen_name: str, steps: 
     setup = study.hardware
     return {"method": f"each decision alone on the study as written, then {motion_name} and hardware alternated "
                       "from each other's optima until a round gains nothing; every optimum a candidate, the closed "
-                      "loop deciding", "chosen": chosen_name, "steps": steps + [dict(_step(
+                      "loop deciding", "chosen": chosen_name, "steps": steps + [dict(step_row(
                           f"chosen: {chosen_name}", chosen_study, optimised, base), step="chosen")],
             "hardware": {link: describe(setup, h) for link, h in chosen_study.hardware.fitted.items()},
             "baseline_hardware": {link: describe(setup, h) for link, h in setup.fitted.items()},

@@ -2,9 +2,10 @@
 scripts call (as qpsolvers keeps one registry of solvers behind one ``solve_qp``).
 
 A kind is what an optimiser varies: ``limits`` (limits.py), ``timing`` (timing.py), ``trajectory``
-(trajectory.py), ``sequence`` (sequence.py), ``hardware`` (hardware.py), and the compositions that exist:
-``limits,sequence`` (sequence.py), ``trajectory,sequence`` (cell_motion.py) and the hardware with each motion
-kind of a cell (compose.py). Each entry
+(trajectory.py), ``sequence`` (sequence.py), ``hardware`` (hardware.py), ``standby`` (standby.py), and the
+compositions that exist: ``limits,sequence`` (sequence.py), ``trajectory,sequence`` (cell_motion.py), the hardware
+with each motion kind of a cell (compose.py), and the power-saving modes with every other kind or composition
+(compose_standby.py). Each entry
 names its function, the options it takes, and its parts; a composition is found whatever order its parts are
 written in. An option a kind does not take is an error naming the option and what the kind takes, so no option
 is silently dropped.
@@ -19,8 +20,9 @@ from typing import Any, Callable
 
 from ..errors import ArgumentError
 from ..study import Study
-from . import cell_motion, hardware, limits, sequence, timing, trajectory
+from . import cell_motion, hardware, limits, sequence, standby, timing, trajectory
 from .compose import compose, composed_report
+from .compose_standby import compose_standby, composed_standby_report
 from .core import OBJECTIVES, OPTIONS, OptimisationResult, Report, check_options as check_values, priced
 
 
@@ -78,6 +80,23 @@ KINDS.update({f"hardware,{motion}": Kind(
                    "timing")})
 
 
+def _with_standby(other: str) -> Callable[..., OptimisationResult]:
+    """The power-saving modes composed with the kind ``other`` (compose_standby.py), which gets its own options."""
+    def run(study: Study, **options) -> OptimisationResult:
+        return compose_standby(study, KINDS[other].function, other, f"{other},standby", **options)
+    return run
+
+
+KINDS["standby"] = Kind("standby", standby.optimise_standby, ("weight", "progress"),
+                        "the power-saving mode of each axis in each dwell (hold, brake, drive_off) and of each DC link "
+                        "(on, hibernate)", standby.REPORT)
+KINDS.update({f"{other},standby": Kind(
+    f"{other},standby", _with_standby(other),
+    tuple(dict.fromkeys(("weight",) + tuple(o for o in KINDS[other].options if o != "pareto"))),
+    f"{other} with the power-saving modes of the dwells, each decided for the other's optimum",
+    composed_standby_report(other)) for other in [k for k in KINDS if k != "standby"]})
+
+
 def atomic_kinds() -> list[Kind]:
     """The kinds that are no composition, in the registry's order."""
     return [k for k in KINDS.values() if len(k.parts) == 1]
@@ -87,12 +106,17 @@ def composition_rule() -> str:
     """How the registry composes kinds, in words, from its entries: which kinds ``sequence`` joins, and that
     ``hardware`` joins every other kind and composition."""
     with_sequence = [next(iter(k.parts - {"sequence"})) for k in KINDS.values()
-                     if "sequence" in k.parts and "hardware" not in k.parts and len(k.parts) == 2]
-    others = [k for k in KINDS.values() if "hardware" not in k.parts]
-    hardware = all(frozenset({"hardware"}) | k.parts in {e.parts for e in KINDS.values()} for k in others)
+                     if "sequence" in k.parts and not k.parts & {"hardware", "standby"} and len(k.parts) == 2]
+    entries = {e.parts for e in KINDS.values()}
+
+    def joins_all(part: str, besides: set[str]) -> bool:
+        return all(frozenset({part}) | k.parts in entries for k in KINDS.values() if not k.parts & besides)
     rule = f"kinds join with commas, in any order: sequence with {', '.join(with_sequence[:-1])} or {with_sequence[-1]}"
-    return rule + ("; hardware with any other kind or composition (e.g. hardware,trajectory,sequence)" if hardware
-                   else "")
+    if joins_all("hardware", {"hardware", "standby"}):
+        rule += "; hardware with any of these (e.g. hardware,trajectory,sequence)"
+    if joins_all("standby", {"standby"}):
+        rule += "; standby with any kind or composition (e.g. hardware,trajectory,sequence,standby)"
+    return rule
 
 
 def kind(vary: str) -> Kind:

@@ -4,6 +4,8 @@ of {title, columns, rows} that report.md and report.html both render."""
 
 from __future__ import annotations
 
+from .standby import standby_tables
+
 
 def _money(value: float) -> str:
     return f"{value:,.0f}"
@@ -57,6 +59,7 @@ def decision_tables(result) -> list[dict]:
                                  f"{p['peak_supply_current_a']:.3f}", f"{p['current_percent']:+.1f}",
                                  f"{p['chopper_energy_j']:.2f}", _money(p["hardware_price"]), _money(p["cost"])]
                                 for p in st["steps"]]})
+    tables += standby_tables(result)
     if result.pareto and "hardware_price" in result.pareto[0]:
         tables.append({"title": "Pareto set (closed loop): cycle energy, peak supply current, hardware price",
                        "columns": ["cycle grid energy [J]", "peak supply current [A]", f"hardware price [{cur}]",

@@ -9,6 +9,7 @@ import numpy as np
 
 from ..optimisers.core import MOTION_BLOCK_UNITS, RESULT_WRITERS, cycle_energy
 from .decisions import decision_tables
+from .standby import SCHEDULE_UNITS, schedule_csv
 from .plots import pyplot
 
 
@@ -263,9 +264,18 @@ def _limits(result, d: dict, st: dict) -> list[str]:
     return lines
 
 
+def _standby(result, d: dict, st: dict) -> list[str]:
+    """The modes chosen and how the 24 V side is counted (the tables come with the decision tables)."""
+    chosen = st.get("standby", {}).get("axes", {})
+    modes = "; ".join(f"{axis}: {', '.join(m)}" for axis, m in chosen.items()) or "every axis holds in every dwell"
+    return ["", "## Power-saving modes", "", f"Chosen per axis and dwell: {modes}. The cycle grid energy counts the "
+            "brake coils from the mains through the 24 V supply; the drives' electronics are reported beside it "
+            "(docs/standby.md).", ""]
+
+
 #: the report sections a kind may name (core.Report.sections), each rendered from the result's statistics
 SECTIONS = {"method": _method, "trajectory_moves": _trajectory_moves, "path_moves": _path_moves,
-            "candidates": _candidates, "sequences": _sequences, "limits": _limits}
+            "candidates": _candidates, "sequences": _sequences, "limits": _limits, "standby": _standby}
 
 
 def write_result(result, out_dir: Path, html: bool = True) -> list[Path]:
@@ -297,6 +307,13 @@ def write_result(result, out_dir: Path, html: bool = True) -> list[Path]:
         written.append(path)
         path = out_dir / "motion_blocks.json"
         path.write_text(json.dumps({"units": MOTION_BLOCK_UNITS, "blocks": blocks}, indent=2) + "\n")
+        written.append(path)
+    if "schedule" in result.stats:
+        path = out_dir / "standby_schedule.csv"
+        path.write_text(schedule_csv(result.stats["schedule"]))
+        written.append(path)
+        path = out_dir / "standby_schedule.json"
+        path.write_text(json.dumps({"units": SCHEDULE_UNITS, "rests": result.stats["schedule"]}, indent=2) + "\n")
         written.append(path)
     written.extend(write_report(result, out_dir))
     if html:

@@ -230,12 +230,18 @@ class StepBuilder:
     @staticmethod
     def _enable_and_chopper(st: dict, enable, gravity_shaft, b: dict) -> None:
         """Disabled -> ready on the enable command (power stage on, position held, velocity integrator preset
-        with the holding torque: torque pre-control; brake released); the brake chopper with hysteresis and the
-        links' voltage extremes, sampled like the drives."""
-        enabling = ca.logic_and(st["drive_state"] == DISABLED, enable > 0.5)
+        with the holding torque: torque pre-control; brake released), ready or operational -> disabled when the
+        enable is withdrawn (power stage off, the joint held at rest by its brake); the brake chopper with
+        hysteresis and the links' voltage extremes, sampled like the drives."""
+        dstate = st["drive_state"]
+        enabling = ca.logic_and(dstate == DISABLED, enable > 0.5)
+        # enable withdrawn from a healthy drive (a power-saving mode, sim.standby): power stage off, the brake
+        # (engaged before, while the drive still held) holds the joint at rest; a faulted drive keeps its reaction
+        disabling = ca.logic_and(ca.logic_or(dstate == READY, dstate == OPERATIONAL), enable < 0.5)
         st["hold_position"] = ca.if_else(enabling, st["q"], st["hold_position"])
         st["vel_integral"] = ca.if_else(enabling, gravity_shaft, st["vel_integral"])
-        st["drive_state"] = ca.if_else(enabling, READY, st["drive_state"])
+        st["drive_state"] = ca.if_else(enabling, READY, ca.if_else(disabling, DISABLED, dstate))
+        st["v"] = ca.if_else(disabling, 0.0, st["v"])
         u_bus = st["u_bus"]
         st["chopper_state"] = ca.if_else(u_bus > b["chopper_on"], 1.0, ca.if_else(u_bus < b["chopper_off"], 0.0,
                                                                                   st["chopper_state"]))
@@ -313,7 +319,7 @@ class StepBuilder:
         counters integrated as quadrature states with the same weights from the same stage values, so the
         books close exactly. Returns [q, v, i, U_dc] and the axes' and links' energy counters at the end."""
         n, ns = self.n, self.substeps
-        z = ca.vertcat(x[:, S["q"]], x[:, S["v"]], x[:, S["i"]], xb[:, BS["voltage"]])
+        z = ca.vertcat(x[:, S["q"]], st["v"], x[:, S["i"]], xb[:, BS["voltage"]])
         energy = ca.horzcat(*[x[:, S[name]] for name in ENERGY_STATES])
         bus_energy = ca.horzcat(*[xb[:, BS[name]] for name in BUS_ENERGY_STATES])
         vf = switching_voltage_factor(CASADI, u_axes, p)

@@ -24,13 +24,15 @@ if TYPE_CHECKING:
 from ..model.bus import BS, BUS_PARAMS, supply_flow
 from ..model.losses import NUMPY
 from .closed_loop import FAULT, FAULT_CODES, S
+from .standby import ControlBooks, control_books
 
 #: summary fields of one axis, with their units (docs/output-format.md lists the same)
 AXIS_FIELDS = {
     "energy_j": "J", "consumed_energy_j": "J", "recovered_energy_j": "J", "mechanical_energy_j": "J",
     "copper_loss_j": "J", "iron_loss_j": "J", "friction_loss_j": "J", "gear_loss_j": "J", "inverter_loss_j": "J",
     "magnetic_energy_change_j": "J", "user_model_energy_j": "J", "peak_current_a": "A", "rms_current_a": "A",
-    "peak_torque_nm": "N m", "max_following_error": "rad",
+    "peak_torque_nm": "N m", "max_following_error": "rad", "brake_coil_energy_j": "J",
+    "control_electronics_energy_j": "J",
 }
 _ENERGY_MAP = {"consumed_energy_j": "e_consumed", "recovered_energy_j": "e_recovered",
                "mechanical_energy_j": "e_mechanical", "copper_loss_j": "e_copper", "iron_loss_j": "e_iron",
@@ -50,11 +52,15 @@ class Fault(NamedTuple):
 def cycle_energy(summary: Mapping[str, Any]) -> float:
     """The cost of one cycle [J], from a summary (:meth:`SimulationResult.summary`): of a periodic steady cycle
     its grid import - export; of a single run grid import - export - the energy left in the DC links'
-    capacitors (which the next cycle would use). The figure every optimiser minimises and docs quote."""
+    capacitors (which the next cycle would use); and the brake coils from the mains through the 24 V supply (and
+    what hibernating links change, sim.standby). The drives' electronics are reported beside it
+    (``control_supply.electronics_energy_j``). The figure every optimiser minimises and docs quote."""
     buses = summary["buses"]
     credit = 0.0 if "periodic" in summary else 1.0
+    control = summary.get("control_supply", {})
     return float(sum(b["grid_import_energy_j"] - b["grid_export_energy_j"] - credit * b["capacitor_energy_change_j"]
-                     for b in buses.values()))
+                     for b in buses.values()) + control.get("brake_coil_energy_j", 0.0)
+                 + control.get("hibernation_energy_j", 0.0))
 
 
 def peak_supply_current(result: "SimulationResult") -> float:
@@ -104,6 +110,8 @@ class AxisSummary:
     peak_torque_nm: float
     max_following_error_rad: float
     faults: tuple[Fault, ...]
+    brake_coil_energy_j: float = 0.0
+    control_electronics_energy_j: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -166,6 +174,8 @@ class SimulationResult:
     axis_bus: dict[str, str] = field(default_factory=dict)
     #: periodic operation: the cycles run until the DC links repeated (this result is the last, steady one)
     periodic_cycles: int | None = None
+    #: the 24 V side: brake coils, drive electronics, the axes' rests in power-saving modes (sim.standby)
+    control: ControlBooks | None = None
 
     @classmethod
     def from_run(cls, study: "Study", ref: "Reference", x0: np.ndarray, x_all: np.ndarray, y_all: np.ndarray,
@@ -209,7 +219,7 @@ class SimulationResult:
                    power_w=power, energy_j=net, drive_state=state, energies=energies, faults=tuple(faults),
                    move_starts_s=ref.move_starts_s, move_ends_s=ref.move_ends_s,
                    phase_resistance_ohm=params["resistance"], bus_series=tuple(buses), axis_bus=axis_bus,
-                   periodic_cycles=periodic_cycles)
+                   periodic_cycles=periodic_cycles, control=control_books(study, ref, float(t[-1])))
 
     # -- totals ------------------------------------------------------------------------------
     @property
@@ -273,6 +283,8 @@ class SimulationResult:
         out["max_following_error"] = float(np.max(np.abs(self.following_error[:, k])))
         out["faults"] = [f._asdict() for f in self.faults if f.axis == self.axis_names[k]]
         out["bus"] = self.axis_bus.get(self.axis_names[k], "")
+        if self.control is not None:
+            out.update(self.control.axis_energies(k))
         return out
 
     def summary(self) -> dict[str, Any]:
@@ -292,6 +304,9 @@ class SimulationResult:
         summary["buses"] = bus_summaries            # one shape for one link (named "bus" by default) or many
         summary["total_grid_energy_j"] = float(sum(b["grid_import_energy_j"] - b["grid_export_energy_j"]
                                                    for b in bus_summaries.values()))
+        if self.control is not None:
+            summary["control_supply"] = self.control.summary()
+            summary["units"]["control_supply"] = "J"
         if self.periodic_cycles is not None:
             summary["periodic"] = {"cycles_to_settle": self.periodic_cycles, "cycle_time_s": self.duration_s}
         summary["units"].update(BUS_FIELDS)

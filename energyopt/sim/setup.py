@@ -18,6 +18,7 @@ from ..model.losses import (DERIVED_PARAMETERS, NUMPY, derived_parameters, inver
                             switching_voltage_factor)
 from ..motion.interpolator import Reference, plan
 from ..study import Study, bus_membership, initial_positions
+from .standby import enable_table
 from .closed_loop import DISABLED, PARAMS, READY, REF_CHANNELS, STATE, S, compiled_step, parameter_matrix
 
 
@@ -200,13 +201,23 @@ def reference_for(study: Study) -> Reference:
                 origin=str(study.path), max_samples=max_samples(study, sim.substep_s))
 
 
+def enable_channel(study: Study, ref: Reference, n_steps: int) -> np.ndarray:
+    """The enable per controller cycle of a run of ``n_steps``: on from ``simulation.enable_time_s``, and per axis
+    off while it rests in a power-saving mode (sim.standby; then a (cycles, n) table)."""
+    sim = study.simulation
+    cycles = n_steps * sim.substeps
+    table = enable_table(study, ref, cycles)
+    if table is not None:
+        return table
+    return (np.arange(cycles) * sim.substep_s >= sim.enable_time_s - 1e-12).astype(float)
+
+
 def reference_channels(study: Study, ref: Reference, n_steps: int) -> list[np.ndarray]:
     """The reference channels per controller cycle (position, velocity, acceleration, start trigger, enable;
     REF_CHANNELS), as the lane-parallel run reads them: (cycles, n) or (cycles,) tables, a run longer than a
     table holding its last row; the enable channel for the run's n_steps steps. The same values
     :func:`reference_matrix` lays out for casadi's step."""
-    sim = study.simulation
-    enabled = (np.arange(n_steps * sim.substeps) * sim.substep_s >= sim.enable_time_s - 1e-12).astype(float)
+    enabled = enable_channel(study, ref, n_steps)
     return [np.ascontiguousarray(c, dtype=float)
             for c in (ref.position, ref.velocity, ref.acceleration, ref.tracking, enabled)]
 
@@ -221,7 +232,7 @@ def reference_matrix(study: Study, ref: Reference, n_steps: int) -> np.ndarray:
     # the run holds its last sample)
     ref_matrix = np.empty((n, n_steps * REF_CHANNELS * ns))
     view = ref_matrix.reshape(n, n_steps, REF_CHANNELS, ns)
-    enabled = (np.arange(needed) * sim.substep_s >= sim.enable_time_s - 1e-12).astype(float)
+    enabled = enable_channel(study, ref, n_steps)
     for c, source in enumerate((ref.position, ref.velocity, ref.acceleration, ref.tracking, enabled)):
         source = np.asarray(source, dtype=float)
         if source.ndim == 1:

@@ -28,6 +28,7 @@ from ..paths import studies_dir
 from .files import StudyTable, data_file, portable_document
 from .motion import read_motion
 from .parts import read_axes, read_head, read_robot, read_time_grid, simulation_settings
+from .standby import Standby, read_standby
 from .types import Axis, SimulationSettings
 
 
@@ -58,6 +59,8 @@ class Study:
     economics: Economics = field(default_factory=Economics)
     #: ``[hardware]``: the catalogue of DC-link hardware the optimiser may choose from (None: no hardware decision)
     hardware: HardwareSetup | None = None
+    #: ``[standby]``: the power-saving mode of each axis in each dwell and of each DC link (default: all hold)
+    standby: Standby = field(default_factory=Standby)
 
     def __post_init__(self) -> None:
         for name in ("document", "origins"):
@@ -140,7 +143,7 @@ def _move_content(move: Move) -> tuple[Any, ...]:
 def _content(study: Study) -> tuple[Any, ...]:
     """The parsed study beyond its document (an optimiser's in-memory variant differs here, not there)."""
     return (study.simulation, study.axes, tuple(_move_content(m) for m in study.moves), study.sequences, study.buses,
-            study.economics, study.hardware)
+            study.economics, study.hardware, study.standby)
 
 
 def _refuse_assignment(self: Study, name: str, value: Any = None) -> None:
@@ -355,13 +358,15 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
                        top.base_of("bus") if top.has("bus") else top.base_of("buses"), simulation.substep_s,
                        lambda table, name, kind, base: data_file(table, name, kind, base))
     moves, sequences = read_motion(top, grid.table, axes, mechanics, simulation, buses, str(path))
+    standby = read_standby(top, axes, [b.name for b in buses])
     economics = read_economics(top)
     hardware = read_hardware(top, buses, lambda table, name, kind, base: data_file(table, name, kind, base),
                              top.base_of("hardware"))
     top.finish()
     return Study(path=path, name=name, description=description, mechanics=mechanics, axes=tuple(axes), moves=moves,
                  simulation=simulation, buses=buses, document=document, sequences=sequences,
-                 origins={key: Path(p) for key, p in (origins or {}).items()}, economics=economics, hardware=hardware)
+                 origins={key: Path(p) for key, p in (origins or {}).items()}, economics=economics, hardware=hardware,
+                 standby=standby)
 
 
 def bus_membership(study: Study) -> np.ndarray:

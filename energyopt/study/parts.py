@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from ..model.mechanics import Payload, load_robot
-from ..model.parameters import DriveTrain, check_gearbox_file, load_drive, load_gearbox, load_motor
+from ..model.parameters import DriveTrain, check_gearbox_file, load_brake, load_control, load_drive, load_gearbox, load_motor
 from ..model.schema import Table, short_text
 from ..motion.limits import MAX_ACCELERATION, MAX_JERK, MIN_ACCELERATION, MIN_JERK, MIN_VELOCITY
 from .files import MAX_AXES, StudyTable, check_name, data_file
@@ -150,12 +150,14 @@ def _read_axis(at: Table, axis_name: str, robot: Robot, base: Path, earlier: lis
         raise at.error("joint", f"{joint!r} is also in robot.locked_configuration; an axis joint cannot be locked")
     if joint in [a.joint for a in earlier]:
         raise at.error("joint", f"{joint!r} is already driven by another axis")
-    motor, s_motor = load_motor(data_file(at, "motor", "motor", base),
-                                at.table("motor_overrides") if at.has("motor_overrides") else None)
-    inverter, controller, s_drive = load_drive(
-        data_file(at, "drive", "drive", base),
-        at.table("inverter_overrides") if at.has("inverter_overrides") else None,
-        at.table("controller_overrides") if at.has("controller_overrides") else None)
+    def overrides(name: str) -> Table | None:
+        return at.table(name) if at.has(name) else None
+    motor_file, drive_file = data_file(at, "motor", "motor", base), data_file(at, "drive", "drive", base)
+    motor, s_motor = load_motor(motor_file, overrides("motor_overrides"))
+    brake, s_brake = load_brake(motor_file, overrides("brake_overrides"))
+    inverter, controller, s_drive = load_drive(drive_file, overrides("inverter_overrides"),
+                                               overrides("controller_overrides"))
+    control, s_control = load_control(drive_file, overrides("control_overrides"))
     model, urdf = robot.model, robot.file
     if joint not in list(model.names)[1:]:
         described, movable = robot.info.joints.get(joint), ", ".join(list(model.names)[1:])
@@ -167,7 +169,8 @@ def _read_axis(at: Table, axis_name: str, robot: Robot, base: Path, earlier: lis
     friction = (urdf_joint.damping, urdf_joint.friction, urdf.name) if urdf_joint is not None else None
     gearbox, s_gear = load_gearbox(robot.gearboxes, joint,
                                    at.table("gearbox_overrides") if at.has("gearbox_overrides") else None, friction)
-    drivetrain = DriveTrain(motor, inverter, controller, gearbox, {**s_motor, **s_drive, **s_gear})
+    drivetrain = DriveTrain(motor, inverter, controller, gearbox,
+                            {**s_motor, **s_brake, **s_drive, **s_control, **s_gear}, brake, control)
     idx = model.joints[model.getJointId(joint)].idx_q
     lo, hi = float(model.lowerPositionLimit[idx]), float(model.upperPositionLimit[idx])
     v_joint_max = min(float(model.velocityLimit[idx]) or math.inf, motor.max_speed_rad_s / abs(gearbox.gear_ratio))
