@@ -103,17 +103,20 @@ def test_help_lists_the_atomic_kinds_one_line_each_and_the_rule_they_compose_by(
     assert main(["optimise", "--help"]) == 0
     text = capsys.readouterr().out
     atomic = atomic_kinds()
-    assert {k.name for k in atomic} == {"limits", "timing", "trajectory", "sequence", "hardware"}
+    assert {k.name for k in atomic} == {"limits", "timing", "trajectory", "sequence", "hardware", "standby"}
     for entry in atomic:
         assert any(line.split() == [entry.name] + entry.summary.split() for line in text.splitlines()), entry.name
     assert " ".join(f"compositions: {composition_rule()}.".split()) in " ".join(text.split())
-    # every composition the registry forms is one the rule says: sequence with one kind, or hardware with another
+    # every composition the registry forms is one the rule says: sequence with one kind, hardware with another
+    # kind or composition, standby with any kind or composition
     names = {k.parts for k in KINDS.values()}
     for entry in KINDS.values():
         parts = entry.parts
         if len(parts) > 1:
-            assert ("hardware" in parts and parts - {"hardware"} in names) or (
-                "sequence" in parts and len(parts) == 2 and "hardware" not in parts), entry.name
+            assert ("standby" in parts and parts - {"standby"} in names) or (
+                "hardware" in parts and "standby" not in parts and parts - {"hardware"} in names) or (
+                "sequence" in parts and len(parts) == 2 and not parts & {"hardware", "standby"}), entry.name
+    assert all(k.parts | {"standby"} in names for k in KINDS.values())
 
 
 def test_an_option_a_kind_does_not_take_is_an_error_naming_it(tmp_path, capsys):
@@ -203,12 +206,19 @@ CASES = {
     "hardware,timing,sequence": (lambda: dict(_path_cell(), hardware={"catalogue": "dc_link_400v", "max_modules": 0}),
                                  {"seed": 0}),
     "hardware,timing": (lambda: dict(_path_study(), hardware={"catalogue": "dc_link_400v", "max_modules": 0}), {}),
+    "standby": (lambda: _pendulum("travel_standby"), {}),
+    "limits,standby": (lambda: _pendulum("travel_limits_standby"), {"seed": 0, "generations": 3, "population": 3}),
+    "trajectory,standby": (lambda: _pendulum("travel_trajectory_standby"), {}),
+    "hardware,sequence,standby": (_two_mechanism_cell, {"seed": 0}),
 }
+#: the compositions with standby all run compose_standby.py, which calls the other kind through the registry: three
+#: of them (a motion kind searched, one solved, a cell's hardware composition) stand for the other thirteen
+STANDBY_CASES = {"limits,standby", "trajectory,standby", "hardware,sequence,standby"}
 
 
 #: the kinds also run from the command line and a sweep file (the dispatcher they share is the same for every kind;
 #: the compositions with hardware differ from hardware,sequence only in the motion kind they call)
-FULL_LEGS = {"limits", "trajectory", "timing", "sequence", "limits,sequence", "hardware", "hardware,sequence"}
+FULL_LEGS = {"limits", "trajectory", "timing", "sequence", "limits,sequence", "hardware", "hardware,sequence", "standby"}
 
 
 def _travelling_study(tmp_path: Path, document: dict) -> Path:
@@ -234,7 +244,7 @@ def _travelling_study(tmp_path: Path, document: dict) -> Path:
     return study
 
 
-@pytest.mark.parametrize("vary", list(KINDS))
+@pytest.mark.parametrize("vary", [k for k in KINDS if not k.endswith(",standby") or k in STANDBY_CASES])
 def test_every_kind_writes_an_optimum_of_an_extends_study_elsewhere_that_re_simulates_exactly(vary, tmp_path,
                                                                                              monkeypatch):
     """... and the library, the command line and a sweep file reach the kind with the same options."""

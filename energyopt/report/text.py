@@ -20,6 +20,10 @@ def simulation_lines(summary: dict[str, Any]) -> Iterator[str]:
                f"{b['grid_export_energy_j']:.2f} J, chopper {b['chopper_energy_j']:.2f} J, capacitor change "
                f"{b['capacitor_energy_change_j']:+.2f} J, peak supply current {b['peak_supply_current_a']:.3f} A, "
                f"voltage {b['min_voltage_v']:.1f}..{b['max_voltage_v']:.1f} V")
+    control = summary.get("control_supply")
+    if control and (control["brake_coil_energy_j"] or control["electronics_energy_j"]):
+        yield (f"24 V side from the mains: brake coils {control['brake_coil_energy_j']:.2f} J (in the cycle energy), "
+               f"drive electronics {control['electronics_energy_j']:.2f} J (beside it)")
     if "periodic" in summary:
         yield (f"periodic steady cycle after {summary['periodic']['cycles_to_settle']} cycles: grid energy "
                f"{summary['total_grid_energy_j']:.2f} J a cycle")
