@@ -64,6 +64,7 @@ def _exhaustive(tmp_path, economics):
         summary = result.summary()
         bus = summary["buses"]["bus"]
         energy = bus["grid_import_energy_j"] - bus["grid_export_energy_j"]      # a periodic steady cycle
+        energy += 4 * 12.0 / 0.9 * 2.8            # the four brake coils (12 W, 24 V supply at 90 %) over the cycle
         cycles = 3600.0 / 2.8 * economics["operating_hours_per_year"] * economics["years"]
         price = SUPPLIES[s][1] + RESISTORS[r][1] + sum(MODULES[x][1] for x in m)
         rows.append((price + energy / 3.6e6 * economics["energy_price_per_kwh"] * cycles, energy, (s, r, m)))

@@ -129,9 +129,12 @@ def test_result_figures_are_the_books_of_its_time_series(pendulum):
     result = energyopt.simulate(pendulum)
     summary = result.summary()
     bus = summary["buses"]["bus"]
-    # a single run: what the grid gave less what the capacitor still holds (docs/cli.md)
+    # a single run: what the grid gave less what the capacitor still holds, and the brake coil from the mains
+    # (docs/cli.md, docs/standby.md)
+    coil = pendulum.axes[0].drivetrain.brake.coil_power_w / pendulum.axes[0].drivetrain.control.supply_efficiency
     assert result.cycle_energy_j == pytest.approx(bus["grid_import_energy_j"] - bus["grid_export_energy_j"]
-                                                  - bus["capacitor_energy_change_j"], rel=1e-12)
+                                                  - bus["capacitor_energy_change_j"] + coil * result.duration_s,
+                                                  rel=1e-12)
     link = result.bus_series[0]
     assert result.buses["bus"].capacitor_energy_change_j == pytest.approx(
         0.5 * link.capacitance_f * (link.voltage_v[-1] ** 2 - link.voltage_v[0] ** 2), rel=1e-12)

@@ -69,7 +69,9 @@ def test_the_periodic_steady_cycle_repeats_and_its_books_close(cell):
     assert abs(s["buses"]["bus"]["books_residual_j"]) <= 1e-6
     # steady: the cycle's grid energy is import - export, the capacitor's change is next to nothing
     assert abs(s["buses"]["bus"]["capacitor_energy_change_j"]) < 0.5
-    assert cycle_energy(s) == pytest.approx(s["buses"]["bus"]["grid_import_energy_j"] - s["buses"]["bus"]["grid_export_energy_j"])
+    coils = sum(a.drivetrain.brake.coil_power_w for a in study.axes) / 0.9 * study.simulation.cycle_time_s
+    assert cycle_energy(s) == pytest.approx(s["buses"]["bus"]["grid_import_energy_j"]
+                                            - s["buses"]["bus"]["grid_export_energy_j"] + coils)
     # every axis ends the cycle where it began it (the cycle repeats)
     assert np.allclose(result.position[-1], result.position[0], atol=1e-3)
     # each drive's energy is the sum of its terms

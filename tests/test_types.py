@@ -15,7 +15,7 @@ from conftest import REPO
 
 #: the modules the public names live in (docs/api.md); mypy checks them whole
 PUBLIC_MODULES = ["energyopt/__init__.py", "energyopt/errors.py", "energyopt/frozen.py", "energyopt/study/__init__.py", "energyopt/study/core.py", "energyopt/study/types.py",
-                  "energyopt/study/files.py",
+                  "energyopt/study/files.py", "energyopt/study/standby.py", "energyopt/sim/standby.py",
                   "energyopt/sim/result.py", "energyopt/sim/simulate.py", "energyopt/optimisers/core.py",
                   "energyopt/optimisers/registry.py", "energyopt/sweeps/__init__.py", "energyopt/sweeps/run.py",
                   "energyopt/sweeps/spec.py"]

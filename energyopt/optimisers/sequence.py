@@ -27,6 +27,7 @@ import numpy as np
 
 from ..errors import ArgumentError, InputError
 from ..sim.fast import periodic_link_totals, study_limits
+from ..sim.standby import coil_power_w
 from .core import (OptimisationResult, Report, cycle_energy, objective_value, peak_supply_current, score,
                    select_closed_loop, stretched, study_document)
 from ..motion.sequences import move_durations, returns_to_start, schedule_cell
@@ -292,6 +293,7 @@ class OffsetEvaluator:
             lag = (np.arange(G)[None, :] - np.arange(G)[:, None]) % G       # [k, i] = i - k
             self.rows = self.loads[:, :, lag]                               # (n_seq, n_bus, G, G)
         self.norm = norm or (cycle_energy(baseline.summary()), peak_supply_current(baseline))
+        self.coils_j = coil_power_w(study) * float(study.simulation.cycle_time_s or 0.0)
         self.evaluated = 0
 
     def evaluate(self, first_starts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -313,6 +315,7 @@ class OffsetEvaluator:
                 rolled = (idx[None, :] - shift[:, None]) % self.grid_points    # (C, grid points)
                 total += self.loads[s][:, rolled].transpose(1, 0, 2)
         energy, peak, _ = periodic_link_totals(self.study, total, self.bus)
+        energy = energy + self.coils_j                                    # the brake coils, as the closed loop counts
         violation = _precedence_violation(self.study, self.rel_starts, self.rel_ends, first_starts)
         self.evaluated += C
         value = objective_value(self.objective, energy, peak, self.norm, self.weight)

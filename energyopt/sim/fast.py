@@ -28,6 +28,7 @@ from ..model.bus import BS, RECTIFIER_FACTOR
 from .compile import call_in_place, compiled
 from ..motion.interpolator import Move, Reference, plan
 from ..model.losses import NUMPY, drive_dc_power, motor_current
+from .standby import coil_power_w
 from .setup import axis_parameters, initial_bus_state, initial_state, max_samples
 from ..study import Study, bus_membership, initial_positions
 
@@ -89,11 +90,13 @@ class FastResult:
     capacitor_change_j: np.ndarray     # (C,)
     peak_supply_current_a: np.ndarray  # (C,) of the summed supply currents
     duration_s: np.ndarray             # (C,)
+    brake_coil_j: np.ndarray | float = 0.0   # (C,) the brake coils from the mains (no rests in this tier)
 
     @property
     def cycle_energy_j(self) -> np.ndarray:
-        """Grid import - export - energy left in the DC links: what the cycle costs in periodic operation."""
-        return self.grid_import_j - self.grid_export_j - self.capacitor_change_j
+        """Grid import - export - energy left in the DC links, and the brake coils: what the cycle costs (as
+        sim.result.cycle_energy counts it; the rests of power-saving modes are the closed loop's)."""
+        return self.grid_import_j - self.grid_export_j - self.capacitor_change_j + self.brake_coil_j
 
 
 class FastEvaluator:
@@ -109,6 +112,8 @@ class FastEvaluator:
         self.n = len(study.axes)
         self.membership = bus_membership(study)
         self.max_speed = np.array([a.drivetrain.motor.max_speed_rad_s for a in study.axes])
+        #: the brake coils' draw from the mains while released [W] (the closed loop's books, sim.standby)
+        self.coil_w = coil_power_w(study)
         x0 = initial_state(study, self.params)
         self.bus_voltage = initial_bus_state(study, self.params, x0)[:, BS["voltage"]]
         if backend == "compiled":
@@ -183,7 +188,15 @@ class FastEvaluator:
             torque_ratio=(np.abs(tau_em).max(axis=1) / p["torque_limit"]).max(axis=1),
             voltage_ratio=(np.sqrt(u_q ** 2 + u_d ** 2).max(axis=1) / u_max).max(axis=1),
             speed_ratio=(np.abs(w).max(axis=1) / self.max_speed).max(axis=1),
-            duration_s=np.array([r.duration_s for r in references]), **grid)
+            duration_s=np.array([r.duration_s for r in references]), brake_coil_j=self._coils(references), **grid)
+
+    def _coils(self, references: list[Reference]) -> np.ndarray:
+        """The coils' energy over each candidate's run as the closed loop counts it: whole steps, or the cycle."""
+        sim = self.study.simulation
+        if sim.cycle_time_s is not None:
+            return np.full(len(references), self.coil_w * sim.cycle_time_s)
+        step = sim.step_s
+        return np.array([self.coil_w * math.ceil(r.duration_s / step - 1e-9) * step for r in references])
 
     def _buses(self, p_dc: np.ndarray, valid: np.ndarray) -> dict[str, np.ndarray]:
         """Quasi-static DC links, vectorised over candidates, stepped over samples."""

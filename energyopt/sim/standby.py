@@ -158,6 +158,13 @@ def rests(study: "Study", ref: "Reference") -> tuple[Rest, ...]:
     return tuple(out)
 
 
+def coil_power_w(study: "Study") -> float:
+    """The brake coils' draw from the mains while every brake is released [W] (the fast tiers add it to their
+    cycle energy as the closed loop's books do; they know no rests)."""
+    return float(sum(a.drivetrain.brake.coil_power_w / a.drivetrain.control.supply_efficiency
+                     for a in study.axes if a.drivetrain.brake is not None))
+
+
 def _intervals(rest_list, k_name: str, lo: str, hi: str) -> list[tuple[float, float]]:
     return [(getattr(r, lo), getattr(r, hi)) for r in rest_list if r.axis == k_name and r.effective != "hold"]
 
