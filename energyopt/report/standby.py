@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..sim.result import SimulationResult
-from ..sim.standby import Rest, covered
+from ..sim.standby import Rest, covered, folded
 
 #: the columns of standby_schedule.csv, with their units
 SCHEDULE_UNITS = {"axis": "", "dwell": "", "mode": "", "asked": "", "dwell_start_s": "s", "dwell_end_s": "s",
@@ -32,33 +32,24 @@ def _phases(rests: list[Rest], duration: float) -> dict[str, list[tuple[float, f
     return phases
 
 
-def _fold(intervals: list[tuple[float, float]], period: float) -> list[tuple[float, float]]:
-    out = []
-    for a, b in intervals:
-        shift = np.floor(a / period) * period
-        a, b = a - shift, b - shift
-        out += [(a, min(b, period))] + ([(0.0, b - period)] if b > period else [])
-    return out
-
-
 def mode_rows(result: SimulationResult, study) -> list[list[str]]:
     """Per axis and phase: its time [s] and its energy [J from the mains: the drive's DC side, its brake coil and
     electronics through the 24 V supply]."""
     books = result.control
     if books is None:
         return []
-    t, duration = result.time_s, result.duration_s
+    duration = result.duration_s
     rows = []
     for k, name in enumerate(result.axis_names):
         dt = study.axes[k].drivetrain
         rests = [r for r in books.rests if r.axis == name]
-        coil_off = _fold([(r.brake_on_s, r.brake_off_s) for r in rests if r.effective != "hold"], duration)
-        electronics_off = _fold([(r.disable_s, r.wake_s) for r in rests if r.effective == "drive_off"], duration)
+        coil_off = folded([(r.brake_on_s, r.brake_off_s) for r in rests if r.effective != "hold"], duration)
+        electronics_off = folded([(r.disable_s, r.wake_s) for r in rests if r.effective == "drive_off"], duration)
         phases = _phases(rests, duration)
-        folded = {p: _fold(iv, duration) for p, iv in phases.items()}
-        inside = [iv for ivs in folded.values() for iv in ivs]
+        by_phase = {p: folded(iv, duration) for p, iv in phases.items()}
+        inside = [iv for ivs in by_phase.values() for iv in ivs]
         moving_time = duration - float(covered(inside, np.array([0.0, duration]))[0])
-        for phase, intervals in [("moving", None)] + list(folded.items()):
+        for phase, intervals in [("moving", None)] + list(by_phase.items()):
             if phase == "moving":
                 time_s, energy = moving_time, _energy_outside(result, k, inside, dt, coil_off, electronics_off)
             elif not intervals:

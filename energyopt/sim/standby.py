@@ -169,7 +169,7 @@ def _intervals(rest_list, k_name: str, lo: str, hi: str) -> list[tuple[float, fl
     return [(getattr(r, lo), getattr(r, hi)) for r in rest_list if r.axis == k_name and r.effective != "hold"]
 
 
-def _wrapped(intervals: list[tuple[float, float]], period: float | None) -> list[tuple[float, float]]:
+def folded(intervals: list[tuple[float, float]], period: float | None) -> list[tuple[float, float]]:
     """Intervals folded into [0, period) (periodic operation), a wrapping one split in two."""
     if period is None:
         return intervals
@@ -199,7 +199,7 @@ def enable_table(study: "Study", ref: "Reference", cycles: int) -> np.ndarray | 
     t = np.arange(cycles) * sim.substep_s
     table = np.repeat((t >= sim.enable_time_s - 1e-12).astype(float)[:, None], len(study.axes), axis=1)
     for k, axis in enumerate(study.axes):
-        for a, b in _wrapped(_intervals(plan, axis.name, "disable_s", "enable_s"), sim.cycle_time_s):
+        for a, b in folded(_intervals(plan, axis.name, "disable_s", "enable_s"), sim.cycle_time_s):
             table[(t >= a - 1e-12) & (t < b - 1e-12), k] = 0.0
     return table
 
@@ -242,10 +242,10 @@ def control_books(study: "Study", ref: "Reference", duration_s: float) -> Contro
     for k, axis in enumerate(study.axes):
         dt = axis.drivetrain
         if dt.brake is not None:
-            engaged = _wrapped(_intervals(plan, axis.name, "brake_on_s", "brake_off_s"), period)
+            engaged = folded(_intervals(plan, axis.name, "brake_on_s", "brake_off_s"), period)
             engaged += [(0.0, sim.enable_time_s)] if sim.enable_time_s > 0 else []
             coil[k] = dt.brake.coil_power_w * (duration_s - float(covered(engaged, edges)[0]))
-        off = _wrapped([(r.disable_s, r.wake_s) for r in plan if r.axis == axis.name and r.effective == "drive_off"],
+        off = folded([(r.disable_s, r.wake_s) for r in plan if r.axis == axis.name and r.effective == "drive_off"],
                        period)
         saved = (dt.control.electronics_power_w - dt.control.off_power_w) * float(covered(off, edges)[0])
         electronics[k] = dt.control.electronics_power_w * duration_s - saved
