@@ -192,3 +192,23 @@ def test_hibernation_arithmetic_and_its_verdict(reference):
                                    "standby.links.bus": ["hibernate", "hibernate"]})
     result = simulate(both)
     assert result.summary()["control_supply"]["hibernation_energy_j"] == 0.0     # no rest long enough to pre-charge
+
+
+def test_the_spare_time_split_between_moving_and_resting_by_hand(reference):
+    """compose_standby offers the other kind a share of the spare time: the moves' spare dwell and a cell
+    sequence's slack in the cycle shrink to that share, the rest kept in the dwells (the motion unchanged)."""
+    from energyopt.optimisers.compose_standby import spare_share_study
+    from energyopt.optimisers.sequence import rigid_schedule
+    variant = spare_share_study(reference, 0.25)
+    for old, new in zip(reference.moves, variant.moves):
+        assert new.dwell_s == old.dwell_s
+        assert new.dwell_s - new.min_dwell_s == pytest.approx(0.25 * (old.dwell_s - old.min_dwell_s))
+    cell = load_study("cell_sequencing")
+
+    def slacks(study):
+        starts, ends = rigid_schedule(study)
+        return [study.simulation.cycle_time_s - (ends[s.moves[-1]] + study.moves[s.moves[-1]].dwell_s
+                                                 - starts[s.moves[0]]) for s in study.sequences]
+    halved = spare_share_study(cell, 0.5)
+    assert slacks(halved) == pytest.approx([0.5 * s for s in slacks(cell)])
+    assert np.allclose(simulate(halved).position, simulate(cell).position, atol=1e-12)

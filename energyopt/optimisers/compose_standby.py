@@ -2,26 +2,75 @@
 ``hardware,trajectory,sequence,standby``, ... — the motion (and what else the other kind decides) and the modes of
 the dwells decided together (docs/standby.md).
 
-The trade-off is real: a slower move leaves a shorter dwell to rest in. So the other kind runs twice: on the study
-as written, and on the study with the modes already chosen, where every closed-loop run of its search has the
-axes rest in their dwells (a dwell too short for its mode then holds). Each optimum gets the modes decided again
-for its motion. Every stage's optimum is a candidate (loaded back as a study, so it re-simulates as written), the
-closed loop decides; the steps (as written, each alone, the chain) are ``stats["steps"]``: one change at a time,
+The trade-off is real: a slower move leaves a shorter dwell to rest in, and the motion kinds spend the spare time
+(a move's dwell beyond its ``min_dwell_s``, a cell sequence's slack in the cycle) on slower moves by their own
+measure, which knows no rests. So the split of the spare time between moving and resting is searched: the other
+kind runs with all of it (as alone), with half and with a quarter of it (the rest kept in the dwells: the moves' least
+dwells raised, a sequence's slack made part of its last dwell), each time on the study with the modes already
+chosen (its closed-loop runs rest), and the modes are decided again for each optimum. The written optimum keeps
+the study's own least dwells (the process' times). Every stage's optimum is a candidate (loaded back as a study,
+so it re-simulates as written), the closed loop decides; the steps are ``stats["steps"]``: one change at a time,
 the same cycle time.
 """
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import inspect
 import tempfile
 import time
 from pathlib import Path
 from typing import Any, Callable
 
+from ..errors import InputError, SolverError
 from ..study import Study
 from .compose import Scorer, Stages, step_row
 from .core import OptimisationResult, Report
+from .sequence import rigid_schedule
 from .standby import optimise_standby, schedule_rows
+
+
+#: the shares of the spare time the other kind may spend on the moves, besides all of it (the kind alone)
+SHARES = (0.5, 0.25)
+
+
+def spare_share_study(study: Study, share: float) -> Study:
+    """The study with only ``share`` of its spare time open to the moves: each move's least dwell raised to
+    dwell - share (dwell - least dwell); in a cell each sequence's slack in the cycle (1 - share) made part of its
+    last move's dwell (the motion as before: the sequence waits there either way)."""
+    changes: dict[str, Any] = {}
+    if not study.sequences:
+        for k, move in enumerate(study.moves):
+            changes[f"moves.{k}.min_dwell_s"] = move.dwell_s - share * (move.dwell_s - move.min_dwell_s)
+        return study.with_changes(changes)
+    starts, ends = rigid_schedule(study)
+    cycle = float(study.simulation.cycle_time_s or 0.0)
+    for seq in study.sequences:
+        last = seq.moves[-1]
+        slack = max(0.0, cycle - (ends[last] + study.moves[last].dwell_s - starts[seq.moves[0]]))
+        for i, k in enumerate(seq.moves):
+            move = study.moves[k]
+            extra = (1.0 - share) * slack if k == last else 0.0
+            if extra:
+                changes[f"sequences.{seq.name}.moves.{i}.dwell_s"] = move.dwell_s + extra
+            changes[f"sequences.{seq.name}.moves.{i}.min_dwell_s"] = (move.dwell_s + extra
+                                                                      - share * (move.dwell_s - move.min_dwell_s))
+    return study.with_changes(changes)
+
+
+def with_least_dwells(result: OptimisationResult, study: Study) -> OptimisationResult:
+    """The result with its optimum's least dwells back at the study's own (the process' times; never above the
+    optimum's dwells), the moves as the optimum has them."""
+    document = copy.deepcopy(result.optimised_document)
+    if study.sequences:                  # a sequence's moves by name (the sequencing may reorder free moves)
+        tables = [(t, study.moves[seq.moves[list(seq.names).index(t["name"])]] if "name" in t else study.moves[k])
+                  for seq in study.sequences for t, k in zip(document["sequences"][seq.name]["moves"], seq.moves)]
+    else:
+        tables = list(zip(document["moves"], study.moves))
+    for table, move in tables:
+        table["min_dwell_s"] = min(move.min_dwell_s, float(table.get("dwell_s", move.dwell_s)))
+    return dataclasses.replace(result, optimised_document=document)
 
 
 def composed_standby_report(other: str) -> Report:
@@ -63,15 +112,22 @@ def compose_standby(study: Study, other: Callable[..., OptimisationResult], othe
         other_alone = run_other(study)
         moved = add(f"{other_name} alone", other_alone)
         add(f"{other_name}, then standby", run_standby(moved))
-        moved_resting = add(f"standby, then {other_name} with the axes resting", run_other(resting))
-        add(f"standby, {other_name}, standby again", run_standby(moved_resting))
+        skipped = {}
+        for share in SHARES:
+            label = f"standby, {other_name} with {share:.0%} of the spare time, standby again"
+            try:
+                result = run_other(spare_share_study(resting, share))
+            except (InputError, SolverError) as exc:     # no motion fits that little time: not a candidate
+                skipped[label] = str(exc)
+                continue
+            add(label, run_standby(stages.load(with_least_dwells(result, study))))
         chosen_score, chosen_name, chosen_study, chosen = min(candidates, key=lambda c: c[0])
         document, files = stages.files(chosen_study.document)
     stats = {"method": f"the power-saving modes and {other_name} each alone on the study as written; the modes "
                        f"for {other_name}'s optimum; {other_name} again on the study with the modes (its "
                        "closed-loop runs resting), and the modes again for that optimum; every optimum a candidate, "
                        "the closed loop deciding",
-             "chosen": chosen_name, "steps": steps, "standby": chosen_study.standby.to_table(),
+             "chosen": chosen_name, "steps": steps, "stages_not_possible": skipped, "standby": chosen_study.standby.to_table(),
              "schedule": schedule_rows(chosen.optimised),
              "rule_of_thumb": alone.stats["rule_of_thumb"],
              "figures": {"baseline": alone.stats["figures"]["baseline"]},
