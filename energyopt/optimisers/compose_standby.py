@@ -7,7 +7,8 @@ The trade-off is real: a slower move leaves a shorter dwell to rest in, and the 
 measure, which knows no rests. So the split of the spare time between moving and resting is searched: the other
 kind runs with all of it (as alone), with half and with a quarter of it (the rest kept in the dwells: the moves' least
 dwells raised, a sequence's slack made part of its last dwell), each time on the study with the modes already
-chosen (its closed-loop runs rest), and the modes are decided again for each optimum. The written optimum keeps
+chosen (its closed-loop runs rest; a kind that also decides the hardware runs its motion part alone there, on the
+hardware it chose alone), and the modes are decided again for each optimum. The written optimum keeps
 the study's own least dwells (the process' times). Every stage's optimum is a candidate (loaded back as a study,
 so it re-simulates as written), the closed loop decides; the steps are ``stats["steps"]``: one change at a time,
 the same cycle time.
@@ -27,6 +28,7 @@ from ..errors import InputError, SolverError
 from ..study import Study
 from .compose import Scorer, Stages, step_row
 from .core import OptimisationResult, Report
+from .hardware import with_hardware
 from .sequence import rigid_schedule
 from .standby import optimise_standby, schedule_rows
 
@@ -80,14 +82,25 @@ def composed_standby_report(other: str) -> Report:
 
 def compose_standby(study: Study, other: Callable[..., OptimisationResult], other_name: str, vary: str, *,
                     objective: str = "energy", weight: float = 1.0, progress=None,
+                    motion: tuple[str, Callable[..., OptimisationResult]] | None = None,
                     **options: Any) -> OptimisationResult:
-    """The kind ``other`` (with its own ``options``) and the power-saving modes together (module docstring)."""
+    """The kind ``other`` (with its own ``options``) and the power-saving modes together (module docstring).
+    ``motion``: (name, function) of ``other``'s motion part when ``other`` also decides the hardware: the shares'
+    stages then run only it, on the hardware ``other`` chose alone."""
     t_start = time.perf_counter()
     if "weight" in inspect.signature(other).parameters:
         options["weight"] = weight
 
     def run_other(s: Study) -> OptimisationResult:
         return other(s, objective=objective, **options)
+
+    def run_share(s: Study, moved: Study, share: float) -> OptimisationResult:
+        if motion is None:
+            return run_other(spare_share_study(s, share))
+        chosen = with_hardware(s, {link: moved.hardware.fitted[link] for link in study.hardware.links})
+        taken = inspect.signature(motion[1]).parameters
+        return motion[1](spare_share_study(chosen, share), objective="energy" if objective == "cost" else objective,
+                         **{k: v for k, v in options.items() if k in taken})
 
     def run_standby(s: Study) -> OptimisationResult:
         return optimise_standby(s, objective="energy" if objective == "cost" else objective, weight=weight)
@@ -114,9 +127,10 @@ def compose_standby(study: Study, other: Callable[..., OptimisationResult], othe
         add(f"{other_name}, then standby", run_standby(moved))
         skipped = {}
         for share in SHARES:
-            label = f"standby, {other_name} with {share:.0%} of the spare time, standby again"
+            decided = other_name if motion is None else f"{motion[0]} on that hardware"
+            label = f"standby, {decided} with {share:.0%} of the spare time, standby again"
             try:
-                result = run_other(spare_share_study(resting, share))
+                result = run_share(resting, moved, share)
             except (InputError, SolverError) as exc:     # no motion fits that little time: not a candidate
                 skipped[label] = str(exc)
                 continue

@@ -81,9 +81,15 @@ KINDS.update({f"hardware,{motion}": Kind(
 
 
 def _with_standby(other: str) -> Callable[..., OptimisationResult]:
-    """The power-saving modes composed with the kind ``other`` (compose_standby.py), which gets its own options."""
+    """The power-saving modes composed with the kind ``other`` (compose_standby.py), which gets its own options;
+    a composition with the hardware hands over its motion part too."""
+    parts = frozenset(other.split(","))
     def run(study: Study, **options) -> OptimisationResult:
-        return compose_standby(study, KINDS[other].function, other, f"{other},standby", **options)
+        motion = None
+        if "hardware" in parts and len(parts) > 1:
+            entry = kind(",".join(sorted(parts - {"hardware"})))
+            motion = (entry.name, entry.function)
+        return compose_standby(study, KINDS[other].function, other, f"{other},standby", motion=motion, **options)
     return run
 
 
