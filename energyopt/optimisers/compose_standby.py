@@ -75,6 +75,34 @@ def with_least_dwells(result: OptimisationResult, study: Study) -> OptimisationR
     return dataclasses.replace(result, optimised_document=document)
 
 
+def _motion_stage(motion: Callable[..., OptimisationResult], study: Study, resting: Study, moved: Study, share: float,
+                  objective: str, options: dict[str, Any]) -> OptimisationResult:
+    """A share's stage of a composition with the hardware: its motion part alone, on the resting study with the
+    hardware the composition chose alone (``moved``), with the options the motion kind takes."""
+    chosen = with_hardware(resting, {link: moved.hardware.fitted[link] for link in study.hardware.links})
+    taken = inspect.signature(motion).parameters
+    return motion(spare_share_study(chosen, share), objective="energy" if objective == "cost" else objective,
+                  **{k: v for k, v in options.items() if k in taken})
+
+
+def _stats(other_name: str, steps: list, skipped: dict, chosen_name: str, chosen_study: Study,
+           chosen: OptimisationResult, alone: OptimisationResult) -> dict[str, Any]:
+    """The composition's statistics: its method, the steps one change at a time, the modes chosen and their schedule,
+    the rule of thumb, and the hardware and cost of the chosen stage where it decided them."""
+    shares = " and ".join(f"{s:.0%}" for s in SHARES)
+    stats = {"method": f"the power-saving modes and {other_name} each alone on the study as written, and the modes for "
+                       f"{other_name}'s optimum; {other_name} again with {shares} of the spare time on the study with "
+                       "the modes (its closed-loop runs resting), the modes again for each optimum; every optimum a "
+                       "candidate, the closed loop deciding",
+             "chosen": chosen_name, "steps": steps, "stages_not_possible": skipped,
+             "standby": chosen_study.standby.to_table(), "schedule": schedule_rows(chosen.optimised),
+             "rule_of_thumb": alone.stats["rule_of_thumb"], "figures": {"baseline": alone.stats["figures"]["baseline"]}}
+    for key in ("hardware", "baseline_hardware", "cost", "payback"):
+        if key in chosen.stats:
+            stats[key] = chosen.stats[key]
+    return stats
+
+
 def composed_standby_report(other: str) -> Report:
     """The report of the modes composed with the kind ``other``."""
     return Report(f"{other} with power-saving modes", ("method", "standby"))
@@ -93,14 +121,6 @@ def compose_standby(study: Study, other: Callable[..., OptimisationResult], othe
 
     def run_other(s: Study) -> OptimisationResult:
         return other(s, objective=objective, **options)
-
-    def run_share(s: Study, moved: Study, share: float) -> OptimisationResult:
-        if motion is None:
-            return run_other(spare_share_study(s, share))
-        chosen = with_hardware(s, {link: moved.hardware.fitted[link] for link in study.hardware.links})
-        taken = inspect.signature(motion[1]).parameters
-        return motion[1](spare_share_study(chosen, share), objective="energy" if objective == "cost" else objective,
-                         **{k: v for k, v in options.items() if k in taken})
 
     def run_standby(s: Study) -> OptimisationResult:
         return optimise_standby(s, objective="energy" if objective == "cost" else objective, weight=weight)
@@ -130,25 +150,16 @@ def compose_standby(study: Study, other: Callable[..., OptimisationResult], othe
             decided = other_name if motion is None else f"{motion[0]} on that hardware"
             label = f"standby, {decided} with {share:.0%} of the spare time, standby again"
             try:
-                result = run_share(resting, moved, share)
+                result = (run_other(spare_share_study(resting, share)) if motion is None else
+                          _motion_stage(motion[1], study, resting, moved, share, objective, options))
             except (InputError, SolverError) as exc:     # no motion fits that little time: not a candidate
                 skipped[label] = str(exc)
                 continue
             add(label, run_standby(stages.load(with_least_dwells(result, study))))
         chosen_score, chosen_name, chosen_study, chosen = min(candidates, key=lambda c: c[0])
         document, files = stages.files(chosen_study.document)
-    stats = {"method": f"the power-saving modes and {other_name} each alone on the study as written; the modes "
-                       f"for {other_name}'s optimum; {other_name} again on the study with the modes (its "
-                       "closed-loop runs resting), and the modes again for that optimum; every optimum a candidate, "
-                       "the closed loop deciding",
-             "chosen": chosen_name, "steps": steps, "stages_not_possible": skipped, "standby": chosen_study.standby.to_table(),
-             "schedule": schedule_rows(chosen.optimised),
-             "rule_of_thumb": alone.stats["rule_of_thumb"],
-             "figures": {"baseline": alone.stats["figures"]["baseline"]},
-             "wall_time_s": time.perf_counter() - t_start}
-    for key in ("hardware", "baseline_hardware", "cost", "payback"):
-        if key in chosen.stats:
-            stats[key] = chosen.stats[key]
+    stats = _stats(other_name, steps, skipped, chosen_name, chosen_study, chosen, alone)
+    stats["wall_time_s"] = time.perf_counter() - t_start
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=other_alone.cycle_time_s,
                               baseline=base, optimised=chosen.optimised, baseline_limits=other_alone.baseline_limits,
                               limits=chosen.limits, optimised_document=document, stats=stats, vary=vary,
