@@ -7,8 +7,9 @@ The trade-off is real: a slower move leaves a shorter dwell to rest in, and the 
 measure, which knows no rests. So the split of the spare time between moving and resting is searched: the other
 kind runs with all of it (as alone), with half and with a quarter of it (the rest kept in the dwells: the moves' least
 dwells raised, a sequence's slack made part of its last dwell), each time on the study with the modes already
-chosen (its closed-loop runs rest; a kind that also decides the hardware runs its motion part alone there, on the
-hardware it chose alone), and the modes are decided again for each optimum. The written optimum keeps
+chosen (its closed-loop runs rest; a kind that also decides the hardware runs its motion part there, on the
+hardware it chose alone, and the hardware is chosen again for that motion), and the modes are decided again for
+each optimum. The written optimum keeps
 the study's own least dwells (the process' times). Every stage's optimum is a candidate (loaded back as a study,
 so it re-simulates as written), the closed loop decides; the steps are ``stats["steps"]``: one change at a time,
 the same cycle time.
@@ -28,7 +29,7 @@ from ..errors import InputError, SolverError
 from ..study import Study
 from .compose import Scorer, Stages, step_row
 from .core import OptimisationResult, Report
-from .hardware import with_hardware
+from .hardware import optimise_hardware, with_hardware
 from .sequence import rigid_schedule
 from .standby import optimise_standby, schedule_rows
 
@@ -147,7 +148,7 @@ def compose_standby(study: Study, other: Callable[..., OptimisationResult], othe
         add(f"{other_name}, then standby", run_standby(moved))
         skipped = {}
         for share in SHARES:
-            decided = other_name if motion is None else f"{motion[0]} on that hardware"
+            decided = other_name if motion is None else f"{motion[0]} then the hardware"
             label = f"standby, {decided} with {share:.0%} of the spare time, standby again"
             try:
                 result = (run_other(spare_share_study(resting, share)) if motion is None else
@@ -155,7 +156,10 @@ def compose_standby(study: Study, other: Callable[..., OptimisationResult], othe
             except (InputError, SolverError) as exc:     # no motion fits that little time: not a candidate
                 skipped[label] = str(exc)
                 continue
-            add(label, run_standby(stages.load(with_least_dwells(result, study))))
+            moved_share = stages.load(with_least_dwells(result, study))
+            if motion is not None:                       # the hardware again for this motion, then the modes
+                moved_share = stages.load(optimise_hardware(moved_share, objective=objective, weight=weight))
+            add(label, run_standby(moved_share))
         chosen_score, chosen_name, chosen_study, chosen = min(candidates, key=lambda c: c[0])
         document, files = stages.files(chosen_study.document)
     stats = _stats(other_name, steps, skipped, chosen_name, chosen_study, chosen, alone)
