@@ -343,24 +343,25 @@ def load_motor(path: Path, overrides: Table | None = None) -> tuple[Motor, dict]
     return motor, sources
 
 
+def _optional_section(path: Path, section: str, cls: type, overrides: Table | None, absent: Any) -> tuple[Any, dict]:
+    """The optional ``[section]`` of a data file as ``cls`` with its sources (``absent`` when the file has none;
+    overrides of a missing table are an error naming the first)."""
+    doc = read_toml(path)
+    if section not in doc:
+        if overrides is not None and overrides.keys():
+            raise overrides.error(overrides.keys()[0], f"{path} has no [{section}] table to override")
+        return absent, {}
+    return _read_sourced(doc[section], cls, str(path), section, overrides)
+
+
 def load_brake(path: Path, overrides: Table | None = None) -> tuple[Brake | None, dict]:
     """The ``[brake]`` table of a motor file (None when the motor has none) and each value's source."""
-    doc = read_toml(path)
-    if "brake" not in doc:
-        if overrides is not None and overrides.keys():
-            raise overrides.error(overrides.keys()[0], f"the motor {path} has no [brake] table to override")
-        return None, {}
-    return _read_sourced(doc["brake"], Brake, str(path), "brake", overrides)
+    return _optional_section(path, "brake", Brake, overrides, None)
 
 
 def load_control(path: Path, overrides: Table | None = None) -> tuple[ControlSupply, dict]:
     """The ``[control]`` table of a drive file (:data:`NO_CONTROL_DATA` when it has none) and the sources."""
-    doc = read_toml(path)
-    if "control" not in doc:
-        if overrides is not None and overrides.keys():
-            raise overrides.error(overrides.keys()[0], f"the drive {path} has no [control] table to override")
-        return NO_CONTROL_DATA, {}
-    return _read_sourced(doc["control"], ControlSupply, str(path), "control", overrides)
+    return _optional_section(path, "control", ControlSupply, overrides, NO_CONTROL_DATA)
 
 
 def load_drive(path: Path, inverter_overrides: Table | None = None,

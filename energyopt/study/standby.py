@@ -94,28 +94,30 @@ def _check_axis(table: Table, axis: Axis, modes: tuple[str, ...]) -> None:
                               "electronics' power and wake time); allowed here: hold, brake")
 
 
+def _named_modes(table: Table, part: str, names: list[str], allowed: tuple[str, ...],
+                 what: str) -> dict[str, tuple[str, ...]]:
+    """The lists of modes of ``[standby.<part>]`` by name, each name one of ``names``."""
+    if not table.has(part):
+        return {}
+    sub = table.table(part)
+    out = {}
+    for name in sub.keys():
+        if name not in names:
+            raise sub.error(name, f"no such {what}: {', '.join(names)}")
+        out[name] = _modes(sub, name, allowed)
+    sub.finish()
+    return out
+
+
 def read_standby(top: Table, axes: list[Axis], links: list[str]) -> Standby:
     """The ``[standby]`` table (every axis holding when the study has none), each axis and link named checked."""
     if not top.has("standby"):
         return Standby()
     table = top.table("standby")
     by_name = {a.name: a for a in axes}
-    axis_modes: dict[str, tuple[str, ...]] = {}
-    link_modes: dict[str, tuple[str, ...]] = {}
-    if table.has("axes"):
-        at = table.table("axes")
-        for name in at.keys():
-            if name not in by_name:
-                raise at.error(name, f"no such axis; the study's axes: {', '.join(by_name)}")
-            axis_modes[name] = _modes(at, name, AXIS_MODES)
-            _check_axis(at, by_name[name], axis_modes[name])
-        at.finish()
-    if table.has("links"):
-        lt = table.table("links")
-        for name in lt.keys():
-            if name not in links:
-                raise lt.error(name, f"no such DC link; the study's links: {', '.join(links)}")
-            link_modes[name] = _modes(lt, name, LINK_MODES)
-        lt.finish()
+    axis_modes = _named_modes(table, "axes", list(by_name), AXIS_MODES, "axis; the study's axes")
+    for name, modes in axis_modes.items():
+        _check_axis(table.table("axes"), by_name[name], modes)
+    link_modes = _named_modes(table, "links", links, LINK_MODES, "DC link; the study's links")
     table.finish()
     return Standby(axis_modes, link_modes)
