@@ -173,8 +173,8 @@ def _bad(tmp_path, good: str, change) -> str:
 
 @pytest.mark.parametrize("change, expected", [
     (lambda rows: [[c for k, c in enumerate(r) if k != 3] for r in rows], "A2.current_a"),
-    (lambda rows: rows[:1] + [r if i != 40 else r[:2] + ["nan"] + r[3:] for i, r in enumerate(rows[1:])],
-     "row 42: A2.velocity_rad_s"),
+    (lambda rows: rows[:1] + [r if i != 40 else r[:1] + ["nan"] + r[2:] for i, r in enumerate(rows[1:])],
+     "row 42: A2.position_rad"),
     (lambda rows: rows[:1] + rows[1:30] + rows[29:], "row 31: time_s"),
     (lambda rows: rows[:50], "too short"),
 ])

@@ -20,7 +20,10 @@ def add_parser(sub) -> None:
     idn.add_argument("--design-excitation", action="store_true",
                      help="instead: write a study of moves that makes --what identifiable, to run and record")
     idn.add_argument("--seed", type=int, default=0, help="seed of the excitation search (default 0)")
-    idn.add_argument("--hold-out", nargs="+", default=[], metavar="FILE", help="logs to judge the fit on")
+    idn.add_argument("--hold-out", nargs="+", default=[], metavar="FILE",
+                     help="logs to judge the fit on (default: the last quarter of each --log, kept out of the fit)")
+    idn.add_argument("--force", action="store_true",
+                     help="write the calibration even where it predicts the held-out logs worse than the study")
     idn.add_argument("--what", default="friction,payload", metavar="LIST",
                      help="what to identify: friction, payload, inertia, losses (the motors' resistance and the "
                           "links' standby, from the links' voltage and supply current) (default: friction,payload)")
@@ -90,7 +93,7 @@ def run(args) -> int:
     out = Path(args.out) if args.out else Path("out") / f"{safe_file_name(study.name)}_identified"
     print(f"identifying {', '.join(what)} of {study.name} from {len(logs)} log(s) ...", file=sys.stderr)
     ident = identify(study, logs, hold_out, what)
-    document = calibrated_document(ident)
+    document = calibrated_document(ident, force=args.force)     # refused where it predicts worse (the guard)
 
     def write(folder):
         files = [folder / "identification.json", folder / "calibrated_study.toml"]

@@ -20,7 +20,7 @@ FLAGS = {
     "generations": "--generations", "pareto": "--pareto", "moves": "--moves", "out": "--out", "resume": "--resume",
     "workers": "--workers", "scheduler": "--scheduler", "what": "--what", "logs": "--log", "hold_out": "--hold-out",
     "columns": "--columns", "design_excitation": "--design-excitation", "mode": "--mode", "replay": "--replay",
-    "measured": "--measured", "opcua": "--opcua",
+    "measured": "--measured", "opcua": "--opcua", "force": "--force",
 }
 
 

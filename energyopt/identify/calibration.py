@@ -20,7 +20,8 @@ import numpy as np
 from ..errors import ArgumentError, InputError
 from ..study import Study, extended, portable_document, study_from_document
 from .fit import Fit, fit
-from .logs import Log
+from .guard import HOLD_OUT_SHARE, Guard, identifiability, judge
+from .logs import MIN_ROWS, Log
 from .losses import LossFit, fit_losses, link_energies
 from .model import (AxisTrain, Samples, body_of_frame, dynamic_parameters, predicted_current, pseudo_inertia,
                     samples, trains)
@@ -64,8 +65,8 @@ class Identification:
     #: the mechanical fit; None when only the losses are identified
     fit: Fit | None
     bodies: list[int]
-    logs: list[Path]
-    hold_out: list[Path]
+    logs: list[str]
+    hold_out: list[str]
     before: dict[str, dict[str, AxisFigures]]
     after: dict[str, dict[str, AxisFigures]]
     payload: dict[str, Any] | None
@@ -73,11 +74,18 @@ class Identification:
     #: the loss chain (losses.py), and per log and link its DC energy: (measured, before, after) [J]
     losses: LossFit | None = None
     link_energies: dict[str, dict[str, tuple[float, float, float]]] = field(default_factory=dict)
+    #: the calibration against the study on the held-out logs, and what the logs could not tell (guard.py)
+    guard: Guard | None = None
+    identifiability: list[dict[str, Any]] = field(default_factory=list)
+    #: per log the filter's choices (signals.py) and the samples left out (uncertain sign) per axis
+    signals: dict[str, dict[str, Any]] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """The content of identification.json: what was fitted, its statistics and the residuals before and after."""
         out = {"study": self.study.name, "what": list(self.what), "logs": [str(p) for p in self.logs],
-               "hold_out": [str(p) for p in self.hold_out]}
+               "hold_out": [str(p) for p in self.hold_out], "signals": self.signals,
+               "identifiability": self.identifiability,
+               "guard": self.guard.to_dict() if self.guard is not None else None}
         if self.fit is not None:
             out.update(self._mechanics_dict())
         out["residuals"] = {}
@@ -109,6 +117,10 @@ class Identification:
                             for k, a in enumerate(names)} if "friction" in self.what else None,
                "payload": self.payload,
                "sampling_inertia_kg_m2": {a: float(f.sampling_inertia[k]) for k, a in enumerate(names)},
+               "current_offset_a": {a: {"value": float(f.current_offset_a[k]),
+                                        "standard_error": _finite(f.current_offset_std_a[k])}
+                                    for k, a in enumerate(names)},
+               "samples_uncertain_sign": {a: f.uncertain_samples[k] for k, a in enumerate(names)},
                "bodies": {model.names[b + 1]: {"dynamic_parameters": [float(x) for x in f.pi[10 * b:10 * b + 10]],
                                                "unconstrained_dynamic_parameters":
                                                    [float(x) for x in f.unconstrained_pi[10 * b:10 * b + 10]],
@@ -116,9 +128,13 @@ class Identification:
                                                    np.linalg.eigvalsh(pseudo_inertia(f.unconstrained_pi[10 * b:10 * b + 10]))))}
                           for b in self.bodies},
                "units": {"coulomb_nm": "N m (joint side, motor and gear together)",
-                         "viscous_nm_s_per_rad": "N m s/rad", "rms_error_a": "A",
+                         "viscous_nm_s_per_rad": "N m s/rad", "rms_error_a": "A", "current_offset_a": "A",
                          "energy_j": "J", "dynamic_parameters": "kg, kg m, kg m^2 (pinocchio order)"}}
         return out
+
+
+def _finite(x) -> float | None:
+    return float(x) if np.isfinite(x) else None
 
 
 def _losses_dict(study: Study, fit: LossFit) -> dict[str, Any]:
@@ -147,42 +163,79 @@ def _figures(study: Study, s: Samples, axes: list[AxisTrain], predicted: np.ndar
     return out
 
 
-def identify(study: Study, logs: list[Log], hold_out: list[Log] = (), what: tuple[str, ...] = ("friction", "payload")
-             ) -> Identification:
-    """Identify ``what`` of ``study`` from ``logs``; judge on ``logs`` and ``hold_out`` (module docstring)."""
-    axes = trains(study)
-    pi0 = dynamic_parameters(study)
-    payload_frame = _payload_frame(study)
-    bodies = []
+def held_out(logs: list[Log], hold_out: list[Log]) -> tuple[list[Log], list[Log]]:
+    """The logs to fit and to judge on: ``hold_out`` where given, else each log's last HOLD_OUT_SHARE held out
+    (a log too short to lose a share is fitted whole)."""
+    if hold_out:
+        return list(logs), list(hold_out)
+    fitted, held = [], []
+    for log in logs:
+        rows = len(log.time_s)
+        cut = int(round(rows * (1.0 - HOLD_OUT_SHARE)))
+        if rows - cut < 2 * MIN_ROWS or cut < 2 * MIN_ROWS:
+            fitted.append(log)
+            continue
+        share = f"{100 * HOLD_OUT_SHARE:.0f} %"
+        fitted.append(log.rows(0, cut, f"first {100 - 100 * HOLD_OUT_SHARE:.0f} %"))
+        held.append(log.rows(cut, rows, f"last {share}, held out"))
+    return fitted, held
+
+
+def _bodies(study: Study, what: tuple[str, ...]) -> list[int]:
+    """The bodies whose parameters are identified: all with ``inertia``, the payload's with ``payload``."""
     if "inertia" in what:
-        bodies = list(range(study.mechanics.model.njoints - 1))
-    elif "payload" in what:
-        if payload_frame is None:
+        return list(range(study.mechanics.model.njoints - 1))
+    if "payload" in what:
+        frame = _payload_frame(study)
+        if frame is None:
             raise InputError(str(study.path), "robot.payload", "{{what=payload}} needs the study's payload frame; "
                              "allowed: a [robot.payload] table with its frame (mass_kg may be 0)")
-        bodies = [body_of_frame(study, payload_frame)]
+        return [body_of_frame(study, frame)]
+    return []
+
+
+def identify(study: Study, logs: list[Log], hold_out: list[Log] = (), what: tuple[str, ...] = ("friction", "payload")
+             ) -> Identification:
+    """Identify ``what`` of ``study`` from ``logs``; judge on ``hold_out`` (without: the last part of each log,
+    kept out of the fit) and say what the logs could not tell (guard.py)."""
+    axes, pi0, payload_frame = trains(study), dynamic_parameters(study), _payload_frame(study)
+    bodies = _bodies(study, what)
+    logs, hold_out = held_out(logs, hold_out)
     fitted = [samples(study, log) for log in logs]
     mechanical = any(w in MECHANICAL for w in what)
     result = fit(fitted, axes, pi0, bodies, "friction" in what) if mechanical else None
-    before, after, series = {}, {}, {}
+    before, after, series, signals = {}, {}, {}, {}
     coulomb0 = np.array([a.coulomb_total_nm for a in axes])
     viscous0 = np.array([a.viscous_total_nm_s for a in axes])
+    offset = result.current_offset_a if result is not None else np.zeros(len(axes))
     for log, s in [(log, s) for log, s in zip(logs, fitted)] + [(log, samples(study, log)) for log in hold_out]:
-        key = str(log.path)
+        key, s = log.name, s.corrected(offset)      # the sensor's offset is the measurement's, not the model's
         p0 = predicted_current(s, axes, pi0, coulomb0, viscous0)
         p1 = predicted_current(s, axes, result.pi, result.coulomb, result.viscous, result.sampling_inertia) \
             if result is not None else p0
         before[key] = _figures(study, s, axes, p0, log.step_s)
         after[key] = _figures(study, s, axes, p1, log.step_s)
-        series[key] = {"time_s": log.time_s[10:len(log.time_s) - 10], "measured": s.current, "before": p0, "after": p1}
+        series[key] = {"time_s": s.time_s, "measured": s.current, "before": p0, "after": p1}
+        signals[key] = _signals_dict(study, s)
     payload_info = None
     if bodies and payload_frame is not None and "payload" in what:
         payload_info = _payload(study, payload_frame, result, pi0)
-    ident = Identification(study, tuple(what), result, bodies, [l.path for l in logs], [l.path for l in hold_out],
-                           before, after, payload_info, series)
+    ident = Identification(study, tuple(what), result, bodies, [l.name for l in logs], [l.name for l in hold_out],
+                           before, after, payload_info, series, signals=signals,
+                           identifiability=identifiability(study, result, tuple(what)))
     if "losses" in what:
         _identify_losses(ident, logs, hold_out)
+    ident.guard = judge([l.name for l in hold_out], before, after, ident.link_energies)
     return ident
+
+
+def _signals_dict(study: Study, s: Samples) -> dict[str, Any]:
+    g = s.signals
+    return {"cutoff_hz": g.cutoff_hz, "velocity_source": g.velocity_source,
+            "velocity_noise_rad_s": {a: float(v) for a, v in zip(study.axis_names, g.velocity_noise_rad_s)},
+            "sign_band_rad_s": {a: float(v) for a, v in zip(study.axis_names, g.sign_band_rad_s)},
+            "samples_uncertain_sign": {a: int(np.sum(~s.certain[:, k])) for k, a in enumerate(study.axis_names)},
+            "edge_samples": g.edge}
 
 
 def _identify_losses(ident: Identification, logs: list[Log], hold_out: list[Log]) -> None:
@@ -193,13 +246,13 @@ def _identify_losses(ident: Identification, logs: list[Log], hold_out: list[Log]
     calibrated = calibrated_study(ident)
     for log in list(logs) + list(hold_out):
         old, new = link_energies(ident.study, log), link_energies(calibrated, log)
-        ident.link_energies[str(log.path)] = {b: (old[b][0], old[b][1], new[b][1]) for b in old}
+        ident.link_energies[log.name] = {b: (old[b][0], old[b][1], new[b][1]) for b in old}
 
 
 def calibrated_study(ident: Identification) -> Study:
     """The calibrated study (calibrated_document: the study it extends with its identified tables), validated in
     memory as a file of it would be."""
-    document = extended(portable_document(ident.study), calibrated_document(ident))
+    document = extended(portable_document(ident.study), calibrated_document(ident, force=True))
     return study_from_document(document, ident.study.path.with_name("<calibrated>"))
 
 
@@ -230,12 +283,15 @@ def _payload(study: Study, frame: str, result: Fit, pi0: np.ndarray) -> dict[str
             "study_mass_kg": m0, "study_center_of_mass_m": [float(x) for x in c0], "body": model.names[body + 1]}
 
 
-def calibrated_document(ident: Identification) -> dict[str, Any]:
+def calibrated_document(ident: Identification, force: bool = False) -> dict[str, Any]:
     """``calibrated_study.toml``: ``extends`` the study and writes the tables that hold an identified field (the
     robot's, with the payload's mass and centre of mass and ``inertia_corrections``; the axes', with the
     friction as motor and gearbox overrides, split in the study's proportions, and the motor's resistance; the
-    links', with the supply's standby)."""
+    links', with the supply's standby). ArgumentError where the guard found the calibration predicting the
+    held-out logs worse than the study (guard.py), unless ``force``."""
     import pinocchio as pin
+    if not force and ident.guard is not None and ident.guard.worse:
+        raise ArgumentError("hold_out", ident.guard.message())
     study, f = ident.study, ident.fit
     doc = portable_document(study)
     out: dict[str, Any] = {"extends": str(Path(study.path).resolve()),

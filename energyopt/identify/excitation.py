@@ -90,7 +90,8 @@ def _samples(study: Study, q, qd, qdd) -> Samples:
                     for a, b, c in zip(q, qd, qdd)])
     ratio = np.array([t.gear_ratio for t in trains(study)])
     sign = np.sign(ratio) * np.tanh(ratio * qd / FRICTION_SMOOTHING_RAD_S)
-    return Samples(q, qd, qdd, np.zeros_like(q), sign, reg, np.zeros_like(q))
+    return Samples(q, qd, qdd, np.zeros_like(q), sign, reg, np.zeros_like(q), np.ones(q.shape, dtype=bool), None,
+                   np.arange(len(q)) * SAMPLE_S)
 
 
 def _condition(W: np.ndarray, base: np.ndarray) -> float:

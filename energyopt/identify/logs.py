@@ -1,8 +1,10 @@
 """A machine's log for identification: the online replay format (docs/online.md) or another logger's columns
 mapped onto it (``--columns MAP.toml``), read and checked before anything is fitted.
 
-Needed per row: ``time_s`` and, per axis, ``<axis>.position_rad``, ``<axis>.velocity_rad_s``,
-``<axis>.current_a``; per DC link ``<link>.voltage_v`` and ``<link>.supply_current_a`` where the log has them.
+Needed per row: ``time_s`` and, per axis, ``<axis>.position_rad`` and ``<axis>.current_a``; per DC link
+``<link>.voltage_v`` and ``<link>.supply_current_a`` where the log has them. The velocity is derived from the
+positions (signals.py); the log's own ``<axis>.velocity_rad_s`` is used only where the column map names it
+(a drive's reported velocity is often noisy, and a noisy velocity biases the friction).
 A column map names, per field, the logger's column and the factor to SI units::
 
     [columns]
@@ -15,7 +17,7 @@ Every failure is an InputError naming the file, the row and the column.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +25,9 @@ import numpy as np
 from ..errors import InputError
 from ..model.schema import Table, read_toml
 
-AXIS_FIELDS = ("position_rad", "velocity_rad_s", "current_a")
+AXIS_FIELDS = ("position_rad", "current_a")
+#: read where the log has it; used only where the column map names it
+VELOCITY_FIELD = "velocity_rad_s"
 LINK_FIELDS = ("voltage_v", "supply_current_a")
 #: the fewest rows a log must have to identify anything
 MIN_ROWS = 100
@@ -33,7 +37,9 @@ MAX_ROWS = 10_000_000
 @dataclass(frozen=True)
 class Log:
     """One recorded run: times (T,) [s]; per axis in the study's order position, velocity, current (T, n)
-    [rad, rad/s, A rms]; per link voltage and supply current (T, B) [V, A], NaN where the log has none."""
+    [rad, rad/s, A rms]; per link voltage and supply current (T, B) [V, A], NaN where the log has none;
+    ``velocity_source``: "log" where the column map names the velocity (the fit uses it), else "positions"
+    (the velocity column, NaN where the log has none, is only passed on)."""
 
     path: Path
     time_s: np.ndarray
@@ -42,6 +48,21 @@ class Log:
     current_a: np.ndarray
     voltage_v: np.ndarray
     supply_current_a: np.ndarray
+    velocity_source: str = "positions"
+    #: which part of the file this is ("" the whole; guard.py holds the last rows of a fitted log out)
+    part: str = ""
+
+    @property
+    def name(self) -> str:
+        """The log's name in the results: its file, and its part where it is one."""
+        return f"{self.path} [{self.part}]" if self.part else str(self.path)
+
+    def rows(self, start: int, stop: int, part: str) -> "Log":
+        """Rows ``start`` to ``stop`` of this log, named ``part``."""
+        cut = slice(start, stop)
+        return replace(self, time_s=self.time_s[cut], position_rad=self.position_rad[cut],
+                       velocity_rad_s=self.velocity_rad_s[cut], current_a=self.current_a[cut],
+                       voltage_v=self.voltage_v[cut], supply_current_a=self.supply_current_a[cut], part=part)
 
     @property
     def step_s(self) -> float:
@@ -55,6 +76,10 @@ class ColumnMap:
 
     path: Path | None
     fields: dict[str, tuple[str, float]]
+
+    def names(self, field: str) -> bool:
+        """Whether the map names ``field`` (rather than leaving it to the replay format's name)."""
+        return field in self.fields
 
     def column(self, field: str) -> tuple[str, float]:
         """The log's column and unit factor of an energyopt field (the field itself, factor 1, when not mapped)."""
@@ -120,7 +145,8 @@ def read_log(path: str | Path, study, columns: ColumnMap | None = None, *, need_
                                  f"{', '.join(LINK_FIELDS)} (docs/identify.md)")
             if required:
                 raise InputError(str(path), name, f"missing{where}; a log for identification has time_s and per axis "
-                                 f"{', '.join(AXIS_FIELDS)} (docs/identify.md)")
+                                 f"{', '.join(AXIS_FIELDS)} (and {VELOCITY_FIELD} for every axis where the column "
+                                 "map names one) (docs/identify.md)")
             return None
         values = data[name]
         if not MIN_ROWS <= len(values) <= MAX_ROWS:
@@ -141,9 +167,12 @@ def read_log(path: str | Path, study, columns: ColumnMap | None = None, *, need_
         raise InputError(str(path), f"row {k + 3}: {columns.column('time_s')[0]}", f"is {t[k + 1]:.9g} s, not after the "
                          f"row above ({t[k]:.9g} s); allowed: strictly increasing times (one file per run)")
     axis = {f: np.column_stack([series(f"{a}.{f}", True) for a in study.axis_names]) for f in AXIS_FIELDS}
+    from_log = any(columns.names(f"{a}.{VELOCITY_FIELD}") for a in study.axis_names)
+    velocity = [series(f"{a}.{VELOCITY_FIELD}", from_log) for a in study.axis_names]
+    velocity = np.column_stack([c if c is not None else np.full(len(t), math.nan) for c in velocity])
     link = {}
     for f in LINK_FIELDS:
         cols = [series(f"{b.name}.{f}", need_links) for b in study.buses]
         link[f] = np.column_stack([c if c is not None else np.full(len(t), math.nan) for c in cols])
-    return Log(path, t, axis["position_rad"], axis["velocity_rad_s"], axis["current_a"], link["voltage_v"],
-               link["supply_current_a"])
+    return Log(path, t, axis["position_rad"], velocity, axis["current_a"], link["voltage_v"],
+               link["supply_current_a"], "log" if from_log else "positions")

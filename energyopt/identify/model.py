@@ -15,25 +15,27 @@ viscous friction on the joint side: the motor's (|N| T_c,motor and N^2 b_motor) 
 alone cannot tell apart. The gear loss needs T, which holds the motor's friction: it is taken from the current
 estimate and the fit repeated (fit.py).
 
-qdd is the measured velocity differentiated by a Savitzky-Golay filter (scipy.signal.savgol_filter, second
-order over SMOOTHING_S).
+q, qd, qdd and the current are the log's through signals.py's zero-phase filter, qd and qdd the filtered
+positions' differences (the log's own velocity where its column map says so). A sample whose velocity lies
+within the band of uncertain sign (signals.py) is marked: its friction is not known (fit.py leaves it out).
+A current sensor's offset i0 per axis (a nuisance of the measurement: fit.py) enters y through dy/di
+(``current_gain``). The fit takes the gear loss's |T| and direction from the model's torque (``gear_torque``),
+not from the measured current, whose noise would bias |T| near T = 0.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
-from scipy.signal import savgol_filter
 
 from ..errors import InputError
 from ..model.losses import FRICTION_SMOOTHING_RAD_S
 from .logs import Log
+from .signals import Signals, derive
 
-#: the Savitzky-Golay window of the acceleration [s]
-SMOOTHING_S = 0.03
-#: samples left out at each end of a log (the filter's edge)
+#: the fewest samples left out at each end of a log (the filter's edge: signals.py)
 EDGE_SAMPLES = 10
 
 
@@ -81,7 +83,8 @@ def trains(study) -> list[AxisTrain]:
 @dataclass(frozen=True)
 class Samples:
     """A log's samples for the fit (edges trimmed): q, qd, qdd (T, n); the current (T, n) [A]; the smoothed
-    friction sign s (T, n); the regressor Y (T, n, 10 n_bodies); the armature torque J_arm qdd (T, n)."""
+    friction sign s (T, n); the regressor Y (T, n, 10 n_bodies); the armature torque J_arm qdd (T, n);
+    ``certain`` (T, n): the velocity's sign is certain (outside signals.py's band); the filter's choices."""
 
     q: np.ndarray
     qd: np.ndarray
@@ -90,11 +93,14 @@ class Samples:
     sign: np.ndarray
     regressor: np.ndarray
     armature: np.ndarray
+    certain: np.ndarray
+    #: None where the samples are a designed motion's, not a log's (excitation.py)
+    signals: Signals | None
+    time_s: np.ndarray
 
-
-def _window(step_s: float, length: int) -> int:
-    w = max(5, int(round(SMOOTHING_S / step_s)) | 1)
-    return min(w, length - (1 - length % 2))
+    def corrected(self, offset_a: np.ndarray) -> "Samples":
+        """These samples with the current sensor's offset (n,) [A] taken off the measured current."""
+        return replace(self, current=self.current - offset_a)
 
 
 def samples(study, log: Log) -> Samples:
@@ -103,11 +109,12 @@ def samples(study, log: Log) -> Samples:
     if mech.coupled:
         raise InputError(str(study.path), "robot", "identify does not handle mimic joints (a coupled mechanism); "
                          "allowed: a robot whose axes each drive one joint")
-    step = log.step_s
-    window = _window(step, len(log.time_s))
-    qdd = savgol_filter(log.velocity_rad_s, window, 2, deriv=1, delta=step, axis=0)
-    keep = slice(EDGE_SAMPLES, len(log.time_s) - EDGE_SAMPLES)
-    q, qd, qdd, current = log.position_rad[keep], log.velocity_rad_s[keep], qdd[keep], log.current_a[keep]
+    sig = derive(study, log, log.velocity_source == "log", EDGE_SAMPLES)
+    keep = slice(sig.edge, len(log.time_s) - sig.edge)
+    if keep.stop - keep.start < EDGE_SAMPLES:
+        raise InputError(str(log.path), "rows", f"has {len(log.time_s)} rows, fewer than the filter's edges "
+                         f"({2 * sig.edge} rows at {sig.cutoff_hz:.3g} Hz); allowed: a longer log")
+    q, qd, qdd = sig.position_rad[keep], sig.velocity_rad_s[keep], sig.acceleration_rad_s2[keep]
     model, data = mech.model, mech.model.createData()
     rows = np.empty((len(q), mech.n, 10 * (model.njoints - 1)))
     for k in range(len(q)):
@@ -115,7 +122,14 @@ def samples(study, log: Log) -> Samples:
     ratio = np.array([t.gear_ratio for t in trains(study)])
     sign = np.sign(ratio) * np.tanh(ratio * qd / FRICTION_SMOOTHING_RAD_S)
     armature = np.asarray(model.armature, dtype=float)[None, :] * qdd
-    return Samples(q, qd, qdd, current, sign, rows, armature)
+    certain = np.abs(qd) >= sig.sign_band_rad_s[None, :]
+    return Samples(q, qd, qdd, sig.current_a[keep], sign, rows, armature, certain, sig, log.time_s[keep])
+
+
+def current_gain(s: Samples, axes: list[AxisTrain]) -> np.ndarray:
+    """dy/di (T, n) [N m/A]: how a change of the measured current moves joint_torque's y with its gear loss on
+    the model's torque (gear_torque): N k_t, a current offset's column in the fit."""
+    return np.column_stack([np.full(len(s.current), a.gear_ratio * a.torque_constant) for a in axes])
 
 
 def friction_parts(s: Samples, axes: list[AxisTrain], coulomb: np.ndarray, viscous: np.ndarray):
@@ -135,36 +149,48 @@ def _iron(a: AxisTrain, qd: np.ndarray) -> np.ndarray:
     return a.iron_hysteresis_nm * np.tanh(w / FRICTION_SMOOTHING_RAD_S) + a.iron_eddy_nm_s * w
 
 
-def joint_torque(s: Samples, axes: list[AxisTrain], coulomb: np.ndarray, viscous: np.ndarray) -> np.ndarray:
+def joint_torque(s: Samples, axes: list[AxisTrain], coulomb: np.ndarray, viscous: np.ndarray,
+                 gear: np.ndarray | None = None) -> np.ndarray:
     """y (T, n): the torque the drive train delivers to each joint for the measured current (module
-    docstring), its gear loss on T = N tau - the motor friction of the estimate ``coulomb``, ``viscous``."""
+    docstring), its gear loss on T = N tau - the motor friction of the estimate ``coulomb``, ``viscous``; or,
+    where given, on the model's ``gear`` input torque (gear_torque): the loss is then linear in the measured
+    current, whose noise would otherwise bias |T| near T = 0 (errors in variables)."""
     motor, _ = friction_parts(s, axes, coulomb, viscous)
     out = np.empty_like(s.current)
     for k, a in enumerate(axes):
         x = a.gear_ratio * (a.torque_constant * s.current[:, k] - _iron(a, s.qd[:, k]))
-        T = x - motor[:, k]
+        T = x - motor[:, k] if gear is None else gear[:, k]
         k_dir = np.where(T * s.qd[:, k] >= 0, a.loss_forward, a.loss_backward)
         out[:, k] = x - k_dir * np.abs(T) * s.sign[:, k]
     return out
 
 
-def predicted_current(s: Samples, axes: list[AxisTrain], pi: np.ndarray, coulomb: np.ndarray,
-                      viscous: np.ndarray, sampling_inertia: np.ndarray | None = None) -> np.ndarray:
-    """The current (T, n) [A] the model with parameters pi, F_c, F_v needs along the log's motion: the
-    simulator's drive train inverted (losses.gear_input_torque), the friction split as friction_parts;
-    ``sampling_inertia`` (n,): the measurement's apparent inertia (fit.py), where the current is compared with a
-    log's samples."""
-    motor, joint = friction_parts(s, axes, coulomb, viscous)
+def gear_torque(s: Samples, axes: list[AxisTrain], pi: np.ndarray, coulomb: np.ndarray, viscous: np.ndarray,
+                sampling_inertia: np.ndarray | None = None) -> np.ndarray:
+    """The gear's input torque T (T, n) [N m, joint side] the model with parameters pi, F_c, F_v needs along
+    the samples' motion: the simulator's drive train inverted (losses.gear_input_torque), the friction split as
+    friction_parts; ``sampling_inertia`` (n,): the measurement's apparent inertia (fit.py)."""
+    _, joint = friction_parts(s, axes, coulomb, viscous)
     rigid = np.einsum("tkp,p->tk", s.regressor, pi) + s.armature
     if sampling_inertia is not None:
         rigid = rigid + sampling_inertia * s.qdd
     out = np.empty_like(rigid)
     for k, a in enumerate(axes):
         needed = rigid[:, k] + joint[:, k]
-        T = np.where(needed * s.qd[:, k] >= 0, needed / (1.0 - a.loss_forward * np.abs(s.sign[:, k])),
-                     needed / (1.0 + a.loss_backward * np.abs(s.sign[:, k])))
-        out[:, k] = ((T + motor[:, k]) / a.gear_ratio + _iron(a, s.qd[:, k])) / a.torque_constant
+        out[:, k] = np.where(needed * s.qd[:, k] >= 0, needed / (1.0 - a.loss_forward * np.abs(s.sign[:, k])),
+                             needed / (1.0 + a.loss_backward * np.abs(s.sign[:, k])))
     return out
+
+
+def predicted_current(s: Samples, axes: list[AxisTrain], pi: np.ndarray, coulomb: np.ndarray,
+                      viscous: np.ndarray, sampling_inertia: np.ndarray | None = None) -> np.ndarray:
+    """The current (T, n) [A] the model with parameters pi, F_c, F_v needs along the log's motion: gear_torque
+    through the motor (its friction and iron drag); ``sampling_inertia`` (n,): where the current is compared
+    with a log's samples."""
+    motor, _ = friction_parts(s, axes, coulomb, viscous)
+    T = gear_torque(s, axes, pi, coulomb, viscous, sampling_inertia)
+    return np.column_stack([((T[:, k] + motor[:, k]) / a.gear_ratio + _iron(a, s.qd[:, k])) / a.torque_constant
+                            for k, a in enumerate(axes)])
 
 
 def dynamic_parameters(study) -> np.ndarray:
