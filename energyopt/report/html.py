@@ -234,6 +234,47 @@ def _prediction_table(d: dict) -> dict:
                         "rms current error before [A]", "after [A]"], "rows": rows}
 
 
+def _judgement_tables(d: dict) -> list[dict]:
+    """The guard's comparison on the held-out logs, what the logs could not tell, the measurement's nuisances
+    and the filter's choices (identify/guard.py, signals.py)."""
+    tables = []
+    guard = d.get("guard")
+    if guard and guard["rows"]:
+        tables.append({"title": "Guard: the calibrated study against the study on the held-out logs"
+                                + (" (WORSE: nothing written unless --force)" if guard["worse"] else ""),
+                       "columns": ["log", "axis / link", "", "before", "after", "worse"],
+                       "rows": [[Path(r["log"]).name, r["name"], r["quantity"], f"{r['before']:+.4g}",
+                                 f"{r['after']:+.4g}", "WORSE" if r["worse"] else ""] for r in guard["rows"]]})
+    if d.get("identifiability"):
+        tables.append({"title": "What the logs could tell",
+                       "columns": ["parameters", "told apart", "kept / note"],
+                       "rows": [[" vs ".join(s["parameters"]), "yes" if s["separable"] else "NO",
+                                 "; ".join(x for x in (s.get("kept"), _error_note(s), s.get("advice")) if x)]
+                                for s in d["identifiability"]]})
+    if d.get("current_offset_a"):
+        tables.append({"title": "Nuisances of the measurement (reported, not written into the study)",
+                       "columns": ["axis", "current offset [A]", "sampling inertia [kg m^2]",
+                                   "samples left out (uncertain sign)"],
+                       "rows": [[a, f"{v['value']:+.4g}" + (f" ± {v['standard_error']:.2g}"
+                                                           if v["standard_error"] is not None else ""),
+                                 f"{d['sampling_inertia_kg_m2'][a]:.4g}", str(d["samples_uncertain_sign"][a])]
+                                for a, v in d["current_offset_a"].items()]})
+    tables.append({"title": "Signals: velocity and acceleration from the filtered positions",
+                   "columns": ["log", "cut-off [Hz]", "velocity from", "velocity noise [rad/s]"],
+                   "rows": [[Path(log).name, f"{g['cutoff_hz']:.3g}", g["velocity_source"],
+                             ", ".join(f"{a} {v:.2g}" for a, v in g["velocity_noise_rad_s"].items())]
+                            for log, g in d["signals"].items()]})
+    return tables
+
+
+def _error_note(statement: dict) -> str:
+    if statement.get("standard_error_a") is not None:
+        return f"standard error {statement['standard_error_a']:.2g} A"
+    if statement.get("correlation") is not None:
+        return f"correlation {statement['correlation']:+.3f}"
+    return ""
+
+
 def identification_page(ident) -> dict:
     """``energyopt identify``: the identified values, and per log and axis measured current against the
     study's prediction before and after calibration, with the energies."""
@@ -272,6 +313,7 @@ def identification_page(ident) -> dict:
                                 ["centre of mass [m]", ", ".join(f"{x:.4g}" for x in p["center_of_mass_m"]),
                                  ", ".join(f"{x:.4g}" for x in p["study_center_of_mass_m"])]]})
     tables.append(_prediction_table(d))
+    tables += _judgement_tables(d)
     plots = []
     for log, series in ident.series.items():
         for k, axis in enumerate(ident.study.axis_names):

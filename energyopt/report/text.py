@@ -60,6 +60,25 @@ def identification_lines(d: dict[str, Any]) -> Iterator[str]:
             cells = ", ".join(f"{a} {v['rms_error_a']:.4f} A rms, energy {v['energy_error_percent']:+.2f} %"
                               for a, v in axes.items())
             yield f"{tag:6s} {Path(log).name}: {cells}"
+    if d.get("current_offset_a"):
+        yield "current offset " + ", ".join(
+            f"{a} {v['value']:+.4f} A" + (f" +- {v['standard_error']:.2g}" if v["standard_error"] is not None else "")
+            for a, v in d["current_offset_a"].items()) + " (the sensor's: not written into the study)"
+    for s in d.get("identifiability", []):
+        if s["separable"]:
+            continue
+        if "standard_error_a" in s:
+            error = f"+- {s['standard_error_a']:.2g} A" if s["standard_error_a"] is not None else "not determined"
+            yield f"poorly determined by the logs: {s['parameters'][0]} ({error}), against {s['parameters'][1]}; " \
+                  f"{s['advice']}"
+        else:
+            yield f"not told apart by the logs: {' vs '.join(s['parameters'])}" + (
+                f"; kept {s['kept']}" if s.get("kept") else "") + f"; {s['advice']}"
+    guard = d.get("guard")
+    if guard is not None:
+        yield ("guard: no held-out data, not judged" if not guard["judged"] else
+               "guard: the calibrated study predicts the held-out logs WORSE than the study" if guard["worse"] else
+               "guard: the calibrated study predicts the held-out logs no worse than the study")
 
 
 def optimisation_lines(d: dict[str, Any]) -> Iterator[str]:
