@@ -26,7 +26,7 @@ sys.path.insert(0, str(ROOT))
 import energyopt  # noqa: E402
 from energyopt.identify import calibrated_document, identify  # noqa: E402
 from energyopt.identify.excitation import design_excitation  # noqa: E402
-from energyopt.identify.logs import read_log  # noqa: E402
+from energyopt.identify.logs import read_column_map, read_log  # noqa: E402
 from energyopt.study import extended, portable_document, study_from_document  # noqa: E402
 
 STUDY = ROOT / "studies" / "pick_and_place" / "study.toml"
@@ -36,6 +36,8 @@ RATED_A = 3.0 / 0.7939
 REALISMS = {"simulator values, 2 ms": {}, "rows every 4 ms": {"every": 4}, "positions quantised, 2^20 a turn":
             {"counts": 2 ** 20}, "current noise 0.02 A": {"noise": 0.02}, "reported velocity noise 0.002 rad/s":
             {"vnoise": 0.002}, "current offset 0.4 % of rated": {"offset": 0.004 * RATED_A},
+            "rows every 8 ms": {"every": 8}, "current noise 0.05 A": {"noise": 0.05},
+            "reported velocity noise 0.002 rad/s, used (--columns)": {"vnoise": 0.002, "use_velocity": True},
             "all together": {"every": 4, "counts": 2 ** 20, "noise": 0.02, "vnoise": 0.002, "offset": 0.004 * RATED_A}}
 
 
@@ -48,7 +50,7 @@ def machine_overrides(study) -> dict:
     return out
 
 
-def write(path, r, every=2, counts=None, noise=0.0, vnoise=0.0, offset=0.0, seed=1):
+def write(path, r, every=2, counts=None, noise=0.0, vnoise=0.0, offset=0.0, seed=1, use_velocity=False):
     rng = np.random.default_rng(seed)
     with open(path, "w", newline="") as fh:
         w = csv.writer(fh)
@@ -63,6 +65,14 @@ def write(path, r, every=2, counts=None, noise=0.0, vnoise=0.0, offset=0.0, seed
                         r.current_a[k, j] + noise * rng.standard_normal() + offset]
             w.writerow(row)
     return path
+
+
+def velocity_map(folder: Path, study):
+    """A column map that names the log's velocity: identify then uses it (docs/identify.md)."""
+    path = folder / "columns.toml"
+    path.write_text("[columns]\n" + "".join(f'"{a}.velocity_rad_s" = {{ column = "{a}.velocity_rad_s" }}\n'
+                                           for a in study.axis_names))
+    return read_column_map(path)
 
 
 def energies(study) -> dict:
@@ -89,8 +99,9 @@ def main() -> None:
         for fit_name, fit_run in fits.items():
             print(f"\nfitted on {fit_name}:")
             for name, kw in REALISMS.items():
-                f = read_log(write(Path(tmp) / "fit.csv", fit_run, seed=1, **kw), study)
-                h = read_log(write(Path(tmp) / "held.csv", held_run, seed=2, **kw), study)
+                columns = velocity_map(Path(tmp), study) if kw.get("use_velocity") else None
+                f = read_log(write(Path(tmp) / "fit.csv", fit_run, seed=1, **kw), study, columns)
+                h = read_log(write(Path(tmp) / "held.csv", held_run, seed=2, **kw), study, columns)
                 ident = identify(study, [f], [h], ("friction", "payload"))
                 path = Path(tmp) / "calibrated.toml"
                 path.write_text(tomli_w.dumps(calibrated_document(ident, force=True)))
@@ -98,7 +109,7 @@ def main() -> None:
                 cells = ", ".join(f"{a} {100 * (cal[a] - truth[a]) / truth[a]:+.2f} %" for a in truth)
                 offsets = ", ".join(f"{x:+.4f} ± {e:.4f} A" for x, e in zip(ident.fit.current_offset_a,
                                                                            ident.fit.current_offset_std_a))
-                print(f"  {name:38s} {cells}   guard {'WORSE' if ident.guard.worse else 'ok':5s} offsets {offsets}",
+                print(f"  {name:54s} {cells}   guard {'WORSE' if ident.guard.worse else 'ok':5s} offsets {offsets}",
                       flush=True)
 
 

@@ -149,7 +149,8 @@ def test_the_derived_velocity_and_its_noise_level_match_a_known_signal():
 
 def test_the_logs_velocity_is_used_only_where_the_column_map_names_it(plant, tmp_path):
     """A drive's noisy reported velocity: ignored by default (a log without the column is accepted too), used
-    where the column map names it, and then the fit's Coulomb friction suffers (errors in variables)."""
+    where the column map names it, and then the fit's Coulomb friction suffers (errors in variables); the
+    guard's held-out part is judged on the positions' velocity either way."""
     study, folder, fit_run, held_run, truth, uncalibrated = plant
     path = plant_log(tmp_path / "noisy_velocity.csv", fit_run, velocity_noise=0.01)
     default = read_log(path, study)
@@ -164,7 +165,9 @@ def test_the_logs_velocity_is_used_only_where_the_column_map_names_it(plant, tmp
     coulomb = {}
     for tag, log in (("positions", default), ("log", mapped)):
         d = identify(study, [log], [], ("friction", "payload")).to_dict()
-        assert {s["velocity_source"] for s in d["signals"].values()} == {tag}
+        assert {d["signals"][name]["velocity_source"] for name in d["logs"]} == {tag}
+        # the held-out part is judged on the velocity from its positions, whatever the fit used
+        assert {d["signals"][name]["velocity_source"] for name in d["hold_out"]} == {"positions"}
         coulomb[tag] = max(abs(v["coulomb_nm"] / machine[a].coulomb_total_nm - 1) for a, v in d["friction"].items())
     assert coulomb["positions"] < 0.03 < coulomb["log"]
     # a log without any velocity column

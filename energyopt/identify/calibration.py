@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -43,11 +44,14 @@ def parse_what(text: str) -> tuple[str, ...]:
 @dataclass(frozen=True)
 class AxisFigures:
     """Per axis of one log: rms of measured - predicted current [A] and the electrical energy [J] measured and
-    predicted (motor terminal power k_t i w + 3 R i^2 over the log)."""
+    predicted (motor terminal power k_t i w + 3 R i^2 over the log), and the standard error of the measured
+    energy that the current's noise leaves [J]: k_t sigma dt sqrt(sum w^2) and 6 R sigma dt sqrt(sum i^2) in
+    quadrature (sigma the white noise on the log's current, signals.py)."""
 
     rms_error_a: float
     measured_energy_j: float
     predicted_energy_j: float
+    energy_standard_error_j: float = 0.0
 
     @property
     def energy_error_percent(self) -> float:
@@ -82,7 +86,7 @@ class Identification:
 
     def to_dict(self) -> dict[str, Any]:
         """The content of identification.json: what was fitted, its statistics and the residuals before and after."""
-        out = {"study": self.study.name, "what": list(self.what), "logs": [str(p) for p in self.logs],
+        out: dict[str, Any] = {"study": self.study.name, "what": list(self.what), "logs": [str(p) for p in self.logs],
                "hold_out": [str(p) for p in self.hold_out], "signals": self.signals,
                "identifiability": self.identifiability,
                "guard": self.guard.to_dict() if self.guard is not None else None}
@@ -91,6 +95,7 @@ class Identification:
         out["residuals"] = {}
         for tag, table in (("before", self.before), ("after", self.after)):
             out["residuals"][tag] = {log: {a: {"rms_error_a": v.rms_error_a, "measured_energy_j": v.measured_energy_j,
+                                               "measured_energy_standard_error_j": v.energy_standard_error_j,
                                                "predicted_energy_j": v.predicted_energy_j,
                                                "energy_error_percent": v.energy_error_percent}
                                            for a, v in axes_.items()} for log, axes_ in table.items()}
@@ -103,8 +108,16 @@ class Identification:
                                     for log, links in self.link_energies.items()}
         return out
 
+    @property
+    def mechanics(self) -> Fit:
+        """The mechanical fit (ArgumentError where only the losses were identified)."""
+        if self.fit is None:
+            raise ArgumentError("what", f"is {','.join(self.what)!r}: no mechanical fit; allowed: friction, payload or "
+                                "inertia among it")
+        return self.fit
+
     def _mechanics_dict(self) -> dict[str, Any]:
-        f, names = self.fit, self.study.axis_names
+        f, names = self.mechanics, self.study.axis_names
         axes = trains(self.study)
         model = self.study.mechanics.model
         out = {"rows": f.rows,
@@ -155,15 +168,18 @@ def _figures(study: Study, s: Samples, axes: list[AxisTrain], predicted: np.ndar
     for k, a in enumerate(study.axes):
         R = a.drivetrain.motor.phase_resistance_ohm
         w = axes[k].gear_ratio * s.qd[:, k]
+        sigma = float(s.signals.current_noise_a[k]) if s.signals is not None else 0.0
 
         def energy(i):
             return float(np.sum(axes[k].torque_constant * i * w + 3.0 * R * i * i) * step_s)
+        error = sigma * step_s * float(np.hypot(axes[k].torque_constant * np.linalg.norm(w),
+                                                6.0 * R * np.linalg.norm(s.current[:, k])))
         out[a.name] = AxisFigures(float(np.sqrt(np.mean((s.current[:, k] - predicted[:, k]) ** 2))),
-                                  energy(s.current[:, k]), energy(predicted[:, k]))
+                                  energy(s.current[:, k]), energy(predicted[:, k]), error)
     return out
 
 
-def held_out(logs: list[Log], hold_out: list[Log]) -> tuple[list[Log], list[Log]]:
+def held_out(logs: Sequence[Log], hold_out: Sequence[Log]) -> tuple[list[Log], list[Log]]:
     """The logs to fit and to judge on: ``hold_out`` where given, else each log's last HOLD_OUT_SHARE held out
     (a log too short to lose a share is fitted whole)."""
     if hold_out:
@@ -194,7 +210,7 @@ def _bodies(study: Study, what: tuple[str, ...]) -> list[int]:
     return []
 
 
-def identify(study: Study, logs: list[Log], hold_out: list[Log] = (), what: tuple[str, ...] = ("friction", "payload")
+def identify(study: Study, logs: Sequence[Log], hold_out: Sequence[Log] = (), what: tuple[str, ...] = ("friction", "payload")
              ) -> Identification:
     """Identify ``what`` of ``study`` from ``logs``; judge on ``hold_out`` (without: the last part of each log,
     kept out of the fit) and say what the logs could not tell (guard.py)."""
@@ -208,7 +224,9 @@ def identify(study: Study, logs: list[Log], hold_out: list[Log] = (), what: tupl
     coulomb0 = np.array([a.coulomb_total_nm for a in axes])
     viscous0 = np.array([a.viscous_total_nm_s for a in axes])
     offset = result.current_offset_a if result is not None else np.zeros(len(axes))
-    for log, s in [(log, s) for log, s in zip(logs, fitted)] + [(log, samples(study, log)) for log in hold_out]:
+    # the held-out logs judged on the velocity from their positions, whatever the fit used (the guard's judge)
+    judged = [(log, samples(study, replace(log, velocity_source="positions"))) for log in hold_out]
+    for log, s in [(log, s) for log, s in zip(logs, fitted)] + judged:
         key, s = log.name, s.corrected(offset)      # the sensor's offset is the measurement's, not the model's
         p0 = predicted_current(s, axes, pi0, coulomb0, viscous0)
         p1 = predicted_current(s, axes, result.pi, result.coulomb, result.viscous, result.sampling_inertia) \
@@ -218,7 +236,7 @@ def identify(study: Study, logs: list[Log], hold_out: list[Log] = (), what: tupl
         series[key] = {"time_s": s.time_s, "measured": s.current, "before": p0, "after": p1}
         signals[key] = _signals_dict(study, s)
     payload_info = None
-    if bodies and payload_frame is not None and "payload" in what:
+    if bodies and payload_frame is not None and "payload" in what and result is not None:
         payload_info = _payload(study, payload_frame, result, pi0)
     ident = Identification(study, tuple(what), result, bodies, [l.name for l in logs], [l.name for l in hold_out],
                            before, after, payload_info, series, signals=signals,
@@ -231,6 +249,8 @@ def identify(study: Study, logs: list[Log], hold_out: list[Log] = (), what: tupl
 
 def _signals_dict(study: Study, s: Samples) -> dict[str, Any]:
     g = s.signals
+    if g is None:
+        return {}
     return {"cutoff_hz": g.cutoff_hz, "velocity_source": g.velocity_source,
             "velocity_noise_rad_s": {a: float(v) for a, v in zip(study.axis_names, g.velocity_noise_rad_s)},
             "sign_band_rad_s": {a: float(v) for a, v in zip(study.axis_names, g.sign_band_rad_s)},
@@ -292,7 +312,7 @@ def calibrated_document(ident: Identification, force: bool = False) -> dict[str,
     import pinocchio as pin
     if not force and ident.guard is not None and ident.guard.worse:
         raise ArgumentError("hold_out", ident.guard.message())
-    study, f = ident.study, ident.fit
+    study = ident.study
     doc = portable_document(study)
     out: dict[str, Any] = {"extends": str(Path(study.path).resolve()),
                            "study": {**doc.get("study", {}), "name": f"{study.name}_calibrated"}}
@@ -306,7 +326,7 @@ def calibrated_document(ident: Identification, force: bool = False) -> dict[str,
         model = study.mechanics.model
         corrections = {}
         for b in ident.bodies:
-            delta = f.pi[10 * b:10 * b + 10] - pi0[10 * b:10 * b + 10]
+            delta = ident.mechanics.pi[10 * b:10 * b + 10] - pi0[10 * b:10 * b + 10]
             corrections[model.names[b + 1]] = delta
         if ident.payload is not None:
             # the payload's mass and centre of mass written as its own; the body keeps the rest of the change
@@ -332,7 +352,7 @@ def calibrated_document(ident: Identification, force: bool = False) -> dict[str,
 def _axes_document(ident: Identification, doc: dict[str, Any]) -> dict[str, Any]:
     """The study's axes tables with the identified friction (motor and gearbox overrides, split in the study's
     proportions) and the motor's resistance (the copper factor times the study's)."""
-    study, f = ident.study, ident.fit
+    study = ident.study
     axes_doc = copy.deepcopy(doc["axes"])
     for k, (axis, train) in enumerate(zip(study.axes, trains(study))):
         table = axes_doc[axis.name]
@@ -342,7 +362,7 @@ def _axes_document(ident: Identification, doc: dict[str, Any]) -> dict[str, Any]
                                                          * axis.drivetrain.motor.resistance_line_to_line_ohm)
         if "friction" not in ident.what:
             continue
-        gear = table.setdefault("gearbox_overrides", {})
+        gear, f = table.setdefault("gearbox_overrides", {}), ident.mechanics
         for total, study_total, key, m_value, g_value in (
                 (f.coulomb[k], train.coulomb_total_nm, "coulomb_friction_nm", train.motor_coulomb_nm,
                  train.joint_coulomb_nm),

@@ -10,8 +10,10 @@ the guard: the calibrated study against the uncalibrated one on logs the fit did
 - **The guard**: on every held-out log (the ``hold_out`` logs, or the last HOLD_OUT_SHARE of each fitted log
   when none is given), per axis the electrical energy's error and the rms current error before and after;
   per link the DC energy's error where the loss chain was identified. The calibration is *worse* where an
-  energy error grows by more than ENERGY_MARGIN_PERCENT (percentage points) or an rms current error by more
-  than RMS_MARGIN of itself. ``energyopt identify`` then writes nothing unless ``--force``.
+  energy error grows by more than ENERGY_MARGIN_PERCENT (percentage points), or by more than NOISE_SIGMAS
+  standard errors of the measured energy where that is larger (the log's current noise: a held-out log cannot
+  resolve a change smaller than that), or an rms current error grows by more than RMS_MARGIN of itself. The
+  held-out logs are judged on the velocity from their positions, whatever the fit used. ``energyopt identify`` then writes nothing unless ``--force``.
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ import numpy as np
 HOLD_OUT_SHARE = 0.25
 #: how much larger a held-out energy error may be after calibration [percentage points]
 ENERGY_MARGIN_PERCENT = 0.1
+#: the measured energy's standard errors (the current's noise) within which a change is not resolved
+NOISE_SIGMAS = 2.0
 #: how much larger a held-out rms current error may be after calibration (share of the error before)
 RMS_MARGIN = 0.02
 #: a current offset whose standard error exceeds this share of the motor's continuous current is stated
@@ -34,14 +38,15 @@ ADVICE = "record a designed excitation (energyopt identify --design-excitation) 
 
 @dataclass(frozen=True)
 class GuardRow:
-    """One held-out log and axis (or link): the errors before and after calibration; ``worse`` when the
-    calibration predicts it worse (module docstring)."""
+    """One held-out log and axis (or link): the errors before and after calibration, the growth allowed
+    (``margin``, in the quantity's unit); ``worse`` when the calibration predicts it worse (module docstring)."""
 
     log: str
     name: str
     quantity: str
     before: float
     after: float
+    margin: float
     worse: bool
 
 
@@ -59,7 +64,8 @@ class Guard:
 
     def message(self) -> str:
         """The comparison of every row where the calibration predicts worse, in one sentence."""
-        cells = [f"{r.name} on {r.log}: {r.quantity} {r.before:+.3g} before, {r.after:+.3g} after"
+        cells = [f"{r.name} on {r.log}: {r.quantity} {r.before:+.3g} before, {r.after:+.3g} after "
+                 f"(growth allowed {r.margin:.2g})"
                  for r in self.rows if r.worse]
         return ("the calibrated study predicts the held-out logs worse than the study as written (" + "; ".join(cells)
                 + f"); nothing written; {ADVICE}, or pass {{{{force}}}} to write it anyway")
@@ -67,9 +73,10 @@ class Guard:
     def to_dict(self) -> dict[str, Any]:
         """The guard's figures for identification.json."""
         return {"judged": self.judged, "worse": self.worse,
-                "margins": {"energy_percentage_points": ENERGY_MARGIN_PERCENT, "rms_share": RMS_MARGIN},
+                "margins": {"energy_percentage_points": ENERGY_MARGIN_PERCENT, "noise_sigmas": NOISE_SIGMAS,
+                            "rms_share": RMS_MARGIN},
                 "rows": [{"log": r.log, "name": r.name, "quantity": r.quantity, "before": r.before, "after": r.after,
-                          "worse": r.worse} for r in self.rows]}
+                          "margin": r.margin, "worse": r.worse} for r in self.rows]}
 
 
 def judge(held: list[str], before: dict, after: dict, links: dict) -> Guard:
@@ -79,13 +86,17 @@ def judge(held: list[str], before: dict, after: dict, links: dict) -> Guard:
     for log in held:
         for axis, b in before[log].items():
             a = after[log][axis]
-            rows.append(GuardRow(log, axis, "energy error %", b.energy_error_percent, a.energy_error_percent,
-                                 abs(a.energy_error_percent) > abs(b.energy_error_percent) + ENERGY_MARGIN_PERCENT))
+            noise = 100.0 * NOISE_SIGMAS * b.energy_standard_error_j / abs(b.measured_energy_j) \
+                if b.measured_energy_j else 0.0
+            margin = max(ENERGY_MARGIN_PERCENT, noise)
+            rows.append(GuardRow(log, axis, "energy error %", b.energy_error_percent, a.energy_error_percent, margin,
+                                 abs(a.energy_error_percent) > abs(b.energy_error_percent) + margin))
             rows.append(GuardRow(log, axis, "rms current error A", b.rms_error_a, a.rms_error_a,
-                                 a.rms_error_a > b.rms_error_a * (1.0 + RMS_MARGIN)))
+                                 RMS_MARGIN * b.rms_error_a, a.rms_error_a > b.rms_error_a * (1.0 + RMS_MARGIN)))
         for link, (measured, old, new) in links.get(log, {}).items():
             e0, e1 = (100.0 * (x - measured) / abs(measured) if measured else 0.0 for x in (old, new))
-            rows.append(GuardRow(log, link, "DC energy error %", e0, e1, abs(e1) > abs(e0) + ENERGY_MARGIN_PERCENT))
+            rows.append(GuardRow(log, link, "DC energy error %", e0, e1, ENERGY_MARGIN_PERCENT,
+                                 abs(e1) > abs(e0) + ENERGY_MARGIN_PERCENT))
     return Guard(tuple(rows), bool(held))
 
 

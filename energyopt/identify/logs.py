@@ -137,7 +137,8 @@ def read_log(path: str | Path, study, columns: ColumnMap | None = None, *, need_
     data = _columns(path)
     where = f" (mapped by {columns.path})" if columns.path else ""
 
-    def series(field: str, required: bool) -> np.ndarray | None:
+    def series(field: str, required: bool) -> np.ndarray:
+        """The field's column in SI units; NaN throughout where the log has none and it is not required."""
         name, scale = columns.column(field)
         if name not in data:
             if required and field.endswith(LINK_FIELDS):
@@ -147,7 +148,7 @@ def read_log(path: str | Path, study, columns: ColumnMap | None = None, *, need_
                 raise InputError(str(path), name, f"missing{where}; a log for identification has time_s and per axis "
                                  f"{', '.join(AXIS_FIELDS)} (and {VELOCITY_FIELD} for every axis where the column "
                                  "map names one) (docs/identify.md)")
-            return None
+            return np.full(len(next(iter(data.values()))), math.nan)
         values = data[name]
         if not MIN_ROWS <= len(values) <= MAX_ROWS:
             raise InputError(str(path), "rows", f"has {len(values)} rows; allowed: {MIN_ROWS} to {MAX_ROWS} (too short "
@@ -168,11 +169,7 @@ def read_log(path: str | Path, study, columns: ColumnMap | None = None, *, need_
                          f"row above ({t[k]:.9g} s); allowed: strictly increasing times (one file per run)")
     axis = {f: np.column_stack([series(f"{a}.{f}", True) for a in study.axis_names]) for f in AXIS_FIELDS}
     from_log = any(columns.names(f"{a}.{VELOCITY_FIELD}") for a in study.axis_names)
-    velocity = [series(f"{a}.{VELOCITY_FIELD}", from_log) for a in study.axis_names]
-    velocity = np.column_stack([c if c is not None else np.full(len(t), math.nan) for c in velocity])
-    link = {}
-    for f in LINK_FIELDS:
-        cols = [series(f"{b.name}.{f}", need_links) for b in study.buses]
-        link[f] = np.column_stack([c if c is not None else np.full(len(t), math.nan) for c in cols])
+    velocity = np.column_stack([series(f"{a}.{VELOCITY_FIELD}", from_log) for a in study.axis_names])
+    link = {f: np.column_stack([series(f"{b.name}.{f}", need_links) for b in study.buses]) for f in LINK_FIELDS}
     return Log(path, t, axis["position_rad"], velocity, axis["current_a"], link["voltage_v"],
                link["supply_current_a"], "log" if from_log else "positions")

@@ -12,7 +12,8 @@ through the same filter, and the velocity's noise, which decides where its sign 
   position's (or the logged velocity's) noise less what the filter keeps; divided by the residual's own gain
   on white noise it gives that noise's level, and times the gain of filter-and-difference on white noise the
   noise left in the derived velocity (both gains computed from the filter's impulse response). Within
-  SIGN_BAND_SIGMAS of that of zero the velocity's sign is uncertain (fit.py leaves those samples out).
+  SIGN_BAND_SIGMAS of that of zero the velocity's sign is uncertain (fit.py leaves those samples out). The
+  current's noise level is found the same way (the guard's uncertainty of a measured energy: guard.py).
 - **Edges**: the filter's start-up at each end of a log is left out: EDGE_PERIODS periods of the cut-off, at
   least model.EDGE_SAMPLES.
 """
@@ -52,6 +53,8 @@ class Signals:
     velocity_noise_rad_s: np.ndarray
     sign_band_rad_s: np.ndarray
     edge: int
+    #: per axis the level of white noise on the log's current [A] (before the filter), as the velocity's
+    current_noise_a: np.ndarray
 
 
 def motion_corner_hz(study) -> float | None:
@@ -110,4 +113,4 @@ def derive(study, log, use_log_velocity: bool = False, edge_min: int = 10) -> Si
         noise = _noise(log.position_rad, q, residual_gain, edge) * derivative_gain
     a = np.gradient(v, step, axis=0)
     return Signals(q, v, a, i, fc, "log" if use_log_velocity else "positions", noise, SIGN_BAND_SIGMAS * noise,
-                   edge)
+                   edge, _noise(log.current_a, i, residual_gain, edge))

@@ -242,9 +242,10 @@ def _judgement_tables(d: dict) -> list[dict]:
     if guard and guard["rows"]:
         tables.append({"title": "Guard: the calibrated study against the study on the held-out logs"
                                 + (" (WORSE: nothing written unless --force)" if guard["worse"] else ""),
-                       "columns": ["log", "axis / link", "", "before", "after", "worse"],
+                       "columns": ["log", "axis / link", "", "before", "after", "growth allowed", "worse"],
                        "rows": [[Path(r["log"]).name, r["name"], r["quantity"], f"{r['before']:+.4g}",
-                                 f"{r['after']:+.4g}", "WORSE" if r["worse"] else ""] for r in guard["rows"]]})
+                                 f"{r['after']:+.4g}", f"{r['margin']:.2g}", "WORSE" if r["worse"] else ""]
+                                for r in guard["rows"]]})
     if d.get("identifiability"):
         tables.append({"title": "What the logs could tell",
                        "columns": ["parameters", "told apart", "kept / note"],
