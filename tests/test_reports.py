@@ -1,4 +1,4 @@
-"""Reports people open: report.html of simulate, optimise and validate, rendered in headless Chromium; the
+"""Reports people open: report.html of simulate, optimise, validate and identify, rendered in headless Chromium; the
 console's DC-link lines and progress; motion_blocks.csv."""
 
 from __future__ import annotations
@@ -82,3 +82,19 @@ def test_progress_is_a_bar_on_a_terminal_lines_otherwise_and_nothing_when_quiet(
     p = Progress(None, "group", False, lines)
     p.step("validating: closed form")
     assert lines.getvalue().endswith("  validating: closed form\n")
+
+
+def test_the_identify_report_renders_with_the_guard_and_what_the_logs_could_tell(tmp_path, capsys):
+    """identify's report.html: per log part and axis the measured current against the prediction (2 parts x
+    2 axes, 3 traces each), and the tables of the guard, of what the logs could tell and of the signals."""
+    from test_identify import machine_study, write_log
+    study = energyopt.load_study(REPO / "studies" / "pick_and_place" / "study.toml")
+    log = write_log(tmp_path / "fit.csv", energyopt.simulate(machine_study(study)), 0.01, 1)
+    out = tmp_path / "identified"
+    assert main(["identify", str(REPO / "studies" / "pick_and_place" / "study.toml"), "--log", str(log),
+                 "--out", str(out)]) == 0
+    text = (out / "report.html").read_text()
+    for title in ("Guard: the calibrated study against the study on the held-out logs", "What the logs could tell",
+                  "Nuisances of the measurement", "Signals: velocity and acceleration from the filtered positions"):
+        assert title in text, title
+    _check(out / "report.html", "identify", min_traces=2 * 2 * 3, height=5200)

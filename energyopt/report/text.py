@@ -64,16 +64,16 @@ def identification_lines(d: dict[str, Any]) -> Iterator[str]:
         yield "current offset " + ", ".join(
             f"{a} {v['value']:+.4f} A" + (f" +- {v['standard_error']:.2g}" if v["standard_error"] is not None else "")
             for a, v in d["current_offset_a"].items()) + " (the sensor's: not written into the study)"
-    for s in d.get("identifiability", []):
-        if s["separable"]:
-            continue
+    unresolved = [s for s in d.get("identifiability", []) if not s["separable"]]
+    for s in unresolved:
         if "standard_error_a" in s:
             error = f"+- {s['standard_error_a']:.2g} A" if s["standard_error_a"] is not None else "not determined"
-            yield f"poorly determined by the logs: {s['parameters'][0]} ({error}), against {s['parameters'][1]}; " \
-                  f"{s['advice']}"
+            yield f"poorly determined by the logs: {s['parameters'][0]} ({error}), against {s['parameters'][1]}"
         else:
             yield f"not told apart by the logs: {' vs '.join(s['parameters'])}" + (
-                f"; kept {s['kept']}" if s.get("kept") else "") + f"; {s['advice']}"
+                f"; kept {s['kept']}" if s.get("kept") else "")
+    if unresolved:
+        yield f"  to determine them: {unresolved[0]['advice']}"
     guard = d.get("guard")
     if guard is not None:
         yield ("guard: no held-out data, not judged" if not guard["judged"] else
