@@ -86,10 +86,10 @@ class Identification:
 
     def to_dict(self) -> dict[str, Any]:
         """The content of identification.json: what was fitted, its statistics and the residuals before and after."""
-        out: dict[str, Any] = {"study": self.study.name, "what": list(self.what), "logs": [str(p) for p in self.logs],
-               "hold_out": [str(p) for p in self.hold_out], "signals": self.signals,
-               "identifiability": self.identifiability,
-               "guard": self.guard.to_dict() if self.guard is not None else None}
+        out: dict[str, Any] = {
+            "study": self.study.name, "what": list(self.what), "logs": list(self.logs), "hold_out": list(self.hold_out),
+            "signals": self.signals, "identifiability": self.identifiability,
+            "guard": self.guard.to_dict() if self.guard is not None else None}
         if self.fit is not None:
             out.update(self._mechanics_dict())
         out["residuals"] = {}
@@ -191,9 +191,8 @@ def held_out(logs: Sequence[Log], hold_out: Sequence[Log]) -> tuple[list[Log], l
         if rows - cut < 2 * MIN_ROWS or cut < 2 * MIN_ROWS:
             fitted.append(log)
             continue
-        share = f"{100 * HOLD_OUT_SHARE:.0f} %"
         fitted.append(log.rows(0, cut, f"first {100 - 100 * HOLD_OUT_SHARE:.0f} %"))
-        held.append(log.rows(cut, rows, f"last {share}, held out"))
+        held.append(log.rows(cut, rows, f"last {100 * HOLD_OUT_SHARE:.0f} %, held out"))
     return fitted, held
 
 
@@ -210,8 +209,8 @@ def _bodies(study: Study, what: tuple[str, ...]) -> list[int]:
     return []
 
 
-def identify(study: Study, logs: Sequence[Log], hold_out: Sequence[Log] = (), what: tuple[str, ...] = ("friction", "payload")
-             ) -> Identification:
+def identify(study: Study, logs: Sequence[Log], hold_out: Sequence[Log] = (),
+             what: tuple[str, ...] = ("friction", "payload")) -> Identification:
     """Identify ``what`` of ``study`` from ``logs``; judge on ``hold_out`` (without: the last part of each log,
     kept out of the fit) and say what the logs could not tell (guard.py)."""
     axes, pi0, payload_frame = trains(study), dynamic_parameters(study), _payload_frame(study)

@@ -265,8 +265,8 @@ def _unpack(x: np.ndarray, layout: Layout, axes: list[AxisTrain], state: _State,
 def _passes(samples: list[Samples], axes: list[AxisTrain], pi0: np.ndarray, layout: Layout):
     """The consistent fit repeated PASSES times (module docstring): the estimate, the last pass' x, its
     weighted regressor and targets."""
-    state = _State(pi0.copy(), np.array([a.coulomb_total_nm for a in axes]), np.array([a.viscous_total_nm_s for a in axes]),
-                   np.zeros(layout.n), np.zeros(layout.n))
+    state = _State(pi0.copy(), np.array([a.coulomb_total_nm for a in axes]),
+                   np.array([a.viscous_total_nm_s for a in axes]), np.zeros(layout.n), np.zeros(layout.n))
     rows = np.concatenate([s.certain.reshape(-1) for s in samples])
     nonnegative = [layout.index(name) for name in layout.names() if name.endswith(("coulomb", "viscous", "factor"))]
     for _ in range(PASSES):
@@ -334,9 +334,8 @@ def fit(samples: list[Samples], axes: list[AxisTrain], pi0: np.ndarray, bodies: 
     layout = Layout(tuple(bodies), friction, n, (), offsets)
     if not bodies and not friction:
         raise ArgumentError("what", "identifies nothing; allowed: friction, payload, inertia")
-    signals = [s.signals for s in samples if s.signals is not None]
-    independent = min(1.0, min((2.0 * g.cutoff_hz * float(np.median(np.diff(s.time_s)))
-                                for g, s in zip(signals, samples)), default=1.0))
+    independent = min([1.0] + [2.0 * s.signals.cutoff_hz * float(np.median(np.diff(s.time_s)))
+                               for s in samples if s.signals is not None])
     state, x, Ww, yw = _passes(samples, axes, pi0, layout)
     stats = _statistics(Ww, yw, independent)
     if friction and stats.rank < 3 * n:

@@ -13,7 +13,8 @@ the guard: the calibrated study against the uncalibrated one on logs the fit did
   energy error grows by more than ENERGY_MARGIN_PERCENT (percentage points), or by more than NOISE_SIGMAS
   standard errors of the measured energy where that is larger (the log's current noise: a held-out log cannot
   resolve a change smaller than that), or an rms current error grows by more than RMS_MARGIN of itself. The
-  held-out logs are judged on the velocity from their positions, whatever the fit used. ``energyopt identify`` then writes nothing unless ``--force``.
+  held-out logs are judged on the velocity from their positions, whatever the fit used. ``energyopt identify``
+  then writes nothing unless ``--force`` (calibrated_document raises unless ``force``).
 """
 
 from __future__ import annotations
