@@ -241,6 +241,20 @@ ENERGYOPT_EXPORT int energyopt_lanes_run(const double* const* x0, const double* 
             + kernel_source(cycle, "energyopt_lanes_cycle", frozenset({5, 6, 12}), lanes) + body)
 
 
+def step_kernels_source(make_dynamics, substeps: int, supply_types: tuple[str, ...], integrator: str,
+                        lanes: int = 1) -> tuple[str, list[int]]:
+    """C of the closed-loop step's two kernels on vectors of ``lanes`` doubles (the prelude,
+    ``energyopt_lanes_mechanics`` and ``energyopt_lanes_cycle``, as step_runner_source writes them), for a
+    caller with a loop of its own (energyopt.fmu): the source and the sizes of the mechanics' outputs (the
+    cycle's inputs after h, before the cycle's index)."""
+    from .closed_loop import StepBuilder
+    builder = StepBuilder(make_dynamics(), substeps, supply_types, integrator)
+    mechanics, cycle = builder._mechanics(), builder._cycle()
+    return (prelude(lanes) + kernel_source(mechanics, "energyopt_lanes_mechanics", frozenset({2}), lanes)
+            + kernel_source(cycle, "energyopt_lanes_cycle", frozenset({5, 6, 12}), lanes),
+            [_size(mechanics, k, True) for k in range(mechanics.n_out())])
+
+
 def compiler_flags() -> list[str]:
     """Flags of the lane-parallel library: the same IEEE operations as the scalar step (no contraction into
     fused multiply-adds), sqrt inlined (no errno to set; no value changes); AVX2 where the processor has it

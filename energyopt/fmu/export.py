@@ -1,0 +1,102 @@
+"""``export_fmu(study, path)``: the study's drive twin as an FMI 2.0 co-simulation FMU with a native binary for
+this platform (docs/fmu.md): the C of source.py compiled by the machine's C compiler, the modelDescription.xml of
+interface.py, the C source beside the binary; written whole or not at all."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import uuid
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import ArgumentError, InputError
+from ..sim.setup import reference_for
+from .interface import Variable, model_description, variables
+from .source import c_source
+
+#: the compiler's flags: the same IEEE operations as energyopt's own compiled step (no contraction into fused
+#: multiply-adds), no errno, only the FMI calls exported
+FLAGS = ["-shared", "-fPIC", "-O2", "-ffp-contract=off", "-fno-math-errno", "-fvisibility=hidden"]
+
+
+@dataclass(frozen=True)
+class ExportedFmu:
+    """An exported FMU: its file, model identifier, GUID, FMI version and variables."""
+
+    path: Path
+    model_identifier: str
+    guid: str
+    fmi_version: str
+    variables: tuple[Variable, ...]
+
+
+def platform_folder() -> str:
+    """The FMI 2.0 name of this platform's binaries folder (linux64, darwin64, win64)."""
+    bits = "64" if sys.maxsize > 2 ** 32 else "32"
+    system = platform.system()
+    return {"Linux": "linux", "Darwin": "darwin", "Windows": "win"}.get(system, system.lower()) + bits
+
+
+def model_identifier(study) -> str:
+    """A C identifier from the study's name (the binary's name and the FMI functions' owner)."""
+    return "energyopt_" + re.sub(r"[^A-Za-z0-9_]", "_", study.name)[:60]
+
+
+def _compiler() -> str:
+    for name in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if name and shutil.which(name):
+            return name
+    raise InputError("export-fmu", "", "no C compiler found (cc, gcc or clang; or $CC); allowed: a machine with one "
+                     "(the FMU's binary is compiled here)")
+
+
+def start_time_of(study) -> float:
+    """When the drives begin to follow the setpoints: the study's first move's start (its start delay when it
+    has none)."""
+    starts = reference_for(study).move_starts_s
+    return float(starts[0]) if starts else float(study.simulation.start_delay_s)
+
+
+def export_fmu(study, path: str | os.PathLike, fmi_version: str = "2") -> ExportedFmu:
+    """Write ``study``'s FMU to ``path`` (module docstring); ``fmi_version``: "2" (FMI 2.0)."""
+    if str(fmi_version) not in ("2", "2.0"):
+        raise ArgumentError("fmi_version", f"is {fmi_version!r}; allowed: 2 (FMI 2.0; docs/fmu.md says why not 3)")
+    path = Path(path)
+    if path.suffix != ".fmu":
+        raise ArgumentError("path", f"is {str(path)!r}; allowed: a file name ending in .fmu")
+    identifier = model_identifier(study)
+    start = start_time_of(study)
+    items = variables(study, start)
+    draft = c_source(study, items, "{00000000-0000-0000-0000-000000000000}", start)
+    guid = "{" + str(uuid.UUID(hashlib.sha256(draft.encode()).hexdigest()[:32])) + "}"
+    source = c_source(study, items, guid, start)
+    stop = reference_for(study).duration_s
+    description = model_description(study, identifier, guid, items, stop)
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        binary = root / "binaries" / platform_folder() / (identifier + (".dll" if os.name == "nt" else
+                                                                        ".dylib" if sys.platform == "darwin" else ".so"))
+        binary.parent.mkdir(parents=True)
+        (root / "sources").mkdir()
+        (root / "sources" / f"{identifier}.c").write_text(source)
+        (root / "modelDescription.xml").write_text(description)
+        done = subprocess.run([_compiler(), *FLAGS, "-o", str(binary), str(root / "sources" / f"{identifier}.c"), "-lm"],
+                              capture_output=True, text=True)
+        if done.returncode != 0:
+            raise InputError("export-fmu", "", f"the C compiler failed on the FMU's source: {done.stderr[-600:]}")
+        partial = path.with_name(path.name + ".part")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as fmu:
+            for file in sorted(root.rglob("*")):
+                if file.is_file():
+                    fmu.write(file, file.relative_to(root).as_posix())
+        os.replace(partial, path)
+    return ExportedFmu(path, identifier, guid, "2.0", tuple(items))
