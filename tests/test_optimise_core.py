@@ -324,6 +324,7 @@ def test_solver_error_names_kind_move_solver_and_status_and_exits_1(tmp_path, ca
 #: the rooms' levels (docs/architecture.md): a module imports only from its own level or below; the shared
 #: utilities (errors, frozen, paths, caches, progress, stopping, _version) sit under all of them
 LEVELS = {"model": 0, "motion": 1, "study": 2, "sim": 3, "optimisers": 4, "report": 5, "online": 6, "sweeps": 6,
+          "fmu": 6,
           "identify": 7, "validation": 7, "cli": 8}
 UTILITIES = {"errors", "frozen", "paths", "caches", "progress", "stopping", "_version"}
 

@@ -10,7 +10,7 @@ import argparse
 import sys
 
 from ..errors import EnergyoptError, InputError, spell
-from . import emulate, identify, online, optimise, simulate, sweep, validate
+from . import emulate, export_fmu, identify, online, optimise, simulate, sweep, validate
 
 #: the library's parameters as this command line spells them, the one table of it: an error the library raises
 #: names a parameter of its call (``max_cycle_time_s``), and the command shows it with the flag (``--max-cycle-time``)
@@ -26,7 +26,7 @@ FLAGS = {
 
 #: the commands, in the order --help lists them: each module its options (add_parser) and its run
 COMMANDS = {"simulate": simulate, "optimise": optimise, "sweep": sweep, "online": online, "emulate": emulate,
-            "identify": identify, "validate": validate}
+            "identify": identify, "validate": validate, "export-fmu": export_fmu}
 
 
 def _message(exc: BaseException) -> str:

@@ -18,13 +18,21 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import ArgumentError, InputError
+from ..sim.lanes import compiler_flags as lanes_compiler_flags
 from ..sim.setup import reference_for
 from .interface import Variable, model_description, variables
 from .source import c_source
 
-#: the compiler's flags: the same IEEE operations as energyopt's own compiled step (no contraction into fused
-#: multiply-adds), no errno, only the FMI calls exported
-FLAGS = ["-shared", "-fPIC", "-O2", "-ffp-contract=off", "-fno-math-errno", "-fvisibility=hidden"]
+#: the linker's part of the flags: a shared library exporting only the FMI calls
+FLAGS = ["-shared", "-fPIC", "-fvisibility=hidden"]
+
+
+def compiler_flags(portable: bool) -> list[str]:
+    """The flags of energyopt's own compiled step (sim/lanes.py: the same IEEE operations, no contraction into
+    fused multiply-adds, no errno; AVX2 where this processor has it, which makes the step about 1.5 times
+    faster); ``portable``: no instructions beyond the platform's baseline (an FMU for another machine)."""
+    flags = [*FLAGS, *lanes_compiler_flags()]
+    return [f for f in flags if not (portable and f.startswith("-m"))]
 
 
 @dataclass(frozen=True)
@@ -65,8 +73,9 @@ def start_time_of(study) -> float:
     return float(starts[0]) if starts else float(study.simulation.start_delay_s)
 
 
-def export_fmu(study, path: str | os.PathLike, fmi_version: str = "2") -> ExportedFmu:
-    """Write ``study``'s FMU to ``path`` (module docstring); ``fmi_version``: "2" (FMI 2.0)."""
+def export_fmu(study, path: str | os.PathLike, fmi_version: str = "2", portable: bool = False) -> ExportedFmu:
+    """Write ``study``'s FMU to ``path`` (module docstring); ``fmi_version``: "2" (FMI 2.0); ``portable``: a
+    binary for any processor of this platform (compiler_flags)."""
     if str(fmi_version) not in ("2", "2.0"):
         raise ArgumentError("fmi_version", f"is {fmi_version!r}; allowed: 2 (FMI 2.0; docs/fmu.md says why not 3)")
     path = Path(path)
@@ -88,7 +97,7 @@ def export_fmu(study, path: str | os.PathLike, fmi_version: str = "2") -> Export
         (root / "sources").mkdir()
         (root / "sources" / f"{identifier}.c").write_text(source)
         (root / "modelDescription.xml").write_text(description)
-        done = subprocess.run([_compiler(), *FLAGS, "-o", str(binary), str(root / "sources" / f"{identifier}.c"), "-lm"],
+        done = subprocess.run([_compiler(), *compiler_flags(portable), "-o", str(binary), str(root / "sources" / f"{identifier}.c"), "-lm"],
                               capture_output=True, text=True)
         if done.returncode != 0:
             raise InputError("export-fmu", "", f"the C compiler failed on the FMU's source: {done.stderr[-600:]}")

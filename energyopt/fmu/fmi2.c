@@ -493,10 +493,10 @@ FMI2_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b
     say(m, fmi2Error, "logStatusError", "the serialised state is not one of this FMU's");
     return fmi2Error;
   }
-  Core* copy = (Core*)malloc(sizeof(Core));
+  Core* copy = *state ? (Core*)*state : (Core*)malloc(sizeof(Core));      /* a previous state is re-used */
   if (!copy) return fmi2Error;
   memcpy(copy, bytes + sizeof(GUID), sizeof(Core));
-  if (copy->magic != MAGIC) { free(copy); return fmi2Error; }
+  if (copy->magic != MAGIC) { if (!*state) free(copy); return fmi2Error; }
   *state = copy;
   return fmi2OK;
 }

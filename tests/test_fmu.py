@@ -1,0 +1,259 @@
+"""energyopt export-fmu: the drive twin as an FMI 2.0 co-simulation FMU, imported by FMPy (from PyPI, the
+importing tool): FMPy's own validation; driven with a study's CSP stream it gives the numbers of
+``energyopt simulate`` of that study (the same compiled arithmetic); driven with the interpolated setpoints of
+the reference study's positioning moves, its energy; it runs where neither energyopt nor casadi can be imported;
+instances, rewinds, bad calls, a setpoint beyond the joint limit, a study with a bad field."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+fmpy = pytest.importorskip("fmpy")
+from fmpy import extract, read_model_description  # noqa: E402
+from fmpy.validation import validate_fmu  # noqa: E402
+from fmpy.fmi1 import FMICallException  # noqa: E402
+from fmpy.fmi2 import FMU2Slave  # noqa: E402
+
+import energyopt  # noqa: E402
+from conftest import REFERENCE_STUDY  # noqa: E402
+from energyopt.cli import main  # noqa: E402
+from energyopt.fmu import export_fmu  # noqa: E402
+from energyopt.sim.setup import reference_for  # noqa: E402
+
+
+class Twin:
+    """An FMU instance through FMPy's FMU2Slave, addressed by variable names."""
+
+    def __init__(self, path: Path, name: str = "twin", unzipped: str | None = None):
+        self.md = read_model_description(str(path))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.types = {v.name: v.type for v in self.md.modelVariables}
+        self.unzipped = unzipped or extract(str(path))
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipped,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu.instantiate()
+        self.step_s = float(self.md.defaultExperiment.stepSize)
+        self.time = 0.0
+
+    def start(self, **parameters):
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        for name, value in parameters.items():
+            self.fmu.setReal([self.vr[name]], [value])
+        self.fmu.exitInitializationMode()
+        return self
+
+    def set(self, values: dict):
+        self.fmu.setReal([self.vr[k] for k in values], list(values.values()))
+
+    def step(self, cycles: int = 1):
+        self.fmu.doStep(currentCommunicationPoint=self.time, communicationStepSize=cycles * self.step_s)
+        self.time = round((self.time + cycles * self.step_s) / self.step_s) * self.step_s
+
+    def real(self, *names):
+        return np.array(self.fmu.getReal([self.vr[n] for n in names]))
+
+    def integer(self, *names):
+        return np.array(self.fmu.getInteger([self.vr[n] for n in names]))
+
+
+def bus_cycle_positions(study) -> np.ndarray:
+    """The study's drive-interpolated positions at every bus cycle of its moves, from the first move's start to
+    the last one's end: a CSP stream of the same motion (two rows more at rest at each end)."""
+    ref = reference_for(study)
+    T = study.simulation.bus_cycle_s
+    times = np.arange(ref.move_starts_s[0], ref.move_ends_s[-1] + T / 2, T)
+    rows = ref.position[np.minimum(np.round(times / study.simulation.substep_s).astype(int), len(ref.t) - 1)]
+    return np.vstack([rows[:1], rows[:1], rows, rows[-1:], rows[-1:]])
+
+
+@pytest.fixture(scope="module")
+def csp(tmp_path_factory):
+    """A study whose move is the reference study's motion as a CSP stream; its simulation and its FMU."""
+    folder = tmp_path_factory.mktemp("fmu")
+    study = energyopt.load_study(REFERENCE_STUDY)
+    stream = bus_cycle_positions(study)
+    T = study.simulation.bus_cycle_s
+    (folder / "stream.csv").write_text("time_s," + ",".join(study.axis_names) + "\n" + "".join(
+        f"{k * T!r}," + ",".join(repr(float(v)) for v in row) + "\n" for k, row in enumerate(stream)))
+    (folder / "csp.toml").write_text(f'extends = "{REFERENCE_STUDY}"\n[study]\nname = "pick_and_place_csp"\n'
+                                     '[[moves]]\nsetpoints = "stream.csv"\ndwell_s = 0.3\n')
+    study = energyopt.load_study(folder / "csp.toml")
+    exported = export_fmu(study, folder / "csp.fmu")
+    return study, stream, energyopt.simulate(study), exported
+
+
+def drive(twin: Twin, study, stream: np.ndarray, cycles: int, record=()):
+    """Feed ``stream`` from the study's first move's start (its first row before), one row per bus cycle;
+    ``record``: the outputs read after every step."""
+    T = study.simulation.bus_cycle_s
+    c0 = int(round(reference_for(study).move_starts_s[0] / T))
+    rows = []
+    for c in range(cycles):
+        row = stream[min(max(c - c0, 0), len(stream) - 1)]
+        twin.set({f"{a}.position_setpoint_rad": float(x) for a, x in zip(study.axis_names, row)})
+        twin.step()
+        if record:
+            rows.append(twin.real(*record))
+    return np.array(rows)
+
+
+def test_fmpy_validates_the_fmu_and_its_interface_is_documented_with_units(csp):
+    study, _, _, exported = csp
+    assert validate_fmu(str(exported.path)) == []
+    md = read_model_description(str(exported.path))
+    names = {v.name: v for v in md.modelVariables}
+    for axis in study.axis_names:
+        assert names[f"{axis}.position_setpoint_rad"].causality == "input"
+        assert names[f"{axis}.position_setpoint_rad"].unit == "rad"
+        assert names[f"{axis}.current_a"].unit == "A" and names[f"{axis}.fault_code"].type == "Integer"
+    assert names["bus.voltage_v"].unit == "V" and all(v.description for v in md.modelVariables)
+    assert float(md.defaultExperiment.stepSize) == study.simulation.bus_cycle_s
+
+
+def test_driven_by_its_csp_stream_the_fmu_gives_simulates_numbers(csp):
+    """Every bus cycle: each axis' net energy and current, and the DC-link voltage, within 1e-9 (relative to
+    their peaks) of energyopt simulate of the same study."""
+    study, stream, result, exported = csp
+    cycles = int(round(result.time_s[-1] / study.simulation.bus_cycle_s))
+    names = [f"{a}.{q}" for q in ("consumed_energy_j", "recovered_energy_j", "current_a") for a in study.axis_names]
+    out = drive(Twin(exported.path).start(), study, stream, cycles, names + ["bus.voltage_v"])
+    n = len(study.axis_names)
+    rows = np.arange(1, cycles + 1) * int(round(study.simulation.bus_cycle_s / study.simulation.step_s))
+    energy = out[:, :n] - out[:, n:2 * n]
+    for got, want in ((energy, result.energy_j[rows]), (out[:, 2 * n:3 * n], result.current_a[rows]),
+                      (out[:, -1], result.bus_series[0].voltage_v[rows])):
+        assert np.max(np.abs(got - want)) <= 1e-9 * np.max(np.abs(want))
+    assert abs(energy[-1, 0]) > 10.0                      # it moved
+
+
+def test_driven_by_the_interpolated_positioning_moves_its_energy_is_simulates_within_0_1_percent(tmp_path):
+    """The reference study's own FMU, fed its drives' interpolated positions every bus cycle (what a PLC
+    streaming the same profile sends): each axis' energy within 0.1 % of energyopt simulate."""
+    study = energyopt.load_study(REFERENCE_STUDY)
+    result = energyopt.simulate(study)
+    exported = export_fmu(study, tmp_path / "reference.fmu")
+    cycles = int(round(result.time_s[-1] / study.simulation.bus_cycle_s))
+    twin = Twin(exported.path).start()
+    drive(twin, study, bus_cycle_positions(study)[2:], cycles)
+    for k, axis in enumerate(study.axis_names):
+        got = twin.real(f"{axis}.consumed_energy_j")[0] - twin.real(f"{axis}.recovered_energy_j")[0]
+        assert got == pytest.approx(result.energy_j[-1, k], rel=1e-3), axis
+
+
+BLOCKER = """
+import sys
+class Blocked:
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in ('energyopt', 'casadi', 'pinocchio'):
+            raise ImportError(name + ' is not importable here')
+sys.meta_path.insert(0, Blocked())
+"""
+
+
+def test_the_fmu_runs_in_a_process_where_neither_energyopt_nor_casadi_can_be_imported(csp, tmp_path):
+    """A fresh interpreter in another folder with only FMPy (energyopt, casadi, pinocchio blocked): the FMU
+    runs, and its energy after 400 bus cycles equals this process's. Its binary links no Python."""
+    study, stream, result, exported = csp
+    cycles = 400
+    here = drive(Twin(exported.path).start(), study, stream, cycles, ["A2.consumed_energy_j"])[-1, 0]
+    script = tmp_path / "vc_tool.py"
+    script.write_text(BLOCKER + textwrap.dedent(f"""
+        import json
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+        try:
+            import energyopt
+            raise SystemExit('energyopt importable')
+        except ImportError:
+            pass
+        md = read_model_description({str(exported.path)!r})
+        vr = {{v.name: v.valueReference for v in md.modelVariables}}
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract({str(exported.path)!r}),
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName='vc')
+        fmu.instantiate(); fmu.setupExperiment(startTime=0.0); fmu.enterInitializationMode(); fmu.exitInitializationMode()
+        stream = json.loads({json.dumps(stream.tolist())!r})
+        axes = {list(study.axis_names)!r}
+        for c in range({cycles}):
+            row = stream[min(max(c - {int(round(reference_for(study).move_starts_s[0] / study.simulation.bus_cycle_s))}, 0), len(stream) - 1)]
+            fmu.setReal([vr[a + '.position_setpoint_rad'] for a in axes], row)
+            fmu.doStep(currentCommunicationPoint=c * {study.simulation.bus_cycle_s!r},
+                       communicationStepSize={study.simulation.bus_cycle_s!r})
+        print(repr(fmu.getReal([vr['A2.consumed_energy_j']])[0]))
+        """))
+    done = subprocess.run([sys.executable, "-I", str(script)], capture_output=True, text=True, cwd=tmp_path,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert float(done.stdout.strip().splitlines()[-1]) == here
+    unzipped = Path(extract(str(exported.path)))
+    binary = next((unzipped / "binaries").rglob("*.so"))
+    assert b"libpython" not in binary.read_bytes()
+
+
+def test_instances_are_independent_and_a_state_rewinds_and_serialises(csp):
+    """Two instances in one process: one moving, one held, apart. A state taken mid-run, restored after the run
+    went on, replays the same numbers; serialised and loaded into a third instance, the same again."""
+    study, stream, _, exported = csp
+    moving, held = Twin(exported.path, "moving").start(), Twin(exported.path, "held").start()
+    drive(moving, study, stream, 100)
+    held.step(100)
+    assert moving.real("A2.position_rad")[0] != held.real("A2.position_rad")[0]
+    state = moving.fmu.getFMUstate()
+    serialised = moving.fmu.serializeFMUstate(state)
+    later = drive(moving, study, stream[50:], 60, ["A2.current_a", "A3.consumed_energy_j"])
+    moving.fmu.setFMUstate(state)
+    moving.time = 100 * moving.step_s
+    again = drive(moving, study, stream[50:], 60, ["A2.current_a", "A3.consumed_energy_j"])
+    np.testing.assert_array_equal(later, again)
+    third = Twin(exported.path, "third").start()
+    third.fmu.setFMUstate(third.fmu.deSerializeFMUstate(serialised))
+    third.time = 100 * third.step_s
+    np.testing.assert_array_equal(drive(third, study, stream[50:], 60, ["A2.current_a", "A3.consumed_energy_j"]),
+                                  later)
+
+
+def test_bad_calls_are_error_statuses_and_a_setpoint_beyond_the_joint_limit_is_the_drives_fault(csp):
+    study, stream, _, exported = csp
+    twin = Twin(exported.path).start()
+    with pytest.raises(FMICallException, match="fmi2SetReal"):
+        twin.set({"A2.position_setpoint_rad": float("nan")})
+    with pytest.raises(FMICallException, match="fmi2SetReal"):
+        twin.set({"A2.current_a": 1.0})                         # an output
+    with pytest.raises(FMICallException, match="fmi2DoStep"):
+        twin.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.0013)
+    with pytest.raises(FMICallException, match="fmi2SetReal"):
+        twin.set({"start_time_s": 0.5})                         # a parameter after initialisation
+    # beyond the joint limit, moved to at the axis' speed: the drive's position-limit fault, the axis stopped
+    upper = study.mechanics.upper_limits[0]
+    q = twin.real("A2.position_rad")[0]
+    twin.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.2)   # past the start time: following
+    twin.time = 0.2
+    for _ in range(3000):
+        q = min(q + 1.0 * twin.step_s, upper + 0.2)
+        twin.set({"A2.position_setpoint_rad": q})
+        twin.step()
+        if twin.integer("A2.drive_state")[0] == 3:
+            break
+    assert twin.integer("A2.drive_state", "A2.fault_code").tolist() == [3, 5]
+    assert twin.real("A2.position_rad")[0] < upper + 0.05
+    wrong = FMU2Slave(guid="{00000000-0000-0000-0000-000000000000}", unzipDirectory=twin.unzipped,
+                      modelIdentifier=twin.md.coSimulation.modelIdentifier, instanceName="wrong")
+    with pytest.raises(Exception):
+        wrong.instantiate()
+
+
+def test_a_study_with_a_bad_field_is_refused_at_export_naming_the_field(tmp_path, capsys):
+    out = tmp_path / "bad.fmu"
+    assert main(["export-fmu", str(REFERENCE_STUDY), "--set", "axes.A2.max_velocity_rad_s=-1",
+                 "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "axes.A2.max_velocity_rad_s" in err and "Traceback" not in err and not out.exists()
+    assert main(["export-fmu", str(REFERENCE_STUDY), "--fmi", "3", "--out", str(out)]) == 2
+    assert "--fmi" in capsys.readouterr().err and not out.exists()
