@@ -1,7 +1,7 @@
 """The FMU's C: the model's constants (the study's initial states and parameter matrices, its timing, the
 variables' tables), the closed-loop step's kernels (sim/lanes.py: the arithmetic ``energyopt simulate`` runs),
-a kernel of the supply current (model/bus.supply_flow, the formula simulate's results use), and the FMI 2.0
-layer (fmi2.c, beside this file)."""
+a kernel of the supply current (model/bus.supply_flow, the formula simulate's results use), the FMU's core
+(core.c: the interpolation, the step, the outputs) and an FMI layer (fmi2.c or fmi3.c), beside this file."""
 
 from __future__ import annotations
 
@@ -108,11 +108,13 @@ def constants(study, items: list[Variable], guid: str, start_time_s: float, mech
     return text
 
 
-def c_source(study, items: list[Variable], guid: str, start_time_s: float) -> str:
-    """The FMU's whole C source: kernels, constants, the FMI 2.0 layer."""
+def c_source(study, items: list[Variable], guid: str, start_time_s: float, fmi: int = 2) -> str:
+    """The FMU's whole C source: kernels, constants, the core (core.c) and the FMI ``fmi``.0 layer (fmi2.c,
+    fmi3.c)."""
     supply_types = tuple(bus.supply.type for bus in study.buses)
     kernels, sizes = step_kernels_source(study.mechanics.symbolic, study.simulation.substeps, supply_types,
                                          study.simulation.integrator, lanes=1)
-    layer = (Path(__file__).with_name("fmi2.c")).read_text()
+    here = Path(__file__).parent
+    layer = (here / "core.c").read_text() + (here / f"fmi{fmi}.c").read_text()
     return (f"/* energyopt FMU of the study {study.name!r} (generated; docs/fmu.md) */\n" + kernels
             + supply_current_source(study) + constants(study, items, guid, start_time_s, sizes) + layer)
