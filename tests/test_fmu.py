@@ -20,6 +20,7 @@ from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
+from fmpy.fmi3 import FMU3Slave  # noqa: E402
 
 import energyopt  # noqa: E402
 from conftest import REFERENCE_STUDY  # noqa: E402
@@ -29,39 +30,44 @@ from energyopt.sim.setup import reference_for  # noqa: E402
 
 
 class Twin:
-    """An FMU instance through FMPy's FMU2Slave, addressed by variable names."""
+    """An FMU instance through FMPy's FMU2Slave or FMU3Slave (by the FMU's version), addressed by names."""
 
     def __init__(self, path: Path, name: str = "twin", unzipped: str | None = None):
         self.md = read_model_description(str(path))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.types = {v.name: v.type for v in self.md.modelVariables}
         self.unzipped = unzipped or extract(str(path))
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipped,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.three = self.md.fmiVersion.startswith("3")
+        self.fmu = (FMU3Slave if self.three else FMU2Slave)(
+            guid=self.md.guid, unzipDirectory=self.unzipped, modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=name)
         self.fmu.instantiate()
         self.step_s = float(self.md.defaultExperiment.stepSize)
         self.time = 0.0
 
-    def start(self, **parameters):
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        for name, value in parameters.items():
-            self.fmu.setReal([self.vr[name]], [value])
+    def start(self):
+        if self.three:
+            self.fmu.enterInitializationMode(startTime=0.0)
+        else:
+            self.fmu.setupExperiment(startTime=0.0)
+            self.fmu.enterInitializationMode()
         self.fmu.exitInitializationMode()
         return self
 
     def set(self, values: dict):
-        self.fmu.setReal([self.vr[k] for k in values], list(values.values()))
+        setter = self.fmu.setFloat64 if self.three else self.fmu.setReal
+        setter([self.vr[k] for k in values], list(values.values()))
 
     def step(self, cycles: int = 1):
         self.fmu.doStep(currentCommunicationPoint=self.time, communicationStepSize=cycles * self.step_s)
         self.time = round((self.time + cycles * self.step_s) / self.step_s) * self.step_s
 
     def real(self, *names):
-        return np.array(self.fmu.getReal([self.vr[n] for n in names]))
+        getter = self.fmu.getFloat64 if self.three else self.fmu.getReal
+        return np.array(getter([self.vr[n] for n in names]))
 
     def integer(self, *names):
-        return np.array(self.fmu.getInteger([self.vr[n] for n in names]))
+        getter = self.fmu.getInt32 if self.three else self.fmu.getInteger
+        return np.array(getter([self.vr[n] for n in names]))
 
 
 def bus_cycle_positions(study) -> np.ndarray:
@@ -90,6 +96,19 @@ def csp(tmp_path_factory):
     return study, stream, energyopt.simulate(study), exported
 
 
+@pytest.fixture(scope="module")
+def csp3(csp, tmp_path_factory):
+    """The same study's FMU in FMI 3.0."""
+    study, stream, result, _ = csp
+    return study, stream, result, export_fmu(study, tmp_path_factory.mktemp("fmu3") / "csp3.fmu", fmi_version="3")
+
+
+@pytest.fixture(params=["2", "3"])
+def both(request, csp, csp3):
+    """The CSP study's FMU in FMI 2.0 and in FMI 3.0."""
+    return csp if request.param == "2" else csp3
+
+
 def drive(twin: Twin, study, stream: np.ndarray, cycles: int, record=()):
     """Feed ``stream`` from the study's first move's start (its first row before), one row per bus cycle;
     ``record``: the outputs read after every step."""
@@ -105,23 +124,24 @@ def drive(twin: Twin, study, stream: np.ndarray, cycles: int, record=()):
     return np.array(rows)
 
 
-def test_fmpy_validates_the_fmu_and_its_interface_is_documented_with_units(csp):
-    study, _, _, exported = csp
+def test_fmpy_validates_the_fmu_and_its_interface_is_documented_with_units(both):
+    study, _, _, exported = both
     assert validate_fmu(str(exported.path)) == []
     md = read_model_description(str(exported.path))
     names = {v.name: v for v in md.modelVariables}
     for axis in study.axis_names:
         assert names[f"{axis}.position_setpoint_rad"].causality == "input"
         assert names[f"{axis}.position_setpoint_rad"].unit == "rad"
-        assert names[f"{axis}.current_a"].unit == "A" and names[f"{axis}.fault_code"].type == "Integer"
+        assert names[f"{axis}.current_a"].unit == "A" and names[f"{axis}.fault_code"].type in ("Integer", "Int32")
     assert names["bus.voltage_v"].unit == "V" and all(v.description for v in md.modelVariables)
     assert float(md.defaultExperiment.stepSize) == study.simulation.bus_cycle_s
+    assert md.fmiVersion == exported.fmi_version
 
 
-def test_driven_by_its_csp_stream_the_fmu_gives_simulates_numbers(csp):
+def test_driven_by_its_csp_stream_the_fmu_gives_simulates_numbers(both):
     """Every bus cycle: each axis' net energy and current, and the DC-link voltage, within 1e-9 (relative to
-    their peaks) of energyopt simulate of the same study."""
-    study, stream, result, exported = csp
+    their peaks) of energyopt simulate of the same study; FMI 2.0 and 3.0."""
+    study, stream, result, exported = both
     cycles = int(round(result.time_s[-1] / study.simulation.bus_cycle_s))
     names = [f"{a}.{q}" for q in ("consumed_energy_j", "recovered_energy_j", "current_a") for a in study.axis_names]
     out = drive(Twin(exported.path).start(), study, stream, cycles, names + ["bus.voltage_v"])
@@ -197,38 +217,39 @@ def test_the_fmu_runs_in_a_process_where_neither_energyopt_nor_casadi_can_be_imp
     assert b"libpython" not in binary.read_bytes()
 
 
-def test_instances_are_independent_and_a_state_rewinds_and_serialises(csp):
+def test_instances_are_independent_and_a_state_rewinds_and_serialises(both):
     """Two instances in one process: one moving, one held, apart. A state taken mid-run, restored after the run
     went on, replays the same numbers; serialised and loaded into a third instance, the same again."""
-    study, stream, _, exported = csp
+    study, stream, _, exported = both
     moving, held = Twin(exported.path, "moving").start(), Twin(exported.path, "held").start()
     drive(moving, study, stream, 100)
     held.step(100)
     assert moving.real("A2.position_rad")[0] != held.real("A2.position_rad")[0]
-    state = moving.fmu.getFMUstate()
-    serialised = moving.fmu.serializeFMUstate(state)
+    state = moving.fmu.getFMUState()
+    serialised = moving.fmu.serializeFMUState(state)
     later = drive(moving, study, stream[50:], 60, ["A2.current_a", "A3.consumed_energy_j"])
-    moving.fmu.setFMUstate(state)
+    moving.fmu.setFMUState(state)
     moving.time = 100 * moving.step_s
     again = drive(moving, study, stream[50:], 60, ["A2.current_a", "A3.consumed_energy_j"])
     np.testing.assert_array_equal(later, again)
     third = Twin(exported.path, "third").start()
-    third.fmu.setFMUstate(third.fmu.deSerializeFMUstate(serialised))
+    third.fmu.setFMUState(third.fmu.deserializeFMUState(serialised))
     third.time = 100 * third.step_s
     np.testing.assert_array_equal(drive(third, study, stream[50:], 60, ["A2.current_a", "A3.consumed_energy_j"]),
                                   later)
 
 
-def test_bad_calls_are_error_statuses_and_a_setpoint_beyond_the_joint_limit_is_the_drives_fault(csp):
-    study, stream, _, exported = csp
+def test_bad_calls_are_error_statuses_and_a_setpoint_beyond_the_joint_limit_is_the_drives_fault(both):
+    study, stream, _, exported = both
     twin = Twin(exported.path).start()
-    with pytest.raises(FMICallException, match="fmi2SetReal"):
+    setter = "fmi3SetFloat64" if twin.three else "fmi2SetReal"
+    with pytest.raises(FMICallException, match=setter):
         twin.set({"A2.position_setpoint_rad": float("nan")})
-    with pytest.raises(FMICallException, match="fmi2SetReal"):
+    with pytest.raises(FMICallException, match=setter):
         twin.set({"A2.current_a": 1.0})                         # an output
-    with pytest.raises(FMICallException, match="fmi2DoStep"):
+    with pytest.raises(FMICallException, match="DoStep"):
         twin.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.0013)
-    with pytest.raises(FMICallException, match="fmi2SetReal"):
+    with pytest.raises(FMICallException, match=setter):
         twin.set({"start_time_s": 0.5})                         # a parameter after initialisation
     # beyond the joint limit, moved to at the axis' speed: the drive's position-limit fault, the axis stopped
     upper = study.mechanics.upper_limits[0]
@@ -243,8 +264,9 @@ def test_bad_calls_are_error_statuses_and_a_setpoint_beyond_the_joint_limit_is_t
             break
     assert twin.integer("A2.drive_state", "A2.fault_code").tolist() == [3, 5]
     assert twin.real("A2.position_rad")[0] < upper + 0.05
-    wrong = FMU2Slave(guid="{00000000-0000-0000-0000-000000000000}", unzipDirectory=twin.unzipped,
-                      modelIdentifier=twin.md.coSimulation.modelIdentifier, instanceName="wrong")
+    wrong = (FMU3Slave if twin.three else FMU2Slave)(
+        guid="{00000000-0000-0000-0000-000000000000}", unzipDirectory=twin.unzipped,
+        modelIdentifier=twin.md.coSimulation.modelIdentifier, instanceName="wrong")
     with pytest.raises(Exception):
         wrong.instantiate()
 
@@ -255,5 +277,5 @@ def test_a_study_with_a_bad_field_is_refused_at_export_naming_the_field(tmp_path
                  "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "axes.A2.max_velocity_rad_s" in err and "Traceback" not in err and not out.exists()
-    assert main(["export-fmu", str(REFERENCE_STUDY), "--fmi", "3", "--out", str(out)]) == 2
-    assert "--fmi" in capsys.readouterr().err and not out.exists()
+    assert main(["export-fmu", str(REFERENCE_STUDY), "--out", str(tmp_path / "twin.zip")]) == 2
+    assert ".fmu" in capsys.readouterr().err and not (tmp_path / "twin.zip").exists()

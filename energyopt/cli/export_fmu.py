@@ -4,12 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..errors import InputError
 
 
 def add_parser(sub) -> None:
     """The ``export-fmu`` command's options."""
-    exp = sub.add_parser("export-fmu", help="the study's drive twin as an FMI 2.0 co-simulation FMU for "
+    exp = sub.add_parser("export-fmu", help="the study's drive twin as an FMI co-simulation FMU for "
                                              "virtual-commissioning tools (docs/fmu.md)")
     exp.add_argument("study", help="study TOML file")
     exp.add_argument("--out", default=None, metavar="NAME.fmu", help="the FMU to write (default: <study name>.fmu)")
@@ -17,7 +16,7 @@ def add_parser(sub) -> None:
                      help="override a study field by its dotted path before the export (repeatable)")
     exp.add_argument("--portable", action="store_true",
                      help="a binary for any processor of this platform (no AVX2; about 1.5 times slower)")
-    exp.add_argument("--fmi", default="2", choices=["2", "3"], help="FMI version (default 2; 3: docs/fmu.md)")
+    exp.add_argument("--fmi", default="2", choices=["2", "3"], help="FMI version: 2 (FMI 2.0, the default) or 3 (FMI 3.0)")
 
 
 def run(args) -> int:
@@ -27,9 +26,6 @@ def run(args) -> int:
     from ..study import load_study
     study = load_study(args.study, args.overrides)
     out = Path(args.out) if args.out else Path(f"{safe_file_name(study.name)}.fmu")
-    if args.fmi == "3":
-        raise InputError("--fmi", "", "is 3; allowed: 2 (this version writes FMI 2.0; docs/fmu.md says what FMI 3.0 "
-                         "would add)")
     exported = export_fmu(study, out, args.fmi, portable=args.portable)
     counts = {c: sum(1 for v in exported.variables if v.causality == c) for c in ("input", "output", "parameter")}
     print(f"wrote {exported.path}: FMI {exported.fmi_version} co-simulation, {counts['input']} inputs, "

@@ -1,6 +1,6 @@
-"""``export_fmu(study, path)``: the study's drive twin as an FMI 2.0 co-simulation FMU with a native binary for
-this platform (docs/fmu.md): the C of source.py compiled by the machine's C compiler, the modelDescription.xml of
-interface.py, the C source beside the binary; written whole or not at all."""
+"""``export_fmu(study, path)``: the study's drive twin as an FMI 2.0 or 3.0 co-simulation FMU with a native
+binary for this platform (docs/fmu.md): the C of source.py compiled by the machine's C compiler, the
+modelDescription.xml of interface.py, the C source beside the binary; written whole or not at all."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ from pathlib import Path
 from ..errors import ArgumentError, InputError
 from ..sim.lanes import compiler_flags as lanes_compiler_flags
 from ..sim.setup import reference_for
-from .interface import Variable, model_description, variables
+from .interface import Variable, model_description, model_description_3, variables
 from .source import c_source
 
 #: the linker's part of the flags: a shared library exporting only the FMI calls
@@ -46,11 +46,15 @@ class ExportedFmu:
     variables: tuple[Variable, ...]
 
 
-def platform_folder() -> str:
-    """The FMI 2.0 name of this platform's binaries folder (linux64, darwin64, win64)."""
-    bits = "64" if sys.maxsize > 2 ** 32 else "32"
+def platform_folder(fmi: int) -> str:
+    """The name of this platform's binaries folder: FMI 2.0's (linux64, darwin64, win64) or FMI 3.0's platform
+    tuple (x86_64-linux, aarch64-darwin, ...)."""
     system = platform.system()
-    return {"Linux": "linux", "Darwin": "darwin", "Windows": "win"}.get(system, system.lower()) + bits
+    if fmi == 2:
+        bits = "64" if sys.maxsize > 2 ** 32 else "32"
+        return {"Linux": "linux", "Darwin": "darwin", "Windows": "win"}.get(system, system.lower()) + bits
+    machine = {"amd64": "x86_64", "arm64": "aarch64"}.get(platform.machine().lower(), platform.machine().lower())
+    return f"{machine}-{ {'Linux': 'linux', 'Darwin': 'darwin', 'Windows': 'windows'}.get(system, system.lower())}"
 
 
 def model_identifier(study) -> str:
@@ -74,24 +78,26 @@ def start_time_of(study) -> float:
 
 
 def export_fmu(study, path: str | os.PathLike, fmi_version: str = "2", portable: bool = False) -> ExportedFmu:
-    """Write ``study``'s FMU to ``path`` (module docstring); ``fmi_version``: "2" (FMI 2.0); ``portable``: a
-    binary for any processor of this platform (compiler_flags)."""
-    if str(fmi_version) not in ("2", "2.0"):
-        raise ArgumentError("fmi_version", f"is {fmi_version!r}; allowed: 2 (FMI 2.0; docs/fmu.md says why not 3)")
+    """Write ``study``'s FMU to ``path`` (module docstring); ``fmi_version``: "2" (FMI 2.0) or "3" (FMI 3.0);
+    ``portable``: a binary for any processor of this platform (compiler_flags)."""
+    versions = {"2": 2, "2.0": 2, "3": 3, "3.0": 3}
+    if str(fmi_version) not in versions:
+        raise ArgumentError("fmi_version", f"is {fmi_version!r}; allowed: 2 or 3 (FMI 2.0, FMI 3.0)")
+    fmi = versions[str(fmi_version)]
     path = Path(path)
     if path.suffix != ".fmu":
         raise ArgumentError("path", f"is {str(path)!r}; allowed: a file name ending in .fmu")
     identifier = model_identifier(study)
     start = start_time_of(study)
     items = variables(study, start)
-    draft = c_source(study, items, "{00000000-0000-0000-0000-000000000000}", start)
+    draft = c_source(study, items, "{00000000-0000-0000-0000-000000000000}", start, fmi)
     guid = "{" + str(uuid.UUID(hashlib.sha256(draft.encode()).hexdigest()[:32])) + "}"
-    source = c_source(study, items, guid, start)
+    source = c_source(study, items, guid, start, fmi)
     stop = reference_for(study).duration_s
-    description = model_description(study, identifier, guid, items, stop)
+    description = (model_description if fmi == 2 else model_description_3)(study, identifier, guid, items, stop)
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
-        binary = root / "binaries" / platform_folder() / (identifier + (".dll" if os.name == "nt" else
+        binary = root / "binaries" / platform_folder(fmi) / (identifier + (".dll" if os.name == "nt" else
                                                                         ".dylib" if sys.platform == "darwin" else ".so"))
         binary.parent.mkdir(parents=True)
         (root / "sources").mkdir()
@@ -108,4 +114,4 @@ def export_fmu(study, path: str | os.PathLike, fmi_version: str = "2", portable:
                 if file.is_file():
                     fmu.write(file, file.relative_to(root).as_posix())
         os.replace(partial, path)
-    return ExportedFmu(path, identifier, guid, "2.0", tuple(items))
+    return ExportedFmu(path, identifier, guid, f"{fmi}.0", tuple(items))

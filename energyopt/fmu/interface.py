@@ -173,3 +173,57 @@ def _text(value) -> str:
         raise ValueError(f"a start value of {value!r}")
     return repr(float(value))
 
+
+
+#: FMI 3.0's names of the types
+TYPES_3 = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
+
+
+def value_references_3(items: list[Variable]) -> dict[str, int]:
+    """FMI 3.0's one value-reference space (fmi3.c): the Reals from 0, then the Integers, the Booleans, and
+    last the independent variable ``time``."""
+    count = {t: sum(1 for v in items if v.type == t) for t in TYPES_3}
+    offset = {"Real": 0, "Integer": count["Real"], "Boolean": count["Real"] + count["Integer"]}
+    out = {v.name: offset[v.type] + v.value_reference for v in items}
+    out["time"] = count["Real"] + count["Integer"] + count["Boolean"]
+    return out
+
+
+def model_description_3(study, model_identifier: str, guid: str, items: list[Variable], stop_time_s: float) -> str:
+    """modelDescription.xml (FMI 3.0, co-simulation) of the FMU."""
+    sim = study.simulation
+    refs = value_references_3(items)
+    used = sorted({v.unit for v in items if v.unit} | {"s"})
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>',
+             f'<fmiModelDescription fmiVersion="3.0" modelName={quoteattr(study.name)} instantiationToken="{guid}" '
+             f'description={quoteattr("energyopt drive twin of " + study.name)} '
+             f'generationTool="energyopt {__version__}" variableNamingConvention="structured">',
+             f'  <CoSimulation modelIdentifier="{model_identifier}" canHandleVariableCommunicationStepSize="true" '
+             'canGetAndSetFMUState="true" canSerializeFMUState="true" canBeInstantiatedOnlyOncePerProcess="false" '
+             'providesIntermediateUpdate="false" canReturnEarlyAfterIntermediateUpdate="false" '
+             'hasEventMode="false" providesDirectionalDerivatives="false" providesAdjointDerivatives="false"/>',
+             '  <UnitDefinitions>']
+    for unit in used:
+        base = " ".join(f'{k}="{v}"' for k, v in UNITS[unit].items())
+        lines.append(f'    <Unit name="{unit}"><BaseUnit {base}/></Unit>' if base else f'    <Unit name="{unit}"/>')
+    lines += ['  </UnitDefinitions>',
+              f'  <DefaultExperiment startTime="0.0" stopTime="{stop_time_s!r}" stepSize="{sim.bus_cycle_s!r}"/>',
+              '  <ModelVariables>',
+              f'    <Float64 name="time" valueReference="{refs["time"]}" causality="independent" '
+              'variability="continuous" unit="s" description="simulated time"/>']
+    for v in items:
+        attributes = f'name={quoteattr(v.name)} valueReference="{refs[v.name]}" causality="{v.causality}" ' \
+                     f'variability="{v.variability}" description={quoteattr(v.description)}'
+        attributes += ' initial="calculated"' if v.causality == "output" else \
+            ' initial="exact"' if v.causality == "parameter" else ""
+        if v.unit and v.type == "Real":
+            attributes += f' unit="{v.unit}"'
+        if v.start is not None:
+            attributes += f' start="{_text(v.start)}"'
+        lines.append(f'    <{TYPES_3[v.type]} {attributes}/>')
+    lines += ['  </ModelVariables>', '  <ModelStructure>']
+    outputs = [refs[v.name] for v in items if v.causality == "output"]
+    lines += [f'    <Output valueReference="{r}"/>' for r in outputs]
+    lines += [f'    <InitialUnknown valueReference="{r}"/>' for r in outputs]
+    lines += ['  </ModelStructure>', '</fmiModelDescription>']
+    return "\n".join(lines) + "\n"
