@@ -19,7 +19,8 @@ PUBLIC_MODULES = ["energyopt/__init__.py", "energyopt/errors.py", "energyopt/fro
                   "energyopt/sim/result.py", "energyopt/sim/simulate.py", "energyopt/optimisers/core.py",
                   "energyopt/optimisers/registry.py", "energyopt/sweeps/__init__.py", "energyopt/sweeps/run.py",
                   "energyopt/sweeps/spec.py", "energyopt/identify/__init__.py", "energyopt/identify/calibration.py",
-                  "energyopt/identify/guard.py", "energyopt/identify/logs.py", "energyopt/identify/signals.py"]
+                  "energyopt/identify/guard.py", "energyopt/identify/logs.py", "energyopt/identify/signals.py",
+                  "energyopt/fmu/__init__.py", "energyopt/fmu/export.py", "energyopt/fmu/interface.py"]
 
 
 def _mypy(tmp_path, *files: str):
