@@ -44,12 +44,14 @@ class Twin:
         self.step_s = float(self.md.defaultExperiment.stepSize)
         self.time = 0.0
 
-    def start(self):
+    def start(self, parameters: dict | None = None):
         if self.three:
             self.fmu.enterInitializationMode(startTime=0.0)
         else:
             self.fmu.setupExperiment(startTime=0.0)
             self.fmu.enterInitializationMode()
+        if parameters:
+            self.set(parameters)
         self.fmu.exitInitializationMode()
         return self
 
@@ -279,3 +281,29 @@ def test_a_study_with_a_bad_field_is_refused_at_export_naming_the_field(tmp_path
     assert "axes.A2.max_velocity_rad_s" in err and "Traceback" not in err and not out.exists()
     assert main(["export-fmu", str(REFERENCE_STUDY), "--out", str(tmp_path / "twin.zip")]) == 2
     assert ".fmu" in capsys.readouterr().err and not (tmp_path / "twin.zip").exists()
+
+
+def test_a_tunable_parameter_set_at_initialisation_is_the_study_changed_the_same_way(both, tmp_path):
+    """The link's capacitance set to 1 mF more at initialisation: the numbers of simulate of the study with
+    1 mF more extra capacitance (1e-9); the gear's friction likewise."""
+    study, stream, _, exported = both
+    extra = 0.001
+    friction = 1.7 * study.axes[1].drivetrain.gearbox.coulomb_friction_nm
+    changed = energyopt.load_study(study.path, {"bus.extra_capacitance_f": _extra(study) + extra,
+                                                "axes.A3.gearbox_overrides.coulomb_friction_nm": friction})
+    result = energyopt.simulate(changed)
+    twin = Twin(exported.path).start({"bus.capacitance_f": study.buses[0].capacitance_f + extra,
+                                      "A3.joint_coulomb_friction_nm": friction})
+    cycles = int(round(result.time_s[-1] / study.simulation.bus_cycle_s))
+    drive(twin, study, stream, cycles)
+    for k, axis in enumerate(study.axis_names):
+        got = twin.real(f"{axis}.consumed_energy_j")[0] - twin.real(f"{axis}.recovered_energy_j")[0]
+        assert got == pytest.approx(result.energy_j[-1, k], rel=1e-9), axis
+    assert twin.real("bus.voltage_v")[0] == pytest.approx(result.bus_series[0].voltage_v[-1], rel=1e-9)
+    unchanged = energyopt.simulate(study)
+    assert abs(unchanged.energy_j[-1, 1] - result.energy_j[-1, 1]) > 1e-3 * abs(result.energy_j[-1, 1])
+
+
+def _extra(study) -> float:
+    """The study's own extra capacitance on its link [F] (0 unless written)."""
+    return float(study.document.get("bus", {}).get("extra_capacitance_f", 0.0))

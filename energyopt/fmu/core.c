@@ -234,6 +234,15 @@ static int core_exit_initialisation(Core* c, char* message, size_t length) {
              c->start_time, BUS);
     return 3;
   }
+  for (int b = 0; b < N_BUSES; ++b) {        /* a capacitance set: the step's reciprocal and the supply's gain */
+    const double C = c->pb[PB_CAPACITANCE + NBP * b], C0 = PB0[PB_CAPACITANCE + NBP * b];
+    if (!(C > 0.0)) {
+      snprintf(message, length, "%s.capacitance_f is %g F; allowed: > 0", LINK_NAMES[b], C);
+      return 3;
+    }
+    c->pb[PB_INVERSE_CAPACITANCE + NBP * b] = C == C0 ? PB0[PB_INVERSE_CAPACITANCE + NBP * b] : 1.0 / C;
+    c->pb[PB_VOLTAGE_GAIN + NBP * b] = PB0[PB_VOLTAGE_GAIN + NBP * b] * (C / C0);
+  }
   c->phase = PHASE_STEPPING;
   outputs(c, 0);
   return 0;

@@ -7,7 +7,7 @@ its consumed and recovered energy, the following error, the drive state and faul
 and the motor's thermal load (the drive's I^2 t model, 1 = the continuous limit). Per DC link ``L``: voltage,
 supply current and power, chopper power, grid energy. Parameters (tunable at initialisation, where they do not
 change the compiled model): ``start_time_s`` (when the drives begin to follow the setpoints), per axis the
-joint friction and the following-error limit, per link the supply's standby and the chopper's thresholds.
+joint friction, per link its capacitance, the supply's standby and the chopper's thresholds.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from .._version import __version__
 #: FMI 2.0's base units of the units the FMU uses: (kg, m, s, A, K, mol, cd, rad) exponents
 UNITS = {"rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1}, "A": {"A": 1}, "N.m": {"kg": 1, "m": 2, "s": -2},
          "W": {"kg": 1, "m": 2, "s": -3}, "J": {"kg": 1, "m": 2, "s": -2}, "V": {"kg": 1, "m": 2, "s": -3, "A": -1},
-         "s": {"s": 1}, "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1}, "1": {}}
+         "s": {"s": 1}, "F": {"kg": -1, "m": -2, "s": 4, "A": 2}, "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1}, "1": {}}
 
 
 @dataclass(frozen=True)
@@ -105,7 +105,9 @@ def variables(study, start_time_s: float) -> list[Variable]:
 def _link_parameters(study, counters: dict[str, int]) -> list[Variable]:
     out = []
     for b, bus in enumerate(study.buses):
-        fields = [("standby_power_w", "W", "the supply's standby power", bus.supply.standby_power_w, "standby_power")]
+        fields = [("standby_power_w", "W", "the supply's standby power", bus.supply.standby_power_w, "standby_power"),
+                  ("capacitance_f", "F", "the link's whole capacitance (supply, drives and modules; > 0)",
+                   bus.capacitance_f, "capacitance")]
         if bus.chopper is not None:
             fields += [("chopper_on_voltage_v", "V", "the brake chopper's switch-on voltage", bus.chopper.on_voltage_v,
                         "chopper_on"),

@@ -92,7 +92,9 @@ def constants(study, items: list[Variable], guid: str, start_time_s: float, mech
     lines += [f"#define S_{name.upper()} {S[name]}" for name in ("q", "i", "drive_state", "fault_code", "e_consumed",
                                                                  "e_recovered")]
     lines += [f"#define BS_{name.upper()} {BS[name]}" for name in ("voltage", "e_import", "e_export", "e_chopper")]
-    lines += [f"#define P_TORQUE_CONSTANT {P['torque_constant']}", f"#define PB_STANDBY {BP['standby_power']}"]
+    lines += [f"#define P_TORQUE_CONSTANT {P['torque_constant']}", f"#define PB_STANDBY {BP['standby_power']}",
+              f"#define PB_CAPACITANCE {BP['capacitance']}", f"#define PB_INVERSE_CAPACITANCE {BP['inverse_capacitance']}",
+              f"#define PB_VOLTAGE_GAIN {BP['voltage_gain']}"]
     text = "\n".join(lines) + "\n" + f"enum {{ {', '.join(KINDS.values())} }};\n"
     text += _array("X0", setup.initial_state.flatten(order="F")) + _array("XB0", setup.initial_bus_state.flatten(order="F"))
     text += _array("PM0", setup.parameter_matrix.flatten(order="F"))
@@ -104,6 +106,7 @@ def constants(study, items: list[Variable], guid: str, start_time_s: float, mech
     text += _array("REAL_NAMES", [v.name for v in reals], "string")
     text += _array("INTEGER_INDEX", [_index(study, v)[1] for v in integers], "int")
     text += _array("AXIS_NAMES", study.axis_names, "string")
+    text += _array("LINK_NAMES", [bus.name for bus in study.buses], "string")
     text += _array("FAULT_NAMES", ["none"] + [FAULT_CODES.get(k, "unknown") for k in range(1, 9)], "string")
     return text
 
