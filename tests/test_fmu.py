@@ -170,32 +170,44 @@ def test_driven_by_the_interpolated_positioning_moves_its_energy_is_simulates_wi
         assert got == pytest.approx(result.energy_j[-1, k], rel=1e-3), axis
 
 
-BLOCKER = """
-import sys
-class Blocked:
-    def find_spec(self, name, path=None, target=None):
-        if name.split('.')[0] in ('energyopt', 'casadi', 'pinocchio'):
-            raise ImportError(name + ' is not importable here')
-sys.meta_path.insert(0, Blocked())
-"""
+#: what FMPy needs to import an FMU (FMPy's own dependencies for reading and running one)
+FMPY_PACKAGES = ("fmpy", "attr", "attrs", "numpy", "lxml")
+
+
+def fmpy_only(folder: Path) -> Path:
+    """A folder holding FMPy and the packages it imports, and nothing else (links to this interpreter's copies):
+    with ``python -I -S`` and only it on the path, neither energyopt nor casadi nor pinocchio exists."""
+    import importlib
+    folder.mkdir()
+    for name in FMPY_PACKAGES:
+        package = Path(importlib.import_module(name).__file__).parent
+        (folder / package.name).symlink_to(package)
+        libs = package.with_name(package.name + ".libs")               # numpy's bundled libraries
+        if libs.exists():
+            (folder / libs.name).symlink_to(libs)
+    return folder
 
 
 def test_the_fmu_runs_in_a_process_where_neither_energyopt_nor_casadi_can_be_imported(csp, tmp_path):
-    """A fresh interpreter in another folder with only FMPy (energyopt, casadi, pinocchio blocked): the FMU
-    runs, and its energy after 400 bus cycles equals this process's. Its binary links no Python."""
+    """A fresh interpreter (isolated, no site packages) in another folder, whose path holds only FMPy and what it
+    imports: energyopt, casadi and pinocchio are not importable, the FMU runs, and its energy after 400 bus
+    cycles equals this process's. Its binary links no Python."""
     study, stream, result, exported = csp
     cycles = 400
     here = drive(Twin(exported.path).start(), study, stream, cycles, ["A2.consumed_energy_j"])[-1, 0]
     script = tmp_path / "vc_tool.py"
-    script.write_text(BLOCKER + textwrap.dedent(f"""
+    script.write_text(textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(fmpy_only(tmp_path / "site"))!r})
         import json
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave
-        try:
-            import energyopt
-            raise SystemExit('energyopt importable')
-        except ImportError:
-            pass
+        for name in ('energyopt', 'casadi', 'pinocchio'):
+            try:
+                __import__(name)
+                raise SystemExit(name + ' is importable')
+            except ImportError:
+                pass
         md = read_model_description({str(exported.path)!r})
         vr = {{v.name: v.valueReference for v in md.modelVariables}}
         fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract({str(exported.path)!r}),
@@ -210,7 +222,7 @@ def test_the_fmu_runs_in_a_process_where_neither_energyopt_nor_casadi_can_be_imp
                        communicationStepSize={study.simulation.bus_cycle_s!r})
         print(repr(fmu.getReal([vr['A2.consumed_energy_j']])[0]))
         """))
-    done = subprocess.run([sys.executable, "-I", str(script)], capture_output=True, text=True, cwd=tmp_path,
+    done = subprocess.run([sys.executable, "-I", "-S", str(script)], capture_output=True, text=True, cwd=tmp_path,
                           timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     assert float(done.stdout.strip().splitlines()[-1]) == here
