@@ -37,17 +37,25 @@ def run(args) -> int:
     out = Path(args.out) if args.out else Path("out") / safe_file_name(study.name)
     print(f"simulating {study.name}: {len(study.axes)} axes, {len(study.moves)} moves ...", file=sys.stderr)
     result = simulate(study)
+    from ..sim.sizing import sizing
+    verdicts = sizing(study, result)
 
     def write(folder):
+        import json
         files = result.write(folder)
+        files.append(folder / "sizing.json")
+        files[-1].write_text(json.dumps({v.axis: v.to_dict() for v in verdicts}, indent=2) + "\n")
         if not args.no_plots:
             from ..report.plots import plot_result
             files.extend(plot_result(result, folder))
         if args.report:
             from ..report.html import simulation_page, write_report
-            files.append(write_report(simulation_page(study, result), folder))
+            files.append(write_report(simulation_page(study, result, verdicts), folder))
         return files
     files = write_atomically(out, write)
     _print_table(result.summary())
+    from ..report.text import sizing_lines
+    for line in sizing_lines(verdicts):
+        print(line)
     print(f"wrote {', '.join(str(f) for f in files)}")
     return 0

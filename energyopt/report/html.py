@@ -151,8 +151,23 @@ def _time_plots(runs: list[tuple[str, Any, str]]) -> list[dict]:
     return plots
 
 
-def simulation_page(study, result) -> dict:
-    """The report page of one simulation: headline figures, tables, plots and the energy flows."""
+def _sizing_table(verdicts) -> dict:
+    """The sizing verdict (energyopt.sim.sizing): per axis each limit's utilisation [%], over 100 % marked."""
+    from .text import SIZING_COLUMNS
+    rows = []
+    for v in verdicts:
+        by = {u.name: u.utilisation for u in v.limits}
+        rows.append([v.axis] + [f"{100 * by[name]:.1f}" + (" OVER" if by[name] > 1 else "") for name, _ in SIZING_COLUMNS])
+    return {"title": "Sizing verdict: utilisation of each limit [%] (docs/sizing.md)",
+            "columns": ["axis"] + [label for _, label in SIZING_COLUMNS], "rows": rows}
+
+
+def simulation_page(study, result, verdicts=None) -> dict:
+    """The report page of one simulation: headline figures, tables (the sizing verdict among them, given or
+    computed), plots and the energy flows."""
+    if verdicts is None:
+        from ..sim.sizing import sizing
+        verdicts = sizing(study, result)
     s = result.summary()
     headline = [["study", study.name], ["duration [s]", f"{s['duration_s']:.3f}"],
                 ["drives' net energy [J]", f"{s['total_energy_j']:.2f}"],
@@ -161,7 +176,8 @@ def simulation_page(study, result) -> dict:
     if "periodic" in s:
         headline.append(["periodic steady cycle", f"after {s['periodic']['cycles_to_settle']} cycles"])
     return {"kind": "simulate", "title": f"Simulation: {study.name}", "subtitle": study.description,
-            "tables": [{"title": "Summary", "columns": ["", "value"], "rows": headline}, _axis_table(s), _bus_table(s)],
+            "tables": [{"title": "Summary", "columns": ["", "value"], "rows": headline}, _axis_table(s), _bus_table(s),
+                       _sizing_table(verdicts)],
             "plots": _time_plots([("", result, "solid")]),
             "sankeys": [_energy_flow(s, name, b, s["axes"]) for name, b in _buses(s).items()],
             "inputs": _inputs(study)}

@@ -103,3 +103,22 @@ def sweep_lines(summary: dict[str, Any]) -> Iterator[str]:
             best = summary[key]
             yield (f"{key.replace('_', ' ')}: case {best['case']}, {best['cycle_energy_j']:.2f} J, "
                    f"{best['peak_supply_current_a']:.3f} A")
+
+
+#: the sizing verdict's columns as the table prints them (energyopt.sim.sizing)
+SIZING_COLUMNS = (("peak_torque", "peak T"), ("torque_at_speed", "T at speed"), ("voltage", "voltage"),
+                  ("rms_torque", "rms T/S1"), ("winding_rise", "winding"), ("speed", "speed"),
+                  ("drive_rms_current", "drive rms"), ("drive_peak_current", "drive peak"),
+                  ("inertia_ratio", "J ratio/10"))
+
+
+def sizing_lines(verdicts) -> Iterator[str]:
+    """The sizing verdict as a table of utilisations [%] per axis, and the axes over 100 % named."""
+    width = max([4] + [len(v.axis) for v in verdicts])
+    yield "sizing (utilisation of each limit, %): " + "  ".join(label for _, label in SIZING_COLUMNS)
+    for v in verdicts:
+        by = {u.name: u.utilisation for u in v.limits}
+        yield f"  {v.axis:<{width}s} " + "  ".join(f"{100 * by[name]:>{len(label)}.1f}" for name, label in SIZING_COLUMNS)
+    over = [f"{v.axis} ({', '.join(f'{name} {100 * u.utilisation:.0f} %' for name in v.over for u in v.limits if u.name == name)})"
+            for v in verdicts if v.over]
+    yield ("over 100 %: " + "; ".join(over)) if over else "every axis within every limit"
