@@ -59,7 +59,7 @@ def test_a_flywheels_peak_and_rms_torque_speed_current_and_inertia_ratio_are_the
 
 def test_the_winding_rise_is_the_first_order_models_periodic_state(flywheel):
     """The flywheel's winding: copper loss (i / I_0)^2 of the continuous current's; with a thermal time constant
-    of 900 s over a 1.3 s cycle the periodic state is the mean loss within a fraction of a per cent."""
+    of 900 s over a 2.7 s cycle the periodic state is the mean loss within a fraction of a per cent."""
     study, result, v = flywheel
     motor = study.axes[0].drivetrain.motor
     i0 = motor.continuous_torque_nm / motor.torque_constant_nm_per_a
