@@ -336,9 +336,11 @@ def test_the_twin_is_a_service_a_pause_holds_it_and_a_signal_keeps_every_frame(s
         deadline = time.time() + 60
         while time.time() < deadline and "listening on" not in proc.stderr.readline():
             pass                                      # the twin loads and listens
-        send_udp(frames[:1500], "127.0.0.1", port)
+        # paced as a plant sends, at twice its bus cycle's rate: a burst of 1500 datagrams overflows the kernel's
+        # receive buffer (capped by net.core.rmem_max) whenever the twin falls a few ms behind, and UDP drops
+        send_udp(frames[:1500], "127.0.0.1", port, realtime_period_s=0.001)
         time.sleep(3.0)                               # the machine pauses
-        send_udp(frames[1500:], "127.0.0.1", port)
+        send_udp(frames[1500:], "127.0.0.1", port, realtime_period_s=0.001)
         time.sleep(2.0)
         assert proc.poll() is None, "the twin ended on a pause: " + proc.communicate()[1][-2000:]
         clock = time.perf_counter()
