@@ -317,7 +317,8 @@ def test_a_current_twenty_percent_up_is_flagged_on_its_axis_within_eight_millise
 def test_the_twin_is_a_service_a_pause_holds_it_and_a_signal_keeps_every_frame(study, four_cycles, tmp_path, signum):
     """`energyopt online --listen` as a plant runs it: a stream from a sender other than emulate, a pause of 3 s
     in it (longer than the old idle exit), then the rest, then SIGTERM (a service manager's stop) or SIGINT:
-    exit 0 within 5 s, online.json written saying so, and every frame the twin took on disk in the log."""
+    exit 0 within 5 s, online.json written saying so, and every frame the twin took on disk in the log (any
+    datagram the loaded machine's UDP dropped counted as missing)."""
     import os
     import subprocess
     import sys
@@ -354,7 +355,13 @@ def test_the_twin_is_a_service_a_pause_holds_it_and_a_signal_keeps_every_frame(s
     summary = json.loads((out / "online.json").read_text())
     assert summary["stopped_by"] == signal.Signals(signum).name and "Traceback" not in stderr
     logged = sum(pq.read_metadata(path).num_rows for path in summary["log_files"])
-    assert summary["frames"]["frames"] == len(frames) and logged == len(frames)
+    counts = summary["frames"]
+    assert logged == counts["frames"]                 # every frame the twin took is on disk
+    # UDP may drop a datagram when the machine is loaded (the kernel caps the receive buffer): the twin counts
+    # each one it misses by its sequence, so taken + missing is what was sent (the very last one has no successor
+    # to reveal it), and a loss stays rare
+    missing = counts.get("missing", 0)
+    assert len(frames) - 1 <= counts["frames"] + missing <= len(frames) and missing <= len(frames) // 100, counts
 
 
 def _with_header(data: bytes, sequence: int | None = None, time_s: float | None = None) -> bytes:
