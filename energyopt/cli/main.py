@@ -20,7 +20,8 @@ FLAGS = {
     "generations": "--generations", "pareto": "--pareto", "moves": "--moves", "out": "--out", "resume": "--resume",
     "workers": "--workers", "scheduler": "--scheduler", "what": "--what", "logs": "--log", "hold_out": "--hold-out",
     "columns": "--columns", "design_excitation": "--design-excitation", "mode": "--mode", "replay": "--replay",
-    "measured": "--measured", "opcua": "--opcua", "force": "--force",
+    "measured": "--measured", "opcua": "--opcua", "force": "--force", "fmi_version": "--fmi",
+    "portable": "--portable",
 }
 
 
