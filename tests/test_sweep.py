@@ -128,7 +128,9 @@ def test_a_sweep_stopped_by_a_signal_keeps_whole_parts_and_leaves_no_worker(tmp_
     while time.time() < deadline and not list((out / "parts").glob("part-*.parquet")):
         time.sleep(0.05)
     workers = _children(proc.pid)
-    assert len(workers) == 2
+    if len(workers) != 2:                       # say why: the sweep ended (its error), or no part came in time
+        proc.kill()
+        raise AssertionError(f"{len(workers)} workers, sweep exit {proc.poll()}: {proc.communicate()[1][-3000:]}")
     proc.send_signal(signum)
     _, err = proc.communicate(timeout=20)
     assert proc.returncode == 128 + signum, err
