@@ -267,3 +267,50 @@ static int core_set_real(Core* c, unsigned int vr, double value, char* message, 
   else c->pb[index] = value;
   return 0;
 }
+
+/* the FMU state (a copy of the core: numbers only) for FMI's get/set/serialise calls of both layers: 0 done,
+ * 3 refused (message) */
+static int core_get_state(const Core* c, void** state) {
+  Core* copy = *state ? (Core*)*state : (Core*)malloc(sizeof(Core));
+  if (!copy) return 3;
+  *copy = *c;
+  *state = copy;
+  return 0;
+}
+
+static int core_set_state(Core* c, const void* state) {
+  if (!state || ((const Core*)state)->magic != MAGIC) return 3;
+  *c = *(const Core*)state;
+  return 0;
+}
+
+static void core_free_state(void** state) {
+  if (state && *state) { free(*state); *state = NULL; }
+}
+
+/* a serialised state: this FMU's GUID, then the core */
+#define SERIALISED_SIZE (sizeof(Core) + sizeof(GUID))
+
+static int core_serialise(const void* state, unsigned char* bytes, size_t size) {
+  if (!state || size < SERIALISED_SIZE) return 3;
+  memcpy(bytes, GUID, sizeof(GUID));
+  memcpy(bytes + sizeof(GUID), state, sizeof(Core));
+  return 0;
+}
+
+static int core_deserialise(const unsigned char* bytes, size_t size, void** state, char* message, size_t length) {
+  if (size != SERIALISED_SIZE || memcmp(bytes, GUID, sizeof(GUID)) != 0) {
+    snprintf(message, length, "the serialised state is not one of this FMU's");
+    return 3;
+  }
+  Core* copy = *state ? (Core*)*state : (Core*)malloc(sizeof(Core));      /* a previous state is re-used */
+  if (!copy) return 3;
+  memcpy(copy, bytes + sizeof(GUID), sizeof(Core));
+  if (copy->magic != MAGIC) {
+    if (!*state) free(copy);
+    snprintf(message, length, "the serialised state is damaged");
+    return 3;
+  }
+  *state = copy;
+  return 0;
+}

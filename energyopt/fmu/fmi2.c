@@ -216,52 +216,39 @@ FMI2_EXPORT fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference v
 
 FMI2_EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate* state) {
   CHECK("fmi2GetFMUstate");
-  Core* copy = *state ? (Core*)*state : (Core*)malloc(sizeof(Core));
-  if (!copy) return fmi2Error;
-  *copy = m->core;
-  *state = copy;
-  return fmi2OK;
+  return core_get_state(&m->core, state) ? fmi2Error : fmi2OK;
 }
 
 FMI2_EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
   Instance* m = instance(c);
-  if (!m || !state || ((Core*)state)->magic != MAGIC) return fmi2Error;
-  m->core = *(Core*)state;
-  return fmi2OK;
+  return m && !core_set_state(&m->core, state) ? fmi2OK : fmi2Error;
 }
 
 FMI2_EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate* state) {
   (void)c;
-  if (state && *state) { free(*state); *state = NULL; }
+  core_free_state(state);
   return fmi2OK;
 }
 
 FMI2_EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t* size) {
   (void)c; (void)state;
-  *size = sizeof(Core) + sizeof(GUID);
+  *size = SERIALISED_SIZE;
   return fmi2OK;
 }
 
 FMI2_EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
   Instance* m = instance(c);
-  if (!m || !state || size < sizeof(Core) + sizeof(GUID)) return fmi2Error;
-  memcpy(bytes, GUID, sizeof(GUID));
-  memcpy(bytes + sizeof(GUID), state, sizeof(Core));
-  return fmi2OK;
+  return m && !core_serialise(state, (unsigned char*)bytes, size) ? fmi2OK : fmi2Error;
 }
 
 FMI2_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate* state) {
   Instance* m = instance(c);
+  char message[256];
   if (!m) return fmi2Error;
-  if (size != sizeof(Core) + sizeof(GUID) || memcmp(bytes, GUID, sizeof(GUID)) != 0) {
-    say(m, fmi2Error, "logStatusError", "the serialised state is not one of this FMU's");
+  if (core_deserialise((const unsigned char*)bytes, size, state, message, sizeof message)) {
+    say(m, fmi2Error, "logStatusError", "%s", message);
     return fmi2Error;
   }
-  Core* copy = *state ? (Core*)*state : (Core*)malloc(sizeof(Core));      /* a previous state is re-used */
-  if (!copy) return fmi2Error;
-  memcpy(copy, bytes + sizeof(GUID), sizeof(Core));
-  if (copy->magic != MAGIC) { if (!*state) free(copy); return fmi2Error; }
-  *state = copy;
   return fmi2OK;
 }
 

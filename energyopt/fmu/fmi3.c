@@ -312,53 +312,40 @@ FMI_EXPORT fmi3Status fmi3GetVariableDependencies(fmi3Instance instance_, fmi3Va
 
 FMI_EXPORT fmi3Status fmi3GetFMUState(fmi3Instance instance_, fmi3FMUState* state) {
   CHECK("fmi3GetFMUState");
-  Core* copy = *state ? (Core*)*state : (Core*)malloc(sizeof(Core));
-  if (!copy) return fmi3Error;
-  *copy = m->core;
-  *state = copy;
-  return fmi3OK;
+  return core_get_state(&m->core, state) ? fmi3Error : fmi3OK;
 }
 
 FMI_EXPORT fmi3Status fmi3SetFMUState(fmi3Instance instance_, fmi3FMUState state) {
   Instance* m = instance(instance_);
-  if (!m || !state || ((Core*)state)->magic != MAGIC) return fmi3Error;
-  m->core = *(Core*)state;
-  return fmi3OK;
+  return m && !core_set_state(&m->core, state) ? fmi3OK : fmi3Error;
 }
 
 FMI_EXPORT fmi3Status fmi3FreeFMUState(fmi3Instance instance_, fmi3FMUState* state) {
   (void)instance_;
-  if (state && *state) { free(*state); *state = NULL; }
+  core_free_state(state);
   return fmi3OK;
 }
 
 FMI_EXPORT fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance_, fmi3FMUState state, size_t* size) {
   (void)instance_; (void)state;
-  *size = sizeof(Core) + sizeof(GUID);
+  *size = SERIALISED_SIZE;
   return fmi3OK;
 }
 
 FMI_EXPORT fmi3Status fmi3SerializeFMUState(fmi3Instance instance_, fmi3FMUState state, fmi3Byte bytes[], size_t size) {
   Instance* m = instance(instance_);
-  if (!m || !state || size < sizeof(Core) + sizeof(GUID)) return fmi3Error;
-  memcpy(bytes, GUID, sizeof(GUID));
-  memcpy(bytes + sizeof(GUID), state, sizeof(Core));
-  return fmi3OK;
+  return m && !core_serialise(state, bytes, size) ? fmi3OK : fmi3Error;
 }
 
 FMI_EXPORT fmi3Status fmi3DeserializeFMUState(fmi3Instance instance_, const fmi3Byte bytes[], size_t size,
                                               fmi3FMUState* state) {
   Instance* m = instance(instance_);
+  char message[256];
   if (!m) return fmi3Error;
-  if (size != sizeof(Core) + sizeof(GUID) || memcmp(bytes, GUID, sizeof(GUID)) != 0) {
-    say(m, fmi3Error, "logStatusError", "the serialised state is not one of this FMU's");
+  if (core_deserialise(bytes, size, state, message, sizeof message)) {
+    say(m, fmi3Error, "logStatusError", "%s", message);
     return fmi3Error;
   }
-  Core* copy = *state ? (Core*)*state : (Core*)malloc(sizeof(Core));      /* a previous state is re-used */
-  if (!copy) return fmi3Error;
-  memcpy(copy, bytes + sizeof(GUID), sizeof(Core));
-  if (copy->magic != MAGIC) { if (!*state) free(copy); return fmi3Error; }
-  *state = copy;
   return fmi3OK;
 }
 

@@ -133,13 +133,9 @@ def model_description(study, model_identifier: str, guid: str, items: list[Varia
              'canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" '
              'canBeInstantiatedOnlyOncePerProcess="false" canInterpolateInputs="false" '
              'providesDirectionalDerivative="false"/>',
-             '  <UnitDefinitions>']
-    for unit in used:
-        base = " ".join(f'{k}="{v}"' for k, v in UNITS[unit].items())
-        lines.append(f'    <Unit name="{unit}"><BaseUnit {base}/></Unit>' if base else f'    <Unit name="{unit}"/>')
-    lines += ['  </UnitDefinitions>',
-              f'  <DefaultExperiment startTime="0.0" stopTime="{stop_time_s!r}" stepSize="{sim.bus_cycle_s!r}"/>',
-              '  <ModelVariables>']
+             *_unit_definitions(used),
+             f'  <DefaultExperiment startTime="0.0" stopTime="{stop_time_s!r}" stepSize="{sim.bus_cycle_s!r}"/>',
+             '  <ModelVariables>']
     for v in items:
         lines.append(_scalar_variable(v))
     lines += ['  </ModelVariables>', '  <ModelStructure>', '    <Outputs>']
@@ -149,6 +145,15 @@ def model_description(study, model_identifier: str, guid: str, items: list[Varia
     lines += [f'      <Unknown index="{k}"/>' for k in outputs]
     lines += ['    </InitialUnknowns>', '  </ModelStructure>', '</fmiModelDescription>']
     return "\n".join(lines) + "\n"
+
+
+def _unit_definitions(used: list[str]) -> list[str]:
+    """The UnitDefinitions element (FMI 2.0 and 3.0 alike) of the units ``used``, by their SI base units."""
+    lines = ['  <UnitDefinitions>']
+    for unit in used:
+        base = " ".join(f'{k}="{v}"' for k, v in UNITS[unit].items())
+        lines.append(f'    <Unit name="{unit}"><BaseUnit {base}/></Unit>' if base else f'    <Unit name="{unit}"/>')
+    return lines + ['  </UnitDefinitions>']
 
 
 def _scalar_variable(v: Variable) -> str:
@@ -204,13 +209,9 @@ def model_description_3(study, model_identifier: str, guid: str, items: list[Var
              'canGetAndSetFMUState="true" canSerializeFMUState="true" canBeInstantiatedOnlyOncePerProcess="false" '
              'providesIntermediateUpdate="false" canReturnEarlyAfterIntermediateUpdate="false" '
              'hasEventMode="false" providesDirectionalDerivatives="false" providesAdjointDerivatives="false"/>',
-             '  <UnitDefinitions>']
-    for unit in used:
-        base = " ".join(f'{k}="{v}"' for k, v in UNITS[unit].items())
-        lines.append(f'    <Unit name="{unit}"><BaseUnit {base}/></Unit>' if base else f'    <Unit name="{unit}"/>')
-    lines += ['  </UnitDefinitions>',
-              f'  <DefaultExperiment startTime="0.0" stopTime="{stop_time_s!r}" stepSize="{sim.bus_cycle_s!r}"/>',
-              '  <ModelVariables>',
+             *_unit_definitions(used),
+             f'  <DefaultExperiment startTime="0.0" stopTime="{stop_time_s!r}" stepSize="{sim.bus_cycle_s!r}"/>',
+             '  <ModelVariables>',
               f'    <Float64 name="time" valueReference="{refs["time"]}" causality="independent" '
               'variability="continuous" unit="s" description="simulated time"/>']
     for v in items:
