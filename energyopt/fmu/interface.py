@@ -212,8 +212,8 @@ def model_description_3(study, model_identifier: str, guid: str, items: list[Var
              *_unit_definitions(used),
              f'  <DefaultExperiment startTime="0.0" stopTime="{stop_time_s!r}" stepSize="{sim.bus_cycle_s!r}"/>',
              '  <ModelVariables>',
-              f'    <Float64 name="time" valueReference="{refs["time"]}" causality="independent" '
-              'variability="continuous" unit="s" description="simulated time"/>']
+             f'    <Float64 name="time" valueReference="{refs["time"]}" causality="independent" '
+             'variability="continuous" unit="s" description="simulated time"/>']
     for v in items:
         attributes = f'name={quoteattr(v.name)} valueReference="{refs[v.name]}" causality="{v.causality}" ' \
                      f'variability="{v.variability}" description={quoteattr(v.description)}'
