@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from ..caches import remember
 from ..errors import InputError
 from .mjcf import load_mjcf
 from .urdf import InertiaNote, UrdfInfo, check_urdf
@@ -53,6 +54,25 @@ def load_robot(path: Path) -> tuple[pin.Model, UrdfInfo]:
     path = Path(path)
     if not path.is_file():
         raise InputError(str(path), "", "robot model file not found")
+    try:
+        key = (str(path.resolve()), hashlib.blake2b(path.read_bytes(), digest_size=16).digest())
+    except OSError:
+        key = None
+    if key is not None and key in _PARSED:      # the same file's content, parsed before: a copy of its model
+        model, info = _PARSED[key]
+        return pin.Model(model), info
+    model, info = _parse_robot(path)
+    if key is not None:
+        remember(_PARSED, key, (pin.Model(model), info), limit=32)
+    return model, info
+
+
+#: robot files parsed in this process, by resolved path and content hash: (model, info)
+_PARSED: dict = {}
+
+
+def _parse_robot(path: Path) -> tuple[pin.Model, UrdfInfo]:
+    """:func:`load_robot`'s work on a file not parsed before."""
     if path.suffix.lower() == ".xml" and _root_tag(path) != "robot":      # a URDF saved as .xml stays a URDF
         return _separate_frame_names(*load_mjcf(path))
     info = check_urdf(path)
@@ -320,10 +340,20 @@ class Mechanics:
     def fingerprint(self) -> str:
         """A hash of everything the dynamics depend on (tree, joint kinds and axes, placements, inertias,
         armature, gravity, the mimic coupling): two mechanics with equal fingerprints move alike."""
+        return self._hash(armature=True)
+
+    @functools.cached_property
+    def rigid_fingerprint(self) -> str:
+        """:attr:`fingerprint` without the armature: the compiled step takes the reflected rotors as a
+        parameter, so mechanics that differ only in their motors or gears share one step."""
+        return self._hash(armature=False)
+
+    def _hash(self, armature: bool) -> str:
         from .symbolic_dynamics import joint_axis_and_kind
 
         model = self.model
-        parts = [repr(model.nq), repr(list(model.names)), repr(np.array(model.armature).tolist()),
+        parts = [repr(model.nq), repr(list(model.names)),
+                 repr(np.array(model.armature).tolist()) if armature else "rigid",
                  repr(np.array(model.gravity.linear).tolist()), repr(self.selection.tolist()),
                  repr(self.offset.tolist()), repr(list(model.parents))]
         for jid in range(1, model.njoints):

@@ -151,8 +151,11 @@ class SymbolicDynamics:
                                              ca.SX.zeros(self.model.nv), gravity=True))
         return self._rnea(self._kinematics(q), v, ca.SX.zeros(self.n), gravity=True)
 
-    def terms(self, q, v):
-        """M(q) with armature and bias b(q, v) = C(q, v) v + g(q), in the driven coordinates."""
+    def terms(self, q, v, armature=None):
+        """M(q) with armature and bias b(q, v) = C(q, v) v + g(q), in the driven coordinates. ``armature``: an
+        expression of the first n entries of the model's armature (the reflected rotors, a parameter of the
+        compiled step, so that studies of one robot with other motors or gears share one step); None: the
+        model's own values as constants."""
         if self.selection is not None:
             S = ca.DM(self.selection)
             q, v = ca.mtimes(S, q) + ca.DM(self.offset), ca.mtimes(S, v)
@@ -165,7 +168,11 @@ class SymbolicDynamics:
             e = ca.SX.zeros(nv)
             e[k] = 1.0
             columns.append(self._rnea(kin, zeros, e, gravity=False))
-        M = ca.horzcat(*columns) + ca.diag(ca.DM(self.armature))
+        if armature is None:
+            diagonal = ca.DM(self.armature)
+        else:
+            diagonal = ca.vertcat(armature, ca.DM.zeros(nv - armature.numel())) if nv > armature.numel() else armature
+        M = ca.horzcat(*columns) + ca.diag(diagonal)
         if self.selection is not None:
             M, bias = ca.mtimes([S.T, M, S]), ca.mtimes(S.T, bias)
         return M, bias

@@ -41,7 +41,7 @@ PARAMS = (
     "standby_power_w", "max_modulation",
     "kp_current", "ki_current", "kp_velocity", "ki_velocity", "kv_position", "ff_velocity", "ff_inertia",
     "following_error_limit", "overspeed_limit", "overcurrent_limit", "fault_deceleration",
-    "lower_limit", "upper_limit",
+    "lower_limit", "upper_limit", "armature",
 ) + DERIVED_PARAMETERS
 # per-axis state, in this order (column index of the state matrix)
 STATE = (
@@ -176,12 +176,12 @@ class StepBuilder:
         p = _pdict(pm)
         q0, v0, i0 = x[:, S["q"]], x[:, S["v"]], x[:, S["i"]]
         step_length = ns * h
-        M0, b0 = self.dyn.terms(q0, v0)
+        M0, b0 = self.dyn.terms(q0, v0, p["armature"])
         m_inv0 = self.dyn.inverse(M0)
         braked = x[:, S["drive_state"]] == DISABLED
         a0 = ca.if_else(braked, 0.0, ca.mtimes(m_inv0, self._joint_torque(v0, i0, p)[0] - b0))
         q1 = q0 + step_length * v0 + 0.5 * step_length * step_length * a0
-        M1, b1 = self.dyn.terms(q1, v0 + step_length * a0)
+        M1, b1 = self.dyn.terms(q1, v0 + step_length * a0, p["armature"])
         half = 0.5 * step_length
         b_mid = self.dyn.bias(q0 + half * v0 + 0.5 * half * half * a0, v0 + half * a0)
         outputs = ca.cse([m_inv0, self.dyn.inverse(M1), b0, b_mid, b1])

@@ -38,7 +38,7 @@ class StepKey(NamedTuple):
 def step_key(study: Study) -> StepKey:
     """The study's :class:`StepKey`."""
     supply_types = tuple(bus.supply.type for bus in study.buses)
-    return StepKey(study.mechanics.fingerprint, study.simulation.substeps, supply_types, study.simulation.integrator)
+    return StepKey(study.mechanics.rigid_fingerprint, study.simulation.substeps, supply_types, study.simulation.integrator)
 
 
 def step_function(study: Study):
@@ -52,50 +52,60 @@ def step_function(study: Study):
 
 
 def axis_parameters(study: Study) -> dict[str, np.ndarray]:
-    """Per-axis values of every step parameter (see closed_loop.PARAMS), SI units.
+    """Per-axis values of every step parameter (see closed_loop.PARAMS), SI units (:func:`drivetrain_parameters`
+    of each axis, at its inertia in the start configuration)."""
+    q0 = initial_positions(study)
+    M0 = study.mechanics.mass_matrix(q0)
+    rows = [drivetrain_parameters(axis.drivetrain, M0[k, k], study.mechanics.lower_limits[k],
+                                  study.mechanics.upper_limits[k], float(study.mechanics.model.armature[k]))
+            for k, axis in enumerate(study.axes)]
+    return stacked_parameters(rows)
+
+
+def stacked_parameters(rows: list[dict[str, float]]) -> dict[str, np.ndarray]:
+    """Rows of :func:`drivetrain_parameters` (one per axis, or per candidate drive train) as arrays, with the
+    derived parameters."""
+    out = {name: np.array([row[name] for row in rows], dtype=float) for name in PARAMS if name not in DERIVED_PARAMETERS}
+    out.update(derived_parameters(out))
+    return out
+
+
+def drivetrain_parameters(dt, joint_inertia: float, lower: float, upper: float, armature: float) -> dict[str, float]:
+    """One drive train's step parameters (closed_loop.PARAMS, without the derived ones) on a joint whose inertia
+    (links and reflected rotor, the mass-matrix entry) is ``joint_inertia`` [kg m^2], with its position limits and
+    armature.
 
     The velocity-loop gains are set the way a commissioning tool does: from the velocity-loop
     bandwidth and the axis' own inertia at the start configuration, motor side,
     J = M_kk(q0) / N^2 (links and rotor). Current loop: pole-zero cancellation, Kp = L w_c, Ki = R w_c.
     """
-    q0 = initial_positions(study)
-    M0 = study.mechanics.mass_matrix(q0)
-    values: dict[str, list[float]] = {name: [] for name in PARAMS}
-    for k, axis in enumerate(study.axes):
-        dt = axis.drivetrain
-        m, inv, c, g = dt.motor, dt.inverter, dt.controller, dt.gearbox
-        N = g.gear_ratio
-        inertia_motor_side = M0[k, k] / N ** 2
-        w_c = 2 * math.pi * c.current_loop_bandwidth_hz
-        kp_v = inertia_motor_side * 2 * math.pi * c.velocity_loop_bandwidth_hz
-        row = {
-            "gear_ratio": N, "efficiency_forward": g.efficiency_forward, "efficiency_backward": g.efficiency_backward,
-            "joint_coulomb_nm": g.coulomb_friction_nm, "joint_viscous_nm_s": g.viscous_friction_nm_s_per_rad,
-            "torque_constant": m.torque_constant_nm_per_a, "back_emf": m.back_emf_v_s_per_rad,
-            "resistance": m.phase_resistance_ohm, "inductance": m.phase_inductance_h, "pole_pairs": m.pole_pairs,
-            "motor_coulomb_nm": m.coulomb_friction_nm, "motor_viscous_nm_s": m.viscous_friction_nm_s_per_rad,
-            "iron_hysteresis_nm": m.iron_hysteresis_coefficient_nm, "iron_eddy_nm_s": m.iron_eddy_coefficient_nm_s_per_rad,
-            "current_limit": dt.current_limit_a, "torque_limit": dt.torque_limit_nm,
-            "motor_continuous_current": m.continuous_torque_nm / m.torque_constant_nm_per_a,
-            "motor_thermal_tau": m.thermal_time_constant_s,
-            "inverter_continuous_current": inv.continuous_current_a, "inverter_overload_tau": inv.overload_time_constant_s,
-            **inverter_parameters(inv), "max_modulation": inv.max_modulation,
-            "kp_current": m.phase_inductance_h * w_c, "ki_current": m.phase_resistance_ohm * w_c,
-            "kp_velocity": kp_v, "ki_velocity": kp_v / c.velocity_integral_time_s,
-            "kv_position": c.position_loop_gain_per_s, "ff_velocity": c.velocity_feedforward,
-            "ff_inertia": c.acceleration_feedforward * inertia_motor_side,
-            "following_error_limit": c.following_error_limit_rad,
-            "overspeed_limit": c.overspeed_factor * m.max_speed_rad_s,
-            "overcurrent_limit": c.overcurrent_factor * dt.current_limit_a,
-            "fault_deceleration": c.fault_deceleration_rad_s2,
-            "lower_limit": study.mechanics.lower_limits[k], "upper_limit": study.mechanics.upper_limits[k],
-        }
-        for name in PARAMS:
-            if name not in DERIVED_PARAMETERS:
-                values[name].append(float(row[name]))
-    out = {name: np.array(v) for name, v in values.items() if name not in DERIVED_PARAMETERS}
-    out.update(derived_parameters(out))
-    return out
+    m, inv, c, g = dt.motor, dt.inverter, dt.controller, dt.gearbox
+    N = g.gear_ratio
+    inertia_motor_side = joint_inertia / N ** 2
+    w_c = 2 * math.pi * c.current_loop_bandwidth_hz
+    kp_v = inertia_motor_side * 2 * math.pi * c.velocity_loop_bandwidth_hz
+    return {
+        "gear_ratio": N, "efficiency_forward": g.efficiency_forward, "efficiency_backward": g.efficiency_backward,
+        "joint_coulomb_nm": g.coulomb_friction_nm, "joint_viscous_nm_s": g.viscous_friction_nm_s_per_rad,
+        "torque_constant": m.torque_constant_nm_per_a, "back_emf": m.back_emf_v_s_per_rad,
+        "resistance": m.phase_resistance_ohm, "inductance": m.phase_inductance_h, "pole_pairs": m.pole_pairs,
+        "motor_coulomb_nm": m.coulomb_friction_nm, "motor_viscous_nm_s": m.viscous_friction_nm_s_per_rad,
+        "iron_hysteresis_nm": m.iron_hysteresis_coefficient_nm, "iron_eddy_nm_s": m.iron_eddy_coefficient_nm_s_per_rad,
+        "current_limit": dt.current_limit_a, "torque_limit": dt.torque_limit_nm,
+        "motor_continuous_current": m.continuous_torque_nm / m.torque_constant_nm_per_a,
+        "motor_thermal_tau": m.thermal_time_constant_s,
+        "inverter_continuous_current": inv.continuous_current_a, "inverter_overload_tau": inv.overload_time_constant_s,
+        **inverter_parameters(inv), "max_modulation": inv.max_modulation,
+        "kp_current": m.phase_inductance_h * w_c, "ki_current": m.phase_resistance_ohm * w_c,
+        "kp_velocity": kp_v, "ki_velocity": kp_v / c.velocity_integral_time_s,
+        "kv_position": c.position_loop_gain_per_s, "ff_velocity": c.velocity_feedforward,
+        "ff_inertia": c.acceleration_feedforward * inertia_motor_side,
+        "following_error_limit": c.following_error_limit_rad,
+        "overspeed_limit": c.overspeed_factor * m.max_speed_rad_s,
+        "overcurrent_limit": c.overcurrent_factor * dt.current_limit_a,
+        "fault_deceleration": c.fault_deceleration_rad_s2,
+        "lower_limit": lower, "upper_limit": upper, "armature": armature,
+    }
 
 
 def initial_state(study: Study, params: dict[str, np.ndarray], q0: np.ndarray | None = None,
