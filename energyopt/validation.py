@@ -182,7 +182,7 @@ def _mujoco_model(study):
     model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONSTRAINT   # inside the limits: no contact, no limit force
     for axis in study.axes:
         model.dof_armature[model.joint(axis.joint).dofadr[0]] = \
-            axis.drivetrain.motor.rotor_inertia_kg_m2 * axis.drivetrain.gearbox.gear_ratio ** 2
+            axis.drivetrain.reflected_inertia_kg_m2
     return model
 
 

@@ -105,3 +105,32 @@ def test_simulate_prints_the_verdict_writes_it_and_names_an_axis_over_100_percen
     assert main(["simulate", str(REFERENCE_STUDY), "--out", str(tmp_path / "plain"), "--no-plots",
                  "--no-report"]) == 0
     assert "every axis within every limit" in capsys.readouterr().out
+
+
+def test_a_flywheels_gear_output_torque_and_input_inertia_are_the_closed_forms(tmp_path):
+    """A gear that states its input inertia and rated output torques: the disc's torque J_disc a passes the
+    lossless gear whole (rms and peak against the ratings), and the gear's input inertia turns with the rotor
+    (the motor's peak torque grows by J_gear N a)."""
+    gear = {"input_inertia_kg_m2": 1.0e-4, "rated_output_torque_nm": 20.0, "peak_output_torque_nm": 40.0}
+    path = tmp_path / "flywheel_gear.toml"
+    path.write_text(tomli_w.dumps({
+        "robot": {"model": "flywheel"},
+        "axes": {"X": {"joint": "shaft", "motor": "msk050b_0600", "drive": "compact_servo_400v",
+                       "initial_position_rad": 0.0, "max_velocity_rad_s": V, "max_acceleration_rad_s2": A,
+                       "max_jerk_rad_s3": J, "motor_overrides": LOSSLESS["motor_overrides"],
+                       "gearbox_overrides": {**LOSSLESS["gearbox_overrides"], **gear}}},
+        "simulation": {"start_delay_s": 0.05}, "moves": [{"targets_rad": {"X": 20.0}, "dwell_s": 0.3}]}))
+    study = energyopt.load_study(path)
+    result = energyopt.simulate(study)
+    v = {u.name: u for u in sizing(study, result)[0].limits}
+    motor, N = study.axes[0].drivetrain.motor, study.axes[0].drivetrain.gearbox.gear_ratio
+    t_j, t_a = A / J, V / A - A / J
+    integral_a2 = 2.0 * A * A * (2.0 * t_j / 3.0 + t_a)
+    duration = result.time_s[-1]
+    assert v["gear_rms_torque"].value == pytest.approx(DISC_KG_M2 * math.sqrt(integral_a2 / duration), rel=0.01)
+    assert v["gear_rms_torque"].limit == gear["rated_output_torque_nm"]
+    assert v["gear_peak_torque"].value == pytest.approx(DISC_KG_M2 * A, rel=0.03)
+    assert v["gear_peak_torque"].limit == gear["peak_output_torque_nm"]
+    inertia = DISC_KG_M2 + (motor.rotor_inertia_kg_m2 + gear["input_inertia_kg_m2"]) * N ** 2
+    assert v["peak_torque"].value == pytest.approx(inertia * A / N, rel=0.02)
+    assert study.axes[0].drivetrain.reflected_inertia_kg_m2 == pytest.approx(inertia - DISC_KG_M2, rel=1e-12)

@@ -189,12 +189,20 @@ class Gearbox:
     efficiency_backward: float
     coulomb_friction_nm: float = 0.0
     viscous_friction_nm_s_per_rad: float = 0.0
+    #: the gear's own inertia at its input (wave generator, sun and input shaft) [kg m^2]; it turns with the rotor
+    input_inertia_kg_m2: float = 0.0
+    #: the output torques the gear is rated for: continuous (its rated torque, against the run's rms) and peak
+    #: (repeated peak, against the run's largest) [N m]; 0: not stated, not checked by the sizing verdict
+    rated_output_torque_nm: float = 0.0
+    peak_output_torque_nm: float = 0.0
     origin: str = "gearbox"
 
     def __post_init__(self):
         _validate(self, self.origin, {
             "efficiency_forward": {"ge": 0.05, "le": 1.0}, "efficiency_backward": {"ge": 0.05, "le": 1.0},
             "coulomb_friction_nm": {"ge": 0.0, "le": 1e5}, "viscous_friction_nm_s_per_rad": {"ge": 0.0, "le": 1e5},
+            "input_inertia_kg_m2": {"ge": 0.0, "le": 1e3}, "rated_output_torque_nm": {"ge": 0.0, "le": 1e7},
+            "peak_output_torque_nm": {"ge": 0.0, "le": 1e7},
         })
         check_number(self.gear_ratio, self.origin, "gear_ratio", ge=-1e5, le=1e5)
         if abs(self.gear_ratio) < 1e-3:
@@ -274,8 +282,20 @@ class DriveTrain:
         """Motor-side torque limit [N m]: peak torque and the current limit."""
         return min(self.motor.peak_torque_nm, self.current_limit_a * self.motor.torque_constant_nm_per_a)
 
+    @property
+    def reflected_inertia_kg_m2(self) -> float:
+        """The rotor's and the gear input's inertia seen at the joint, (J_rotor + J_gear_in) N^2 [kg m^2]: the
+        joint's armature in the multibody model."""
+        return (self.motor.rotor_inertia_kg_m2 + self.gearbox.input_inertia_kg_m2) * self.gearbox.gear_ratio ** 2
+
 
 # --------------------------------------------------------------------------- files
+#: the gearbox fields a gearboxes file may leave out: joint friction (then the URDF's <dynamics>, or 0), the gear's
+#: input inertia (0) and its rated output torques (0: not stated)
+GEARBOX_OPTIONAL = ("coulomb_friction_nm", "viscous_friction_nm_s_per_rad", "input_inertia_kg_m2",
+                    "rated_output_torque_nm", "peak_output_torque_nm")
+
+
 def _read_sourced(table_data: Any, cls: type, file: str, section: str, overrides: Table | None,
                   defaults: dict[str, tuple[float, str]] | None = None) -> tuple[Any, dict]:
     """Build a dataclass from a ``{value, source}`` table, applying plain-number overrides.
@@ -290,7 +310,7 @@ def _read_sourced(table_data: Any, cls: type, file: str, section: str, overrides
             values[name] = sourced.string(name) if sourced.has(name) else "motor"
         elif name == "pole_pairs":
             values[name] = sourced.integer(name, ge=1, le=100)
-        elif name in ("coulomb_friction_nm", "viscous_friction_nm_s_per_rad") and not sourced.has(name) and cls is Gearbox:
+        elif name in GEARBOX_OPTIONAL and not sourced.has(name) and cls is Gearbox:
             value, source = (defaults or {}).get(name, (0.0, ""))
             values[name] = value
             if source:

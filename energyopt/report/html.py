@@ -153,13 +153,14 @@ def _time_plots(runs: list[tuple[str, Any, str]]) -> list[dict]:
 
 def _sizing_table(verdicts) -> dict:
     """The sizing verdict (energyopt.sim.sizing): per axis each limit's utilisation [%], over 100 % marked."""
-    from .text import SIZING_COLUMNS
+    from .text import sizing_cell, sizing_columns
+    columns = sizing_columns(u.name for v in verdicts for u in v.limits)
     rows = []
     for v in verdicts:
-        by = {u.name: u.utilisation for u in v.limits}
-        rows.append([v.axis] + [f"{100 * by[name]:.1f}" + (" OVER" if by[name] > 1 else "") for name, _ in SIZING_COLUMNS])
+        cells = [sizing_cell(v, name) for name, _ in columns]
+        rows.append([v.axis] + ["-" if u is None else f"{100 * u:.1f}" + (" OVER" if u > 1 else "") for u in cells])
     return {"title": "Sizing verdict: utilisation of each limit [%] (docs/sizing.md)",
-            "columns": ["axis"] + [label for _, label in SIZING_COLUMNS], "rows": rows}
+            "columns": ["axis"] + [label for _, label in columns], "rows": rows}
 
 
 def simulation_page(study, result, verdicts=None) -> dict:

@@ -92,6 +92,13 @@ def optimisation_lines(d: dict[str, Any]) -> Iterator[str]:
     yield (f"peak supply current   {d['baseline']['peak_supply_current_a']:10.3f} A -> "
            f"{d['optimised']['peak_supply_current_a']:10.3f} A ({abs(current):.1f} % "
            f"{'lower' if current >= 0 else 'higher'})")
+    trains = d.get("solver", {}).get("drivetrain", {})
+    for axis, t in trains.items():
+        if isinstance(t.get("gear_ratio"), (int, float)):
+            yield (f"drive train {axis}: motor {t['motor']}, gearbox {t['gearbox']} (ratio {t['gear_ratio']:g}), "
+                   f"drive {t['drive']}, price {t['price']:,.0f}")
+        else:                                    # a composition names the trains only
+            yield f"drive train {axis}: motor {t['motor']}, gearbox {t['gearbox']}, drive {t['drive']}"
 
 
 def sweep_lines(summary: dict[str, Any]) -> Iterator[str]:
@@ -110,15 +117,31 @@ SIZING_COLUMNS = (("peak_torque", "peak T"), ("torque_at_speed", "T at speed"), 
                   ("rms_torque", "rms T/S1"), ("winding_rise", "winding"), ("speed", "speed"),
                   ("drive_rms_current", "drive rms"), ("drive_peak_current", "drive peak"),
                   ("inertia_ratio", "J ratio/10"))
+#: the gear's columns, shown where a gearbox states its rated output torques
+GEAR_COLUMNS = (("gear_rms_torque", "gear rms"), ("gear_peak_torque", "gear peak"))
+
+
+def sizing_columns(names) -> tuple[tuple[str, str], ...]:
+    """The verdict's columns (name, label) for verdicts with the limits ``names``: every axis' limits, and the
+    gear's where any axis has them."""
+    present = set(names)
+    return SIZING_COLUMNS + tuple(c for c in GEAR_COLUMNS if c[0] in present)
+
+
+def sizing_cell(verdict, name: str) -> float | None:
+    """One limit's utilisation of an axis' verdict (None: the axis has no such limit)."""
+    return next((u.utilisation for u in verdict.limits if u.name == name), None)
 
 
 def sizing_lines(verdicts) -> Iterator[str]:
     """The sizing verdict as a table of utilisations [%] per axis, and the axes over 100 % named."""
     width = max([4] + [len(v.axis) for v in verdicts])
-    yield "sizing (utilisation of each limit, %): " + "  ".join(label for _, label in SIZING_COLUMNS)
+    columns = sizing_columns(u.name for v in verdicts for u in v.limits)
+    yield "sizing (utilisation of each limit, %): " + "  ".join(label for _, label in columns)
     for v in verdicts:
-        by = {u.name: u.utilisation for u in v.limits}
-        yield f"  {v.axis:<{width}s} " + "  ".join(f"{100 * by[name]:>{len(label)}.1f}" for name, label in SIZING_COLUMNS)
+        cells = [(sizing_cell(v, name), label) for name, label in columns]
+        yield f"  {v.axis:<{width}s} " + "  ".join(f"{100 * u:>{len(label)}.1f}" if u is not None else
+                                                  f"{'-':>{len(label)}s}" for u, label in cells)
     over = [f"{v.axis} ({', '.join(f'{name} {100 * u.utilisation:.0f} %' for name in v.over for u in v.limits if u.name == name)})"
             for v in verdicts if v.over]
     yield ("over 100 %: " + "; ".join(over)) if over else "every axis within every limit"

@@ -17,8 +17,13 @@ Per axis, each a value against its limit (utilisation = value / limit; over 1 is
 - ``speed``: the largest motor speed against the motor's maximum;
 - ``drive_rms_current``, ``drive_peak_current``: the rms and largest current against the inverter's continuous
   and peak current;
-- ``inertia_ratio``: the load's inertia seen at the motor (the joint's mass-matrix entry at the start over N^2)
-  against INERTIA_GUIDELINE times the rotor's (a guideline of the sizing tools, not a hard limit).
+- ``inertia_ratio``: the load's inertia seen at the motor (the joint's mass-matrix entry at the start over N^2,
+  less the rotor's; the gear's input inertia counts as load) against INERTIA_GUIDELINE times the rotor's (a
+  guideline of the sizing tools, not a hard limit);
+- ``gear_rms_torque``, ``gear_peak_torque`` (where the gearbox states its rated and peak output torque): the gear's
+  output torque, rms and largest, against them. The output torque is the motor's torque less its friction and the
+  rotor's and gear input's inertia torque, through the gear: times N eta_forward where the motor drives, times
+  N / eta_backward where the load drives (the iron loss's small drag is left in: a little conservative).
 """
 
 from __future__ import annotations
@@ -113,8 +118,34 @@ def axis_sizing(study, result, k: int, params: dict) -> AxisSizing:
         Utilisation("drive_rms_current", float(np.sqrt(np.mean(i * i))), inv.continuous_current_a, "A"),
         Utilisation("drive_peak_current", float(np.max(np.abs(i))), inv.peak_current_a, "A"),
         Utilisation("inertia_ratio", load_at_motor / m.rotor_inertia_kg_m2, INERTIA_GUIDELINE, "1"),
-    )
+    ) + gear_limits(dt, tau, w, result.step_s)
     return AxisSizing(axis.name, limits)
+
+
+def gear_output_torque(drivetrain, tau: np.ndarray, w: np.ndarray, step_s: float) -> np.ndarray:
+    """The gear's output torque [N m] from the motor's electromagnetic torque ``tau`` and speed ``w`` (module
+    docstring)."""
+    m, g = drivetrain.motor, drivetrain.gearbox
+    accel = np.gradient(w, step_s) if len(w) > 1 else np.zeros_like(w)
+    shaft = tau - (m.rotor_inertia_kg_m2 + g.input_inertia_kg_m2) * accel - (
+        m.coulomb_friction_nm * np.sign(w) + m.viscous_friction_nm_s_per_rad * w)
+    motoring = shaft * w >= 0.0
+    N = abs(g.gear_ratio)
+    return np.where(motoring, shaft * N * g.efficiency_forward, shaft * N / g.efficiency_backward)
+
+
+def gear_limits(drivetrain, tau: np.ndarray, w: np.ndarray, step_s: float) -> tuple[Utilisation, ...]:
+    """The gear's rms and peak output torque against its ratings, for the ratings the gearbox states."""
+    g = drivetrain.gearbox
+    if g.rated_output_torque_nm <= 0.0 and g.peak_output_torque_nm <= 0.0:
+        return ()
+    out = gear_output_torque(drivetrain, tau, w, step_s)
+    rows = []
+    if g.rated_output_torque_nm > 0.0:
+        rows.append(Utilisation("gear_rms_torque", float(np.sqrt(np.mean(out * out))), g.rated_output_torque_nm, "N m"))
+    if g.peak_output_torque_nm > 0.0:
+        rows.append(Utilisation("gear_peak_torque", float(np.max(np.abs(out))), g.peak_output_torque_nm, "N m"))
+    return tuple(rows)
 
 
 def current_at_voltage(R: float, X: np.ndarray, e: np.ndarray, direction: np.ndarray, U: np.ndarray) -> np.ndarray:

@@ -347,7 +347,7 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
     robot = read_robot(top)
     axes = read_axes(top, robot)
     simulation = simulation_settings(grid, axes)
-    armature = {a.joint: a.drivetrain.motor.rotor_inertia_kg_m2 * a.drivetrain.gearbox.gear_ratio ** 2 for a in axes}
+    armature = {a.joint: a.drivetrain.reflected_inertia_kg_m2 for a in axes}
     mechanics = Mechanics(robot.model, [a.joint for a in axes], robot.locked, armature, robot.payload,
                           top.file_of("robot"), robot.gravity, robot.info.mimic, robot.info.inertia_notes,
                           robot.strict_inertia, str(robot.file), robot.inertia_corrections)
