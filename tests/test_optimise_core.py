@@ -103,7 +103,7 @@ def test_help_lists_the_atomic_kinds_one_line_each_and_the_rule_they_compose_by(
     assert main(["optimise", "--help"]) == 0
     text = capsys.readouterr().out
     atomic = atomic_kinds()
-    assert {k.name for k in atomic} == {"limits", "timing", "trajectory", "sequence", "hardware", "standby"}
+    assert {k.name for k in atomic} == {"limits", "timing", "trajectory", "sequence", "hardware", "drivetrain", "standby"}
     for entry in atomic:
         assert any(line.split() == [entry.name] + entry.summary.split() for line in text.splitlines()), entry.name
     assert " ".join(f"compositions: {composition_rule()}.".split()) in " ".join(text.split())
@@ -115,7 +115,9 @@ def test_help_lists_the_atomic_kinds_one_line_each_and_the_rule_they_compose_by(
         if len(parts) > 1:
             assert ("standby" in parts and parts - {"standby"} in names) or (
                 "hardware" in parts and "standby" not in parts and parts - {"hardware"} in names) or (
-                "sequence" in parts and len(parts) == 2 and not parts & {"hardware", "standby"}), entry.name
+                "drivetrain" in parts and not parts & {"hardware", "standby"} and parts - {"drivetrain"} in names) or (
+                "sequence" in parts and len(parts) == 2 and not parts & {"hardware", "standby", "drivetrain"}), \
+                entry.name
     assert all(k.parts | {"standby"} in names for k in KINDS.values())
 
 
@@ -173,6 +175,12 @@ def _two_mechanism_cell() -> dict:
     return doc
 
 
+def _trained(document: dict, axes: list[str] | None = None) -> dict:
+    """The study with its drive trains a decision (a catalogue _travelling_study writes beside it)."""
+    document["drivetrain"] = {"catalogue": "(written beside the study)"} | ({"axes": axes} if axes else {})
+    return document
+
+
 def _priced_pendulum(name: str) -> dict:
     document = _pendulum(name)
     document["bus"] = {"supply": "diode_rectifier_400v", "chopper": "brake_chopper_33ohm"}
@@ -210,7 +218,14 @@ CASES = {
     "limits,standby": (lambda: _pendulum("travel_limits_standby"), {"seed": 0, "generations": 3, "population": 3}),
     "trajectory,standby": (lambda: _pendulum("travel_trajectory_standby"), {}),
     "hardware,sequence,standby": (_two_mechanism_cell, {"seed": 0}),
+    "drivetrain": (lambda: _trained(_pendulum("travel_drivetrain")), {}),
+    "drivetrain,trajectory": (lambda: _trained(_pendulum("travel_drivetrain_trajectory")), {}),
+    "drivetrain,sequence": (lambda: _trained(_two_mechanism_cell(), ["F"]), {"seed": 0}),
+    "hardware,drivetrain": (lambda: _trained(_priced_pendulum("travel_hardware_drivetrain")), {}),
 }
+#: the drive trains with the other motion kinds run compose.py as drivetrain,trajectory and drivetrain,sequence do,
+#: with the motion kind the registry hands it: these stand for them, as the hardware's compositions do
+DRIVETRAIN_CASES = {"drivetrain", "drivetrain,trajectory", "drivetrain,sequence", "hardware,drivetrain"}
 #: the compositions with standby all run compose_standby.py, which calls the other kind through the registry: three
 #: of them (a motion kind searched, one solved, a cell's hardware composition) stand for the other thirteen
 STANDBY_CASES = {"limits,standby", "trajectory,standby", "hardware,sequence,standby"}
@@ -218,7 +233,8 @@ STANDBY_CASES = {"limits,standby", "trajectory,standby", "hardware,sequence,stan
 
 #: the kinds also run from the command line and a sweep file (the dispatcher they share is the same for every kind;
 #: the compositions with hardware differ from hardware,sequence only in the motion kind they call)
-FULL_LEGS = {"limits", "trajectory", "timing", "sequence", "limits,sequence", "hardware", "hardware,sequence", "standby"}
+FULL_LEGS = {"limits", "trajectory", "timing", "sequence", "limits,sequence", "hardware", "hardware,sequence", "standby",
+             "drivetrain"}
 
 
 def _travelling_study(tmp_path: Path, document: dict) -> Path:
@@ -238,13 +254,27 @@ def _travelling_study(tmp_path: Path, document: dict) -> Path:
             '[supplies.diode]\nsupply = "diode_rectifier_400v"\nprice_eur = { value = 900.0, source = "test" }\n'
             '[supplies.compact]\nsupply = "compact_converter_400v"\nprice_eur = { value = 250.0, source = "test" }\n')
         document["hardware"]["catalogue"] = "data/my_catalogue.toml"
+    if "drivetrain" in document:                   # the study's own motor and drive by relative paths, a shipped pair
+        gears = "".join(f'[gearboxes.g{r}]\ngear_ratio = {{ value = {r}.0, source = "test" }}\n'
+                        'efficiency_forward = { value = 0.9, source = "test" }\n'
+                        'efficiency_backward = { value = 0.9, source = "test" }\n'
+                        'rated_output_torque_nm = { value = 500.0, source = "test" }\n'
+                        'peak_output_torque_nm = { value = 1000.0, source = "test" }\n'
+                        'price_eur = { value = 500.0, source = "test" }\n' for r in (50, 80))
+        (base / "data" / "my_drivetrain.toml").write_text(
+            '[motors.mine]\nmotor = "my_msk050b_0600.toml"\nprice_eur = { value = 1300.0, source = "test" }\n'
+            '[motors.premo]\nmotor = "premo_2d_320v"\nprice_eur = { value = 1050.0, source = "test" }\n' + gears +
+            '[drives.mine]\ndrive = "my_compact_servo_400v.toml"\nprice_eur = { value = 1100.0, source = "test" }\n'
+            '[drives.small]\ndrive = "compact_servo_400v_5a"\nprice_eur = { value = 850.0, source = "test" }\n')
+        document["drivetrain"]["catalogue"] = "data/my_drivetrain.toml"
     (base / "base.toml").write_text(tomli_w.dumps(document))
     study = variant / "variant.toml"
     study.write_text('extends = "../base/base.toml"\n[study]\nname = "variant"\n')
     return study
 
 
-@pytest.mark.parametrize("vary", [k for k in KINDS if not k.endswith(",standby") or k in STANDBY_CASES])
+@pytest.mark.parametrize("vary", [k for k in KINDS if (not k.endswith(",standby") or k in STANDBY_CASES)
+                                  and ("drivetrain" not in k or k in DRIVETRAIN_CASES)])
 def test_every_kind_writes_an_optimum_of_an_extends_study_elsewhere_that_re_simulates_exactly(vary, tmp_path,
                                                                                              monkeypatch):
     """... and the library, the command line and a sweep file reach the kind with the same options."""

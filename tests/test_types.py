@@ -20,7 +20,9 @@ PUBLIC_MODULES = ["energyopt/__init__.py", "energyopt/errors.py", "energyopt/fro
                   "energyopt/optimisers/registry.py", "energyopt/sweeps/__init__.py", "energyopt/sweeps/run.py",
                   "energyopt/sweeps/spec.py", "energyopt/identify/__init__.py", "energyopt/identify/calibration.py",
                   "energyopt/identify/guard.py", "energyopt/identify/logs.py", "energyopt/identify/signals.py",
-                  "energyopt/fmu/__init__.py", "energyopt/fmu/export.py", "energyopt/fmu/interface.py"]
+                  "energyopt/fmu/__init__.py", "energyopt/fmu/export.py", "energyopt/fmu/interface.py",
+                  "energyopt/model/drivetrain.py", "energyopt/optimisers/drivetrain.py",
+                  "energyopt/optimisers/drivetrain_screen.py", "energyopt/report/drivetrain.py", "energyopt/sim/sizing.py"]
 
 
 def _mypy(tmp_path, *files: str):

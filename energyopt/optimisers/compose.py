@@ -1,11 +1,12 @@
-"""Compositions with the hardware decision: ``--vary hardware,sequence``, ``hardware,trajectory,sequence`` and
-``hardware,limits,sequence`` — the cell's motion, its sequencing and its DC-link hardware decided together.
+"""Compositions with a design decision, the DC-link hardware or the drive trains: ``--vary hardware,sequence``,
+``hardware,trajectory,sequence``, ``drivetrain,trajectory``, ``hardware,drivetrain``, ... — the motion (or another
+decision) and the design decided together.
 
-Each decision alone is run on the study as written; then the chain alternates the motion stage (the kind
-without ``hardware``) and the hardware stage: the hardware for the previous motion's optimum (loaded as a study,
-so every stage's optimum re-simulates as written), the motion from the study's own moves with the hardware just
-chosen (a motion optimiser starts from the drive's own profiles), until a round gains nothing in closed loop (at
-most MAX_ROUNDS). Every single decision's optimum is a candidate of
+Each decision alone is run on the study as written; then the chain alternates the other stage (the kind without
+the design) and the design stage: the design for the previous stage's optimum (loaded as a study, so every
+stage's optimum re-simulates as written), the other decision from the study's own with the design just chosen (a
+motion optimiser starts from the drive's own profiles), until a round gains nothing in closed loop (at most
+MAX_ROUNDS). A :class:`Design` says how a design decision runs, carries over to another study and is priced. Every single decision's optimum is a candidate of
 the composition too, so the result is never worse than the best single one: the closed loop decides.
 
 The steps (as written, each decision alone, the chain stage by stage) are the result's ``stats["steps"]``:
@@ -22,7 +23,10 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
+from dataclasses import dataclass
+
 from ..study import Study, study_from_document
+from . import drivetrain as drivetrain_kind
 from .core import (OptimisationResult, Report, cycle_energy, cycle_time_of, life_cost, objective_value,
                    pareto_front, peak_supply_current, study_price)
 from .hardware import HardwareSearch, describe, optimise_hardware, payback as hardware_payback, setup_of, with_hardware
@@ -37,6 +41,61 @@ def _chopper(result) -> float:
     return float(sum(b.energies["e_chopper"][-1] for b in result.bus_series))
 
 
+@dataclass(frozen=True)
+class Design:
+    """A design decision a composition alternates with another: its name, how it runs on a study, how the
+    design of one study is carried over to another (the study as written with that design), what a study's
+    design costs, and the design's own part of the composition's statistics."""
+
+    name: str
+    run: Callable[..., OptimisationResult]
+    carry: Callable[[Study, Study], Study]
+    price: Callable[[Study], float]
+    stats: Callable[[Study, Study, Any], dict[str, Any]]
+    check: Callable[[Study, str], Any]
+
+
+def _hardware_carry(study: Study, designed: Study) -> Study:
+    fitted = setup_of(designed).fitted
+    return with_hardware(study, {link: fitted[link] for link in setup_of(study).links})
+
+
+def _hardware_stats(study: Study, chosen: Study, base) -> dict[str, Any]:
+    setup, fitted = setup_of(study), setup_of(chosen).fitted
+    return {"hardware": {link: describe(setup, h) for link, h in fitted.items()},
+            "baseline_hardware": {link: describe(setup, h) for link, h in setup.fitted.items()},
+            "payback": hardware_payback(HardwareSearch(study, "energy", 1.0),
+                                        {link: h for link, h in fitted.items() if link in setup.links},
+                                        cycle_time_of(study, base))}
+
+
+def _drivetrain_carry(study: Study, designed: Study) -> Study:
+    choices = {axis: drivetrain_kind.Train(**drivetrain_kind.written_train(designed, axis))   # type: ignore[arg-type]
+               for axis in drivetrain_kind.setup_of(study).axes}
+    return drivetrain_kind.with_drivetrain(study, choices)
+
+
+def _drivetrain_stats(study: Study, chosen: Study, base) -> dict[str, Any]:
+    axes = drivetrain_kind.setup_of(study).axes
+    return {"drivetrain": {axis: drivetrain_kind.written_train(chosen, axis) for axis in axes},
+            "baseline_drivetrain": {axis: drivetrain_kind.written_train(study, axis) for axis in axes}}
+
+
+def design_price(study: Study) -> float:
+    """What a study's designs cost as written: its DC-link hardware and its decided axes' drive trains (the
+    catalogues' prices; a part a catalogue does not list costs nothing here)."""
+    trains = drivetrain_kind.written_price(study)[0] if study.drivetrain is not None else 0.0
+    return study_price(study) + trains
+
+
+HARDWARE = Design("hardware", lambda s, **o: optimise_hardware(s, **o), _hardware_carry, design_price, _hardware_stats,
+                  setup_of)
+DRIVETRAIN = Design("drivetrain", lambda s, pareto=False, **o: drivetrain_kind.optimise_drivetrain(s, **o),
+                    _drivetrain_carry, design_price, _drivetrain_stats,
+                    lambda s, vary: drivetrain_kind.setup_of(s))
+DESIGNS = {d.name: d for d in (HARDWARE, DRIVETRAIN)}
+
+
 class Scorer:
     """The objective of a (study, closed-loop run) pair against the study as written: energy, peak-current and
     weighted as the other kinds score; cost from the study's hardware price and energy over the life."""
@@ -48,7 +107,7 @@ class Scorer:
 
     def cost(self, study: Study, result) -> float:
         """A run's cost over the machine's life (hardware price + energy), the cost objective's figure."""
-        return life_cost(study, cycle_energy(result.summary()), cycle_time_of(study, result), study_price(study))["total"]
+        return life_cost(study, cycle_energy(result.summary()), cycle_time_of(study, result), design_price(study))["total"]
 
     def __call__(self, study: Study, result) -> float:
         if result.summary()["faults"]:
@@ -114,7 +173,7 @@ def _figures_step(name: str, study: Study, figures: dict[str, float], base, cycl
     only the figures are kept), on the study's hardware."""
     e0, i0 = cycle_energy(base.summary()), peak_supply_current(base)
     e, i = figures["cycle_energy_j"], figures["peak_supply_current_a"]
-    price = study_price(study)
+    price = design_price(study)
     cycle = cycle_time_of(study, base) if cycle_time_s is None else cycle_time_s
     return {"step": name, "cycle_energy_j": e, "energy_percent": 100.0 * (e - e0) / e0 if e0 else 0.0,
             "peak_supply_current_a": i, "current_percent": 100.0 * (i - i0) / i0 if i0 else 0.0,
@@ -122,29 +181,30 @@ def _figures_step(name: str, study: Study, figures: dict[str, float], base, cycl
             "cost": life_cost(study, e, cycle, price)["total"], "faults": list(faults)}
 
 
-def composed_report(motion: str) -> Report:
-    """The report of the hardware composed with the motion kind ``motion``."""
-    return Report(f"DC-link hardware with {motion}", ("method",))
+def composed_report(motion: str, design: str = "hardware") -> Report:
+    """The report of the design decision ``design`` composed with the kind ``motion``."""
+    title = {"hardware": "DC-link hardware", "drivetrain": "Drive trains"}[design]
+    return Report(f"{title} with {motion}", ("method",))
 
 
 def compose(study: Study, motion: Callable[..., OptimisationResult], motion_name: str, vary: str, *,
-            objective: str = "energy", weight: float = 1.0, pareto: bool = False, progress=None,
-            **motion_options) -> OptimisationResult:
-    """The motion kind ``motion`` (with its own ``motion_options``: seed, generations, ...) and the hardware
-    decision together (module docstring)."""
+            design: Design = HARDWARE, objective: str = "energy", weight: float = 1.0, pareto: bool = False,
+            progress=None, **motion_options) -> OptimisationResult:
+    """The kind ``motion`` (with its own ``motion_options``: seed, generations, ...) and the ``design`` decision
+    together (module docstring)."""
     t_start = time.perf_counter()
-    setup_of(study, vary)
-    motion_objective = "energy" if objective == "cost" else objective
+    design.check(study, vary)
+    motion_objective = objective if objective != "cost" or motion_name in DESIGNS else "energy"
     if "weight" in inspect.signature(motion).parameters:
         motion_options["weight"] = weight
 
     def run_motion(s: Study) -> OptimisationResult:
         return motion(s, objective=motion_objective, **motion_options)
 
-    hardware_points = []                           # every hardware stage's Pareto set, labelled by its motion
+    hardware_points: list[dict[str, Any]] = []     # every design stage's Pareto set, labelled by its motion
 
     def run_hardware(s: Study, motion_label: str) -> OptimisationResult:
-        r = optimise_hardware(s, objective=objective, weight=weight, pareto=pareto)
+        r = design.run(s, objective=objective, weight=weight, pareto=pareto)
         hardware_points.extend(dict(p, label=f"{motion_label}; {_decision(p)}") for p in r.pareto)
         return r
 
@@ -168,39 +228,38 @@ def compose(study: Study, motion: Callable[..., OptimisationResult], motion_name
         note(steps[-1]["step"], candidates[-1][0])
         alone_hardware = run_hardware(study, "as written")
         hardware_study = stages.load(alone_hardware)
-        steps.append(step_row("hardware alone", hardware_study, alone_hardware.optimised, base))
+        steps.append(step_row(f"{design.name} alone", hardware_study, alone_hardware.optimised, base))
         candidates.append((scorer(hardware_study, alone_hardware.optimised), steps[-1]["step"], hardware_study,
                            alone_hardware.optimised, alone_hardware))
         note(steps[-1]["step"], candidates[-1][0])
-        _alternate(study, motion_name, motion_study, candidates[0][0], stages, scorer, run_motion, run_hardware, note,
-                   steps, candidates, base)
+        _alternate(study, (motion_name, design), motion_study, candidates[0][0], stages, scorer, run_motion,
+                   run_hardware, note, steps, candidates, base)
         best = min(candidates, key=lambda c: c[0])
         chosen_score, chosen_name, chosen_study, optimised, _ = best
         document, files = stages.files(chosen_study.document)
-        search = HardwareSearch(study, objective, weight)
-    stats = _composition_stats(study, motion_name, chosen_name, steps, chosen_study, optimised, base, search)
+        stats = _composition_stats(study, motion_name, chosen_name, steps, chosen_study, optimised, base, design)
     stats["wall_time_s"] = time.perf_counter() - t_start
     front = _front(candidates, hardware_points) if pareto else []
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=alone_motion.cycle_time_s,
                               baseline=base, optimised=optimised, baseline_limits=alone_motion.baseline_limits,
                               limits=alone_motion.limits, optimised_document=document, stats=stats, pareto=front,
-                              vary=vary, extra_files=files, report=composed_report(motion_name))
+                              vary=vary, extra_files=files, report=composed_report(motion_name, design.name))
 
 
-def _alternate(study: Study, motion_name: str, current: Study, current_score: float, stages, scorer, run_motion,
-               run_hardware, note, steps: list, candidates: list, base) -> None:
-    """The motion and the hardware alternated from each other's optima until a round gains less than
+def _alternate(study: Study, names: tuple[str, Design], current: Study, current_score: float, stages, scorer,
+               run_motion, run_hardware, note, steps: list, candidates: list, base) -> None:
+    """The other decision and the design alternated from each other's optima until a round gains less than
     ROUND_TOLERANCE (at most MAX_ROUNDS): each stage a step and a candidate."""
+    motion_name, design = names
     for round_ in range(MAX_ROUNDS):
         label = f"{motion_name}" if round_ == 0 else f"round {round_ + 1}: {motion_name} again"
-        if round_ > 0:                         # the motion again from the study's own, with this hardware
-            chosen_hardware = {link: current.hardware.fitted[link] for link in study.hardware.links}
-            r = run_motion(with_hardware(study, chosen_hardware))
+        if round_ > 0:                         # the other decision again from the study's own, with this design
+            r = run_motion(design.carry(study, current))
             current = stages.load(r)
             steps.append(step_row(label, current, r.optimised, base))
             candidates.append((scorer(current, r.optimised), label, current, r.optimised, r))
         r = run_hardware(current, label)
-        current, label = stages.load(r), f"{label} + hardware"
+        current, label = stages.load(r), f"{label} + {design.name}"
         steps.append(step_row(label, current, r.optimised, base))
         candidates.append((scorer(current, r.optimised), label, current, r.optimised, r))
         note(label, candidates[-1][0])
@@ -211,22 +270,19 @@ def _alternate(study: Study, motion_name: str, current: Study, current_score: fl
 
 
 def _composition_stats(study: Study, motion_name: str, chosen_name: str, steps: list, chosen_study: Study,
-                       optimised, base, search) -> dict[str, Any]:
-    """The composition's statistics: its method, the steps one change at a time, the hardware chosen and as
-    written, the cost over the machine's life of both, and the payback of each link's change."""
-    setup = study.hardware
-    return {"method": f"each decision alone on the study as written, then {motion_name} and hardware alternated "
+                       optimised, base, design: Design) -> dict[str, Any]:
+    """The composition's statistics: its method, the steps one change at a time, the cost over the machine's
+    life of the study as written and of the choice, and the design's own (the hardware or the trains chosen and
+    as written, the payback of each link's change)."""
+    return {"method": f"each decision alone on the study as written, then {motion_name} and {design.name} alternated "
                       "from each other's optima until a round gains nothing; every optimum a candidate, the closed "
                       "loop deciding", "chosen": chosen_name, "steps": steps + [dict(step_row(
                           f"chosen: {chosen_name}", chosen_study, optimised, base), step="chosen")],
-            "hardware": {link: describe(setup, h) for link, h in chosen_study.hardware.fitted.items()},
-            "baseline_hardware": {link: describe(setup, h) for link, h in setup.fitted.items()},
             "cost": {"baseline": life_cost(study, cycle_energy(base.summary()), cycle_time_of(study, base),
-                                           study_price(study)),
+                                           design_price(study)),
                      "optimised": life_cost(chosen_study, cycle_energy(optimised.summary()),
-                                            cycle_time_of(chosen_study, optimised), study_price(chosen_study))},
-            "payback": hardware_payback(search, {link: h for link, h in chosen_study.hardware.fitted.items()
-                                                 if link in setup.links}, cycle_time_of(study, base))}
+                                            cycle_time_of(chosen_study, optimised), design_price(chosen_study))},
+            **design.stats(study, chosen_study, base)}
 
 
 def _decision(point: dict[str, Any]) -> str:
@@ -238,7 +294,7 @@ def _front(candidates, hardware_points: list[dict[str, Any]]) -> list[dict[str, 
     """The closed-loop non-dominated set in (cycle energy, peak supply current, hardware price) of the stages'
     optima and every hardware stage's own Pareto set."""
     points = [{"cycle_energy_j": cycle_energy(r.summary()), "peak_supply_current_a": peak_supply_current(r),
-               "hardware_price": study_price(s), "label": name}
+               "hardware_price": design_price(s), "label": name}
               for _, name, s, r, _ in candidates if not r.summary()["faults"]] + hardware_points
     points.sort(key=lambda p: (p["cycle_energy_j"], p["peak_supply_current_a"], p["hardware_price"]))
     keep = pareto_front([(p["cycle_energy_j"], p["peak_supply_current_a"], p["hardware_price"]) for p in points])

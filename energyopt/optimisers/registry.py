@@ -2,10 +2,11 @@
 scripts call (as qpsolvers keeps one registry of solvers behind one ``solve_qp``).
 
 A kind is what an optimiser varies: ``limits`` (limits.py), ``timing`` (timing.py), ``trajectory``
-(trajectory.py), ``sequence`` (sequence.py), ``hardware`` (hardware.py), ``standby`` (standby.py), and the
-compositions that exist: ``limits,sequence`` (sequence.py), ``trajectory,sequence`` (cell_motion.py), the hardware
-with each motion kind of a cell (compose.py), and the power-saving modes with every other kind or composition
-(compose_standby.py). Each entry
+(trajectory.py), ``sequence`` (sequence.py), ``hardware`` (hardware.py), ``drivetrain`` (drivetrain.py),
+``standby`` (standby.py), and the compositions that exist: ``limits,sequence`` (sequence.py),
+``trajectory,sequence`` (cell_motion.py), the hardware with each motion kind of a cell and with the drive trains,
+the drive trains with each motion kind (compose.py), and the power-saving modes with every other kind or
+composition (compose_standby.py). Each entry
 names its function, the options it takes, and its parts; a composition is found whatever order its parts are
 written in. An option a kind does not take is an error naming the option and what the kind takes, so no option
 is silently dropped.
@@ -20,8 +21,8 @@ from typing import Any, Callable
 
 from ..errors import ArgumentError
 from ..study import Study
-from . import cell_motion, hardware, limits, sequence, standby, timing, trajectory
-from .compose import compose, composed_report
+from . import cell_motion, drivetrain, hardware, limits, sequence, standby, timing, trajectory
+from .compose import DESIGNS, compose, composed_report
 from .compose_standby import compose_standby, composed_standby_report
 from .core import OBJECTIVES, OPTIONS, OptimisationResult, Report, check_options as check_values, priced
 
@@ -43,10 +44,11 @@ class Kind:
         return frozenset(self.name.split(","))
 
 
-def _composed(motion: str) -> Callable[..., OptimisationResult]:
-    """The hardware decision composed with the motion kind ``motion`` (compose.py), which gets its own options."""
+def _composed(motion: str, design: str = "hardware") -> Callable[..., OptimisationResult]:
+    """The design decision ``design`` (hardware, drivetrain) composed with the kind ``motion`` (compose.py),
+    which gets its own options."""
     def run(study: Study, **options) -> OptimisationResult:
-        return compose(study, KINDS[motion].function, motion, f"hardware,{motion}", **options)
+        return compose(study, KINDS[motion].function, motion, f"{design},{motion}", design=DESIGNS[design], **options)
     return run
 
 
@@ -65,6 +67,9 @@ KINDS: dict[str, Kind] = {k.name: k for k in (
     Kind("hardware", hardware.optimise_hardware, ("weight", "pareto", "progress"),
          "each DC link's supply, brake resistor and capacitor modules from the study's [hardware] catalogue",
          hardware.REPORT),
+    Kind("drivetrain", drivetrain.optimise_drivetrain, ("weight", "progress"),
+         "each axis' motor, gear ratio and drive from the study's [drivetrain] catalogue, verified in closed loop "
+         "within every limit of the sizing verdict", drivetrain.REPORT),
     Kind("trajectory,sequence", cell_motion.optimise_cell_trajectory, ("weight", "seed", "progress"),
          "a cell's moves as minimum-energy trajectories in their sequence's spare time, the offsets searched again",
          cell_motion.TRAJECTORY_REPORT),
@@ -72,12 +77,18 @@ KINDS: dict[str, Kind] = {k.name: k for k in (
          "a cell's path moves timed energy-optimally in their sequence's spare time, the offsets searched again",
          cell_motion.TIMING_REPORT),
 )}
+#: the motion kinds a design decision composes with
+MOTIONS = ("sequence", "trajectory,sequence", "timing,sequence", "limits,sequence", "limits", "trajectory", "timing")
+KINDS.update({f"drivetrain,{motion}": Kind(
+    f"drivetrain,{motion}", _composed(motion, "drivetrain"),
+    tuple(dict.fromkeys(("weight",) + tuple(o for o in KINDS[motion].options if o != "pareto"))),
+    f"the drive trains with {motion}, alternated until the closed loop gains nothing",
+    composed_report(motion, "drivetrain")) for motion in MOTIONS})
 KINDS.update({f"hardware,{motion}": Kind(
     f"hardware,{motion}", _composed(motion),
     tuple(dict.fromkeys(("weight", "pareto") + tuple(o for o in KINDS[motion].options if o != "pareto"))),
     f"the hardware with {motion}, alternated until the closed loop gains nothing", composed_report(motion))
-    for motion in ("sequence", "trajectory,sequence", "timing,sequence", "limits,sequence", "limits", "trajectory",
-                   "timing")})
+    for motion in MOTIONS + ("drivetrain",)})
 
 
 def _with_standby(other: str) -> Callable[..., OptimisationResult]:
@@ -109,17 +120,22 @@ def atomic_kinds() -> list[Kind]:
 
 
 def composition_rule() -> str:
-    """How the registry composes kinds, in words, from its entries: which kinds ``sequence`` joins, and that
-    ``hardware`` joins every other kind and composition."""
+    """How the registry composes kinds, in words, from its entries: which kinds ``sequence`` joins, which the
+    design decisions (``hardware``, ``drivetrain``) join, and that ``standby`` joins every kind and composition."""
+    designs = set(DESIGNS) | {"standby"}
     with_sequence = [next(iter(k.parts - {"sequence"})) for k in KINDS.values()
-                     if "sequence" in k.parts and not k.parts & {"hardware", "standby"} and len(k.parts) == 2]
+                     if "sequence" in k.parts and not k.parts & designs and len(k.parts) == 2]
     entries = {e.parts for e in KINDS.values()}
 
     def joins_all(part: str, besides: set[str]) -> bool:
         return all(frozenset({part}) | k.parts in entries for k in KINDS.values() if not k.parts & besides)
     rule = f"kinds join with commas, in any order: sequence with {', '.join(with_sequence[:-1])} or {with_sequence[-1]}"
-    if joins_all("hardware", {"hardware", "standby"}):
+    if joins_all("hardware", designs):
         rule += "; hardware with any of these (e.g. hardware,trajectory,sequence)"
+        if frozenset({"hardware", "drivetrain"}) in entries:
+            rule += " and with drivetrain"
+    if joins_all("drivetrain", designs):
+        rule += "; drivetrain with any of these (e.g. drivetrain,trajectory)"
     if joins_all("standby", {"standby"}):
         rule += "; standby with any kind or composition (e.g. hardware,trajectory,sequence,standby)"
     return rule
@@ -164,7 +180,7 @@ def optimise(study: Study, *, vary: str = "limits", objective: str = "energy", m
              "progress": progress}
     options = {name: value for name, value in given.items() if value is not None}
     check_options(entry, options)
-    if objective == "cost" and "hardware" not in entry.parts:
+    if objective == "cost" and not entry.parts & set(DESIGNS):
         # motion alone does not change the hardware's price: the least cost is the least energy
         return priced(entry.function(study, objective="energy", **options))
     return entry.function(study, objective=objective, **options)

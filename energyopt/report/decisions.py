@@ -4,6 +4,7 @@ of {title, columns, rows} that report.md and report.html both render."""
 
 from __future__ import annotations
 
+from .drivetrain import drivetrain_tables
 from .standby import standby_tables
 
 
@@ -28,13 +29,14 @@ def decision_tables(result) -> list[dict]:
         tables.append({"title": "DC-link hardware as written", "columns": head,
                        "rows": _hardware_rows(st["baseline_hardware"])})
         tables.append({"title": "DC-link hardware chosen", "columns": head, "rows": _hardware_rows(st["hardware"])})
+    tables += drivetrain_tables(result)
     if "cost" in st:
         e = result.study.economics
         b, o = st["cost"]["baseline"], st["cost"]["optimised"]
         tables.append({"title": f"Cost over the machine's life ({e.years:g} years of {e.operating_hours_per_year:g} h, "
                                 f"{e.energy_price_per_kwh:g} {cur}/kWh, {b['cycles_over_life']:.3g} cycles)",
                        "columns": ["", "as written", "optimised", "difference"],
-                       "rows": [[f"hardware [{cur}]", _money(b["hardware"]), _money(o["hardware"]),
+                       "rows": [[f"devices [{cur}]", _money(b["hardware"]), _money(o["hardware"]),
                                  _money(o["hardware"] - b["hardware"])],
                                 [f"energy [{cur}]", _money(b["energy"]), _money(o["energy"]), _money(o["energy"] - b["energy"])],
                                 ["energy [kWh]", f"{b['energy_over_life_kwh']:.0f}", f"{o['energy_over_life_kwh']:.0f}",
@@ -54,7 +56,7 @@ def decision_tables(result) -> list[dict]:
         tables.append({"title": "One change at a time (closed loop, same cycle time)",
                        "columns": ["step", "cycle grid energy [J]", "energy vs as written [%]",
                                    "peak supply current [A]", "current vs as written [%]", "chopper [J]",
-                                   f"hardware price [{cur}]", f"cost over life [{cur}]"],
+                                   f"devices' price [{cur}]", f"cost over life [{cur}]"],
                        "rows": [[p["step"], f"{p['cycle_energy_j']:.2f}", f"{p['energy_percent']:+.1f}",
                                  f"{p['peak_supply_current_a']:.3f}", f"{p['current_percent']:+.1f}",
                                  f"{p['chopper_energy_j']:.2f}", _money(p["hardware_price"]), _money(p["cost"])]

@@ -20,6 +20,7 @@ import numpy as np
 from ..errors import ArgumentError, InputError
 from ..frozen import freeze, thaw
 from ..model.bus import Bus, read_buses
+from ..model.drivetrain import DrivetrainSetup, read_drivetrain
 from ..model.hardware import Economics, HardwareSetup, read_economics, read_hardware
 from ..model.mechanics import Mechanics
 from ..model.schema import apply_override, check_depth, cut, read_toml, short_text
@@ -61,6 +62,9 @@ class Study:
     hardware: HardwareSetup | None = None
     #: ``[standby]``: the power-saving mode of each axis in each dwell and of each DC link (default: all hold)
     standby: Standby = field(default_factory=Standby)
+    #: ``[drivetrain]``: the catalogue of motors, gearboxes and drives the optimiser may choose from (None: no
+    #: drive-train decision)
+    drivetrain: DrivetrainSetup | None = None
 
     def __post_init__(self) -> None:
         for name in ("document", "origins"):
@@ -143,7 +147,7 @@ def _move_content(move: Move) -> tuple[Any, ...]:
 def _content(study: Study) -> tuple[Any, ...]:
     """The parsed study beyond its document (an optimiser's in-memory variant differs here, not there)."""
     return (study.simulation, study.axes, tuple(_move_content(m) for m in study.moves), study.sequences, study.buses,
-            study.economics, study.hardware, study.standby)
+            study.economics, study.hardware, study.standby, study.drivetrain)
 
 
 def _refuse_assignment(self: Study, name: str, value: Any = None) -> None:
@@ -362,11 +366,13 @@ def study_from_document(document: dict[str, Any], path: Path, origins: dict[str,
     economics = read_economics(top)
     hardware = read_hardware(top, buses, lambda table, name, kind, base: data_file(table, name, kind, base),
                              top.base_of("hardware"))
+    drivetrain = read_drivetrain(top, [a.name for a in axes], lambda table, name, kind, base: data_file(
+        table, name, kind, base), top.base_of("drivetrain"))
     top.finish()
     return Study(path=path, name=name, description=description, mechanics=mechanics, axes=tuple(axes), moves=moves,
                  simulation=simulation, buses=buses, document=document, sequences=sequences,
                  origins={key: Path(p) for key, p in (origins or {}).items()}, economics=economics, hardware=hardware,
-                 standby=standby)
+                 standby=standby, drivetrain=drivetrain)
 
 
 def bus_membership(study: Study) -> np.ndarray:

@@ -105,6 +105,7 @@ def data_file_fields(document: dict[str, Any]):
         tables += [(bus, key, key, top) for bus in buses for key in ("supply", "chopper")]
     tables += [(move, "setpoints", "setpoint stream", "moves") for move in document.get("moves", [])]
     tables.append((document.get("hardware", {}), "catalogue", "catalogue", "hardware"))
+    tables.append((document.get("drivetrain", {}), "catalogue", "catalogue", "drivetrain"))
     for sequence in document.get("sequences", {}).values():
         tables += [(move, "setpoints", "setpoint stream", "sequences")
                    for move in (sequence.get("moves", []) if isinstance(sequence, dict) else [])]
