@@ -73,8 +73,25 @@ def signals_held():
             signal.signal(sig, handler)
 
 
+@contextmanager
+def signals_deferred():
+    """While the block runs (a pool forking its workers), SIGINT and SIGTERM are held back, not lost: one that
+    arrives is delivered as the block ends, so a stop never lands in a half-built pool, whose workers would
+    outlive it. Children forked inside start with both blocked; :func:`worker_initializer` unblocks them."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
 def worker_initializer() -> None:
     """For pool workers: ignore SIGINT (the parent decides what a Ctrl-C ends) and die on SIGTERM (how the
-    parent ends them)."""
+    parent ends them); both unblocked (a pool forked inside :func:`signals_deferred` has them blocked)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})

@@ -32,7 +32,7 @@ from .core import (OptimisationResult, Report, baseline_and_cycle, cycle_energy,
                    peak_supply_current, reject_periodic, score, select_closed_loop, stretched, study_document)
 from ..sim.setup import axis_parameters
 from ..sim.simulate import simulate
-from ..stopping import worker_initializer
+from ..stopping import signals_deferred, worker_initializer
 from ..model.bus import regeneration_credit_and_voltage
 from ..study import Study, initial_positions
 from .trajectory_problem import INTERVAL_S, ruckig_rest_to_rest, minimum_energy_trajectory
@@ -161,7 +161,9 @@ def solve_moves(problems: dict[int, tuple], progress) -> tuple[dict, dict]:
     # problem is left running
     # the largest problems first (moving axes x duration), so that the long ones run side by side
     largest = sorted(problems.items(), key=lambda kv: -len(kv[1][0].moves[kv[0]].targets) * kv[1][3])
-    with multiprocessing.get_context("fork").Pool(workers, initializer=worker_initializer) as pool:
+    with signals_deferred():                       # a stop while the workers are forked waits for the pool
+        pool = multiprocessing.get_context("fork").Pool(workers, initializer=worker_initializer)
+    with pool:
         for k, outcome, seconds in pool.imap_unordered(_solve_move, largest):
             record(k, outcome, seconds)
     if refused:                                    # the first move's, whatever order the pool finished in

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 from ..errors import ArgumentError, EnergyoptError, InputError
 from ..study import Study
-from ..stopping import Stopped, worker_initializer
+from ..stopping import Stopped, signals_deferred, worker_initializer
 from .cases import case_ids, finished_case_ids, run_chunk, run_packed_chunk
 from .spec import read_sweep, sweep_from_document
 
@@ -82,9 +82,10 @@ def _run_in_pool(workers: int, chunks: list, args: tuple, store) -> None:
     (``--resume`` runs them) and the workers ended before the stop goes on. A worker that dies (killed,
     out of memory) ends the sweep with an error; what finished is kept."""
     before = set(multiprocessing.active_children())         # a planning script's own processes stay
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("fork"),
-                               initializer=worker_initializer)
-    futures = [pool.submit(run_chunk, args[0], chunk, *args[1:]) for chunk in chunks]
+    with signals_deferred():                    # a stop while the workers are forked waits for the pool
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("fork"),
+                                   initializer=worker_initializer)
+        futures = [pool.submit(run_chunk, args[0], chunk, *args[1:]) for chunk in chunks]
     stored = set()
     try:
         for future in as_completed(futures):
