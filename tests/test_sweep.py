@@ -117,7 +117,8 @@ def test_a_sweep_stopped_by_a_signal_keeps_whole_parts_and_leaves_no_worker(tmp_
     exits with 128 + the signal's number within seconds, its pool workers are gone from the process table,
     every part is a whole Parquet file, and --resume gives the rows of an uninterrupted sweep."""
     import pyarrow.parquet as pq
-    body = 'design = "grid"\n[[parameters]]\npath = "robot.payload.mass_kg"\nrange = [0.0, 10.0]\ncount = 40\n'
+    # 200 cases that share one compiled step (the first move's dwell): long enough a sweep that a stop lands mid-way
+    body = 'design = "grid"\n[[parameters]]\npath = "moves.0.dwell_s"\nrange = [0.1, 1.1]\ncount = 200\n'
     path = _sweep(tmp_path, body)
     out = tmp_path / "stopped"
     env = {**os.environ, "PYTHONPATH": str(REPO)}
@@ -140,14 +141,14 @@ def test_a_sweep_stopped_by_a_signal_keeps_whole_parts_and_leaves_no_worker(tmp_
         time.sleep(0.05)
     assert not any(_alive(pid) for pid in workers), "a worker outlived the sweep"
     kept = [i for part in (out / "parts").glob("part-*.parquet") for i in pq.read_table(part).column("case_id").to_pylist()]
-    assert 8 <= len(kept) < 40 and f"{len(kept)} of 40 cases are kept" in err
+    assert 8 <= len(kept) < 200 and f"{len(kept)} of 200 cases are kept" in err
     assert not list((out / "parts").glob(".tmp-*")) and not (out / "results.parquet").exists()
     if signum == signal.SIGTERM:           # the rest, resumed, completes the table
         assert main(["sweep", str(path), "--out", str(out), "--workers", "2", "--resume", "--quiet", "--no-report"]) == 0
         rows = _rows(out / "results.parquet")
-        assert [r["case"] for r in rows] == list(range(40)) and all(r["status"] == "ok" for r in rows)
+        assert [r["case"] for r in rows] == list(range(200)) and all(r["status"] == "ok" for r in rows)
         energies = [r["cycle_energy_j"] for r in rows]
-        assert energies == sorted(energies)                 # more payload, more energy: one consistent table
+        assert energies == sorted(energies)   # a longer hold against gravity, more energy: one consistent table
 
 
 def test_a_changed_sweep_file_recomputes_only_the_new_cases(tmp_path):
