@@ -62,10 +62,10 @@ def test_a_grid_sweep_gives_one_row_per_case_and_bad_values_are_rows(tmp_path):
 def test_a_sweep_killed_midway_resumes_to_the_same_rows_without_duplicates(tmp_path):
     body = """design = "grid"
 [[parameters]]
-path = "robot.payload.mass_kg"
-range = [0.0, 10.0]
-count = 24
-"""
+path = "moves.0.dwell_s"
+range = [0.1, 1.1]
+count = 48
+"""                                                 # 48 cases of one compiled step: 6 parts
     path = _sweep(tmp_path, body)
     assert main(["sweep", str(path), "--out", str(tmp_path / "whole"), "--workers", "1", "--quiet", "--no-report"]) == 0
     whole = _rows(tmp_path / "whole" / "results.parquet")
@@ -79,7 +79,7 @@ count = 24
     proc.send_signal(signal.SIGKILL)               # a real kill, mid-sweep: no clean-up runs
     proc.wait()
     parts = list((out / "parts").glob("part-*.parquet"))
-    assert 1 <= len(parts) < 3 and not (out / "results.parquet").exists()
+    assert 1 <= len(parts) < 6 and not (out / "results.parquet").exists()
     assert main(["sweep", str(path), "--out", str(out), "--quiet", "--no-report"]) == 2      # not without --resume
     assert main(["sweep", str(path), "--out", str(out), "--workers", "1", "--resume", "--quiet", "--no-report"]) == 0
     resumed = _rows(out / "results.parquet")
