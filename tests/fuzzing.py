@@ -660,16 +660,31 @@ def _trim_caches() -> None:
         lanes._RUNNERS.clear()
 
 
-def campaign(seed: int, cases: int, progress=None) -> dict[str, Any]:
+def _case_of(args: tuple[int, int]) -> dict[str, Any]:
+    return run_case(*args)
+
+
+def campaign(seed: int, cases: int, progress=None, jobs: int = 1) -> dict[str, Any]:
+    """The campaign's cases in order; with ``jobs`` > 1 on that many forked processes (each case is seeded by
+    the seed and its index alone, so the results are the same either way)."""
     results = []
-    for index in range(cases):
-        results.append(run_case(seed, index))
-        if progress:
-            progress(results[-1])
+    if jobs > 1:
+        import multiprocessing
+        with multiprocessing.get_context("fork").Pool(jobs) as pool:
+            for result in pool.imap(_case_of, [(seed, index) for index in range(cases)], chunksize=8):
+                results.append(result)
+                if progress:
+                    progress(result)
+    else:
+        for index in range(cases):
+            results.append(run_case(seed, index))
+            if progress:
+                progress(results[-1])
     counts: dict[str, int] = {}
     for r in results:
         counts[r["outcome"]] = counts.get(r["outcome"], 0) + 1
-    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    peak_kb = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+                  resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
     return {"seed": seed, "cases": cases, "counts": counts, "peak_rss_mb": round(peak_kb / 1024, 1),
             "defects": [r for r in results if r["outcome"] in ("defect", "harness")], "results": results}
 
@@ -682,6 +697,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--keep", default=None, help="with --case: write the case's files here and keep them")
     parser.add_argument("--report", default=None, help="write the campaign as JSON to this file")
     parser.add_argument("--quiet", action="store_true")
+    parser.add_argument("--jobs", type=int, default=1, help="run the cases on this many processes (same results)")
     args = parser.parse_args(argv)
     os.environ.setdefault("ENERGYOPT_NO_COMPILE", "1")
     os.environ.setdefault("ENERGYOPT_MAX_RUN_MB", RUN_LIMIT_MB)
@@ -698,7 +714,7 @@ def main(argv: list[str] | None = None) -> int:
             mark = {"ok": ".", "rejected": "r", "defect": "D", "harness": "H"}[r["outcome"]]
             print(mark, end="\n" if (r["index"] + 1) % 80 == 0 else "", file=sys.stderr, flush=True)
 
-    report = campaign(args.seed, args.cases, progress)
+    report = campaign(args.seed, args.cases, progress, max(1, args.jobs))
     if not args.quiet:
         print(file=sys.stderr)
     summary = {k: v for k, v in report.items() if k != "results"}

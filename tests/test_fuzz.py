@@ -26,7 +26,7 @@ def test_fuzz_campaign_finds_no_defect(tmp_path):
     report_path = tmp_path / "fuzz.json"
     env = {**os.environ, "ENERGYOPT_NO_COMPILE": "1"}
     proc = subprocess.run([sys.executable, str(REPO / "tests" / "fuzzing.py"), "--seed", str(SEED), "--cases", str(CASES),
-                           "--report", str(report_path), "--quiet"], capture_output=True, text=True, cwd=tmp_path,
+                           "--report", str(report_path), "--quiet", "--jobs", "2"], capture_output=True, text=True, cwd=tmp_path,
                           env=env, timeout=1800)
     assert report_path.is_file(), f"the campaign itself failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-3000:]}"
     report = json.loads(report_path.read_text())
