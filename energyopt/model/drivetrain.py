@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Callable
 
 from ..paths import is_shipped_name
-from .hardware import MAX_PRICE_EUR, NAME
+from .hardware import MAX_PRICE_EUR, catalogue_entries, catalogue_price
 from .parameters import Brake, ControlSupply, Controller, Gearbox, Inverter, Motor
 from .parameters import load_brake, load_control, load_drive, load_motor
 from .schema import SourcedTable, Table, read_toml
@@ -32,22 +32,33 @@ GEAR_FIELDS = ("gear_ratio", "efficiency_forward", "efficiency_backward", "input
                "rated_output_torque_nm", "peak_output_torque_nm")
 
 
+def written_reference(reference: str, file: Path) -> str:
+    """How a study names a catalogue entry's data file: its shipped name, else its absolute path."""
+    return reference if is_shipped_name(reference) else str(Path(file).resolve())
+
+
 @dataclass(frozen=True)
-class MotorOption:
-    """A motor from its data file (with its brake, if the file has one), and its price."""
+class FileOption:
+    """A catalogue entry that names a data file: its name, the file, its price, and the catalogue's reference to
+    the file (a shipped name, written as it is, or a path)."""
 
     name: str
     file: Path
-    motor: Motor
-    brake: Brake | None
     price_eur: float
-    #: the catalogue's reference to the file: a shipped name (written as it is) or a path
-    reference: str = ""
+    reference: str
 
     @property
     def written(self) -> str:
         """How a study names the file: the shipped name, else its absolute path."""
-        return self.reference if is_shipped_name(self.reference) else str(self.file.resolve())
+        return written_reference(self.reference, self.file)
+
+
+@dataclass(frozen=True)
+class MotorOption(FileOption):
+    """A motor from its data file, with its brake if the file has one."""
+
+    motor: Motor
+    brake: Brake | None
 
 
 @dataclass(frozen=True)
@@ -76,22 +87,12 @@ class GearOption:
 
 
 @dataclass(frozen=True)
-class DriveOption:
-    """A drive from its data file (inverter, firmware, 24 V side), and its price."""
+class DriveOption(FileOption):
+    """A drive from its data file: inverter, firmware, 24 V side."""
 
-    name: str
-    file: Path
     inverter: Inverter
     controller: Controller
     control: ControlSupply
-    price_eur: float
-    #: the catalogue's reference to the file: a shipped name (written as it is) or a path
-    reference: str = ""
-
-    @property
-    def written(self) -> str:
-        """How a study names the file: the shipped name, else its absolute path."""
-        return self.reference if is_shipped_name(self.reference) else str(self.file.resolve())
 
 
 @dataclass(frozen=True)
@@ -123,21 +124,10 @@ class DrivetrainCatalogue:
 
 
 def _entries(top: Table, name: str) -> list[tuple[str, Table]]:
-    if not top.has(name):
+    entries = catalogue_entries(top, name)
+    if not entries:
         raise top.error(name, f"missing: a drive-train catalogue lists at least one [{name}.<name>]")
-    table = top.table(name)
-    keys = table.keys()
-    if not keys:
-        raise table.error("", f"is empty; allowed: at least one [{name}.<name>] entry")
-    if len(keys) > MAX_ENTRIES:
-        raise table.error("", f"has {len(keys)} entries; allowed: at most {MAX_ENTRIES}")
-    for key in keys:
-        if not NAME.fullmatch(key):
-            raise table.error(key[:64], "is not a valid entry name; allowed: a letter or _, then letters, digits, "
-                              "_ or -, at most 64 characters")
-    out = [(key, table.table(key)) for key in keys]
-    table.finish()
-    return out
+    return entries
 
 
 def _sourced(entry: Table, names: tuple[str, ...]) -> SourcedTable:
@@ -162,10 +152,6 @@ def _gear(name: str, entry: Table) -> GearOption:
     return GearOption(name, **values, price_eur=price)
 
 
-def _price(entry: Table) -> float:
-    return _sourced(entry, ("price_eur",)).number("price_eur", ge=0.0, le=MAX_PRICE_EUR)
-
-
 def load_drivetrain_catalogue(path: Path, resolve: Callable[[Table, str, str, Path], Path]) -> DrivetrainCatalogue:
     """Read and check a drive-train catalogue; ``resolve(table, field, kind, base)`` finds the data file a field
     names. InputError naming the file and the field for a bad value."""
@@ -174,8 +160,8 @@ def load_drivetrain_catalogue(path: Path, resolve: Callable[[Table, str, str, Pa
     motors, gears, drives = {}, {}, {}
     for name, entry in _entries(top, "motors"):
         file = resolve(entry, "motor", "motor", path.parent)
-        motors[name] = MotorOption(name, file, load_motor(file)[0], load_brake(file)[0], _price(entry),
-                                   entry.string("motor"))
+        motors[name] = MotorOption(name=name, file=file, price_eur=catalogue_price(entry), reference=entry.string("motor"),
+                                   motor=load_motor(file)[0], brake=load_brake(file)[0])
         entry.finish()
     for name, entry in _entries(top, "gearboxes"):
         gears[name] = _gear(name, entry)
@@ -183,8 +169,8 @@ def load_drivetrain_catalogue(path: Path, resolve: Callable[[Table, str, str, Pa
     for name, entry in _entries(top, "drives"):
         file = resolve(entry, "drive", "drive", path.parent)
         inverter, controller, _ = load_drive(file)
-        drives[name] = DriveOption(name, file, inverter, controller, load_control(file)[0], _price(entry),
-                                   entry.string("drive"))
+        drives[name] = DriveOption(name=name, file=file, price_eur=catalogue_price(entry), reference=entry.string("drive"),
+                                   inverter=inverter, controller=controller, control=load_control(file)[0])
         entry.finish()
     top.finish()
     return DrivetrainCatalogue(path, motors, gears, drives)

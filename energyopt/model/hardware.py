@@ -78,7 +78,9 @@ class Catalogue:
         return next((r for r in self.brake_resistors.values() if r.file.resolve() == Path(file).resolve()), None)
 
 
-def _entries(top: Table, name: str) -> list[tuple[str, Table]]:
+def catalogue_entries(top: Table, name: str) -> list[tuple[str, Table]]:
+    """The named entries of a catalogue's table ``name`` (none without it), each name checked, at most
+    MAX_ENTRIES."""
     if not top.has(name):
         return []
     table = top.table(name)
@@ -94,7 +96,8 @@ def _entries(top: Table, name: str) -> list[tuple[str, Table]]:
     return out
 
 
-def _price(entry: Table) -> float:
+def catalogue_price(entry: Table) -> float:
+    """A catalogue entry's ``price_eur`` ({value, source}, 0 to MAX_PRICE_EUR)."""
     sourced = SourcedTable({"price_eur": entry.raw("price_eur")}, entry.file, entry.path)
     return sourced.number("price_eur", ge=0.0, le=MAX_PRICE_EUR)
 
@@ -105,19 +108,19 @@ def load_catalogue(path: Path, resolve: Callable[[Table, str, str, Path], Path])
     path = Path(path)
     top = Table(read_toml(path), path)
     modules = {}
-    for name, entry in _entries(top, "capacitor_modules"):
+    for name, entry in catalogue_entries(top, "capacitor_modules"):
         sourced = SourcedTable({k: entry.raw(k) for k in ("capacitance_f",)}, entry.file, entry.path)
-        modules[name] = CapacitorModule(name, sourced.number("capacitance_f", gt=0.0, le=10.0), _price(entry))
+        modules[name] = CapacitorModule(name, sourced.number("capacitance_f", gt=0.0, le=10.0), catalogue_price(entry))
         entry.finish()
     resistors = {}
-    for name, entry in _entries(top, "brake_resistors"):
+    for name, entry in catalogue_entries(top, "brake_resistors"):
         file = resolve(entry, "chopper", "chopper", path.parent)
-        resistors[name] = BrakeResistor(name, file, load_chopper(file, None)[0], _price(entry))
+        resistors[name] = BrakeResistor(name, file, load_chopper(file, None)[0], catalogue_price(entry))
         entry.finish()
     supplies = {}
-    for name, entry in _entries(top, "supplies"):
+    for name, entry in catalogue_entries(top, "supplies"):
         file = resolve(entry, "supply", "supply", path.parent)
-        supplies[name] = SupplyOption(name, file, load_supply(file, None)[0], _price(entry))
+        supplies[name] = SupplyOption(name, file, load_supply(file, None)[0], catalogue_price(entry))
         entry.finish()
     top.finish()
     if not supplies:
