@@ -35,8 +35,16 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 def share(study_path: Path, cycles: int, opcua: bool = False) -> None:
-    """Compute per frame as a share of the frame period; ``opcua``: with the OPC UA server publishing each row
-    (energyopt.online.opcua: its own writer thread), to show the frame loop does not wait for it."""
+    """Compute per frame as a share of the frame period, printed; ``opcua``: with the OPC UA server publishing
+    each row (energyopt.online.opcua: its own writer thread), to show the frame loop does not wait for it."""
+    name, frames, period, median, p99 = frame_shares(study_path, cycles, opcua)
+    print(f"{name:>18}{' + OPC UA' if opcua else '':9}: {frames} frames, compute per frame "
+          f"{median:.1f} % of the {period * 1e3:g} ms period (median), {p99:.1f} % (99th "
+          "percentile)   [target <= 10 % / 25 %]")
+
+
+def frame_shares(study_path: Path, cycles: int, opcua: bool = False) -> tuple[str, int, float, float, float]:
+    """(study, frames, period [s], median and 99th percentile of the compute per frame [% of the period])."""
     study = energyopt.load_study(study_path)
     frames = emulated_frames(study, noise_a=0.01, cycles=cycles)
     twin = Twin(study, mode="tracking", learn_frames=200)
@@ -58,9 +66,7 @@ def share(study_path: Path, cycles: int, opcua: bool = False) -> None:
             server.close()
     period = study.simulation.bus_cycle_s
     t = np.array(times[50:]) / period * 100
-    print(f"{study.name:>18}{' + OPC UA' if opcua else '':9}: {len(frames)} frames, compute per frame "
-          f"{np.median(t):.1f} % of the {period * 1e3:g} ms period (median), {np.percentile(t, 99):.1f} % (99th "
-          "percentile)   [target <= 10 % / 25 %]")
+    return study.name, len(frames), period, float(np.median(t)), float(np.percentile(t, 99))
 
 
 def resident_mib() -> float:

@@ -21,7 +21,8 @@ from energyopt.model.bus import regeneration_credit_and_voltage
 REPO = Path(__file__).resolve().parent.parent
 
 
-def main() -> None:
+def measure() -> dict:
+    """The two solve times (best of 5) and their ratio."""
     study = energyopt.load_study(REPO / "studies" / "kr10_six_axis" / "study.toml")
     start = np.array([a.initial_position for a in study.axes])
     offsets = np.array([[0.0, 0.0, 0.0, 0.0, 0.0, 0.0], [0.3, -0.2, 0.05, 0.1, 0.1, 0.4], [0.7, -0.45, 0.1, 0.2, 0.25, 0.8],
@@ -38,12 +39,17 @@ def main() -> None:
     for _ in range(5):
         toppra.append(path_stream(*args, "time-optimal", None, *rest)[1]["toppra_solve_s"])
         energy.append(path_stream(*args, "energy-optimal", duration, *rest)[1]["energy_solve_s"])
-    print(f"path                       KR10, 6 axes, {len(waypoints)} waypoints, {GRID_POINTS} grid intervals")
-    print(f"time-optimal duration      {first['time_optimal_s']:.3f} s; energy-optimal at {duration:.3f} s")
-    print(f"TOPP-RA solve              {min(toppra) * 1e3:.1f} ms  (best of 5)")
-    print(f"energy-optimal solve       {min(energy) * 1e3:.1f} ms  (best of 5, all iterations)")
-    print(f"ratio                      {min(energy) / min(toppra):.2f}   (target <= 20, goal <= 5)")
+    return {"waypoints": len(waypoints), "time_optimal_s": first["time_optimal_s"], "duration_s": duration,
+            "toppra_solve_s": min(toppra), "energy_solve_s": min(energy), "ratio": min(energy) / min(toppra)}
 
+
+def main() -> None:
+    m = measure()
+    print(f"path                       KR10, 6 axes, {m['waypoints']} waypoints, {GRID_POINTS} grid intervals")
+    print(f"time-optimal duration      {m['time_optimal_s']:.3f} s; energy-optimal at {m['duration_s']:.3f} s")
+    print(f"TOPP-RA solve              {m['toppra_solve_s'] * 1e3:.1f} ms  (best of 5)")
+    print(f"energy-optimal solve       {m['energy_solve_s'] * 1e3:.1f} ms  (best of 5, all iterations)")
+    print(f"ratio                      {m['ratio']:.2f}   (target <= 20, goal <= 5)")
 
 if __name__ == "__main__":
     main()
