@@ -98,3 +98,18 @@ def test_the_identify_report_renders_with_the_guard_and_what_the_logs_could_tell
                   "Nuisances of the measurement", "Signals: velocity and acceleration from the filtered positions"):
         assert title in text, title
     _check(out / "report.html", "identify", min_traces=2 * 2 * 3, height=5200)
+
+
+def test_the_drivetrain_report_renders_with_the_trains_both_verdicts_and_each_change(tmp_path, capsys):
+    out = tmp_path / "dt"
+    assert main(["optimise", str(REPO / "studies" / "pick_and_place" / "drivetrain.toml"), "--vary", "drivetrain",
+                 "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "drive train A2: motor" in printed and "drive train A3: motor" in printed
+    _check(out / "report.html", "drivetrain", min_traces=2 * 6 + 1, height=4200)
+    page = (out / "report.html").read_text()
+    for title in ("Drive trains as written and chosen", "Sizing verdict as written and chosen",
+                  "change alone against the study as written", "Cost over the"):
+        assert title in page, title
+    markdown = (out / "report.md").read_text()
+    assert "| A2 | chosen |" in markdown and "| A3 | as written |" in markdown and "gear rms" in markdown
