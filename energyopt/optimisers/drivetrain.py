@@ -143,7 +143,7 @@ def written_price(study: Study) -> tuple[float, list[str]]:
 
 @dataclasses.dataclass(frozen=True)
 class Candidate:
-    """One closed-loop evaluation of every decided axis' train (None: the axis as written)."""
+    """One closed-loop evaluation of a choice of trains (an axis the choice does not name as written)."""
 
     choices: tuple[tuple[str, Train], ...]
     energy_j: float
@@ -223,7 +223,9 @@ class DrivetrainSearch:
         return out
 
     def _proxy(self, screened, options: list[Train]) -> list[float]:
-        """The screen's stand-in for the objective, per train of one axis."""
+        """The screen's stand-in for the objective, per train of one axis: the price and the energy over the life
+        for ``cost``, else the energy (the peak supply current is a link's, which one axis' screen does not know;
+        the closed loop scores every shortlisted train by the objective itself)."""
         if self.objective == "cost":
             cycle = cycle_time_of(self.study, self.baseline.result)
             return [price(self.setup, t) + self.study.economics.energy_cost(float(e), cycle)
