@@ -6,8 +6,9 @@ Each decision alone is run on the study as written; then the chain alternates th
 the design) and the design stage: the design for the previous stage's optimum (loaded as a study, so every
 stage's optimum re-simulates as written), the other decision from the study's own with the design just chosen (a
 motion optimiser starts from the drive's own profiles), until a round gains nothing in closed loop (at most
-MAX_ROUNDS). A :class:`Design` says how a design decision runs, carries over to another study and is priced. Every single decision's optimum is a candidate of
-the composition too, so the result is never worse than the best single one: the closed loop decides.
+MAX_ROUNDS). A :class:`Design` says how a design decision runs and carries over to another study; a study's
+designs are priced by :func:`design_price`. Every single decision's optimum is a candidate of the composition too,
+so the result is never worse than the best single one: the closed loop decides.
 
 The steps (as written, each decision alone, the chain stage by stage) are the result's ``stats["steps"]``:
 one change at a time, the same cycle time, closed loop.
@@ -20,10 +21,9 @@ import inspect
 import math
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
-
-from dataclasses import dataclass
 
 from ..study import Study, study_from_document
 from . import drivetrain as drivetrain_kind
@@ -44,13 +44,12 @@ def _chopper(result) -> float:
 @dataclass(frozen=True)
 class Design:
     """A design decision a composition alternates with another: its name, how it runs on a study, how the
-    design of one study is carried over to another (the study as written with that design), what a study's
-    design costs, and the design's own part of the composition's statistics."""
+    design of one study is carried over to another (the study as written with that design), the design's own
+    part of the composition's statistics, and the check that the study can take the decision at all."""
 
     name: str
     run: Callable[..., OptimisationResult]
     carry: Callable[[Study, Study], Study]
-    price: Callable[[Study], float]
     stats: Callable[[Study, Study, Any], dict[str, Any]]
     check: Callable[[Study, str], Any]
 
@@ -88,11 +87,9 @@ def design_price(study: Study) -> float:
     return study_price(study) + trains
 
 
-HARDWARE = Design("hardware", lambda s, **o: optimise_hardware(s, **o), _hardware_carry, design_price, _hardware_stats,
-                  setup_of)
+HARDWARE = Design("hardware", lambda s, **o: optimise_hardware(s, **o), _hardware_carry, _hardware_stats, setup_of)
 DRIVETRAIN = Design("drivetrain", lambda s, pareto=False, **o: drivetrain_kind.optimise_drivetrain(s, **o),
-                    _drivetrain_carry, design_price, _drivetrain_stats,
-                    lambda s, vary: drivetrain_kind.setup_of(s))
+                    _drivetrain_carry, _drivetrain_stats, lambda s, vary: drivetrain_kind.setup_of(s))
 DESIGNS = {d.name: d for d in (HARDWARE, DRIVETRAIN)}
 
 
@@ -107,7 +104,8 @@ class Scorer:
 
     def cost(self, study: Study, result) -> float:
         """A run's cost over the machine's life (hardware price + energy), the cost objective's figure."""
-        return life_cost(study, cycle_energy(result.summary()), cycle_time_of(study, result), design_price(study))["total"]
+        return life_cost(study, cycle_energy(result.summary()), cycle_time_of(study, result),
+                         design_price(study))["total"]
 
     def __call__(self, study: Study, result) -> float:
         if result.summary()["faults"]:

@@ -130,7 +130,8 @@ def written_price(study: Study) -> tuple[float, list[str]]:
     setup = setup_of(study)
     c, total, unpriced = setup.catalogue, 0.0, []
     prices: dict[str, dict[str, float]] = {
-        "motor": {k: m.price_eur for k, m in c.motors.items()}, "gearbox": {k: g.price_eur for k, g in c.gearboxes.items()},
+        "motor": {k: m.price_eur for k, m in c.motors.items()},
+        "gearbox": {k: g.price_eur for k, g in c.gearboxes.items()},
         "drive": {k: d.price_eur for k, d in c.drives.items()}}
     for axis in setup.axes:
         for part, name in written_train(study, axis).items():
@@ -247,7 +248,8 @@ class DrivetrainSearch:
                     if self.score(c) < self.score(best) - 1e-12:
                         best, current, changed = c, ch, True
                 if progress:
-                    progress(f"drive train of axis {axis}", self.score(best), len(self.seen), time.perf_counter() - clock)
+                    progress(f"drive train of axis {axis}", self.score(best), len(self.seen),
+                             time.perf_counter() - clock)
             if not changed:
                 break
         return best
