@@ -161,3 +161,12 @@ def test_a_study_without_a_drivetrain_table_or_with_a_bad_catalogue_is_refused(t
     with pytest.raises(InputError) as err:
         energyopt.load_study(study_file)
     assert err.value.field == "drivetrain.axes" and "A2" in err.value.problem
+
+
+def test_the_peak_current_objective_trades_energy_for_a_lower_peak_within_every_limit(study):
+    by_energy = energyopt.optimise(study, vary="drivetrain")
+    by_peak = energyopt.optimise(study, vary="drivetrain", objective="peak-current")
+    assert by_peak.optimised.peak_supply_current_a <= by_energy.optimised.peak_supply_current_a + 1e-12
+    assert by_peak.optimised.cycle_energy_j >= by_energy.optimised.cycle_energy_j - 1e-9
+    over = [name for v in by_peak.stats["sizing"]["optimised"].values() for name in v["over"]]
+    assert not over and not by_peak.optimised.summary()["faults"]
