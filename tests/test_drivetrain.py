@@ -170,3 +170,16 @@ def test_the_peak_current_objective_trades_energy_for_a_lower_peak_within_every_
     assert by_peak.optimised.cycle_energy_j >= by_energy.optimised.cycle_energy_j - 1e-9
     over = [name for v in by_peak.stats["sizing"]["optimised"].values() for name in v["over"]]
     assert not over and not by_peak.optimised.summary()["faults"]
+
+
+def test_the_cost_optimum_beats_a_sizing_tools_cheapest_fit_over_the_machines_life(study):
+    """The practitioner's alternative, a quasi-static sizing tool's pick (per axis the cheapest train its check
+    passes), run in closed loop beside the decision: within its limits, cheaper to buy, dearer over the life."""
+    from energyopt.optimisers.core import life_cost
+    result = energyopt.optimise(study, vary="drivetrain", objective="cost")
+    rule = result.stats["sizing_tool_rule"]
+    assert rule["within_limits"] and set(rule["drivetrain"]) == {"A2", "A3"}
+    optimum = result.stats["cost"]["optimised"]
+    assert rule["price"] <= optimum["hardware"]                    # the cheapest fit is the cheapest to buy
+    over_life = life_cost(study, rule["cycle_energy_j"], result.cycle_time_s, rule["price"])["total"]
+    assert optimum["total"] <= over_life

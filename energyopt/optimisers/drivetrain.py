@@ -167,6 +167,8 @@ class DrivetrainSearch:
         self.setup = setup_of(study)
         self.seen: dict[tuple, Candidate] = {}
         self.refused: dict[str, str] = {}
+        #: per axis the sizing tool's pick (the cheapest train the quasi-static screen finds within every limit)
+        self.rule: dict[str, Train] = {}
         self.baseline = self._candidate((), study, simulate(study), written_price(study)[0])
         b = self.baseline
         self.norm = (b.energy_j, b.peak_a)
@@ -216,6 +218,10 @@ class DrivetrainSearch:
         for axis in self.setup.axes:
             screened = screen_axis(self.study, names.index(axis), [built(self.study, axis, t) for t in options],
                                    motion)
+            fits = [j for j in range(len(options)) if screened.worst[j] <= 1.0]
+            if fits:                                # a sizing tool's pick: the cheapest train its check passes
+                self.rule[axis] = options[min(fits, key=lambda j: (price(self.setup, options[j]),
+                                                                   float(screened.energy_j[j])))]
             proxy = self._proxy(screened, options)
             order = sorted(range(len(options)), key=lambda j: (screened.worst[j] > SCREEN_MARGIN,
                                                                 proxy[j] if screened.worst[j] <= SCREEN_MARGIN
@@ -290,7 +296,8 @@ def optimise_drivetrain(study: Study, *, objective: str = "energy", weight: floa
              "cost": {"baseline": life_cost(study, search.baseline.energy_j, cycle, written),
                       "optimised": life_cost(study, best.energy_j, cycle, best.price),
                       "baseline_unpriced": unpriced},
-             "changes": changes(search, choices), "wall_time_s": time.perf_counter() - t_start}
+             "changes": changes(search, choices), "sizing_tool_rule": sizing_tool_rule(search),
+             "wall_time_s": time.perf_counter() - t_start}
     limits = study_limits(study)
     return OptimisationResult(study=study, objective=objective, weight=weight, cycle_time_s=cycle,
                               baseline=search.baseline.result, optimised=best.result, baseline_limits=limits,
@@ -320,3 +327,20 @@ def changes(search: DrivetrainSearch, choices: dict[str, Train]) -> list[dict[st
                          "within_limits": c is not None and not c.faults and not c.over,
                          "over": [] if c is None else list(c.over) + [f["cause"] for f in c.faults]})
     return rows
+
+
+def sizing_tool_rule(search: DrivetrainSearch) -> dict[str, Any]:
+    """What a quasi-static sizing tool would fit, run in closed loop beside the decision: per axis the cheapest
+    train whose quasi-static check (the screen, no margin) passes; its energy and whether the closed loop finds
+    it within every limit."""
+    rule = "per axis the cheapest train a quasi-static check (the screen) finds within every limit"
+    if set(search.rule) != set(search.setup.axes):
+        return {"rule": rule, "drivetrain": {}, "cycle_energy_j": None, "within_limits": False,
+                "over": [f"{axis}: no train passes the quasi-static check" for axis in search.setup.axes
+                         if axis not in search.rule]}
+    c = search.evaluate([dict(search.rule)])[0]
+    return {"rule": rule, "drivetrain": {axis: describe(search.setup, t) for axis, t in search.rule.items()},
+            "cycle_energy_j": None if c is None else c.energy_j,
+            "price": sum(price(search.setup, t) for t in search.rule.values()),
+            "within_limits": c is not None and not c.faults and not c.over,
+            "over": [] if c is None else list(c.over) + [f["cause"] for f in c.faults]}

@@ -50,4 +50,13 @@ def drivetrain_tables(result) -> list[dict]:
             "-" if c["cycle_energy_j"] is None else f"{c['cycle_energy_j']:.2f}",
             "-" if c["energy_saved_j"] is None else f"{c['energy_saved_j']:+.2f}",
             "yes" if c["within_limits"] else "no: " + ", ".join(c["over"])] for c in st.get("changes", [])]})
+    rule = st.get("sizing_tool_rule")
+    if rule and rule.get("drivetrain"):
+        tables.append({"title": f"Beside it, a sizing tool's choice ({rule['rule']}), in closed loop",
+                       "columns": ["axis", "motor", "gearbox", "drive", "cycle grid energy [J]", f"price [{cur}]",
+                                   "within every limit"],
+                       "rows": [[axis] + _train(t) + [
+                           "-" if rule["cycle_energy_j"] is None else f"{rule['cycle_energy_j']:.2f}",
+                           f"{t['price']:,.0f}", "yes" if rule["within_limits"] else "no: " + ", ".join(rule["over"])]
+                           for axis, t in rule["drivetrain"].items()]})
     return tables
