@@ -1,8 +1,8 @@
 """Rigid multibody model of the machine: URDF -> pinocchio, payload, locked joints, reflected rotor inertia.
 
 The simulator's state is the reduced model (actuated joints only, the others locked at
-their given positions, their links merged into the parents by pinocchio). Rotor inertia
-reflected through the gear (J_rotor * N**2) is carried as pinocchio ``armature``.
+their given positions, their links merged into the parents by pinocchio). Rotor and gear-input inertia
+reflected through the gear ((J_rotor + J_gear) * N**2) is carried as pinocchio ``armature``.
 """
 
 from __future__ import annotations
