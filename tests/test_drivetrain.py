@@ -183,3 +183,21 @@ def test_the_cost_optimum_beats_a_sizing_tools_cheapest_fit_over_the_machines_li
     assert rule["price"] <= optimum["hardware"]                    # the cheapest fit is the cheapest to buy
     over_life = life_cost(study, rule["cycle_energy_j"], result.cycle_time_s, rule["price"])["total"]
     assert optimum["total"] <= over_life
+
+
+def test_a_catalogue_too_small_for_the_motion_is_refused_naming_the_limits_it_went_over(tmp_path, capsys):
+    from energyopt.cli import main
+    (tmp_path / "tiny.toml").write_text(
+        '[motors.small]\nmotor = "premo_1c_320v"\nprice_eur = { value = 780.0, source = "test" }\n'
+        '[gearboxes.g50]\ngear_ratio = { value = 50.0, source = "test" }\n'
+        'efficiency_forward = { value = 0.87, source = "test" }\nefficiency_backward = { value = 0.82, source = "test" }\n'
+        'rated_output_torque_nm = { value = 140.0, source = "test" }\npeak_output_torque_nm = { value = 330.0, source = "test" }\n'
+        'price_eur = { value = 1450.0, source = "test" }\n'
+        '[drives.d5]\ndrive = "compact_servo_400v_5a"\nprice_eur = { value = 850.0, source = "test" }\n')
+    study = tmp_path / "study.toml"
+    study.write_text(tomli_w.dumps({"extends": str(DRIVETRAIN_STUDY), "drivetrain": {"catalogue": "tiny.toml"}}))
+    assert main(["optimise", str(study), "--vary", "drivetrain", "--out", str(tmp_path / "out"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "drivetrain.catalogue: no train of the catalogue runs the study's motion within every limit" in err
+    assert "most often: refused, axes.A2.initial_position_rad: holding this position needs" in err
+    assert "Traceback" not in err and not (tmp_path / "out").exists()

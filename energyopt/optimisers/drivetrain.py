@@ -261,6 +261,20 @@ class DrivetrainSearch:
         return best
 
 
+def most_often_over(search: DrivetrainSearch, count: int = 3) -> str:
+    """The limits (axis and limit), faults and reasons for refusal at loading that the candidates met most often,
+    with how often."""
+    tally: dict[str, int] = {}
+    for c in search.seen.values():
+        for name in list(c.over) + [f"{f['axis']} fault {f['cause']}" for f in c.faults]:
+            tally[name] = tally.get(name, 0) + 1
+    for reason in search.refused.values():
+        tally[f"refused, {reason}"] = tally.get(f"refused, {reason}", 0) + 1
+    total = len(search.seen) + len(search.refused)
+    top = sorted(tally.items(), key=lambda kv: (-kv[1], kv[0]))[:count]
+    return ", ".join(f"{name} ({n} of {total})" for name, n in top)
+
+
 def describe(setup: DrivetrainSetup, train: Train) -> dict[str, Any]:
     """A train as written in the results: its devices, the gear ratio and the price."""
     c = setup.catalogue
@@ -276,9 +290,10 @@ def optimise_drivetrain(study: Study, *, objective: str = "energy", weight: floa
     best = search.search(progress)
     if best is None or not math.isfinite(search.score(best)):
         raise InputError(str(study.path), "drivetrain.catalogue", "no train of the catalogue runs the study's motion "
-                         "within every limit (every candidate faulted or exceeded a limit of its verdict; "
-                         f"{len(search.seen)} checked in closed loop); allowed: a catalogue with larger motors, "
-                         "other gear ratios or drives, docs/sizing.md")
+                         f"within every limit ({len(search.seen)} checked in closed loop, {len(search.refused)} "
+                         "refused at loading; most often: "
+                         f"{most_often_over(search)}); allowed: a catalogue with larger motors, other gear ratios or "
+                         "drives, docs/sizing.md")
     choices = dict(best.choices)
     optimum = with_drivetrain(study, choices)
     cycle = cycle_time_of(study, search.baseline.result)
