@@ -45,7 +45,7 @@ def motion_of(study: Study):
     q, v, a = (x[::every] for x in (ref.position, ref.velocity, ref.acceleration))
     armature = np.array(study.mechanics.model.armature[:len(study.axes)], dtype=float)
     tau = study.mechanics.inverse_dynamics(q, v, a) - armature * a
-    return q, v, a, ref.t[1] * every if len(ref.t) > 1 else study.simulation.step_s, tau
+    return q, v, a, study.simulation.step_s, tau             # every substeps-th sample: one a step
 
 
 def screen_axis(study: Study, k: int, trains: list[DriveTrain], motion=None) -> Screened:
